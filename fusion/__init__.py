@@ -1,0 +1,1 @@
+"""Fusion of road representations into a per-pixel road confidence map (solidity-weighted)."""

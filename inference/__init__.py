@@ -1,0 +1,1 @@
+"""ENet and LaneNet: models, checkpoints, pre-processing, batched runner and lane clustering."""

@@ -1,0 +1,1 @@
+"""The batch job: pipeline, Parquet and MCAP writers, and the drive report."""
