@@ -1,4 +1,41 @@
-"""Ingest: recorded drives (ROS1/ROS2 bags, MCAP, image folders, videos) in, frame batches out."""
+"""Ingest: recorded drives (ROS1/ROS2 bags, MCAP, image folders, videos) in, frame batches out.
+
+    from ingest import IngestConfig, open_drive
+
+    with open_drive(["drive_0.bag", "drive_1.bag"], IngestConfig(every=2)) as drive:
+        total = drive.count()
+        for batch in drive.batches():
+            for frame in batch:          # frame.image is BGR uint8, or None with frame.status/error
+                ...
+
+Whole-input problems raise ``IngestError`` (print ``str(err)``, exit non-zero); a message that cannot
+be decoded is a ``Frame`` with a status from ``ingest.status``, never dropped.
+"""
+
+from ingest import status
+from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig
+from ingest.decode import decode_compressed, decode_image, decode_image_file, decode_raw
+from ingest.drive import Drive, open_drive
+from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
+from ingest.errors import FrameError, IngestConfigError, IngestError
 from ingest.frame import Frame, WorkUnit
 
-__all__ = ["Frame", "WorkUnit"]
+__all__ = [
+    "COMPRESSED_FORMATS",
+    "FOLDER_TOPIC",
+    "RAW_ENCODINGS",
+    "VIDEO_TOPIC",
+    "Drive",
+    "Frame",
+    "FrameError",
+    "IngestConfig",
+    "IngestConfigError",
+    "IngestError",
+    "WorkUnit",
+    "decode_compressed",
+    "decode_image",
+    "decode_image_file",
+    "decode_raw",
+    "open_drive",
+    "status",
+]

@@ -1,0 +1,79 @@
+"""Settings of the ingest stage, in one frozen dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ingest.errors import IngestConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class IngestConfig:
+    """What to read from a drive and how to hand it out.
+
+    Attributes:
+        topics: image topics to read; ``None`` reads every image topic (``sensor_msgs/Image`` and
+            ``sensor_msgs/CompressedImage``). Image folders and videos have the pseudo-topics
+            ``FOLDER_TOPIC`` / ``VIDEO_TOPIC``.
+        start_s: start of the time window, seconds from the drive's start (inclusive); ``None`` = from the
+            beginning. All ROS inputs share one clock (the drive starts at their earliest message);
+            each image folder or video has its own clock starting at 0.
+        end_s: end of the time window, seconds from the drive's start (exclusive); ``None`` = to the end.
+        every: stride: keep frames whose index is a multiple of ``every`` (indices stay those of the
+            full topic, so ``every=2`` gives 0, 2, 4, ...).
+        batch_size: frames per batch from ``Drive.batches``.
+        prefetch_batches: depth of the bounded queue between the decode thread and the consumer; peak
+            memory is about ``(prefetch_batches + 2) * batch_size`` frames.
+        max_pixels: largest image (width x height) decoded; bigger ones become ``bad_size`` records
+            rather than exhausting memory on a corrupt header.
+        folder_fps: frame rate assumed for image folders, which carry no time (stamps = index / fps).
+        order_by_time: put ROS inputs in the order of their first message (split bags passed as a shell
+            glob sort ``_10`` before ``_2``); folders and videos follow in the order given.
+    """
+
+    topics: tuple[str, ...] | None = None
+    start_s: float | None = None
+    end_s: float | None = None
+    every: int = 1
+    batch_size: int = 4
+    prefetch_batches: int = 2
+    max_pixels: int = 50_000_000
+    folder_fps: float = 10.0
+    order_by_time: bool = True
+
+    def __post_init__(self) -> None:
+        if self.topics is not None and not isinstance(self.topics, tuple):
+            object.__setattr__(self, "topics", tuple(self.topics))
+        if self.every < 1:
+            raise IngestConfigError(f"every must be >= 1, got {self.every}")
+        if self.batch_size < 1:
+            raise IngestConfigError(f"batch_size must be >= 1, got {self.batch_size}")
+        if self.prefetch_batches < 1:
+            raise IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}")
+        if self.max_pixels < 1:
+            raise IngestConfigError(f"max_pixels must be >= 1, got {self.max_pixels}")
+        if self.folder_fps <= 0:
+            raise IngestConfigError(f"folder_fps must be > 0, got {self.folder_fps}")
+        for name in ("start_s", "end_s"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise IngestConfigError(f"{name} must be >= 0 seconds, got {value}")
+        if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
+            raise IngestConfigError(f"end_s ({self.end_s}) must be after start_s ({self.start_s})")
+
+    @property
+    def start_ns(self) -> int | None:
+        """Window start as nanoseconds from the drive's start."""
+        return None if self.start_s is None else round(self.start_s * 1e9)
+
+    @property
+    def end_ns(self) -> int | None:
+        """Window end as nanoseconds from the drive's start."""
+        return None if self.end_s is None else round(self.end_s * 1e9)
+
+
+FOLDER_TOPIC = "/images"
+"""Pseudo-topic of frames read from an image folder or a single image file."""
+
+VIDEO_TOPIC = "/video"
+"""Pseudo-topic of frames read from a video file."""

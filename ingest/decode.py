@@ -1,0 +1,194 @@
+"""Pure decoding of image payloads to BGR uint8, usable without any bag.
+
+16-bit data is scaled to 8 bits by keeping the high byte (``v >> 8``), the usual convention of
+``image_view`` and ``cv_bridge``'s display path; Bayer 16 is demosaiced at 16 bits first. Raw rows
+may be padded (``step`` > width x bytes per pixel) and 16-bit data may be either endianness.
+Problems raise ``FrameError`` with a status from ``ingest.status``; the caller makes a record of it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ingest import status
+from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
+from ingest.errors import FrameError
+
+DEFAULT_MAX_PIXELS = 50_000_000
+
+_JPEG_SOI = b"\xff\xd8"
+_JPEG_EOI = b"\xff\xd9"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def as_bytes_view(data: Any) -> np.ndarray:
+    """A flat uint8 view of a message's ``data`` field (numpy array, bytes, memoryview or list)."""
+    if isinstance(data, np.ndarray):
+        return data.reshape(-1).view(np.uint8) if data.dtype.itemsize == 1 else data.view(np.uint8)
+    if isinstance(data, list | tuple):
+        return np.asarray(data, dtype=np.uint8)
+    return np.frombuffer(data, dtype=np.uint8)
+
+
+def decode_raw(
+    encoding: str,
+    width: int,
+    height: int,
+    step: int,
+    is_bigendian: bool | int,
+    data: Any,
+    *,
+    max_pixels: int = DEFAULT_MAX_PIXELS,
+) -> np.ndarray:
+    """The fields of a ``sensor_msgs/Image`` as a new BGR uint8 ``height x width x 3`` array."""
+    spec = RAW_ENCODINGS.get(encoding)
+    if spec is None:
+        known = ", ".join(sorted(RAW_ENCODINGS))
+        raise FrameError(
+            status.BAD_ENCODING, f"image encoding {encoding!r} is not supported (supported: {known})"
+        )
+    if width <= 0 or height <= 0:
+        raise FrameError(status.BAD_SIZE, f"image size is {width}x{height}")
+    if width * height > max_pixels:
+        raise FrameError(
+            status.BAD_SIZE, f"image of {width}x{height} is over the limit of {max_pixels} pixels"
+        )
+    row_bytes = width * spec.bytes_per_pixel
+    if step < row_bytes:
+        raise FrameError(
+            status.BAD_SIZE,
+            f"step {step} is shorter than a row of {width} {encoding} pixels ({row_bytes} bytes)",
+        )
+    buf = as_bytes_view(data)
+    if buf.size < step * height:
+        raise FrameError(
+            status.BAD_SIZE,
+            f"data has {buf.size} bytes but {height} rows of step {step} need {step * height}",
+        )
+    dtype = np.dtype(np.uint8) if spec.bits == 8 else np.dtype(">u2" if is_bigendian else "<u2")
+    rows = np.ndarray(
+        (height, width * spec.channels), dtype=dtype, buffer=buf, strides=(step, dtype.itemsize)
+    )
+    if spec.bayer:
+        mosaic = np.ascontiguousarray(rows, dtype=np.uint16 if spec.bits == 16 else np.uint8)
+        bgr = cv2.cvtColor(mosaic, spec.to_bgr)
+        return _to_uint8(bgr) if spec.bits == 16 else bgr
+    pixels = _to_uint8(rows) if spec.bits == 16 else rows
+    pixels = pixels.reshape(height, width, spec.channels) if spec.channels > 1 else pixels
+    if spec.to_bgr is None:
+        return np.array(pixels, dtype=np.uint8, order="C", copy=True)
+    return cv2.cvtColor(np.ascontiguousarray(pixels), spec.to_bgr)
+
+
+def _to_uint8(values: np.ndarray) -> np.ndarray:
+    """16-bit values to 8 bits by their high byte."""
+    return (values >> 8).astype(np.uint8)
+
+
+def to_bgr8(image: np.ndarray) -> np.ndarray:
+    """Any decoded image (gray, BGR, BGRA; 8 or 16 bit) as BGR uint8."""
+    if image.dtype == np.uint16:
+        image = _to_uint8(image)
+    elif image.dtype != np.uint8:
+        raise FrameError(status.BAD_ENCODING, f"decoded pixels are {image.dtype}, not 8 or 16-bit integers")
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    channels = image.shape[2]
+    if channels == 3:
+        return image
+    if channels == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    if channels == 1:
+        return cv2.cvtColor(image[:, :, 0], cv2.COLOR_GRAY2BGR)
+    raise FrameError(status.BAD_ENCODING, f"decoded image has {channels} channels")
+
+
+def sniff_compressed(buf: np.ndarray) -> str | None:
+    """``"jpeg"``, ``"png"`` or ``None`` from the first bytes of a payload."""
+    head = buf[:8].tobytes()
+    if head.startswith(_JPEG_SOI):
+        return "jpeg"
+    if head == _PNG_SIGNATURE:
+        return "png"
+    return None
+
+
+def _is_complete(kind: str, buf: np.ndarray) -> bool:
+    """Whether a payload has its end marker (a cut JPEG would otherwise decode half grey, silently)."""
+    tail = buf[-32:].tobytes()
+    if kind == "jpeg":
+        return _JPEG_EOI in tail
+    return b"IEND" in tail
+
+
+def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
+    """A ``sensor_msgs/CompressedImage`` payload (JPEG or PNG, any bit depth) as BGR uint8.
+
+    The kind is taken from the payload's signature; ``format`` (``"jpeg"``, ``"rgb8; jpeg compressed
+    bgr8"``, ...) only serves to reject what we do not read, such as ``compressedDepth``.
+    """
+    fmt = format.strip().lower()
+    if "compresseddepth" in fmt:
+        raise FrameError(
+            status.BAD_ENCODING, f"compressed format {format!r} is a depth map, not a camera image"
+        )
+    buf = as_bytes_view(data)
+    kind = sniff_compressed(buf)
+    if kind is None:
+        named = [k for k in COMPRESSED_FORMATS if k in fmt or (k == "jpeg" and "jpg" in fmt)]
+        if fmt and not named:
+            raise FrameError(
+                status.BAD_ENCODING, f"compressed format {format!r} is not supported (JPEG and PNG are)"
+            )
+        raise FrameError(
+            status.DECODE_ERROR,
+            f"{buf.size} bytes of {format or 'compressed'} data have no JPEG or PNG signature",
+        )
+    if not _is_complete(kind, buf):
+        raise FrameError(
+            status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes is cut short (no end marker)"
+        )
+    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise FrameError(status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes could not be decoded")
+    height, width = image.shape[:2]
+    if width * height > max_pixels:
+        raise FrameError(
+            status.BAD_SIZE,
+            f"image of {width}x{height} is over the limit of {max_pixels} pixels",
+            width=width,
+            height=height,
+        )
+    return to_bgr8(image)
+
+
+def decode_image(msg: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
+    """A deserialized ``sensor_msgs/Image`` or ``CompressedImage`` (ROS1 or ROS2) as BGR uint8."""
+    if hasattr(msg, "format"):
+        return decode_compressed(msg.format, msg.data, max_pixels=max_pixels)
+    return decode_raw(
+        msg.encoding, msg.width, msg.height, msg.step, msg.is_bigendian, msg.data, max_pixels=max_pixels
+    )
+
+
+def decode_image_file(data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> tuple[np.ndarray, str]:
+    """The bytes of an image file (JPEG, PNG, or anything OpenCV reads) as BGR uint8 and its format."""
+    buf = as_bytes_view(data)
+    kind = sniff_compressed(buf)
+    if kind is not None:
+        return decode_compressed(kind, buf, max_pixels=max_pixels), kind
+    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if image is None:
+        raise FrameError(status.DECODE_ERROR, f"{buf.size} bytes are not an image OpenCV can decode")
+    height, width = image.shape[:2]
+    if width * height > max_pixels:
+        raise FrameError(
+            status.BAD_SIZE,
+            f"image of {width}x{height} is over the limit of {max_pixels} pixels",
+            width=width,
+            height=height,
+        )
+    return to_bgr8(image), "image"

@@ -1,0 +1,165 @@
+"""Image folders, single image files and video files as sources, so frames exported from other tools
+go through the same path as bags. Their clock is relative: a folder's frame ``i`` is at
+``i / folder_fps`` seconds, a video's at ``i / its fps``."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ingest import status
+from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC
+from ingest.decode import decode_image_file, to_bgr8
+from ingest.errors import FrameError, IngestError
+from ingest.source import Decoded, RawMessage, Source, TopicInfo
+
+IMAGE_SUFFIXES = frozenset(
+    {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm", ".pnm"}
+)
+VIDEO_SUFFIXES = frozenset({".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".flv"})
+
+_DIGITS = re.compile(r"(\d+)")
+
+
+def natural_key(name: str) -> tuple:
+    """Sort key that orders ``2.jpg`` before ``10.jpg`` (TuSimple clips are named 1.jpg ... 20.jpg)."""
+    return tuple(int(part) if part.isdigit() else part.lower() for part in _DIGITS.split(name))
+
+
+def image_files(folder: Path) -> list[Path]:
+    """Image files directly in ``folder``, in natural name order."""
+    files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()]
+    return sorted(files, key=lambda p: natural_key(p.name))
+
+
+class ImageFilesSource(Source):
+    """A folder of images (sorted by name) or one image file, on the pseudo-topic ``/images``."""
+
+    absolute_clock = False
+    start_ns = 0
+
+    def __init__(self, path: str, files: Sequence[Path], fps: float, kind: str) -> None:
+        super().__init__()
+        self.path, self.kind, self.files = path, kind, list(files)
+        self.topics = {FOLDER_TOPIC: TopicInfo("image_file", len(self.files))}
+        self.other_topics = {}
+        self._period_ns = 1e9 / fps
+
+    def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
+        times = np.round(np.arange(len(self.files)) * self._period_ns).astype(np.int64)
+        return {t: times for t in topics}
+
+    def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
+        if FOLDER_TOPIC not in topics:
+            return
+        times = self.timeline(FOLDER_TOPIC)
+        lo, hi = np.searchsorted(times, [start_ns, stop_ns], side="left")
+        for i in range(int(lo), int(hi)):
+            yield RawMessage(FOLDER_TOPIC, int(times[i]), "image_file", self.files[i])
+
+    def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
+        file: Path = raw.payload
+        try:
+            data = file.read_bytes()
+        except OSError as err:
+            raise FrameError(status.READ_ERROR, f"{file.name} cannot be read ({err.strerror})") from None
+        try:
+            image, encoding = decode_image_file(data, max_pixels=max_pixels)
+        except FrameError as err:
+            raise FrameError(
+                err.status,
+                f"{file.name}: {err}",
+                stamp_ns=raw.log_time_ns,
+                width=err.width,
+                height=err.height,
+            ) from None
+        if encoding == "image":
+            encoding = file.suffix.lstrip(".").lower()
+        return Decoded(raw.log_time_ns, encoding, image.shape[1], image.shape[0], image)
+
+
+def _fourcc(cap: cv2.VideoCapture) -> str:
+    code = int(cap.get(cv2.CAP_PROP_FOURCC))
+    text = "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4)).strip("\0 ")
+    return text if text.isprintable() and text else "video"
+
+
+class VideoSource(Source):
+    """A video file through OpenCV's FFmpeg backend, on the pseudo-topic ``/video``.
+
+    The frame count comes from the container; frames it announces but that do not decode come out
+    as ``read_error`` records, so the count stays true.
+    """
+
+    absolute_clock = False
+    start_ns = 0
+    kind = "video"
+
+    def __init__(self, path: str) -> None:
+        super().__init__()
+        self.path = path
+        cap = self._open()
+        try:
+            fps = cap.get(cv2.CAP_PROP_FPS)
+            count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            self.encoding = _fourcc(cap)
+            if count <= 0:  # some containers do not say: count by demuxing once
+                count = 0
+                while cap.grab():
+                    count += 1
+        finally:
+            cap.release()
+        if count == 0:
+            raise IngestError(f"{path} is a video without frames.", path)
+        self.fps = fps if fps and np.isfinite(fps) and fps > 0 else 30.0
+        self.topics = {VIDEO_TOPIC: TopicInfo("video_frame", count)}
+        self.other_topics = {}
+
+    def _open(self) -> cv2.VideoCapture:
+        cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG)
+        if not cap.isOpened():
+            cap.release()
+            raise IngestError(f"{self.path} cannot be opened as a video.", self.path)
+        return cap
+
+    def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
+        count = self.topics[VIDEO_TOPIC].count
+        times = np.round(np.arange(count) * (1e9 / self.fps)).astype(np.int64)
+        return {t: times for t in topics}
+
+    def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
+        if VIDEO_TOPIC not in topics:
+            return
+        times = self.timeline(VIDEO_TOPIC)
+        lo, hi = (int(v) for v in np.searchsorted(times, [start_ns, stop_ns], side="left"))
+        cap = self._open()
+        try:
+            for _ in range(lo):  # grab, not seek: seeking lands on key frames in many codecs
+                if not cap.grab():
+                    return
+            for i in range(lo, hi):
+                if not cap.grab():
+                    self.warnings.append(f"{self.path}: the video ends after {i} of {len(times)} frames.")
+                    return
+                yield RawMessage(VIDEO_TOPIC, int(times[i]), "video_frame", cap)
+        finally:
+            cap.release()
+
+    def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
+        ok, frame = raw.payload.retrieve()
+        if not ok or frame is None:
+            raise FrameError(
+                status.DECODE_ERROR, "the video frame could not be decoded", stamp_ns=raw.log_time_ns
+            )
+        height, width = frame.shape[:2]
+        if width * height > max_pixels:
+            raise FrameError(
+                status.BAD_SIZE,
+                f"image of {width}x{height} is over the limit of {max_pixels} pixels",
+                stamp_ns=raw.log_time_ns,
+            )
+        return Decoded(raw.log_time_ns, self.encoding, width, height, to_bgr8(frame))

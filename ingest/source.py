@@ -1,0 +1,95 @@
+"""What every kind of input (bag, MCAP, image folder, video) offers the drive.
+
+A source knows its image topics, the record time of every message of each (its *timeline*, read from
+the container's index where it has one), and can stream the raw messages of some topics within a time
+range in record-time order. Turning one raw message into pixels is a separate step (``decode``), so
+messages skipped by a stride cost no decoding.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class TopicInfo:
+    """An image topic of a source: its message type and how many messages it has."""
+
+    msgtype: str
+    count: int
+
+
+class RawMessage(NamedTuple):
+    """One message as read from its container, not yet decoded.
+
+    ``payload`` is source specific (serialized bytes, a file path, a video capture positioned on the
+    frame) and only valid until the next message is requested.
+    """
+
+    topic: str
+    log_time_ns: int
+    msgtype: str
+    payload: Any
+
+
+class Decoded(NamedTuple):
+    """A decoded message: its header stamp, original encoding and size, and BGR uint8 pixels."""
+
+    stamp_ns: int
+    encoding: str
+    width: int
+    height: int
+    image: np.ndarray
+
+
+class Source(ABC):
+    """One input of a drive. Subclasses fill the attributes in ``__init__`` and raise ``IngestError``."""
+
+    path: str
+    """The input path as given; it is ``Frame.source``."""
+    kind: str
+    """``ros1``, ``ros1_recovered``, ``ros2``, ``mcap``, ``folder``, ``image`` or ``video``."""
+    absolute_clock: bool
+    """True for recordings (epoch times shared by all ROS inputs); False for folders and videos."""
+    start_ns: int
+    """Record time of the first message of any topic (the drive's clock starts at the earliest)."""
+    topics: dict[str, TopicInfo]
+    """Image topics by name."""
+    other_topics: dict[str, str]
+    """Non-image topics and their types (for error messages)."""
+    warnings: list[str]
+    recovered: int | None = None
+    """Messages recovered from an unindexed (truncated) bag, ``None`` for intact inputs."""
+
+    def __init__(self) -> None:
+        self.warnings = []
+        self._timelines: dict[str, np.ndarray] = {}
+
+    def timeline(self, topic: str) -> np.ndarray:
+        """Sorted int64 record times of every message of ``topic`` (cached)."""
+        if topic not in self._timelines:
+            self._timelines.update(self._load_timelines([topic, *self._uncached()]))
+        return self._timelines[topic]
+
+    def _uncached(self) -> list[str]:
+        return [t for t in self.topics if t not in self._timelines]
+
+    @abstractmethod
+    def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
+        """Record times of the given topics, from an index where possible."""
+
+    @abstractmethod
+    def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
+        """Messages of ``topics`` with ``start_ns <= log time < stop_ns``, in record-time order."""
+
+    @abstractmethod
+    def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
+        """Pixels of one message; raises ``FrameError`` when it cannot be decoded."""
+
+    def close(self) -> None:  # noqa: B027 - most sources hold nothing open
+        """Release open files."""
