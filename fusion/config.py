@@ -1,0 +1,42 @@
+"""Settings of the fusion stage, in one place (paper, section 3.5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fusion.errors import FusionConfigError
+
+RULES = ("solidity", "uniform")
+
+
+@dataclass(frozen=True, slots=True)
+class FusionConfig:
+    """How road representations are weighted and summed into the confidence map.
+
+    - ``rule = "solidity"``: each region weighs w_i = s_i / N (s_i its solidity, N the number of
+      representations taking part), the paper's method. ``"uniform"``: w_i = 1 / N, the older method
+      the paper improves on.
+    - ``output_size = (512, 256)`` (width, height): resolution of the map, LaneNet's working size;
+      every region mask is resized to it with nearest-neighbour first, and its area and solidity are
+      measured there (so all regions are measured in the same pixels, whatever their source).
+    - ``count_empty = True``: an algorithm that ran but returned no region still counts in N. The map's
+      scale is then the same in every frame: when LaneNet finds no lane (the paper's roundabouts) the
+      map rests on ENet alone and its maximum is s/2 <= 0.5, i.e. "one of two algorithms says road".
+      With ``False``, N counts only algorithms that returned a region, and an ENet-only map reaches s.
+    """
+
+    rule: str = "solidity"
+    output_size: tuple[int, int] = (512, 256)
+    count_empty: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rule not in RULES:
+            raise FusionConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}.")
+        if len(self.output_size) != 2 or min(self.output_size) <= 0:
+            raise FusionConfigError(
+                f"output_size must be a positive (width, height), got {self.output_size}."
+            )
+
+
+DEFAULT_FUSION = FusionConfig()
+"""The defaults above, shared as the default argument of the fusion functions."""

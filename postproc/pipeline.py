@@ -1,0 +1,62 @@
+"""The post-processing of each network's output, start to end, as the batch job runs it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from postproc.blobs import remove_small_blobs, remove_small_instance_blobs
+from postproc.config import DEFAULT_POSTPROC, PostprocConfig
+from postproc.horizon import clear_top
+from postproc.lines import LaneLine, sort_lines
+from postproc.polygons import LanePolygon, lane_polygons
+from postproc.region import Region, road_regions
+from postproc.validate import as_road_mask, check_instance_map
+
+
+def clean_road(road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> np.ndarray:
+    """ENet's road mask (bool or 0/1) with the top cleared and small blobs removed, at its resolution."""
+    road = as_road_mask(road)
+    road = clear_top(road, config.horizon_fraction)
+    return remove_small_blobs(road, config.min_blob_pixels(road.shape), config.connectivity)
+
+
+def clean_instances(instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> np.ndarray:
+    """LaneNet's instance map with the top cleared and each line's small fragments removed."""
+    instances = check_instance_map(instances)
+    instances = clear_top(instances, config.horizon_fraction)
+    min_pixels = config.min_blob_pixels(instances.shape)
+    return remove_small_instance_blobs(instances, min_pixels, config.connectivity)
+
+
+def enet_regions(
+    road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC, source: str = "enet"
+) -> list[Region]:
+    """ENet's road representation: the connected regions of its cleaned road mask, largest first.
+
+    Same result as ``road_regions(clean_road(road, config))``, with one labelling pass instead of two.
+    """
+    road = clear_top(as_road_mask(road), config.horizon_fraction)
+    min_pixels = config.min_blob_pixels(road.shape)
+    return road_regions(road, source=source, connectivity=config.connectivity, min_pixels=min_pixels)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LaneResult:
+    """LaneNet's output after post-processing: the cleaned map, its lines left to right and the lanes."""
+
+    instances: np.ndarray
+    lines: list[LaneLine]
+    polygons: list[LanePolygon]
+
+    def regions(self, source: str = "lanenet") -> list[Region]:
+        """LaneNet's road representation: its lane polygons, left to right."""
+        return [polygon.to_region(source) for polygon in self.polygons]
+
+
+def lanenet_lanes(instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> LaneResult:
+    """Clean LaneNet's instance map, sort its lines left to right and build the lane polygons."""
+    cleaned = clean_instances(instances, config)
+    lines = sort_lines(cleaned)
+    return LaneResult(instances=cleaned, lines=lines, polygons=lane_polygons(lines, cleaned.shape))
