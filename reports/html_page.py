@@ -1,0 +1,232 @@
+"""The drive report as one self-contained HTML page (inline CSS, images as data URIs).
+
+Every string that comes from the data (topics, sources, error messages, settings) goes through ``esc``:
+topic names are hostile input.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from reports.report_data import LANE_CLASSES, DriveSummary
+
+
+@dataclass(frozen=True, slots=True)
+class Picture:
+    """An image of the page: its file beside report.html and its bytes (also embedded)."""
+
+    filename: str
+    data: bytes
+    mime: str
+    alt: str
+    caption: str = ""
+    tag: str = ""
+
+
+def esc(value: Any) -> str:
+    """HTML-escaped text of any value (quotes included, so it is safe in attributes too)."""
+    return html.escape("" if value is None else str(value), quote=True)
+
+
+def data_uri(picture: Picture) -> str:
+    return f"data:{picture.mime};base64,{base64.b64encode(picture.data).decode('ascii')}"
+
+
+def _pct(share: float | None) -> str:
+    return "–" if share is None else f"{100.0 * share:.1f} %"
+
+
+def _num(value: Any, fmt: str = "{:,}") -> str:
+    return "–" if value is None else esc(fmt.format(value))
+
+
+def _img(picture: Picture, cls: str = "plot") -> str:
+    return (
+        f'<img class="{cls}" src="{data_uri(picture)}" alt="{esc(picture.alt)}" '
+        f'data-file="{esc(picture.filename)}">'
+    )
+
+
+CSS = """
+body { font-family: "DejaVu Sans", Arial, sans-serif; margin: 0; color: #1d2327; background: #f5f6f8; }
+header { background: #1f3b57; color: #fff; padding: 18px 32px; }
+header h1 { margin: 0 0 4px 0; font-size: 24px; }
+header p { margin: 0; opacity: 0.85; font-size: 14px; }
+main { padding: 8px 32px 32px 32px; max-width: 1240px; }
+section { background: #fff; border-radius: 8px; padding: 14px 20px; margin: 16px 0;
+          box-shadow: 0 1px 3px rgba(0,0,0,0.12); }
+h2 { font-size: 19px; margin: 4px 0 12px 0; color: #1f3b57; }
+.cards { display: flex; flex-wrap: wrap; gap: 12px; }
+.card { border: 1px solid #d8dde3; border-radius: 6px; padding: 10px 16px; min-width: 150px; }
+.card .v { font-size: 26px; font-weight: bold; }
+.card .k { font-size: 13px; color: #56606b; }
+.card.bad .v { color: #b3261e; }
+table { border-collapse: collapse; font-size: 14px; margin: 6px 0; }
+th, td { border-bottom: 1px solid #e2e6ea; padding: 4px 10px; text-align: left; vertical-align: top; }
+th { background: #eef1f4; }
+td.n { text-align: right; font-variant-numeric: tabular-nums; }
+img.plot { max-width: 100%; height: auto; display: block; margin: 8px 0; }
+.strip { display: flex; flex-wrap: wrap; gap: 14px; }
+figure { margin: 0; width: 380px; }
+figure img { width: 380px; height: auto; display: block; border-radius: 4px; }
+figcaption { font-size: 12.5px; color: #333; margin-top: 4px; overflow-wrap: anywhere; }
+.tag { display: inline-block; font-size: 11px; font-weight: bold; border-radius: 3px; padding: 1px 6px;
+       margin-right: 6px; color: #fff; background: #457b9d; }
+.tag.worst { background: #b3261e; }
+.note { color: #8a5300; font-size: 14px; }
+details pre { font-size: 12px; background: #f3f4f6; padding: 8px; overflow-x: auto; max-height: 480px; }
+code { overflow-wrap: anywhere; }
+"""
+
+# Marks every image with its decoded size once the page has loaded, so a headless check can see it.
+SCRIPT = """
+window.addEventListener("load", function () {
+  document.querySelectorAll("img").forEach(function (img) {
+    img.setAttribute("data-natural-width", String(img.naturalWidth));
+  });
+  document.body.setAttribute("data-loaded", "1");
+});
+"""
+
+
+def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
+    fps = (run or {}).get("frames_per_s")
+    wall = (run or {}).get("wall_s")
+    device = ((run or {}).get("device") or {}).get("name")
+    cards = [
+        ("frames read", _num(summary.frames_read), ""),
+        ("processed", _num(summary.frames_ok), ""),
+        ("failed", _num(summary.frames_failed), "bad" if summary.frames_failed else ""),
+        ("with a confidence map", esc(_pct(summary.share_with_map)), ""),
+        ("LaneNet over lane limit", esc(_pct(summary.share_over_lane_limit)), ""),
+        ("frames / s", _num(fps, "{:.2f}"), ""),
+        ("wall time", _num(wall, "{:.1f} s"), ""),
+        ("device", esc(device or "–"), ""),
+    ]
+    cells = "".join(
+        f'<div class="card {cls}"><div class="v">{v}</div><div class="k">{esc(k)}</div></div>'
+        for k, v, cls in cards
+    )
+    topics = "".join(f"<li><code>{esc(t)}</code></li>" for t in summary.topics)
+    sources = "".join(f"<li><code>{esc(s)}</code></li>" for s in summary.sources)
+    return (
+        f'<section id="summary"><h2>Summary</h2><div class="cards">{cells}</div>'
+        f"<p>Topics:</p><ul>{topics or '<li>none</li>'}</ul>"
+        f"<p>Sources:</p><ul>{sources or '<li>none</li>'}</ul></section>"
+    )
+
+
+def _failures(summary: DriveSummary) -> str:
+    if not summary.failures:
+        body = "<p>No frame failed.</p>"
+    else:
+        rows = "".join(
+            f'<tr><td><code>{esc(f.status)}</code></td><td class="n">{f.count:,}</td>'
+            f'<td class="n">{esc(_pct(f.count / summary.frames_read))}</td><td>{esc(f.example)}</td></tr>'
+            for f in summary.failures
+        )
+        body = (
+            "<table><tr><th>reason</th><th>frames</th><th>share</th><th>example message</th></tr>"
+            f"{rows}</table>"
+        )
+    return f'<section id="failures"><h2>Failed frames by reason</h2>{body}</section>'
+
+
+def _lanes(summary: DriveSummary, plot: Picture) -> str:
+    head = "".join(f"<th>{esc(k)}</th>" for k in LANE_CLASSES)
+    shares = "".join(f'<td class="n">{esc(_pct(summary.lane_shares[k]))}</td>' for k in LANE_CLASSES)
+    counts = "".join(f'<td class="n">{summary.lane_counts[k]:,}</td>' for k in LANE_CLASSES)
+    return (
+        '<section id="lanes"><h2>Lanes detected per frame (cf. the paper\'s Fig. 14)</h2>'
+        f"<table><tr><th>lanes</th>{head}</tr><tr><th>share</th>{shares}</tr>"
+        f"<tr><th>frames</th>{counts}</tr></table>{_img(plot)}</section>"
+    )
+
+
+def _timing(summary: DriveSummary, plot: Picture) -> str:
+    total = sum(t.total_s for t in summary.stage_times) or 1.0
+    rows = "".join(
+        f'<tr><td>{esc(t.stage)}</td><td class="n">{t.frames:,}</td><td class="n">{t.mean_ms:.1f}</td>'
+        f'<td class="n">{t.median_ms:.1f}</td><td class="n">{t.p95_ms:.1f}</td>'
+        f'<td class="n">{t.total_s:.1f}</td><td class="n">{100 * t.total_s / total:.1f} %</td></tr>'
+        for t in summary.stage_times
+    )
+    table = (
+        "<table><tr><th>stage</th><th>frames</th><th>mean ms</th><th>median ms</th><th>p95 ms</th>"
+        f"<th>total s</th><th>share of stage time</th></tr>{rows}</table>"
+        if rows
+        else "<p>No timings were recorded.</p>"
+    )
+    return f'<section id="timing"><h2>Processing time per stage</h2>{table}{_img(plot)}</section>'
+
+
+def _samples(samples: Sequence[Picture], note: str) -> str:
+    figures = "".join(
+        f'<figure>{_img(p, "sample")}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
+        f"{esc(p.tag)}</span>{esc(p.caption)}</figcaption></figure>"
+        for p in samples
+    )
+    body = f'<div class="strip">{figures}</div>' if figures else ""
+    note_html = f'<p class="note">{esc(note)}</p>' if note else ""
+    return (
+        '<section id="samples"><h2>Sample frames (worst first) with their overlays</h2>'
+        "<p>Input frame with the road confidence map blended over it, ENet road outline (green), "
+        f"lane polygons and lane lines (one colour per lane).</p>{note_html}{body}</section>"
+    )
+
+
+def _run(run: Mapping[str, Any] | None) -> str:
+    if run is None:
+        return '<section id="run"><h2>Run</h2><p class="note">run.json was not found.</p></section>'
+    inputs = "".join(
+        f"<tr><td><code>{esc(i.get('path'))}</code></td><td>{esc(i.get('kind'))}</td>"
+        f'<td class="n">{_num(i.get("size_bytes"))}</td></tr>'
+        for i in run.get("inputs", [])
+    )
+    checkpoints = "".join(
+        f"<tr><td>{esc(name)}</td><td><code>{esc(c.get('path'))}</code></td><td>{esc(c.get('format'))}</td>"
+        f"<td><code>{esc(c.get('sha256'))}</code></td></tr>"
+        for name, c in (run.get("checkpoints") or {}).items()
+    )
+    details = {k: run.get(k) for k in ("settings", "libraries", "device", "frames")}
+    return (
+        '<section id="run"><h2>Run</h2>'
+        f"<p>Started {esc(run.get('started'))}, finished {esc(run.get('finished'))}.</p>"
+        f"<table><tr><th>input</th><th>kind</th><th>bytes</th></tr>{inputs}</table>"
+        f"<table><tr><th>checkpoint</th><th>path</th><th>format</th><th>sha256</th></tr>{checkpoints}</table>"
+        "<details><summary>Settings, libraries, device, frame counts</summary>"
+        f"<pre>{esc(json.dumps(details, indent=2))}</pre></details></section>"
+    )
+
+
+def render_page(
+    *,
+    title: str,
+    summary: DriveSummary,
+    run: Mapping[str, Any] | None,
+    regions_plot: Picture,
+    lanes_plot: Picture,
+    timing_plot: Picture,
+    samples: Sequence[Picture],
+    samples_note: str = "",
+) -> str:
+    """The whole page as a string."""
+    regions = (
+        '<section id="regions"><h2>Regions per frame over the drive (cf. the paper\'s Fig. 13)</h2>'
+        f"{_img(regions_plot)}</section>"
+    )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
+        f"<header><h1>{esc(title)}</h1><p>ENet (road class) + LaneNet (lanes) road confidence: "
+        "how each network did on this drive</p></header><main>"
+        f"{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
+        f"{_timing(summary, timing_plot)}{_samples(samples, samples_note)}{_run(run)}"
+        f"</main><script>{SCRIPT}</script></body></html>\n"
+    )

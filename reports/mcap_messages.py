@@ -1,0 +1,224 @@
+# ruff: noqa: E501  (the docstring's table rows are long)
+"""The four messages a frame becomes in ``annotated.mcap``, built as pure functions of a ``FrameRecord``.
+
+For an input topic ``T``:
+
+| topic | schema (encoding) | content |
+|---|---|---|
+| `T/image` | `foxglove.CompressedImage` (protobuf) | the input frame as JPEG |
+| `T/confidence` | `foxglove.CompressedImage` (protobuf) | C_M colour-mapped (0 = black) as PNG, at the output resolution |
+| `T/annotations` | `foxglove.ImageAnnotations` (protobuf) | ENet road outlines and lane polygons (LINE_LOOP), lane lines (LINE_STRIP), a text with the counts, in `T/image` pixels |
+| `T/stats` | `roadconf.FrameStats` (jsonschema, json) | the row's numbers: ``STATS_JSON_SCHEMA`` |
+
+Times: every message's log time, publish time and ``timestamp`` are the frame's header stamp; when the
+stamp is 0 (a publisher that never set it) the bag's record time is used instead (``message_time_ns``).
+The MCAP message ``sequence`` is the frame index (mod 2^32), which with the time identifies the frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from typing import Any
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.Point2_pb2 import Point2
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
+from google.protobuf.timestamp_pb2 import Timestamp
+
+from reports.records import STAGES, FrameRecord
+from reports.row import scalar_row
+
+IMAGE_SUFFIX = "/image"
+CONFIDENCE_SUFFIX = "/confidence"
+ANNOTATIONS_SUFFIX = "/annotations"
+STATS_SUFFIX = "/stats"
+STATS_SCHEMA_NAME = "roadconf.FrameStats"
+
+#: RGBA in [0, 1] of the overlays.
+ROAD_COLOR = (0.15, 0.9, 0.3, 1.0)
+ROAD_FILL = (0.15, 0.9, 0.3, 0.12)
+TEXT_COLOR = (1.0, 1.0, 1.0, 1.0)
+TEXT_BACKGROUND = (0.0, 0.0, 0.0, 0.6)
+#: One colour per lane, left to right, cycling.
+LANE_COLORS = (
+    (1.0, 0.25, 0.25, 1.0),
+    (1.0, 0.8, 0.1, 1.0),
+    (0.2, 0.6, 1.0, 1.0),
+    (0.9, 0.3, 1.0, 1.0),
+    (0.1, 1.0, 1.0, 1.0),
+    (1.0, 0.55, 0.0, 1.0),
+)
+LANE_FILL_ALPHA = 0.2
+
+
+def message_time_ns(stamp_ns: int, log_time_ns: int) -> int:
+    """The time a frame's messages carry: its header stamp, or the record time when the stamp is 0."""
+    return int(stamp_ns) if stamp_ns > 0 else max(int(log_time_ns), 0)
+
+
+def frame_id_for(topic: str) -> str:
+    """A ROS-style frame id from a topic: no leading slash, only ``[A-Za-z0-9_./-]``."""
+    return re.sub(r"[^A-Za-z0-9_./-]", "_", topic).strip("/") or "camera"
+
+
+def timestamp(ns: int) -> Timestamp:
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def _color(rgba: tuple[float, float, float, float], alpha: float | None = None) -> Color:
+    r, g, b, a = rgba
+    return Color(r=r, g=g, b=b, a=a if alpha is None else alpha)
+
+
+def lane_color(i: int) -> tuple[float, float, float, float]:
+    return LANE_COLORS[i % len(LANE_COLORS)]
+
+
+def compressed_image(ns: int, frame_id: str, data: bytes, fmt: str) -> CompressedImage:
+    """``foxglove.CompressedImage`` with the given bytes (``fmt`` is "jpeg" or "png")."""
+    return CompressedImage(timestamp=timestamp(ns), frame_id=frame_id, data=data, format=fmt)
+
+
+def counts_text(rec: FrameRecord) -> str:
+    """The one-line summary drawn on the frame."""
+    if not rec.ok:
+        return f"frame {rec.frame_index}: {rec.status}"
+    mean = rec.confidence_mean
+    conf = "no map" if not rec.has_map else f"mean C {mean:.2f}"
+    flags = " · over lane limit" if rec.over_lane_limit else ""
+    return (
+        f"frame {rec.frame_index} · ENet {rec.enet_regions} region(s) · LaneNet {rec.lanenet_lines} line(s), "
+        f"{rec.lanenet_lanes} lane(s) · {conf}{flags}"
+    )
+
+
+def image_annotations(rec: FrameRecord, ns: int) -> ImageAnnotations:
+    """Outlines, point strips and the counts text, in the input image's pixel coordinates."""
+    ts = timestamp(ns)
+    thickness = max(2.0, (rec.width or 640) / 400.0)
+    msg = ImageAnnotations()
+
+    def points(kind: int, pts: np.ndarray, outline: Color, fill: Color | None = None) -> None:
+        ann = msg.points.add()
+        ann.timestamp.CopyFrom(ts)
+        ann.type = kind
+        ann.points.extend(Point2(x=float(x), y=float(y)) for x, y in pts)
+        ann.outline_color.CopyFrom(outline)
+        if fill is not None:
+            ann.fill_color.CopyFrom(fill)
+        ann.thickness = thickness
+
+    for outline in rec.road_outlines:
+        points(PointsAnnotation.LINE_LOOP, outline, _color(ROAD_COLOR), _color(ROAD_FILL))
+    for i, polygon in enumerate(rec.lane_polygons):
+        c = lane_color(i)
+        points(PointsAnnotation.LINE_LOOP, polygon, _color(c), _color(c, LANE_FILL_ALPHA))
+    for i, line in enumerate(rec.lane_lines):
+        points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i)))
+    font = max(14.0, (rec.height or 480) / 30.0)
+    msg.texts.append(
+        TextAnnotation(
+            timestamp=ts,
+            position=Point2(x=8.0, y=8.0 + font),
+            text=counts_text(rec),
+            font_size=font,
+            text_color=_color(TEXT_COLOR),
+            background_color=_color(TEXT_BACKGROUND),
+        )
+    )
+    return msg
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _sec_nsec(ns: int) -> dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def stats_json(rec: FrameRecord) -> bytes:
+    """``T/stats`` payload: the Parquet row's numbers as strict JSON (non-finite numbers become null)."""
+    row = scalar_row(rec)
+    regions = None
+    if row["region_source"] is not None:
+        regions = [
+            {"source": s, "area": a, "solidity": _finite(so), "weight": _finite(w)}
+            for s, a, so, w in zip(
+                row["region_source"],
+                row["region_area"],
+                row["region_solidity"],
+                row["region_weight"],
+                strict=True,
+            )
+        ]
+    for name in ("region_source", "region_area", "region_solidity", "region_weight"):
+        del row[name]
+    out = {k: _finite(v) for k, v in row.items()}
+    out["stamp"] = _sec_nsec(max(rec.stamp_ns, 0))
+    out["log_time"] = _sec_nsec(max(rec.log_time_ns, 0))
+    out["regions"] = regions
+    return json.dumps(out, allow_nan=False, separators=(",", ":")).encode()
+
+
+def _nullable(kind: str) -> dict[str, Any]:
+    return {"type": [kind, "null"]}
+
+
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+    "required": ["sec", "nsec"],
+}
+
+#: JSON schema of ``T/stats`` (results are null for a failed frame, timings null for a stage not run).
+STATS_JSON_SCHEMA: dict[str, Any] = {
+    "$schema": "http://json-schema.org/draft-07/schema#",
+    "title": STATS_SCHEMA_NAME,
+    "description": "Per-frame numbers of the road confidence pipeline (one row of frames.parquet).",
+    "type": "object",
+    "properties": {
+        "source": {"type": "string"},
+        "topic": {"type": "string"},
+        "frame_index": {"type": "integer"},
+        "stamp_ns": {"type": "integer"},
+        "log_time_ns": {"type": "integer"},
+        "stamp": _TIME,
+        "log_time": _TIME,
+        "width": {"type": "integer"},
+        "height": {"type": "integer"},
+        "encoding": {"type": "string"},
+        "status": {"type": "string"},
+        "error": {"type": "string"},
+        "enet_regions": _nullable("integer"),
+        "lanenet_lines": _nullable("integer"),
+        "lanenet_lanes": _nullable("integer"),
+        "regions": {
+            "type": ["array", "null"],
+            "items": {
+                "type": "object",
+                "properties": {
+                    "source": {"type": "string", "enum": ["enet", "lanenet"]},
+                    "area": {"type": "integer"},
+                    "solidity": _nullable("number"),
+                    "weight": _nullable("number"),
+                },
+            },
+        },
+        "confidence_mean": _nullable("number"),
+        "confidence_nonzero": _nullable("number"),
+        "has_map": _nullable("boolean"),
+        "over_lane_limit": _nullable("boolean"),
+        "cluster_capped": _nullable("boolean"),
+        **{f"t_{stage}_ms": _nullable("number") for stage in STAGES},
+    },
+    "required": ["source", "topic", "frame_index", "stamp", "status"],
+}

@@ -1,0 +1,159 @@
+"""Writes ``annotated.mcap`` for Foxglove: per input topic ``T``, ``T/image``, ``T/confidence``,
+``T/annotations`` and ``T/stats`` (see ``reports.mcap_messages`` for what each holds).
+
+Chunked and compressed (lz4 by default, zstd on request), fully indexed, so Foxglove and both the Python
+and TypeScript MCAP readers seek in it. Channels are created the first time a topic is seen. As with the
+Parquet, the file is written under a ``.partial`` name and renamed on ``close()``.
+
+Which messages a record yields: ``T/stats`` always (a failed frame too, with its error); ``T/image`` and
+``T/annotations`` when the record has an image; ``T/confidence`` when it has a confidence map.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from mcap import writer as mcap_writer_module
+from mcap.writer import CompressionType, Writer
+
+from reports.config import ReportsConfig
+from reports.errors import ReportsError
+from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
+from reports.mcap_messages import (
+    ANNOTATIONS_SUFFIX,
+    CONFIDENCE_SUFFIX,
+    IMAGE_SUFFIX,
+    STATS_JSON_SCHEMA,
+    STATS_SCHEMA_NAME,
+    STATS_SUFFIX,
+    compressed_image,
+    frame_id_for,
+    image_annotations,
+    message_time_ns,
+    stats_json,
+)
+from reports.protobuf_schemas import file_descriptor_set
+from reports.records import FrameRecord
+
+PARTIAL_SUFFIX = ".partial"
+LIBRARY = f"atlascar-roadconf (reports.mcap_writer), {mcap_writer_module.LIBRARY_IDENTIFIER}"
+_COMPRESSION = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+
+
+class McapAnnotatedWriter:
+    """``with McapAnnotatedWriter(out / "annotated.mcap") as w: w.write(record)``."""
+
+    def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
+        self.config = config or ReportsConfig()
+        self.path = Path(path)
+        self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        #: Messages written per output topic.
+        self.message_counts: Counter[str] = Counter()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream: IO[bytes] | None = open(self.partial_path, "wb")  # noqa: SIM115 (closed in _finish)
+        except OSError as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
+        self._writer = Writer(
+            self._stream,
+            chunk_size=self.config.mcap_chunk_bytes,
+            compression=_COMPRESSION[self.config.mcap_compression],
+        )
+        self._writer.start(profile="", library=LIBRARY)
+        self._image_schema = self._writer.register_schema(
+            name=CompressedImage.DESCRIPTOR.full_name,
+            encoding="protobuf",
+            data=file_descriptor_set(CompressedImage),
+        )
+        self._annotations_schema = self._writer.register_schema(
+            name=ImageAnnotations.DESCRIPTOR.full_name,
+            encoding="protobuf",
+            data=file_descriptor_set(ImageAnnotations),
+        )
+        self._stats_schema = self._writer.register_schema(
+            name=STATS_SCHEMA_NAME, encoding="jsonschema", data=json.dumps(STATS_JSON_SCHEMA).encode()
+        )
+        self._channels: dict[str, int] = {}
+
+    def _channel(self, topic: str, schema_id: int, encoding: str) -> int:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._writer.register_channel(
+                topic=topic, message_encoding=encoding, schema_id=schema_id
+            )
+            self._channels[topic] = channel
+        return channel
+
+    def _add(self, topic: str, schema_id: int, encoding: str, ns: int, seq: int, data: bytes) -> None:
+        channel = self._channel(topic, schema_id, encoding)
+        try:
+            self._writer.add_message(
+                channel_id=channel, log_time=ns, publish_time=ns, sequence=seq, data=data
+            )
+        except OSError as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
+        self.message_counts[topic] += 1
+
+    def write(self, record: FrameRecord) -> None:
+        """Add the frame's messages (see the module docstring for which)."""
+        if self._stream is None:
+            raise ReportsError(f"{self.path} is already closed")
+        ns = message_time_ns(record.stamp_ns, record.log_time_ns)
+        seq = record.frame_index & 0xFFFFFFFF
+        frame_id = frame_id_for(record.topic)
+        topic = record.topic
+        if record.image is not None:
+            jpeg = encode_jpeg(record.image, self.config.jpeg_quality)
+            msg = compressed_image(ns, frame_id, jpeg, "jpeg")
+            self._add(topic + IMAGE_SUFFIX, self._image_schema, "protobuf", ns, seq, msg.SerializeToString())
+        if record.confidence is not None:
+            u8 = confidence_to_u8(record.confidence)
+            picture = colorize_confidence(u8, self.config.confidence_colormap)
+            png = encode_png(picture, self.config.png_compression)
+            data = compressed_image(ns, frame_id, png, "png").SerializeToString()
+            self._add(topic + CONFIDENCE_SUFFIX, self._image_schema, "protobuf", ns, seq, data)
+        if record.image is not None:
+            data = image_annotations(record, ns).SerializeToString()
+            self._add(topic + ANNOTATIONS_SUFFIX, self._annotations_schema, "protobuf", ns, seq, data)
+        self._add(topic + STATS_SUFFIX, self._stats_schema, "json", ns, seq, stats_json(record))
+
+    def close(self) -> Path:
+        """Write the summary and indexes, close the file and give it its final name."""
+        if self._stream is not None:
+            self._finish()
+            os.replace(self.partial_path, self.path)
+        return self.path
+
+    def abort(self) -> Path:
+        """Finish the file readable but leave it under its ``.partial`` name."""
+        if self._stream is not None:
+            self._finish()
+        return self.partial_path
+
+    def _finish(self) -> None:
+        assert self._stream is not None
+        try:
+            self._writer.finish()
+        except OSError as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
+        finally:
+            self._stream.close()
+            self._stream = None
+
+    def __enter__(self) -> McapAnnotatedWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -1,0 +1,130 @@
+"""``DriveOutputs``: both per-frame outputs of a run (``frames.parquet`` and ``annotated.mcap``) behind one
+``write(record)``, optionally on a writer thread so PNG/JPEG encoding and writing overlap with the networks.
+
+The queue to the thread is bounded, so a slow disk slows the pipeline down instead of filling memory.
+An error on the thread is raised (as a ``ReportsError``) by the next ``write`` or by ``close``; the files
+are then left readable under their ``.partial`` names. A record handed to ``write`` is read later on the
+thread: its arrays must not be changed afterwards (the pipeline makes new arrays per frame anyway).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections import Counter
+from pathlib import Path
+from types import TracebackType
+
+from reports.config import ReportsConfig
+from reports.errors import ReportsError
+from reports.mcap_writer import McapAnnotatedWriter
+from reports.parquet_writer import ParquetFramesWriter
+from reports.records import FrameRecord
+
+FRAMES_PARQUET = "frames.parquet"
+ANNOTATED_MCAP = "annotated.mcap"
+_STOP = object()
+
+
+class DriveOutputs:
+    """``with DriveOutputs(out_dir) as out: out.write(record)``; ``close()`` returns the files' paths."""
+
+    def __init__(
+        self,
+        out_dir: Path | str,
+        config: ReportsConfig | None = None,
+        *,
+        background: bool = True,
+        queue_size: int = 16,
+    ) -> None:
+        self.config = config or ReportsConfig()
+        self.out_dir = Path(out_dir)
+        #: Records written per status (``ok`` or an error kind).
+        self.status_counts: Counter[str] = Counter()
+        self._parquet = ParquetFramesWriter(self.out_dir / FRAMES_PARQUET, self.config)
+        try:
+            self._mcap = McapAnnotatedWriter(self.out_dir / ANNOTATED_MCAP, self.config)
+        except BaseException:
+            self._parquet.abort()
+            raise
+        self._error: BaseException | None = None
+        self._queue: queue.Queue[object] | None = None
+        self._thread: threading.Thread | None = None
+        self._closed = False
+        if background:
+            self._queue = queue.Queue(maxsize=queue_size)
+            self._thread = threading.Thread(target=self._run, name="roadconf-writer", daemon=True)
+            self._thread.start()
+
+    def _write_now(self, record: FrameRecord) -> None:
+        self._parquet.write(record)
+        self._mcap.write(record)
+
+    def _run(self) -> None:
+        assert self._queue is not None
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            if self._error is None:
+                try:
+                    self._write_now(item)  # type: ignore[arg-type]
+                except BaseException as exc:  # kept and raised on the caller's thread
+                    self._error = exc
+
+    def _raise_pending(self) -> None:
+        """Raise the writer thread's error; it stays set, so every later call fails the same way."""
+        exc = self._error
+        if exc is None:
+            return
+        message = str(exc) if isinstance(exc, ReportsError) else f"writing the outputs failed: {exc}"
+        raise ReportsError(message) from exc
+
+    def write(self, record: FrameRecord) -> None:
+        """Queue (or write) one frame's row and MCAP messages."""
+        self._raise_pending()
+        if self._closed:
+            raise ReportsError(f"the outputs in {self.out_dir} are already closed")
+        self.status_counts[record.status] += 1
+        if self._queue is None:
+            self._write_now(record)
+        else:
+            self._queue.put(record)
+
+    def _drain(self) -> None:
+        if self._thread is not None and self._queue is not None:
+            self._queue.put(_STOP)
+            self._thread.join()
+            self._thread = None
+
+    def close(self) -> dict[str, Path]:
+        """Finish both files under their final names; raises if any write failed."""
+        if self._closed:
+            return {"frames": self._parquet.path, "mcap": self._mcap.path}
+        self._closed = True
+        self._drain()
+        if self._error is not None:
+            self._parquet.abort()
+            self._mcap.abort()
+            self._raise_pending()
+        return {"frames": self._parquet.close(), "mcap": self._mcap.close()}
+
+    def abort(self) -> None:
+        """Stop writing: both files are finished readable under their ``.partial`` names."""
+        if self._closed:
+            return
+        self._closed = True
+        self._drain()
+        self._parquet.abort()
+        self._mcap.abort()
+
+    def __enter__(self) -> DriveOutputs:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

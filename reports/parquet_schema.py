@@ -1,0 +1,83 @@
+# ruff: noqa: E501  (the docstring's table rows are long)
+r"""The columns of ``frames.parquet``: one row per image message considered, in the order processed.
+
+| column | type | meaning |
+|---|---|---|
+| `source`, `topic` | string | input path and topic |
+| `frame_index` | int64 | 0-based index within (source, topic) |
+| `stamp_ns`, `log_time_ns` | int64 | header stamp, bag record time |
+| `width`, `height` | int32 | input image size |
+| `encoding` | string | the message's image encoding (`bgr8`, `jpeg`, ...) |
+| `status`, `error` | string | `ok`, or an error kind with its message (`""` when ok) |
+| `enet_road_png` | binary | PNG, 1-bit (1 = road; OpenCV reads it as 0/255), ENet's road-class mask at the network's output size, before post-processing |
+| `lanenet_binary_png` | binary | PNG, 1-bit (1 = lane; OpenCV reads it as 0/255), LaneNet's binary argmax at its output size, before post-processing |
+| `lanenet_instances_png` | binary | PNG uint8, lane cluster id + 1 after the top is cleared, before blob removal; 0 = none |
+| `confidence_png` | binary | PNG uint8, round(255 × C_M) at the output resolution |
+| `enet_regions`, `lanenet_lines`, `lanenet_lanes` | int32 | counts after post-processing |
+| `region_source` | list\<string\> | one entry per region, ENet's first, then lanes left to right: `enet` or `lanenet` |
+| `region_area` | list\<int64\> | region area in output-resolution pixels, same order |
+| `region_solidity` | list\<double\> | region area / convex hull area, same order |
+| `region_weight` | list\<double\> | the region's weight in the fusion sum, same order |
+| `confidence_mean` | double | mean of C_M over the map |
+| `confidence_nonzero` | double | fraction of map pixels with C_M > 0 |
+| `has_map` | bool | some pixel of the map is above 0 |
+| `over_lane_limit` | bool | LaneNet found more lanes than post-processing allows |
+| `cluster_capped` | bool | mean shift hit its cluster cap |
+| `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion |
+
+Rows whose `status` is not `ok` have nulls in every result column (masks, counts, region lists,
+confidence statistics and flags); their timings are kept where a stage ran. A stage that did not run
+has a null timing. The masks decode with `cv2.imdecode(..., cv2.IMREAD_UNCHANGED)` or with
+`reports.parquet_reader`. The file's key-value metadata holds `roadconf.schema_version`.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+from reports.records import STAGES
+
+SCHEMA_VERSION = "1"
+
+#: The binary PNG columns and the record field each one encodes.
+PNG_COLUMNS: dict[str, str] = {
+    "enet_road_png": "enet_road",
+    "lanenet_binary_png": "lanenet_binary",
+    "lanenet_instances_png": "lanenet_instances",
+    "confidence_png": "confidence",
+}
+
+TIMING_COLUMNS: tuple[str, ...] = tuple(f"t_{stage}_ms" for stage in STAGES)
+
+FRAMES_SCHEMA: pa.Schema = pa.schema(
+    [
+        pa.field("source", pa.string(), nullable=False),
+        pa.field("topic", pa.string(), nullable=False),
+        pa.field("frame_index", pa.int64(), nullable=False),
+        pa.field("stamp_ns", pa.int64(), nullable=False),
+        pa.field("log_time_ns", pa.int64(), nullable=False),
+        pa.field("width", pa.int32(), nullable=False),
+        pa.field("height", pa.int32(), nullable=False),
+        pa.field("encoding", pa.string(), nullable=False),
+        pa.field("status", pa.string(), nullable=False),
+        pa.field("error", pa.string(), nullable=False),
+        *(pa.field(name, pa.binary()) for name in PNG_COLUMNS),
+        pa.field("enet_regions", pa.int32()),
+        pa.field("lanenet_lines", pa.int32()),
+        pa.field("lanenet_lanes", pa.int32()),
+        pa.field("region_source", pa.list_(pa.string())),
+        pa.field("region_area", pa.list_(pa.int64())),
+        pa.field("region_solidity", pa.list_(pa.float64())),
+        pa.field("region_weight", pa.list_(pa.float64())),
+        pa.field("confidence_mean", pa.float64()),
+        pa.field("confidence_nonzero", pa.float64()),
+        pa.field("has_map", pa.bool_()),
+        pa.field("over_lane_limit", pa.bool_()),
+        pa.field("cluster_capped", pa.bool_()),
+        *(pa.field(name, pa.float64()) for name in TIMING_COLUMNS),
+    ],
+    metadata={"roadconf.schema_version": SCHEMA_VERSION},
+)
+
+#: Every column that is not a PNG: what the report reads (cheap: no image bytes).
+SCALAR_COLUMNS: tuple[str, ...] = tuple(n for n in FRAMES_SCHEMA.names if n not in PNG_COLUMNS)

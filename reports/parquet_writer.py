@@ -1,0 +1,108 @@
+"""Streams ``FrameRecord`` rows into ``frames.parquet`` in row groups, as frames finish.
+
+At most ``row_group_rows`` rows are held in memory. The file is written as ``frames.parquet.partial`` and
+renamed to its final name on ``close()``, so a reader never sees a half-written file under the real name;
+``abort()`` (or an exception inside ``with``) closes the partial file readable and leaves it under the
+``.partial`` name for inspection or resume.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from reports.config import ReportsConfig
+from reports.errors import ReportsError
+from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
+from reports.records import FrameRecord
+from reports.row import png_row, scalar_row
+
+PARTIAL_SUFFIX = ".partial"
+_DICTIONARY_COLUMNS = ["source", "topic", "encoding", "status", "region_source"]
+
+
+class ParquetFramesWriter:
+    """``with ParquetFramesWriter(out / "frames.parquet") as w: w.write(record)``."""
+
+    def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
+        self.config = config or ReportsConfig()
+        self.path = Path(path)
+        self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self.rows_written = 0
+        self._columns: dict[str, list[Any]] = {name: [] for name in FRAMES_SCHEMA.names}
+        codec = self.config.parquet_compression
+        compression = {name: ("none" if name in PNG_COLUMNS else codec) for name in FRAMES_SCHEMA.names}
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer: pq.ParquetWriter | None = pq.ParquetWriter(
+                self.partial_path,
+                FRAMES_SCHEMA,
+                compression=compression,
+                use_dictionary=_DICTIONARY_COLUMNS,
+                write_statistics=list(SCALAR_COLUMNS),
+            )
+        except (OSError, pa.ArrowException) as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
+
+    def write(self, record: FrameRecord) -> None:
+        """Add one frame's row; a row group is written every ``row_group_rows`` rows."""
+        self.write_row({**scalar_row(record), **png_row(record, self.config.png_compression)})
+
+    def write_row(self, row: dict[str, Any]) -> None:
+        """Add one already-encoded row (all columns of ``FRAMES_SCHEMA``)."""
+        if self._writer is None:
+            raise ReportsError(f"{self.path} is already closed")
+        for name, values in self._columns.items():
+            values.append(row[name])
+        if len(self._columns["source"]) >= self.config.row_group_rows:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered rows as one row group."""
+        if self._writer is None or not self._columns["source"]:
+            return
+        batch = pa.RecordBatch.from_pydict(self._columns, schema=FRAMES_SCHEMA)
+        try:
+            self._writer.write_batch(batch, row_group_size=batch.num_rows)
+        except (OSError, pa.ArrowException) as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
+        self.rows_written += batch.num_rows
+        for values in self._columns.values():
+            values.clear()
+
+    def close(self) -> Path:
+        """Write what is buffered, finish the file and give it its final name."""
+        if self._writer is not None:
+            self._finish()
+            os.replace(self.partial_path, self.path)
+        return self.path
+
+    def abort(self) -> Path:
+        """Finish the file readable but leave it under its ``.partial`` name."""
+        if self._writer is not None:
+            self._finish()
+        return self.partial_path
+
+    def _finish(self) -> None:
+        assert self._writer is not None
+        try:
+            self.flush()
+        finally:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> ParquetFramesWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -1,0 +1,109 @@
+"""The report's plots as PNG bytes, drawn with matplotlib's Agg backend (no display needed).
+
+Topic names come from the input and are drawn with ``parse_math=False`` so a ``$`` in one is just text.
+"""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from reports.report_data import LANE_CLASSES, DriveSummary, StageTime
+
+ENET_COLOR = "#2a9d3f"
+LANENET_COLOR = "#d1495b"
+MAX_TOPIC_PANELS = 6
+
+
+def _png(fig: Figure, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
+    """ENet regions and LaneNet regions (lanes) per frame over the drive, one panel per topic (Fig. 13)."""
+    series = summary.series[:MAX_TOPIC_PANELS] or ()
+    n = max(len(series), 1)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False, layout="constrained")
+    if not series:
+        axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
+    top = 1.0
+    for s in series:
+        for values in (s.enet_regions, s.lanenet_lanes):
+            if np.isfinite(values).any():
+                top = max(top, float(np.nanmax(values)))
+    for ax, s in zip(axes[:, 0], series, strict=False):
+        x = np.arange(len(s.enet_regions))
+        marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
+        for values, color, label in (
+            (s.enet_regions, ENET_COLOR, "ENet regions"),
+            (s.lanenet_lanes, LANENET_COLOR, "LaneNet regions (lanes)"),
+        ):
+            ax.step(x, values, where="mid", color=color, lw=1.4, label=label, marker=marker, ms=3.5)
+        ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
+        if len(x) <= 12:
+            ax.set_xticks(x)
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        failed = ~np.isfinite(s.enet_regions)
+        if failed.any():
+            ax.plot(x[failed], np.zeros(int(failed.sum())), "x", color="0.35", ms=5, label="failed frame")
+        ax.set_title(s.topic, loc="left", fontsize=10, parse_math=False)
+        ax.set_ylim(-0.3, top + 0.8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylabel("regions")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncols=3)
+    axes[-1, 0].set_xlabel("frame number")
+    return _png(fig, dpi)
+
+
+def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
+    """Share of processed frames with 0, 1, 2, 3 and more than 3 lanes detected (Fig. 14)."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+    shares = [100.0 * summary.lane_shares[k] for k in LANE_CLASSES]
+    bars = ax.bar(LANE_CLASSES, shares, color=[LANENET_COLOR] * 4 + ["#7a1f2b"])
+    for bar, share, k in zip(bars, shares, LANE_CLASSES, strict=True):
+        ax.annotate(
+            f"{share:.1f} %\n({summary.lane_counts[k]})",
+            (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+            ha="center",
+            va="bottom",
+            fontsize=9,
+        )
+    ax.set_xlabel("lanes detected by LaneNet in the frame")
+    ax.set_ylabel("share of processed frames (%)")
+    ax.set_ylim(0, max([*shares, 1.0]) * 1.25)
+    ax.grid(axis="y", alpha=0.3)
+    return _png(fig, dpi)
+
+
+def stage_times(times: tuple[StageTime, ...], dpi: int = 100) -> bytes:
+    """Median milliseconds per frame of each stage, with a whisker to the 95th percentile."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+    if not times:
+        ax.text(0.5, 0.5, "no timings recorded", ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return _png(fig, dpi)
+    names = [t.stage for t in times]
+    medians = np.array([t.median_ms for t in times])
+    p95 = np.array([t.p95_ms for t in times])
+    y = np.arange(len(times))
+    ax.barh(
+        y, medians, xerr=[np.zeros_like(medians), np.maximum(p95 - medians, 0)], color="#457b9d", capsize=3
+    )
+    ax.set_yticks(y, names)
+    ax.invert_yaxis()
+    ax.set_xlabel("ms per frame (bar: median, whisker: 95th percentile)")
+    ax.grid(axis="x", alpha=0.3)
+    return _png(fig, dpi)

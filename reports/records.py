@@ -1,0 +1,217 @@
+"""``FrameRecord``: everything the outputs need about one image message, as one frozen row.
+
+The pipeline builds one record per image message considered (processed or failed) and hands it to the
+writers. A record holds the raw network masks (stored in the Parquet so fusion can be re-run without the
+networks), the post-processing counts and region lists, the fused confidence map, per-stage timings, the
+input image (for the MCAP) and the overlay geometry in the input image's pixel coordinates.
+
+Conventions
+-----------
+- ``region_source`` entries are ``"enet"`` or ``"lanenet"``; ENet's regions come first, then LaneNet's lane
+  polygons left to right, so ``len(region_source) == enet_regions + lanenet_lanes``.
+- ``confidence_mean``, ``confidence_nonzero`` and ``has_map`` are derived from ``confidence`` so they can
+  never disagree with it: a frame "has a map" when some pixel has a confidence above 0.
+- A record whose ``status`` is not ``"ok"`` carries no masks; the writers store nulls for its results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ingest.frame import Frame
+from reports.errors import RecordError
+
+#: Pipeline stages with a timing column ``t_<stage>_ms`` in the Parquet, in pipeline order.
+STAGES: tuple[str, ...] = ("decode", "preprocess", "enet", "lanenet", "cluster", "postproc", "fusion")
+#: Allowed values of ``region_source``.
+REGION_SOURCES: tuple[str, ...] = ("enet", "lanenet")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FrameRecord:
+    """One row of ``frames.parquet`` and the MCAP messages of one frame. See the module docstring."""
+
+    source: str
+    topic: str
+    frame_index: int
+    stamp_ns: int
+    log_time_ns: int
+    width: int
+    height: int
+    encoding: str = ""
+    status: str = "ok"
+    error: str = ""
+    #: ENet's road class (bool, or uint8 where non-zero = road) at ENet's output size, e.g. 512×1024.
+    enet_road: np.ndarray | None = None
+    #: LaneNet's binary argmax (uint8 0/1) at its output size, 256×512, before any row is cleared.
+    lanenet_binary: np.ndarray | None = None
+    #: uint8 lane cluster id + 1 after the top rows are cleared, before blob removal; 0 = none.
+    lanenet_instances: np.ndarray | None = None
+    #: Fused road confidence C_M, float32 in [0, 1], at the output resolution (default 256×512).
+    confidence: np.ndarray | None = None
+    enet_regions: int = 0
+    lanenet_lines: int = 0
+    lanenet_lanes: int = 0
+    region_source: tuple[str, ...] = ()
+    region_area: tuple[int, ...] = ()
+    region_solidity: tuple[float, ...] = ()
+    region_weight: tuple[float, ...] = ()
+    #: LaneNet found more lanes than the lane limit of post-processing (the frame is suspect).
+    over_lane_limit: bool = False
+    #: Mean-shift clustering hit its cluster cap (more clusters than it may return).
+    cluster_capped: bool = False
+    #: Milliseconds per stage, keys from ``STAGES``; a stage not run is simply absent.
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
+    #: The input frame, BGR uint8 H×W×3, for the MCAP's ``T/image``; None for failed frames.
+    image: np.ndarray | None = None
+    #: ENet road outlines, each a (K, 2) float array of (x, y) in input pixels.
+    road_outlines: tuple[np.ndarray, ...] = ()
+    #: Lane lines left to right, each a (K, 2) point strip in input pixels.
+    lane_lines: tuple[np.ndarray, ...] = ()
+    #: Lane polygons left to right, each a closed (K >= 4, 2) outline in input pixels.
+    lane_polygons: tuple[np.ndarray, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("region_source", "region_area", "region_solidity", "region_weight"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name in ("road_outlines", "lane_lines", "lane_polygons"):
+            object.__setattr__(self, name, tuple(_points(p, name, self) for p in getattr(self, name)))
+        object.__setattr__(self, "timings_ms", dict(self.timings_ms))
+        _validate(self)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def confidence_mean(self) -> float | None:
+        """Mean of C_M over the map, or None without a map array."""
+        return None if self.confidence is None else float(self.confidence.mean(dtype=np.float64))
+
+    @property
+    def confidence_nonzero(self) -> float | None:
+        """Fraction of map pixels with C_M > 0, or None without a map array."""
+        if self.confidence is None:
+            return None
+        return float(np.count_nonzero(self.confidence) / self.confidence.size)
+
+    @property
+    def has_map(self) -> bool:
+        """True when the frame got a confidence map, i.e. some pixel is above 0."""
+        return self.confidence is not None and bool(np.any(self.confidence > 0))
+
+    @property
+    def key(self) -> str:
+        """``source|topic|index``: identifies the frame in messages."""
+        return f"{self.source}|{self.topic}|{self.frame_index}"
+
+    @classmethod
+    def from_frame(cls, frame: Frame, **results: Any) -> FrameRecord:
+        """A record with the identity, status and image of an ingest ``Frame`` plus the given results."""
+        return cls(
+            source=frame.source,
+            topic=frame.topic,
+            frame_index=frame.index,
+            stamp_ns=frame.stamp_ns,
+            log_time_ns=frame.log_time_ns,
+            width=frame.width,
+            height=frame.height,
+            encoding=frame.encoding,
+            status=frame.status,
+            error=frame.error,
+            image=frame.image,
+            **results,
+        )
+
+    def failed(self, status: str, error: str) -> FrameRecord:
+        """The same frame recorded as failed at a later stage: results dropped, image and timings kept."""
+        return replace(
+            self,
+            status=status,
+            error=error,
+            enet_road=None,
+            lanenet_binary=None,
+            lanenet_instances=None,
+            confidence=None,
+            enet_regions=0,
+            lanenet_lines=0,
+            lanenet_lanes=0,
+            region_source=(),
+            region_area=(),
+            region_solidity=(),
+            region_weight=(),
+            over_lane_limit=False,
+            cluster_capped=False,
+            road_outlines=(),
+            lane_lines=(),
+            lane_polygons=(),
+        )
+
+
+def _points(value: Any, name: str, rec: FrameRecord) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
+        raise RecordError(f"{rec.key}: each entry of {name} must be (K, 2) points, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise RecordError(f"{rec.key}: {name} has non-finite coordinates")
+    return arr
+
+
+def _mask(arr: np.ndarray | None, name: str, rec: FrameRecord, dtypes: Sequence[type]) -> None:
+    if arr is None:
+        return
+    if not isinstance(arr, np.ndarray) or arr.ndim != 2 or arr.size == 0:
+        raise RecordError(f"{rec.key}: {name} must be a non-empty 2-D array")
+    if arr.dtype.type not in dtypes:
+        allowed = "/".join(np.dtype(d).name for d in dtypes)
+        raise RecordError(f"{rec.key}: {name} must be {allowed}, got {arr.dtype}")
+
+
+def _validate(rec: FrameRecord) -> None:
+    if not rec.status:
+        raise RecordError(f"{rec.key}: status must be 'ok' or an error kind, not empty")
+    if rec.frame_index < 0:
+        raise RecordError(f"{rec.key}: frame_index must be >= 0")
+    _mask(rec.enet_road, "enet_road", rec, (np.bool_, np.uint8))
+    _mask(rec.lanenet_binary, "lanenet_binary", rec, (np.uint8, np.bool_))
+    _mask(rec.lanenet_instances, "lanenet_instances", rec, (np.uint8,))
+    _mask(rec.confidence, "confidence", rec, (np.float32, np.float64))
+    if rec.confidence is not None:
+        lo, hi = float(rec.confidence.min()), float(rec.confidence.max())
+        if not (lo >= 0.0 and hi <= 1.0):  # also rejects NaN
+            raise RecordError(f"{rec.key}: confidence must lie in [0, 1], got [{lo}, {hi}]")
+    binary = rec.lanenet_binary
+    if binary is not None and binary.dtype == np.uint8 and binary.max() > 1:
+        raise RecordError(f"{rec.key}: lanenet_binary must hold 0/1")
+    if rec.image is not None:
+        img = rec.image
+        if (
+            not isinstance(img, np.ndarray)
+            or img.ndim != 3
+            or img.shape[2] != 3
+            or img.dtype != np.uint8
+            or img.size == 0
+        ):
+            raise RecordError(f"{rec.key}: image must be a non-empty BGR uint8 H×W×3 array")
+    lengths = {len(rec.region_source), len(rec.region_area), len(rec.region_solidity), len(rec.region_weight)}
+    if len(lengths) != 1:
+        raise RecordError(f"{rec.key}: region_source/area/solidity/weight need one entry per region each")
+    bad = [s for s in rec.region_source if s not in REGION_SOURCES]
+    if bad:
+        raise RecordError(f"{rec.key}: region_source entries must be 'enet' or 'lanenet', got {bad[0]!r}")
+    if rec.region_source != ("enet",) * rec.enet_regions + ("lanenet",) * rec.lanenet_lanes:
+        raise RecordError(
+            f"{rec.key}: regions must be {rec.enet_regions} ENet ones then {rec.lanenet_lanes} lanes, "
+            f"got {list(rec.region_source)}"
+        )
+    unknown = sorted(set(rec.timings_ms) - set(STAGES))
+    if unknown:
+        raise RecordError(f"{rec.key}: unknown timing stage {unknown[0]!r}; stages are {', '.join(STAGES)}")
+    if not rec.ok and any(
+        m is not None for m in (rec.enet_road, rec.lanenet_binary, rec.lanenet_instances, rec.confidence)
+    ):
+        raise RecordError(f"{rec.key}: a failed frame ({rec.status}) must not carry masks")

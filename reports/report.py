@@ -1,0 +1,113 @@
+"""``build_report(out_dir)``: ``report.html`` and its PNG plots, from ``frames.parquet``, ``run.json`` and
+``annotated.mcap`` alone, so the report can be rebuilt any time after (or without) the run.
+
+Writes beside ``report.html``: ``report_regions.png`` (Fig. 13), ``report_lanes.png`` (Fig. 14),
+``report_timing.png`` and ``report_sample_NN.jpg``; the page embeds them all as data URIs, so it is
+self-contained. ``frames.parquet`` is required; without ``run.json`` or ``annotated.mcap`` the page says
+what is missing and shows the rest.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from reports.config import ReportsConfig
+from reports.errors import OutputReadError, ReportsError
+from reports.html_page import Picture, render_page
+from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET
+from reports.parquet_reader import read_scalars
+from reports.plots import lanes_histogram, regions_per_frame, stage_times
+from reports.report_data import choose_samples, summarise
+from reports.run_info import read_run_json
+from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
+
+REPORT_HTML = "report.html"
+RUN_JSON = "run.json"
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
+    """Build ``out_dir/report.html`` (+ plots beside it) and return its path."""
+    config = config or ReportsConfig()
+    out = Path(out_dir)
+    table = read_scalars(out / FRAMES_PARQUET)
+    summary = summarise(table)
+    run_path = out / RUN_JSON
+    run = read_run_json(run_path) if run_path.exists() else None
+
+    dpi = config.plot_dpi
+    regions = Picture(
+        "report_regions.png",
+        regions_per_frame(summary, dpi),
+        "image/png",
+        "ENet and LaneNet regions per frame",
+    )
+    lanes = Picture(
+        "report_lanes.png", lanes_histogram(summary, dpi), "image/png", "histogram of lanes per frame"
+    )
+    timing = Picture(
+        "report_timing.png", stage_times(summary.stage_times, dpi), "image/png", "time per stage"
+    )
+
+    samples: list[Picture] = []
+    note = ""
+    mcap_path = out / ANNOTATED_MCAP
+    choices = choose_samples(table, config.sample_frames, config.worst_frames)
+    if not mcap_path.exists():
+        note = f"{ANNOTATED_MCAP} was not found, so no sample frames are shown."
+    elif not choices:
+        note = "No frame was processed, so there is no sample to show."
+    else:
+        try:
+            messages = read_frame_messages(mcap_path, choices)
+        except OutputReadError as exc:
+            messages, note = [], str(exc)
+        missing = 0
+        for n, (choice, msgs) in enumerate(zip(choices, messages, strict=False), start=1):
+            picture = render_overlay(msgs, config.overlay_alpha)
+            if picture is None:
+                missing += 1
+                continue
+            samples.append(
+                Picture(
+                    filename=f"report_sample_{n:02d}.jpg",
+                    data=thumbnail_jpeg(picture, config.thumb_width),
+                    mime="image/jpeg",
+                    alt=f"frame {choice.frame_index} of {choice.topic}",
+                    caption=f"{choice.topic} #{choice.frame_index}: {choice.caption}",
+                    tag=choice.reason,
+                )
+            )
+        if missing:
+            note = f"{missing} chosen frame(s) have no image in {ANNOTATED_MCAP}."
+
+    title = "Drive report"
+    if summary.sources:
+        names = ", ".join(Path(s).name for s in summary.sources[:3])
+        title += f": {names}" + (" …" if len(summary.sources) > 3 else "")
+    page = render_page(
+        title=title,
+        summary=summary,
+        run=run,
+        regions_plot=regions,
+        lanes_plot=lanes,
+        timing_plot=timing,
+        samples=samples,
+        samples_note=note,
+    )
+    try:
+        for old in out.glob("report_sample_*.jpg"):
+            old.unlink()
+        for picture in (regions, lanes, timing, *samples):
+            _write_bytes(out / picture.filename, picture.data)
+        html_path = out / REPORT_HTML
+        _write_bytes(html_path, page.encode("utf-8"))
+    except OSError as exc:
+        raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
+    return html_path

@@ -1,0 +1,99 @@
+"""Sample frames for the report, rebuilt from ``annotated.mcap`` alone: the input JPEG of ``T/image``, the
+colour-mapped confidence of ``T/confidence`` blended over it, and the outlines of ``T/annotations``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+
+from reports.errors import OutputReadError
+from reports.image_codec import decode_image, encode_jpeg
+from reports.mcap_messages import ANNOTATIONS_SUFFIX, CONFIDENCE_SUFFIX, IMAGE_SUFFIX, message_time_ns
+from reports.report_data import SampleChoice
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FrameMessages:
+    """What the MCAP holds for one frame (None where a message is absent)."""
+
+    image: np.ndarray | None
+    confidence: np.ndarray | None
+    annotations: ImageAnnotations | None
+
+
+def read_frame_messages(mcap_path: Path, choices: Sequence[SampleChoice]) -> list[FrameMessages]:
+    """For each chosen frame, its image, confidence picture and annotations, matched by topic, time and
+    sequence (= frame index)."""
+    found: list[dict[str, object]] = [{} for _ in choices]
+    try:
+        with open(mcap_path, "rb") as f:
+            reader = make_reader(f)
+            for n, choice in enumerate(choices):
+                ns = message_time_ns(choice.stamp_ns, choice.log_time_ns)
+                topics = [choice.topic + s for s in (IMAGE_SUFFIX, CONFIDENCE_SUFFIX, ANNOTATIONS_SUFFIX)]
+                for _schema, channel, message in reader.iter_messages(
+                    topics=topics, starting_at=ns, ending_at=ns
+                ):
+                    if message.sequence == choice.frame_index & 0xFFFFFFFF:
+                        found[n].setdefault(channel.topic[len(choice.topic) :], message.data)
+    except (OSError, McapError, ValueError) as exc:
+        raise OutputReadError(f"{mcap_path} is not a readable MCAP file: {exc}") from exc
+    out = []
+    for got in found:
+        image = confidence = annotations = None
+        if IMAGE_SUFFIX in got:
+            image = decode_image(CompressedImage.FromString(got[IMAGE_SUFFIX]).data, "T/image JPEG")
+        if CONFIDENCE_SUFFIX in got:
+            confidence = decode_image(CompressedImage.FromString(got[CONFIDENCE_SUFFIX]).data, "T/confidence")
+        if ANNOTATIONS_SUFFIX in got:
+            annotations = ImageAnnotations.FromString(got[ANNOTATIONS_SUFFIX])
+        out.append(FrameMessages(image=image, confidence=confidence, annotations=annotations))
+    return out
+
+
+def _bgr(color: object) -> tuple[int, int, int]:
+    return (int(color.b * 255), int(color.g * 255), int(color.r * 255))  # type: ignore[attr-defined]
+
+
+def render_overlay(messages: FrameMessages, alpha: float = 0.45) -> np.ndarray | None:
+    """The input frame with the confidence map blended where it is above 0 and the outlines drawn."""
+    if messages.image is None:
+        return None
+    img = messages.image if messages.image.ndim == 3 else cv2.cvtColor(messages.image, cv2.COLOR_GRAY2BGR)
+    out = img.copy()
+    h, w = out.shape[:2]
+    if messages.confidence is not None:
+        conf = messages.confidence
+        if conf.ndim == 2:
+            conf = cv2.cvtColor(conf, cv2.COLOR_GRAY2BGR)
+        conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
+        where = conf.any(axis=2)
+        blended = cv2.addWeighted(out, 1.0 - alpha, conf, alpha, 0.0)
+        out[where] = blended[where]
+    if messages.annotations is not None:
+        for ann in messages.annotations.points:
+            pts = np.array([[p.x, p.y] for p in ann.points], dtype=np.float64)
+            if len(pts) == 0:
+                continue
+            closed = ann.type == PointsAnnotation.LINE_LOOP
+            thickness = max(1, round(ann.thickness or 2))
+            poly = np.rint(pts).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(out, [poly], closed, _bgr(ann.outline_color), thickness, cv2.LINE_AA)
+    return out
+
+
+def thumbnail_jpeg(image: np.ndarray, width: int, quality: int = 85) -> bytes:
+    """``image`` scaled to ``width`` pixels wide, as JPEG."""
+    h, w = image.shape[:2]
+    if w > width:
+        image = cv2.resize(image, (width, max(1, round(h * width / w))), interpolation=cv2.INTER_AREA)
+    return encode_jpeg(image, quality)

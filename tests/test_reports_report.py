@@ -1,0 +1,221 @@
+"""report.html: built from frames.parquet, run.json and annotated.mcap of a drive made from real frames;
+its numbers, its escaping of hostile topic names, and how it renders in headless Chromium."""
+
+from __future__ import annotations
+
+import base64
+import os
+import shutil
+import subprocess
+from datetime import UTC, datetime, timedelta
+from html.parser import HTMLParser
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from reports.config import ReportsConfig
+from reports.errors import OutputReadError
+from reports.outputs import DriveOutputs
+from reports.parquet_reader import read_scalars
+from reports.report import build_report
+from reports.report_data import choose_samples, summarise
+from reports.run_info import build_run_info, count_by_status, write_run_json
+from tests.test_reports_support import HOSTILE_TOPIC, clip_drive
+
+SECTIONS = ("summary", "failures", "regions", "lanes", "timing", "samples", "run")
+
+
+class _Page(HTMLParser):
+    """Section ids, images (src, alt, data-file) and visible text of a page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sections: list[str] = []
+        self.images: list[dict[str, str]] = []
+        self.text: list[str] = []
+        self.attrs: list[dict[str, str]] = []
+
+    def handle_starttag(self, tag, attrs):
+        d = {k: v or "" for k, v in attrs}
+        self.attrs.append(d)
+        if tag == "section":
+            self.sections.append(d.get("id", ""))
+        if tag == "img":
+            self.images.append(d)
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def _parse(html: str) -> _Page:
+    page = _Page()
+    page.feed(html)
+    return page
+
+
+@pytest.fixture(scope="module")
+def drive(shared):
+    return clip_drive(shared)
+
+
+@pytest.fixture(scope="module")
+def out_dir(drive, shared, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    start = datetime.now(UTC)
+    with DriveOutputs(out) as outputs:  # on the writer thread, as the pipeline uses it
+        for rec in drive:
+            outputs.write(rec)
+    info = build_run_info(
+        inputs=[shared / "bags" / "duckietown_compressed.bag"],
+        topics=sorted({r.topic for r in drive}),
+        settings={"reports": ReportsConfig()},
+        checkpoints={"enet": shared / "models" / "enet_cityscapes.pth"},
+        device="cpu",
+        started=start,
+        finished=start + timedelta(seconds=12),
+        status_counts=count_by_status(r.status for r in drive),
+    )
+    write_run_json(out / "run.json", info)
+    build_report(out)
+    return out
+
+
+def test_report_files_and_self_contained_page(out_dir):
+    html = (out_dir / "report.html").read_text(encoding="utf-8")
+    page = _parse(html)
+    assert page.sections == list(SECTIONS)
+    files = {img["data-file"]: img["src"] for img in page.images}
+    assert {"report_regions.png", "report_lanes.png", "report_timing.png"} <= set(files)
+    samples = sorted(f for f in files if f.startswith("report_sample_"))
+    assert len(samples) == ReportsConfig().sample_frames
+    for name, src in files.items():
+        on_disk = (out_dir / name).read_bytes()  # written beside the page ...
+        header, payload = src.split(",", 1)  # ... and embedded in it
+        assert header in ("data:image/png;base64", "data:image/jpeg;base64")
+        assert base64.b64decode(payload) == on_disk
+        picture = cv2.imdecode(np.frombuffer(on_disk, np.uint8), cv2.IMREAD_COLOR)
+        assert picture is not None and picture.shape[1] >= 300 and picture.std() > 10, name
+    assert "http://" not in html.replace("http://json-schema.org", "") and "https://" not in html
+
+
+def test_report_numbers(out_dir, drive):
+    page = _parse((out_dir / "report.html").read_text(encoding="utf-8"))
+    text = " ".join(t.strip() for t in page.text if t.strip())
+    ok = [r for r in drive if r.ok]
+    assert "23 frames read" in text and "21 processed" in text and "2 failed" in text
+    share = 100 * sum(r.has_map for r in ok) / len(ok)
+    assert f"{share:.1f} % with a confidence map" in text
+    assert "decode_error 1" in text and "bad_jpeg 1" in text
+    assert "sensor_msgs/Image claims 640×480 rgb8 but carries 30 bytes" in text
+    classes = [sum(r.lanenet_lanes == k for r in ok) for k in range(4)] + [
+        sum(r.lanenet_lanes > 3 for r in ok)
+    ]
+    assert "lanes 0 1 2 3 >3 share " + " ".join(f"{100 * c / len(ok):.1f} %" for c in classes) in text
+    assert "no map" in text and "over lane limit" in text  # the worst frames are tagged
+
+
+def test_hostile_topic_names_are_escaped(out_dir):
+    html = (out_dir / "report.html").read_text(encoding="utf-8")
+    assert "<script>alert" not in html
+    assert html.count("<script>") == 1  # only the page's own image-size marker
+    assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt;&amp;amp;$\\alpha$" in html
+    page = _parse(html)
+    assert HOSTILE_TOPIC in " ".join(page.text)
+
+
+def test_summary_and_sample_choice_from_the_parquet(out_dir, drive):
+    table = read_scalars(out_dir / "frames.parquet")
+    summary = summarise(table)
+    ok = [r for r in drive if r.ok]
+    assert (summary.frames_read, summary.frames_ok, summary.frames_failed) == (23, 21, 2)
+    assert [f.status for f in summary.failures] == ["bad_jpeg", "decode_error"]  # equal counts: by name
+    assert summary.lane_counts["0"] == sum(r.lanenet_lanes == 0 for r in ok)
+    assert summary.lane_counts["3"] == sum(r.lanenet_lanes == 3 for r in ok)
+    assert summary.lane_counts[">3"] == sum(r.lanenet_lanes > 3 for r in ok)
+    assert sum(summary.lane_shares.values()) == pytest.approx(1.0)
+    assert summary.share_with_map == pytest.approx(20 / 21)
+    enet_stage = next(t for t in summary.stage_times if t.stage == "enet")
+    assert enet_stage.frames == 21
+    assert enet_stage.mean_ms == pytest.approx(np.mean([r.timings_ms["enet"] for r in ok]))
+    main = summary.series[0]
+    assert len(main.enet_regions) == 22 and np.isnan(main.enet_regions[9]) and main.lanenet_lanes[5] == 0
+    choices = choose_samples(table, total=5, worst=3)
+    reasons = [c.reason for c in choices]
+    assert reasons[:2] == ["over lane limit", "no map"] and set(reasons[2:]) == {"typical"}
+    over = next(c for c in choices if c.reason == "over lane limit")
+    assert drive[[r.frame_index for r in drive[:22]].index(over.frame_index)].over_lane_limit
+    assert len({(c.topic, c.frame_index) for c in choices}) == 5
+
+
+def test_report_without_mcap_or_run_json_still_renders(out_dir, tmp_path):
+    shutil.copy(out_dir / "frames.parquet", tmp_path / "frames.parquet")
+    html = build_report(tmp_path).read_text(encoding="utf-8")
+    page = _parse(html)
+    assert page.sections == list(SECTIONS)
+    assert "annotated.mcap was not found" in html and "run.json was not found" in html
+    assert not list(tmp_path.glob("report_sample_*"))
+    with pytest.raises(OutputReadError, match="does not exist"):
+        build_report(tmp_path / "empty")
+
+
+def _chromium_or_skip() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe:
+        return exe
+    if os.environ.get("CI"):
+        pytest.fail("chromium is not installed; CI must render the report", pytrace=False)
+    pytest.skip("chromium is not installed (apt-get install chromium)")
+
+
+def _chromium(exe: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+    ]
+    return subprocess.run([exe, *flags, *args], capture_output=True, text=True, timeout=90)
+
+
+def test_report_renders_in_headless_chromium(out_dir, tmp_path):
+    exe = _chromium_or_skip()
+    url = (out_dir / "report.html").as_uri()
+    shot = tmp_path / "report.png"
+    run = _chromium(exe, tmp_path / "profile", f"--screenshot={shot}", "--window-size=1280,2000", url)
+    assert shot.is_file(), run.stderr[-2000:]
+    picture = cv2.imread(str(shot), cv2.IMREAD_COLOR)
+    assert picture.shape[:2] == (2000, 1280)
+    assert picture.std() > 25  # not a blank page
+    # The header band is the page's dark blue; plots and photos bring many colours.
+    assert np.abs(picture[20, 640].astype(int) - (0x57, 0x3B, 0x1F)).max() < 12
+    assert len(np.unique(picture.reshape(-1, 3)[::7], axis=0)) > 500
+
+    dom = _chromium(exe, tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", url)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    page = _parse(dom.stdout)
+    assert page.sections == list(SECTIONS)
+    body = next(a for a in page.attrs if "data-loaded" in a)
+    assert body["data-loaded"] == "1"
+    widths = [int(img.get("data-natural-width", "0")) for img in page.images]
+    assert len(widths) == 3 + ReportsConfig().sample_frames and min(widths) >= 300  # every image decoded
+
+
+def test_report_of_a_drive_with_no_processed_frame(tmp_path, drive):
+    """A drive where every message failed (or none was read) still gets a page that says so."""
+    with DriveOutputs(tmp_path / "failed") as outputs:
+        for rec in drive:
+            if not rec.ok:
+                outputs.write(rec)
+    html = build_report(tmp_path / "failed").read_text(encoding="utf-8")
+    assert "No frame was processed" in html and _parse(html).sections == list(SECTIONS)
+    assert "bad_jpeg" in html
+    DriveOutputs(tmp_path / "empty").close()
+    html = build_report(tmp_path / "empty").read_text(encoding="utf-8")
+    assert _parse(html).sections == list(SECTIONS) and "No frame failed." in html

@@ -1,0 +1,122 @@
+"""run.json helpers: sizes, sha256s and formats of the real checkpoints and bags, counts, atomic writing."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import pytest
+
+from reports.config import ReportsConfig
+from reports.errors import OutputReadError, ReportsError
+from reports.run_info import (
+    build_run_info,
+    checkpoint_format,
+    count_by_status,
+    describe_checkpoint,
+    describe_device,
+    describe_input,
+    json_safe,
+    library_versions,
+    read_run_json,
+    sha256_file,
+    write_run_json,
+)
+
+
+def test_real_checkpoints_are_hashed_and_recognised(shared):
+    enet = describe_checkpoint(shared / "models" / "enet_cityscapes.pth")
+    lanenet = describe_checkpoint(shared / "models" / "lanenet_tusimple.pth")
+    # shared/README.md gives the sha256s as c55888c1…9888a and 2e11babc…15da.
+    assert enet["sha256"].startswith("c55888c1") and enet["sha256"].endswith("9888a")
+    assert lanenet["sha256"].startswith("2e11babc") and lanenet["sha256"].endswith("15da")
+    assert lanenet["format"] == "torch-legacy"  # "in torch's legacy (non-zip) format"
+    assert enet["format"] in ("torch-legacy", "torch-zip")
+    assert enet["size_bytes"] == (shared / "models" / "enet_cityscapes.pth").stat().st_size
+
+
+def test_zip_checkpoints_and_other_files(tmp_path):
+    torch = pytest.importorskip("torch")
+    path = tmp_path / "w.pt"
+    torch.save({"w": torch.zeros(3)}, path)
+    assert checkpoint_format(path) == "torch-zip"
+    (tmp_path / "m.onnx").write_bytes(b"\x08\x07")
+    assert checkpoint_format(tmp_path / "m.onnx") == "onnx"
+    (tmp_path / "x.bin").write_bytes(b"hello")
+    assert checkpoint_format(tmp_path / "x.bin") == "unknown"
+    assert sha256_file(tmp_path / "x.bin") == hashlib.sha256(b"hello").hexdigest()
+    with pytest.raises(ReportsError, match="does not exist"):
+        describe_checkpoint(tmp_path / "nope.pth")
+
+
+def test_inputs_file_and_ros2_directory(shared):
+    bag = describe_input(shared / "bags" / "duckietown_compressed.bag")
+    assert (
+        bag["kind"] == "file"
+        and bag["size_bytes"] == (shared / "bags" / "duckietown_compressed.bag").stat().st_size
+    )
+    ros2 = shared / "bags" / "ros2_malformed_mcap"
+    info = describe_input(ros2)
+    files = [f for f in ros2.rglob("*") if f.is_file()]
+    assert info["kind"] == "directory" and info["files"] == len(files) >= 2
+    assert info["size_bytes"] == sum(f.stat().st_size for f in files)
+    assert describe_input(shared / "no_such.bag")["kind"] == "missing"
+
+
+def test_counts_and_json_safety():
+    assert list(count_by_status(["decode_error", "ok", "ok", "bad_jpeg", "decode_error", "ok"]).items()) == [
+        ("ok", 3),
+        ("decode_error", 2),
+        ("bad_jpeg", 1),
+    ]
+    safe = json_safe(
+        {"cfg": ReportsConfig(), "p": Path("/x"), "t": (1, 2), "nan": math.nan, "inf": -math.inf}
+    )
+    assert safe["cfg"]["row_group_rows"] == 64 and safe["p"] == "/x" and safe["t"] == [1, 2]
+    assert safe["nan"] is None and safe["inf"] is None
+    json.dumps(safe, allow_nan=False)
+
+
+def test_run_info_is_complete_and_written_atomically(tmp_path, shared):
+    start = datetime(2024, 5, 1, 22, 0, 0, tzinfo=UTC)
+    info = build_run_info(
+        inputs=[shared / "bags" / "duckietown_compressed.bag"],
+        topics=["/gym/observations"],
+        settings={"reports": ReportsConfig(), "batch_size": 4, "every": 1},
+        checkpoints={"lanenet": shared / "models" / "lanenet_tusimple.pth"},
+        device=describe_device("cpu"),
+        started=start,
+        finished=start + timedelta(seconds=40),
+        status_counts=count_by_status(["ok"] * 18 + ["decode_error"] * 2),
+        extra={"command": ["run_batch.py", "drive.bag"]},
+    )
+    assert info["frames"] == {"total": 20, "ok": 18, "failed": 2, "by_status": {"ok": 18, "decode_error": 2}}
+    assert info["frames_per_s"] == pytest.approx(18 / 40) and info["wall_s"] == 40.0
+    assert info["started"] == "2024-05-01T22:00:00+00:00"
+    assert info["settings"]["reports"]["mcap_compression"] == "lz4"
+    assert info["checkpoints"]["lanenet"]["sha256"].startswith("2e11babc")
+    assert info["device"]["name"] == "cpu" and info["device"]["torch_threads"] >= 1
+    assert info["libraries"]["pyarrow"] and info["libraries"]["mcap"] and info["libraries"]["python"]
+    assert info["command"] == ["run_batch.py", "drive.bag"]
+    path = write_run_json(tmp_path / "out" / "run.json", info)
+    assert read_run_json(path) == json.loads(json.dumps(info))
+    assert sorted(p.name for p in path.parent.iterdir()) == ["run.json"]  # no temporary left behind
+
+
+def test_library_versions_name_missing_ones_as_null():
+    versions = library_versions(["numpy", "surely-not-installed-xyz"])
+    assert versions["numpy"] and versions["surely-not-installed-xyz"] is None
+
+
+def test_bad_run_json_is_one_sentence(tmp_path):
+    with pytest.raises(OutputReadError, match="does not exist"):
+        read_run_json(tmp_path / "run.json")
+    (tmp_path / "run.json").write_text("{oops")
+    with pytest.raises(OutputReadError, match="not readable JSON"):
+        read_run_json(tmp_path / "run.json")
+    (tmp_path / "run.json").write_text("[1]")
+    with pytest.raises(OutputReadError, match="JSON object"):
+        read_run_json(tmp_path / "run.json")
