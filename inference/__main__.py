@@ -1,0 +1,7 @@
+"""``python -m inference``: inspect, convert and export checkpoints (see ``inference.cli``)."""
+
+import sys
+
+from inference.cli import main
+
+sys.exit(main())

@@ -1,0 +1,89 @@
+"""Settings of the inference stage, in one frozen dataclass with documented defaults."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from inference.errors import ConfigError
+
+DEVICES = ("cpu", "cuda", "auto")
+CLUSTERING = ("fast", "sklearn")
+EMBEDDING_DTYPES = ("float16", "float32")
+
+
+def shared_models_dir() -> Path:
+    """The shared checkpoints: ``$ROADCONF_SHARED/models``, else ``../shared/models`` beside the project."""
+    env = os.environ.get("ROADCONF_SHARED")
+    root = Path(env) if env else Path(__file__).resolve().parents[2] / "shared"
+    return root / "models"
+
+
+def _default_enet() -> Path:
+    return shared_models_dir() / "enet_cityscapes.pth"
+
+
+def _default_lanenet() -> Path:
+    return shared_models_dir() / "lanenet_tusimple.pth"
+
+
+@dataclass(frozen=True, slots=True)
+class InferenceConfig:
+    """How to run the two networks on frame batches.
+
+    - ``enet_weights`` / ``lanenet_weights``: checkpoint files, in any format ``load_model`` reads
+      (default: the shared Cityscapes ENet and TuSimple LaneNet).
+    - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available, else CPU).
+    - ``threads``: torch CPU threads; ``None`` = every core this process may use. Set once per process.
+    - ``compile``: wrap both networks in ``torch.compile`` (compiled once, at construction).
+    - ``half``: float16 weights and activations; ``None`` = on for CUDA, off for CPU (not offered there).
+    - ``batch_size``: frames per forward pass (the last batch is padded to it when compiled);
+      ``None`` = 1 on the CPU, where bigger batches push ENet's activations out of the caches and run
+      slower per frame (about 170 ms at 1 against 240-280 ms at 4 on the 2-core machine), 8 on CUDA.
+    - ``horizon_fraction``: fraction of LaneNet rows, from the top, cleared before clustering (the
+      original code clears rows 0-49 of 256).
+    - ``clustering``: ``"fast"`` (vectorised mean shift) or ``"sklearn"`` (the reference).
+    - ``bandwidth``: mean-shift bandwidth in embedding units (the original: 1.5).
+    - ``max_cluster_points``: cap on lane pixels clustered per frame (a sample; the rest go to the
+      nearest mode), so a pathological frame stays bounded; ``None`` = no cap.
+    - ``embedding_dtype``: dtype of the embedding kept in the outputs (float16 halves the memory and
+      stays within 2e-3 of float32 on these embeddings; clustering always sees the network's values).
+    - ``seed``: seed of the sampling under the cap.
+    """
+
+    enet_weights: Path | str = field(default_factory=_default_enet)
+    lanenet_weights: Path | str = field(default_factory=_default_lanenet)
+    device: str = "auto"
+    threads: int | None = None
+    compile: bool = False
+    half: bool | None = None
+    batch_size: int | None = None
+    horizon_fraction: float = 50 / 256
+    clustering: str = "fast"
+    bandwidth: float = 1.5
+    max_cluster_points: int | None = 20000
+    embedding_dtype: str = "float16"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "enet_weights", Path(self.enet_weights))
+        object.__setattr__(self, "lanenet_weights", Path(self.lanenet_weights))
+        if self.device not in DEVICES:
+            raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}.")
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError(f"threads must be at least 1 (or None for all cores), got {self.threads}.")
+        if self.batch_size is not None and self.batch_size < 1:
+            raise ConfigError(f"batch_size must be at least 1, got {self.batch_size}.")
+        if not 0.0 <= self.horizon_fraction < 1.0:
+            raise ConfigError(f"horizon_fraction must be in [0, 1), got {self.horizon_fraction}.")
+        if self.clustering not in CLUSTERING:
+            raise ConfigError(f"clustering must be one of {', '.join(CLUSTERING)}, got {self.clustering!r}.")
+        if not self.bandwidth > 0:
+            raise ConfigError(f"bandwidth must be positive, got {self.bandwidth}.")
+        if self.max_cluster_points is not None and self.max_cluster_points < 1:
+            raise ConfigError(
+                f"max_cluster_points must be at least 1 (or None), got {self.max_cluster_points}."
+            )
+        if self.embedding_dtype not in EMBEDDING_DTYPES:
+            raise ConfigError(f"embedding_dtype must be one of {', '.join(EMBEDDING_DTYPES)}.")
