@@ -21,9 +21,18 @@ from ingest.errors import IngestError
 EXIT_INPUT_ERROR = 2
 
 
-def add_ingest_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the input and selection flags (``paths``, ``--topics``, ``--start``, ``--end``, ``--every``)."""
-    parser.add_argument("paths", nargs="+", help="bags, bag folders, .mcap files, image folders or videos")
+def add_ingest_arguments(parser: argparse.ArgumentParser, paths_nargs: str = "+") -> None:
+    """Add the input and selection flags (``paths``, ``--topics``, ``--start``, ``--end``, ``--every``).
+
+    ``paths_nargs="*"`` makes the inputs optional, for a command that has another mode without them.
+    """
+    parser.add_argument(
+        "paths",
+        nargs=paths_nargs,
+        metavar="INPUT",
+        help="ROS1 .bag files (split bags of one drive in any order), ROS2 bag folders, .mcap files, "
+        "image folders or video files; together they are one drive",
+    )
     parser.add_argument(
         "--topics", nargs="+", metavar="TOPIC", help="image topics to read (default: every image topic)"
     )

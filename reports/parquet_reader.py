@@ -18,7 +18,10 @@ from reports.errors import OutputReadError
 from reports.image_codec import decode_image
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS, SCHEMA_VERSION
 
-_IDENTITY = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status")
+_IDENTITY = (
+    "source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height",
+    "encoding", "status", "error", "cluster_capped",
+)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -32,7 +35,11 @@ class StoredMasks:
     log_time_ns: int
     width: int
     height: int
+    encoding: str
     status: str
+    error: str
+    #: Whether mean shift clustered a sample of the lane pixels (None for failed rows).
+    cluster_capped: bool | None
     #: ENet road mask, bool, at ENet's output size.
     enet_road: np.ndarray | None
     #: LaneNet binary argmax, uint8 0/1.

@@ -22,7 +22,7 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `confidence_nonzero` | double | fraction of map pixels with C_M > 0 |
 | `has_map` | bool | some pixel of the map is above 0 |
 | `over_lane_limit` | bool | LaneNet found more lanes than post-processing allows |
-| `cluster_capped` | bool | mean shift hit its cluster cap |
+| `cluster_capped` | bool | the lane pixels exceeded the mean-shift point cap: a seeded sample was clustered and the rest assigned to the nearest mode |
 | `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion |
 
 Rows whose `status` is not `ok` have nulls in every result column (masks, counts, region lists,

@@ -62,7 +62,8 @@ class FrameRecord:
     region_weight: tuple[float, ...] = ()
     #: LaneNet found more lanes than the lane limit of post-processing (the frame is suspect).
     over_lane_limit: bool = False
-    #: Mean-shift clustering hit its cluster cap (more clusters than it may return).
+    #: The lane pixels exceeded the mean-shift point cap: a sample was clustered, the rest
+    #: assigned to the nearest mode.
     cluster_capped: bool = False
     #: Milliseconds per stage, keys from ``STAGES``; a stage not run is simply absent.
     timings_ms: Mapping[str, float] = field(default_factory=dict)

@@ -5,9 +5,6 @@ Foxglove's TypeScript reader ``@mcap/core`` under Node."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 from collections import Counter
 from pathlib import Path
 
@@ -26,9 +23,9 @@ from reports.image_codec import colorize_confidence, confidence_to_u8
 from reports.mcap_messages import STATS_JSON_SCHEMA, frame_id_for, message_time_ns
 from reports.mcap_writer import McapAnnotatedWriter
 from reports.records import FrameRecord
+from tests.externals import read_mcap_with_node
 from tests.test_reports_support import HOSTILE_TOPIC, clip_drive
 
-NODE_DIR = Path(__file__).parent / "node"
 TOPIC = "/camera/front/image_raw"
 EXPECTED_SCHEMAS = {
     "/image": ("foxglove.CompressedImage", "protobuf", "protobuf"),
@@ -254,24 +251,8 @@ def test_frame_ids_are_sanitised():
     assert set(frame_id_for('/a b/<"x">')) <= set("abcdefghijklmnopqrstuvwxyz_/")
 
 
-def _node_or_skip() -> str:
-    node = shutil.which("node")
-    have_modules = (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir()
-    if node and have_modules:
-        return node
-    why = (
-        "node is not installed" if not node else f"{NODE_DIR}/node_modules is missing (run npm install there)"
-    )
-    if os.environ.get("CI"):
-        pytest.fail(f"{why}; CI must read the MCAP with @mcap/core", pytrace=False)
-    pytest.skip(why)
-
-
 def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
-    node = _node_or_skip()
-    run = subprocess.run(
-        [node, str(NODE_DIR / "read_mcap.mjs"), str(mcap_file)], capture_output=True, text=True, timeout=60
-    )
+    run = read_mcap_with_node(mcap_file)
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)
     assert out["compressions"] == ["lz4"] and out["streamDone"] is True

@@ -4,12 +4,9 @@ its numbers, its escaping of hostile topic names, and how it renders in headless
 from __future__ import annotations
 
 import base64
-import os
 import shutil
-import subprocess
 from datetime import UTC, datetime, timedelta
 from html.parser import HTMLParser
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -22,6 +19,7 @@ from reports.parquet_reader import read_scalars
 from reports.report import build_report
 from reports.report_data import choose_samples, summarise
 from reports.run_info import build_run_info, count_by_status, write_run_json
+from tests.externals import run_chromium
 from tests.test_reports_support import HOSTILE_TOPIC, clip_drive
 
 SECTIONS = ("summary", "failures", "regions", "lanes", "timing", "samples", "run")
@@ -160,35 +158,10 @@ def test_report_without_mcap_or_run_json_still_renders(out_dir, tmp_path):
         build_report(tmp_path / "empty")
 
 
-def _chromium_or_skip() -> str:
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    if exe:
-        return exe
-    if os.environ.get("CI"):
-        pytest.fail("chromium is not installed; CI must render the report", pytrace=False)
-    pytest.skip("chromium is not installed (apt-get install chromium)")
-
-
-def _chromium(exe: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
-    flags = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-    ]
-    return subprocess.run([exe, *flags, *args], capture_output=True, text=True, timeout=90)
-
-
 def test_report_renders_in_headless_chromium(out_dir, tmp_path):
-    exe = _chromium_or_skip()
     url = (out_dir / "report.html").as_uri()
     shot = tmp_path / "report.png"
-    run = _chromium(exe, tmp_path / "profile", f"--screenshot={shot}", "--window-size=1280,2000", url)
+    run = run_chromium(tmp_path / "profile", f"--screenshot={shot}", "--window-size=1280,2000", url)
     assert shot.is_file(), run.stderr[-2000:]
     picture = cv2.imread(str(shot), cv2.IMREAD_COLOR)
     assert picture.shape[:2] == (2000, 1280)
@@ -197,7 +170,7 @@ def test_report_renders_in_headless_chromium(out_dir, tmp_path):
     assert np.abs(picture[20, 640].astype(int) - (0x57, 0x3B, 0x1F)).max() < 12
     assert len(np.unique(picture.reshape(-1, 3)[::7], axis=0)) > 500
 
-    dom = _chromium(exe, tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", url)
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", url)
     assert dom.returncode == 0, dom.stderr[-2000:]
     page = _parse(dom.stdout)
     assert page.sections == list(SECTIONS)

@@ -1,0 +1,44 @@
+"""The whole job's settings in one typed place: one frozen dataclass per stage, gathered here."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from fusion.config import FusionConfig
+from inference.config import InferenceConfig
+from ingest.config import IngestConfig
+from postproc.config import PostprocConfig
+from reports.config import ReportsConfig
+
+ProgressMode = Literal["auto", "bar", "log", "quiet"]
+
+
+@dataclass(frozen=True, slots=True)
+class JobConfig:
+    """A batch job: which drive, where its outputs go, and every stage's settings.
+
+    ``progress``: ``"auto"`` draws a bar on a terminal and writes periodic log lines otherwise;
+    ``"quiet"`` prints nothing but errors. ``log_every_s`` is the period of those log lines.
+    """
+
+    inputs: tuple[Path, ...]
+    out_dir: Path
+    ingest: IngestConfig = field(default_factory=IngestConfig)
+    inference: InferenceConfig = field(default_factory=InferenceConfig)
+    postproc: PostprocConfig = field(default_factory=PostprocConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    reports: ReportsConfig = field(default_factory=ReportsConfig)
+    progress: ProgressMode = "auto"
+    log_every_s: float = 30.0
+
+    def settings(self) -> dict[str, Any]:
+        """Every setting as plain data, for ``run.json``."""
+        return {
+            "ingest": asdict(self.ingest),
+            "inference": asdict(self.inference),
+            "postproc": asdict(self.postproc),
+            "fusion": asdict(self.fusion),
+            "reports": asdict(self.reports),
+        }

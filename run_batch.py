@@ -1,0 +1,119 @@
+#!/usr/bin/env python3
+"""Process recorded drives into road confidence maps: ``python run_batch.py INPUT... --out DIR``.
+
+Only parses arguments and calls ``reports.pipeline.run_job`` (or ``reports.refuse.refuse_job`` for
+``--refuse``); see README.md for the outputs and their schema.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ingest.cli import add_ingest_arguments, config_from_args
+
+EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+DESCRIPTION = """\
+Run ENet (Cityscapes road class) and LaneNet (TuSimple lane lines) on every camera frame of a recorded
+drive, fuse them into a per-pixel road confidence map, and write DIR/frames.parquet (one row per image
+message), DIR/annotated.mcap (for Foxglove), DIR/run.json and DIR/report.html."""
+
+EPILOG = """\
+exit status: 0 every frame was processed or recorded with its error; 1 every frame failed;
+2 bad arguments; 3 the job could not run (the message says why)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="run_batch.py",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add = p.add_argument
+    add_ingest_arguments(p, paths_nargs="*")
+    add("--out", required=True, type=Path, metavar="DIR", help="output directory; must be new or empty")
+    add("--enet-weights", type=Path, metavar="PTH",
+        help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours "
+        "(default: ../shared/models/enet_cityscapes.pth)")
+    add("--lanenet-weights", type=Path, metavar="PTH",
+        help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours "
+        "(default: ../shared/models/lanenet_tusimple.pth)")
+    add("--device", default="cpu", choices=["cpu", "cuda", "auto"],
+        help="where the networks run; cuda runs them in half precision (default: cpu)")
+    add("--threads", type=int, metavar="N", help="CPU threads for the networks (default: every core)")
+    add("--compile", action="store_true",
+        help="torch.compile both networks: a slower start, faster frames on long drives")
+    add("--batch-size", type=int, metavar="N",
+        help="frames per network forward (default: 1 on the CPU, where ENet is fastest so, 8 on CUDA)")
+    add("--clustering", default="fast", choices=["fast", "sklearn"],
+        help="lane mean shift: our vectorised one or scikit-learn's reference (default: fast)")
+    add("--fusion-rule", default="solidity", choices=["solidity", "uniform"],
+        help="weight of a region: its solidity / N (the paper) or 1 / N (the older method)")
+    add("--max-lanes", type=int, default=3, metavar="N",
+        help="flag frames where LaneNet finds more lanes than the road can have (default: 3)")
+    add("--refuse", type=Path, metavar="FROM_DIR",
+        help="re-run post-processing and fusion from FROM_DIR's stored masks, without the networks "
+        "(no INPUT; the fusion settings above apply)")
+    add("--quiet", action="store_true", help="print nothing but errors")
+    return p  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.refuse is None and not args.paths:
+        parser.error("give at least one INPUT (or --refuse FROM_DIR)")
+    if args.refuse is not None and args.paths:
+        parser.error("--refuse reads FROM_DIR's outputs; give no INPUT with it")
+    # Imported after parsing, so that --help and usage errors are instant.
+    from fusion.config import FusionConfig
+    from inference.config import InferenceConfig
+    from ingest.config import IngestConfig
+    from postproc.config import PostprocConfig
+    from reports.job_config import JobConfig
+    from reports.pipeline import JobError, run_job
+    from reports.refuse import refuse_job
+
+    weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
+    try:
+        config = JobConfig(
+            inputs=tuple(Path(p) for p in args.paths),
+            out_dir=args.out,
+            ingest=config_from_args(args, IngestConfig(batch_size=max(args.batch_size or 4, 4))),
+            inference=InferenceConfig(
+                **{k: v for k, v in weights.items() if v is not None},
+                device=args.device,
+                threads=args.threads,
+                compile=args.compile,
+                batch_size=args.batch_size,
+                clustering=args.clustering,
+            ),
+            postproc=PostprocConfig(max_lanes=args.max_lanes),
+            fusion=FusionConfig(rule=args.fusion_rule),
+            progress="quiet" if args.quiet else "auto",
+        )
+    except ValueError as exc:
+        parser.error(str(exc))
+    try:
+        result = refuse_job(args.refuse, config) if args.refuse is not None else run_job(config)
+    except JobError as exc:
+        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    except KeyboardInterrupt:
+        print("run_batch.py: interrupted; the outputs are incomplete", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    counts = ", ".join(f"{n} {status}" for status, n in sorted(result.status_counts.items()))
+    if not args.quiet:
+        print(f"{result.total} frames ({counts or 'none'}) in {result.wall_s:.1f} s -> {result.out_dir}")
+    if result.total and not result.ok:
+        print(f"run_batch.py: error: all {result.total} frames failed; see {result.out_dir}/run.json",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_ALL_FAILED
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
