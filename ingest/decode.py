@@ -154,6 +154,11 @@ def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_P
     image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise FrameError(status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes could not be decoded")
+    return _within_limit(image, max_pixels)
+
+
+def _within_limit(image: np.ndarray, max_pixels: int) -> np.ndarray:
+    """A decoded picture as BGR uint8, or a ``bad_size`` error when it has more than ``max_pixels``."""
     height, width = image.shape[:2]
     if width * height > max_pixels:
         raise FrameError(
@@ -183,12 +188,4 @@ def decode_image_file(data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> tup
     image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
     if image is None:
         raise FrameError(status.DECODE_ERROR, f"{buf.size} bytes are not an image OpenCV can decode")
-    height, width = image.shape[:2]
-    if width * height > max_pixels:
-        raise FrameError(
-            status.BAD_SIZE,
-            f"image of {width}x{height} is over the limit of {max_pixels} pixels",
-            width=width,
-            height=height,
-        )
-    return to_bgr8(image), "image"
+    return _within_limit(image, max_pixels), "image"
