@@ -62,3 +62,19 @@ def run_chromium(profile: Path, *args: str) -> subprocess.CompletedProcess:
         f"--user-data-dir={profile}",
     ]
     return subprocess.run([chromium_or_skip(), *flags, *args], capture_output=True, text=True, timeout=90)
+
+
+def official_cityscapes_evaluation():
+    """``cityscapesscripts``' own pixel-level evaluation module, to compare our mIoU against.
+
+    ``.ci/run`` installs it (``--no-deps``: its declared dependencies include the obsolete ``typing``
+    backport, and this module needs none beyond numpy).
+    """
+    import importlib
+
+    try:
+        return importlib.import_module("cityscapesscripts.evaluation.evalPixelLevelSemanticLabeling")
+    except ImportError:
+        _missing("cityscapesscripts (the official evaluation) is not installed",
+                 "CI must compare against it")  # fmt: skip
+        raise AssertionError("unreachable") from None

@@ -1,16 +1,10 @@
-"""torch.compile: the networks trace as one graph; the inductor run is checked opt-in (it takes minutes).
-
-Set ``ROADCONF_SLOW_TESTS=1`` to run the full compiled runner against the eager one on a real frame
-(about 2-3 minutes of compilation on 2 cores; ``benchmarks/bench_networks.py`` exercises it too).
-"""
+"""torch.compile: the networks trace as one graph, and the inductor-compiled runner agrees with the eager
+one on a real frame (about 1-3 minutes of compilation on 2 cores, the slowest test of the suite)."""
 
 from __future__ import annotations
 
-import os
-
 import cv2
 import numpy as np
-import pytest
 import torch
 
 from inference.config import InferenceConfig
@@ -28,7 +22,6 @@ def test_enet_predictor_traces_as_one_graph() -> None:
     torch._dynamo.reset()
 
 
-@pytest.mark.skipif(not os.environ.get("ROADCONF_SLOW_TESTS"), reason="set ROADCONF_SLOW_TESTS=1 (minutes)")
 def test_compiled_runner_matches_eager(shared) -> None:
     settings = {
         "enet_weights": shared / "models" / "enet_cityscapes.pth",

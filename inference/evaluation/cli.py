@@ -1,0 +1,202 @@
+"""``python -m inference.evaluation {cityscapes,tusimple}``: run a network on a benchmark folder,
+print the table, optionally write it as JSON. Bad input is one sentence on stderr and exit 1."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from inference.config import InferenceConfig
+from inference.errors import InferenceError
+from inference.evaluation.config import EvaluationConfig
+from inference.evaluation.errors import EvaluationError
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
+    parser.add_argument("--weights", type=Path, help="checkpoint (default: the shared one of this network)")
+    parser.add_argument("--json", type=Path, help="also write the results here as JSON")
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--threads", type=_positive_int, help="torch CPU threads (default: all cores)")
+    shown = "1 on the CPU, 8 on CUDA" if batch_size is None else str(batch_size)
+    parser.add_argument(
+        "--batch-size", type=_positive_int, default=batch_size, help=f"frames per forward pass ({shown})"
+    )
+    parser.add_argument("--limit", type=_positive_int, help="evaluate only the first N frames")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m inference.evaluation",
+        description="Benchmark the networks: Cityscapes mIoU (ENet) or TuSimple lanes (LaneNet).",
+    )
+    sub = parser.add_subparsers(dest="benchmark", required=True)
+    city = sub.add_parser("cityscapes", help="per-class IoU and mIoU over the 19 train ids")
+    city.add_argument("--root", type=Path, required=True, help="folder with leftImg8bit/ and gtFine/")
+    city.add_argument("--split", default="val", help="sub-folder of leftImg8bit/ and gtFine/ (val)")
+    city.add_argument(
+        "--save-predictions",
+        type=Path,
+        metavar="DIR",
+        help="write each prediction as a label-id PNG (for cityscapesscripts)",
+    )
+    _common(city, None)
+    lanes = sub.add_parser("tusimple", help="accuracy, FP and FN of TuSimple's lane benchmark")
+    lanes.add_argument(
+        "--labels", type=Path, nargs="+", required=True, help="TuSimple label JSON-lines file(s)"
+    )
+    lanes.add_argument("--root", type=Path, help="folder the labels' image paths start from")
+    lanes.add_argument("--image-field", default="raw_file", help="label field with the image path (raw_file)")
+    lanes.add_argument(
+        "--predictions",
+        type=Path,
+        metavar="FILE",
+        help="score this submission file instead of running LaneNet",
+    )
+    lanes.add_argument("--save-predictions", type=Path, metavar="FILE", help="write the submission file")
+    defaults = EvaluationConfig()
+    lanes.add_argument(
+        "--pixel-thresh",
+        type=float,
+        default=defaults.pixel_thresh,
+        help="x tolerance in px before angle scaling (20 at 1280x720)",
+    )
+    lanes.add_argument(
+        "--max-run-time-ms",
+        type=float,
+        default=defaults.max_run_time_ms,
+        help="frames slower than this fail, as officially (200)",
+    )
+    lanes.add_argument("--no-run-time-limit", action="store_true", help="score every frame whatever its time")
+    lanes.add_argument(
+        "--max-lanes",
+        type=int,
+        default=defaults.max_lanes,
+        help="keep at most this many clusters, the largest (4; 0 = all)",
+    )
+    lanes.add_argument("--min-lane-pixels", type=_positive_int, default=defaults.min_lane_pixels)
+    lanes.add_argument("--fit-degree", type=int, default=defaults.fit_degree, help="degree of x(y) (2)")
+    _common(lanes, 1)  # the run time TuSimple scores is per frame: no batching
+    return parser
+
+
+def _inference_config(args: argparse.Namespace, field: str) -> InferenceConfig:
+    extra = {field: args.weights} if args.weights is not None else {}
+    return InferenceConfig(device=args.device, threads=args.threads, batch_size=args.batch_size, **extra)
+
+
+def _progress(args: argparse.Namespace, what: str) -> Callable[[int, int], None] | None:
+    if args.quiet:
+        return None
+
+    def show(done: int, total: int) -> None:
+        print(f"\r{what}: {done}/{total}", end="\n" if done >= total else "", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _write_json(path: Path | None, data: dict[str, object]) -> None:
+    if path is None:
+        return
+    try:
+        path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise EvaluationError(f"cannot write {path} ({exc.strerror or type(exc).__name__}).") from None
+
+
+def run_cityscapes(args: argparse.Namespace) -> int:
+    from inference.evaluation.cityscapes_run import evaluate_folder
+    from inference.evaluation.predict import SegmentationModel
+    from inference.evaluation.tables import cityscapes_table
+
+    config = EvaluationConfig(cityscapes_split=args.split)
+    model = SegmentationModel(_inference_config(args, "enet_weights"))
+    result = evaluate_folder(
+        args.root,
+        model,
+        config,
+        limit=args.limit,
+        save_predictions=args.save_predictions,
+        progress=_progress(args, "images"),
+    )
+    if result.n_images == 0:
+        raise EvaluationError(
+            f"no image of {args.root} could be evaluated (the first error: {result.errors[0][1]})"
+        )
+    title = f"Cityscapes {args.split}: ENet {model.loaded.path.name} on {model.device}"
+    print(cityscapes_table(result, title))
+    _write_json(args.json, {**result.to_dict(), "weights": str(model.loaded.path), "split": args.split})
+    return 0
+
+
+def run_tusimple(args: argparse.Namespace) -> int:
+    from inference.evaluation.tables import tusimple_table
+    from inference.evaluation.tusimple import score_predictions
+    from inference.evaluation.tusimple_files import read_labels, read_predictions, write_predictions
+
+    limit = None if args.no_run_time_limit else args.max_run_time_ms
+    config = EvaluationConfig(
+        pixel_thresh=args.pixel_thresh,
+        max_run_time_ms=limit,
+        max_lanes=args.max_lanes or None,
+        min_lane_pixels=args.min_lane_pixels,
+        fit_degree=args.fit_degree,
+    )
+    labels = read_labels(args.labels)[: args.limit]
+    if args.predictions is not None:
+        predictions = read_predictions(args.predictions)
+        if args.limit is not None:
+            keep = {label.raw_file for label in labels}
+            predictions = [p for p in predictions if p.raw_file in keep]
+        source = f"submission {args.predictions.name}"
+    else:
+        if args.root is None:
+            raise EvaluationError(
+                "give --root (the folder of the images) or --predictions (a submission file)."
+            )
+        if not args.root.is_dir():
+            raise EvaluationError(f"{args.root} is not a folder.")
+        from inference.evaluation.predict import LaneModel
+        from inference.evaluation.tusimple_run import predict_labels
+
+        model = LaneModel(_inference_config(args, "lanenet_weights"))
+        predictions = predict_labels(
+            labels, args.root, model, config, image_field=args.image_field, progress=_progress(args, "frames")
+        )
+        source = f"LaneNet {model.loaded.path.name} on {model.device}, batch {model.batch_size}"
+    if args.save_predictions is not None:
+        write_predictions(args.save_predictions, predictions)
+    result = score_predictions(predictions, labels, config)
+    untimed = None
+    if limit is not None:
+        untimed = score_predictions(predictions, labels, dataclasses.replace(config, max_run_time_ms=None))
+    print(tusimple_table(result, f"TuSimple: {source}", untimed))
+    data = result.to_dict()
+    if untimed is not None:
+        data["without_run_time_limit"] = {"accuracy": untimed.accuracy, "fp": untimed.fp, "fn": untimed.fn}
+    _write_json(args.json, {**data, "source": source})
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 done, 1 bad input, 2 bad arguments, 130 interrupted)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return run_cityscapes(args) if args.benchmark == "cityscapes" else run_tusimple(args)
+    except InferenceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
