@@ -26,6 +26,8 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
+from ingest.synthetic.mosaic import bayer_mosaic
+
 ROS1_STORE = get_typestore(Stores.ROS1_NOETIC)
 ROS2_STORE = get_typestore(Stores.LATEST)
 
@@ -60,15 +62,6 @@ def tusimple_clip(shared: Path, size: tuple[int, int] | None = None) -> list[np.
     return [load_frame(shared, f"{TUSIMPLE_CLIP}/{i}.jpg", size) for i in range(1, 21)]
 
 
-def mosaic(bgr: np.ndarray, pattern: str) -> np.ndarray:
-    """A Bayer mosaic of a BGR frame; ``pattern`` is ROS's top-left 2x2 cell, e.g. ``"rggb"``."""
-    channel = {"b": 0, "g": 1, "r": 2}
-    out = np.empty(bgr.shape[:2], dtype=bgr.dtype)
-    for letter, (dy, dx) in zip(pattern, ((0, 0), (0, 1), (1, 0), (1, 1)), strict=True):
-        out[dy::2, dx::2] = bgr[dy::2, dx::2, channel[letter]]
-    return out
-
-
 def gray(bgr: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
 
@@ -87,7 +80,7 @@ def pixels_for(bgr: np.ndarray, encoding: str) -> np.ndarray:
     elif base == "mono":
         out = gray(bgr)
     elif base.startswith("bayer_"):
-        out = mosaic(bgr, base[len("bayer_") :])
+        out = bayer_mosaic(bgr, base[len("bayer_") :])
     else:
         raise ValueError(f"bagmaker cannot make encoding {encoding!r}")
     out = np.ascontiguousarray(out)

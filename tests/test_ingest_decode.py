@@ -18,13 +18,13 @@ from ingest import (
     decode_raw,
     status,
 )
+from ingest.synthetic.mosaic import bayer_mosaic
 from tests.bagmaker import (
     compress,
     compressed_message,
     expected_bgr,
     image_message,
     load_frame,
-    mosaic,
     raw_data,
 )
 
@@ -78,7 +78,7 @@ def test_bayer_colour_order_against_a_known_colour_image(street, pattern, bits):
     for other in PATTERNS:
         if other == pattern:
             continue
-        wrong = decode_raw(f"bayer_{other}8", 320, 180, 320, False, mosaic(street, pattern).tobytes())
+        wrong = decode_raw(f"bayer_{other}8", 320, 180, 320, False, bayer_mosaic(street, pattern).tobytes())
         assert np.abs(wrong.astype(np.int16) - street).mean() > 2.5 * error
     # channel means: red roofs stay red, blue sky stays blue
     np.testing.assert_allclose(out.mean(axis=(0, 1)), street.mean(axis=(0, 1)), atol=3.0)

@@ -1,0 +1,76 @@
+"""``python -m ingest.synthetic OUT.bag --frames N --seed S``: write a synthetic drive as a ROS1 bag.
+
+Bad requests print one sentence and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+from ingest.synthetic.bag import write_drive
+from ingest.synthetic.config import DEFAULT_CONFIG
+from ingest.synthetic.errors import SyntheticError
+
+EXIT_BAD_REQUEST = 2
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"size must be WIDTHxHEIGHT such as 1280x720, got {text!r}"
+        ) from None
+    return width, height
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m ingest.synthetic``; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m ingest.synthetic", description=__doc__.splitlines()[0])
+    parser.add_argument("out", help="the .bag file to write")
+    parser.add_argument("--frames", type=int, required=True, metavar="N", help="number of frames")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="which drive (default 0)")
+    parser.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="default 1280x720")
+    parser.add_argument("--fps", type=float, help=f"frame rate (default {DEFAULT_CONFIG.fps:g})")
+    parser.add_argument("--topic", help=f"image topic (default {DEFAULT_CONFIG.image_topic})")
+    parser.add_argument("--truth", metavar="DIR", help="also write the ground truth into DIR")
+    parser.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    args = parser.parse_args(argv)
+
+    started = time.perf_counter()
+
+    def progress(index: int, _frame) -> None:
+        if not args.quiet:
+            print(f"\rframe {index + 1}/{args.frames}", end="", file=sys.stderr, flush=True)
+
+    try:
+        written = write_drive(
+            args.out,
+            args.frames,
+            args.seed,
+            args.size,
+            args.fps,
+            args.topic,
+            truth_dir=args.truth,
+            overwrite=args.force,
+            progress=progress,
+        )
+    except SyntheticError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_REQUEST
+    finally:
+        if not args.quiet:
+            print(file=sys.stderr)
+    seconds = time.perf_counter() - started
+    width, height = written.size
+    print(
+        f"{written.path}: {written.frames} frames {width}x{height} bayer_rggb8 on {written.image_topic} "
+        f"(+ {written.info_topic}), drive {args.seed}, {seconds:.1f} s"
+    )
+    if written.truth_dir is not None:
+        print(f"ground truth in {written.truth_dir}")
+    return 0
