@@ -8,12 +8,13 @@ Only parses arguments and calls ``reports.pipeline.run_job`` (or ``reports.refus
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
 from ingest.cli import add_ingest_arguments, config_from_args
 
-EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 
 DESCRIPTION = """\
 Run ENet (Cityscapes road class) and LaneNet (TuSimple lane lines) on every camera frame of a recorded
@@ -21,8 +22,13 @@ drive, fuse them into a per-pixel road confidence map, and write DIR/frames.parq
 message), DIR/annotated.mcap (for Foxglove), DIR/run.json and DIR/report.html."""
 
 EPILOG = """\
+A job killed at any moment (kill -9, a power cut, a full disk) is continued by running the same
+command again with --resume: the work already saved in DIR is kept, and the outputs come out the same
+as an uninterrupted run's.
+
 exit status: 0 every frame was processed or recorded with its error; 1 every frame failed;
-2 bad arguments; 3 the job could not run (the message says why)."""
+2 bad arguments; 3 the job could not run (the message says why); 4 the job stopped part way (a full
+disk, an input gone): what is done is kept, rerun with --resume; 130 interrupted (resumable too)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,7 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add = p.add_argument
     add_ingest_arguments(p, paths_nargs="*")
-    add("--out", required=True, type=Path, metavar="DIR", help="output directory; must be new or empty")
+    add("--out", required=True, type=Path, metavar="DIR",
+        help="output directory; must be new or empty, unless --resume")
+    add("--resume", action="store_true",
+        help="continue the job in DIR after a crash, a kill or a full disk (same INPUT and settings; "
+        "a new or empty DIR starts the job; a finished one is left as it is)")
+    add("--unit-frames", type=int, default=64, metavar="N",
+        help="frames per unit of work, the most a crash can cost (default: 64)")
     add("--enet-weights", type=Path, metavar="PTH",
         help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours "
         "(default: ../shared/models/enet_cityscapes.pth)")
@@ -61,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
+def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM: unwind like Ctrl-C, so the job records where it stopped before it exits."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -74,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     from ingest.config import IngestConfig
     from postproc.config import PostprocConfig
     from reports.job_config import JobConfig
-    from reports.pipeline import JobError, run_job
+    from reports.pipeline import JobError, JobStopped, run_job
     from reports.refuse import refuse_job
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
@@ -94,20 +111,40 @@ def main(argv: list[str] | None = None) -> int:
             postproc=PostprocConfig(max_lanes=args.max_lanes),
             fusion=FusionConfig(rule=args.fusion_rule),
             progress="quiet" if args.quiet else "auto",
+            unit_frames=args.unit_frames,
         )
     except ValueError as exc:
         parser.error(str(exc))
+    if args.refuse is not None and args.resume:
+        parser.error("--resume continues a job of the networks; --refuse jobs are rerun from scratch")
+    previous = signal.signal(signal.SIGTERM, _terminated)  # systemd, timeout, kill: stop as on Ctrl-C
     try:
-        result = refuse_job(args.refuse, config) if args.refuse is not None else run_job(config)
+        if args.refuse is not None:
+            result = refuse_job(args.refuse, config)
+        else:
+            result = run_job(config, resume=args.resume)
+    except JobStopped as exc:
+        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        return EXIT_STOPPED
     except JobError as exc:
         print(f"run_batch.py: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        print("run_batch.py: interrupted; the outputs are incomplete", file=sys.stderr)
+        if args.refuse is not None:
+            print("run_batch.py: interrupted; the outputs are incomplete", file=sys.stderr)
+        else:
+            print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume "
+                  "to continue", file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     counts = ", ".join(f"{n} {status}" for status, n in sorted(result.status_counts.items()))
     if not args.quiet:
-        print(f"{result.total} frames ({counts or 'none'}) in {result.wall_s:.1f} s -> {result.out_dir}")
+        done = "was complete already: " if result.already_complete else ""
+        reused = result.units_reused
+        again = f", {reused} of {result.units} units of work from before" if reused and not done else ""
+        print(f"{done}{result.total} frames ({counts or 'none'}) in {result.wall_s:.1f} s{again} "
+              f"-> {result.out_dir}")  # fmt: skip
     if result.total and not result.ok:
         print(f"run_batch.py: error: all {result.total} frames failed; see {result.out_dir}/run.json",
               file=sys.stderr)  # fmt: skip

@@ -3,14 +3,17 @@
 Both are measured in one run on the same frames: the floor is the two networks' forward passes
 (``NetworkRunner._forward``, batches of 4, no clustering) and the job is ``run_job`` on a ROS1 bag of
 the clip (decode, pre-processing, forward, clustering, post-processing, fusion, PNG/JPEG encoding,
-Parquet/MCAP writing, run.json, report). The share of wall time that is not network forward is
-``1 - floor / job``. Usage: ``python benchmarks/bench_job.py [--shared ../shared] [--repeat 2]``.
+Parquet/MCAP writing, run.json, report). Two views of the share of wall time that is not network
+forward: ``1 - floor / job`` across the two measurements (alternated, medians over ``--repeat``), and,
+within the job alone, ``1 - (sum of the job's own ENet + LaneNet forward times) / job wall`` (immune to
+the machine's load drifting between the two). Usage: ``python benchmarks/bench_job.py [--repeat 3]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -63,6 +66,7 @@ def main() -> None:
             stages = {
                 k: sum(v) / len(v) for k, v in table.items() if k.startswith("t_") and None not in v
             }
+            forward_s = sum(table["t_enet_ms"]) / 1000 + sum(table["t_lanenet_ms"]) / 1000
             results.append(
                 {
                     "frames": result.total,
@@ -70,11 +74,14 @@ def main() -> None:
                     "job_s": round(job, 2),
                     "floor_fps": round(len(frames) / floor, 2),
                     "job_fps": round(len(frames) / job, 2),
-                    "not_forward_share": round(1 - floor / job, 3),
+                    "not_forward_share_vs_floor": round(1 - floor / job, 3),
+                    "not_forward_share_in_job": round(1 - forward_s / job, 3),
                     "mean_stage_ms": {k: round(v, 1) for k, v in stages.items()},
                 }
             )
             print(json.dumps(results[-1]))
+        keys = ("floor_fps", "job_fps", "not_forward_share_vs_floor", "not_forward_share_in_job")
+        print(json.dumps({f"median_{k}": statistics.median(r[k] for r in results) for k in keys}))
 
 
 if __name__ == "__main__":

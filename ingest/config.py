@@ -6,6 +6,9 @@ from dataclasses import dataclass
 
 from ingest.errors import IngestConfigError
 
+DEFAULT_MAX_PIXELS = 7680 * 4320
+"""8K UHD: no car camera records more, so a bigger image is a corrupt header rather than a frame."""
+
 
 @dataclass(frozen=True, slots=True)
 class IngestConfig:
@@ -25,7 +28,9 @@ class IngestConfig:
         prefetch_batches: depth of the bounded queue between the decode thread and the consumer; peak
             memory is about ``(prefetch_batches + 2) * batch_size`` frames.
         max_pixels: largest image (width x height) decoded; bigger ones become ``bad_size`` records
-            rather than exhausting memory on a corrupt header.
+            rather than exhausting memory on a corrupt header. Default: 8K UHD (7680 x 4320), more
+            than any car camera records; a JPEG or PNG is checked against it from its header, before
+            it is decoded.
         folder_fps: frame rate assumed for image folders, which carry no time (stamps = index / fps).
         order_by_time: put ROS inputs in the order of their first message (split bags passed as a shell
             glob sort ``_10`` before ``_2``); folders and videos follow in the order given.
@@ -37,7 +42,7 @@ class IngestConfig:
     every: int = 1
     batch_size: int = 4
     prefetch_batches: int = 2
-    max_pixels: int = 50_000_000
+    max_pixels: int = DEFAULT_MAX_PIXELS
     folder_fps: float = 10.0
     order_by_time: bool = True
 

@@ -14,10 +14,10 @@ import cv2
 import numpy as np
 
 from ingest import status
+from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
 from ingest.errors import FrameError
-
-DEFAULT_MAX_PIXELS = 50_000_000
+from ingest.image_header import declared_size
 
 _JPEG_SOI = b"\xff\xd8"
 _JPEG_EOI = b"\xff\xd9"
@@ -150,6 +150,15 @@ def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_P
     if not _is_complete(kind, buf):
         raise FrameError(
             status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes is cut short (no end marker)"
+        )
+    size = declared_size(kind, buf)
+    if size is not None and size[0] * size[1] > max_pixels:  # refused before OpenCV allocates it
+        width, height = size
+        raise FrameError(
+            status.BAD_SIZE,
+            f"{kind.upper()} image of {width}x{height} is over the limit of {max_pixels} pixels",
+            width=width,
+            height=height,
         )
     image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if image is None:

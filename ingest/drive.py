@@ -152,6 +152,10 @@ class Drive:
             lo, hi = 0, len(src.timeline(unit.topic))
         return {unit.topic: (max(lo, unit.start), min(hi, unit.stop))}
 
+    def record_time_ns(self, source: str, topic: str, index: int) -> int:
+        """Record time of message ``index`` of ``topic`` in ``source``, from the container's index."""
+        return int(self._source(source).timeline(topic)[index])
+
     # -- what comes out ------------------------------------------------------------------------------
 
     def count(self, unit: WorkUnit | None = None) -> int:

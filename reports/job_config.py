@@ -15,12 +15,21 @@ from reports.config import ReportsConfig
 ProgressMode = Literal["auto", "bar", "log", "quiet"]
 
 
+class JobConfigError(ValueError):
+    """A job setting that makes no sense (the command line reports it as a usage error)."""
+
+
 @dataclass(frozen=True, slots=True)
 class JobConfig:
     """A batch job: which drive, where its outputs go, and every stage's settings.
 
     ``progress``: ``"auto"`` draws a bar on a terminal and writes periodic log lines otherwise;
     ``"quiet"`` prints nothing but errors. ``log_every_s`` is the period of those log lines.
+
+    ``unit_frames``: frames per unit of work (one topic of one input, a range of its frames). Each
+    finished unit is kept on disk as it lands, so a killed job resumed with ``--resume`` redoes at
+    most one unit; smaller units lose less to a crash and cost a few more small files meanwhile.
+    64 frames are 5-30 s of work on a CPU, and a few megabytes of parts.
     """
 
     inputs: tuple[Path, ...]
@@ -32,6 +41,11 @@ class JobConfig:
     reports: ReportsConfig = field(default_factory=ReportsConfig)
     progress: ProgressMode = "auto"
     log_every_s: float = 30.0
+    unit_frames: int = 64
+
+    def __post_init__(self) -> None:
+        if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
+            raise JobConfigError(f"unit_frames must be at least 1, got {self.unit_frames}")
 
     def settings(self) -> dict[str, Any]:
         """Every setting as plain data, for ``run.json``."""

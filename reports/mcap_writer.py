@@ -3,7 +3,8 @@
 
 Chunked and compressed (lz4 by default, zstd on request), fully indexed, so Foxglove and both the Python
 and TypeScript MCAP readers seek in it. Channels are created the first time a topic is seen. As with the
-Parquet, the file is written under a ``.partial`` name and renamed on ``close()``.
+Parquet, the file is written under a ``.partial`` name, flushed to the disk and renamed on ``close()``.
+``write_message`` adds one already-encoded message (the merge of a job's parts copies them so).
 
 Which messages a record yields: ``T/stats`` always (a failed frame too, with its error); ``T/image`` and
 ``T/annotations`` when the record has an image; ``T/confidence`` when it has a confidence map.
@@ -11,8 +12,8 @@ Which messages a record yields: ``T/stats`` always (a failed frame too, with its
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 from collections import Counter
 from pathlib import Path
 from types import TracebackType
@@ -24,6 +25,7 @@ from mcap import writer as mcap_writer_module
 from mcap.writer import CompressionType, Writer
 
 from reports.config import ReportsConfig
+from reports.durable import replace_durably
 from reports.errors import ReportsError
 from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
 from reports.mcap_messages import (
@@ -45,6 +47,14 @@ from reports.records import FrameRecord
 PARTIAL_SUFFIX = ".partial"
 LIBRARY = f"atlascar-roadconf (reports.mcap_writer), {mcap_writer_module.LIBRARY_IDENTIFIER}"
 _COMPRESSION = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+
+IMAGE, ANNOTATIONS, STATS = "image", "annotations", "stats"
+#: The kind of message each schema of the file carries (how ``write_message`` is told which it adds).
+SCHEMA_KINDS: dict[str, str] = {
+    CompressedImage.DESCRIPTOR.full_name: IMAGE,
+    ImageAnnotations.DESCRIPTOR.full_name: ANNOTATIONS,
+    STATS_SCHEMA_NAME: STATS,
+}
 
 
 class McapAnnotatedWriter:
@@ -80,7 +90,14 @@ class McapAnnotatedWriter:
         self._stats_schema = self._writer.register_schema(
             name=STATS_SCHEMA_NAME, encoding="jsonschema", data=json.dumps(STATS_JSON_SCHEMA).encode()
         )
+        self._kinds = {
+            IMAGE: (self._image_schema, "protobuf"),
+            ANNOTATIONS: (self._annotations_schema, "protobuf"),
+            STATS: (self._stats_schema, "json"),
+        }
         self._channels: dict[str, int] = {}
+        #: Smallest and largest log time written so far (None before the first message).
+        self.time_range: tuple[int, int] | None = None
 
     def _channel(self, topic: str, schema_id: int, encoding: str) -> int:
         channel = self._channels.get(topic)
@@ -91,15 +108,30 @@ class McapAnnotatedWriter:
             self._channels[topic] = channel
         return channel
 
-    def _add(self, topic: str, schema_id: int, encoding: str, ns: int, seq: int, data: bytes) -> None:
+    @property
+    def messages_written(self) -> int:
+        return sum(self.message_counts.values())
+
+    def write_message(
+        self, topic: str, kind: str, log_time: int, publish_time: int, sequence: int, data: bytes
+    ) -> None:
+        """Add one encoded message of ``kind`` (``"image"``, ``"annotations"`` or ``"stats"``)."""
+        if self._stream is None:
+            raise ReportsError(f"{self.path} is already closed")
+        schema_id, encoding = self._kinds[kind]
         channel = self._channel(topic, schema_id, encoding)
         try:
             self._writer.add_message(
-                channel_id=channel, log_time=ns, publish_time=ns, sequence=seq, data=data
+                channel_id=channel, log_time=log_time, publish_time=publish_time, sequence=sequence, data=data
             )
         except OSError as exc:
             raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
         self.message_counts[topic] += 1
+        lo, hi = self.time_range or (log_time, log_time)
+        self.time_range = (min(lo, log_time), max(hi, log_time))
+
+    def _add(self, topic: str, kind: str, ns: int, seq: int, data: bytes) -> None:
+        self.write_message(topic, kind, ns, ns, seq, data)
 
     def write(self, record: FrameRecord) -> None:
         """Add the frame's messages (see the module docstring for which)."""
@@ -112,23 +144,26 @@ class McapAnnotatedWriter:
         if record.image is not None:
             jpeg = encode_jpeg(record.image, self.config.jpeg_quality)
             msg = compressed_image(ns, frame_id, jpeg, "jpeg")
-            self._add(topic + IMAGE_SUFFIX, self._image_schema, "protobuf", ns, seq, msg.SerializeToString())
+            self._add(topic + IMAGE_SUFFIX, IMAGE, ns, seq, msg.SerializeToString())
         if record.confidence is not None:
             u8 = confidence_to_u8(record.confidence)
             picture = colorize_confidence(u8, self.config.confidence_colormap)
             png = encode_png(picture, self.config.png_compression)
             data = compressed_image(ns, frame_id, png, "png").SerializeToString()
-            self._add(topic + CONFIDENCE_SUFFIX, self._image_schema, "protobuf", ns, seq, data)
+            self._add(topic + CONFIDENCE_SUFFIX, IMAGE, ns, seq, data)
         if record.image is not None:
             data = image_annotations(record, ns).SerializeToString()
-            self._add(topic + ANNOTATIONS_SUFFIX, self._annotations_schema, "protobuf", ns, seq, data)
-        self._add(topic + STATS_SUFFIX, self._stats_schema, "json", ns, seq, stats_json(record))
+            self._add(topic + ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, seq, data)
+        self._add(topic + STATS_SUFFIX, STATS, ns, seq, stats_json(record))
 
     def close(self) -> Path:
         """Write the summary and indexes, close the file and give it its final name."""
         if self._stream is not None:
             self._finish()
-            os.replace(self.partial_path, self.path)
+            try:
+                replace_durably(self.partial_path, self.path)
+            except OSError as exc:
+                raise ReportsError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
         return self.path
 
     def abort(self) -> Path:
@@ -139,13 +174,16 @@ class McapAnnotatedWriter:
 
     def _finish(self) -> None:
         assert self._stream is not None
+        stream, self._stream = self._stream, None
         try:
             self._writer.finish()
+            stream.close()  # flushes: a full disk may show only here
         except OSError as exc:
             raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
         finally:
-            self._stream.close()
-            self._stream = None
+            if not stream.closed:
+                with contextlib.suppress(OSError):  # already failing: the first error is reported
+                    stream.close()
 
     def __enter__(self) -> McapAnnotatedWriter:
         return self

@@ -36,16 +36,21 @@ class DriveOutputs:
         *,
         background: bool = True,
         queue_size: int = 16,
+        frames_name: str = FRAMES_PARQUET,
+        mcap_name: str = ANNOTATED_MCAP,
     ) -> None:
         self.config = config or ReportsConfig()
         self.out_dir = Path(out_dir)
         #: Records written per status (``ok`` or an error kind).
         self.status_counts: Counter[str] = Counter()
-        self._parquet = ParquetFramesWriter(self.out_dir / FRAMES_PARQUET, self.config)
+        #: Records whose lane pixels were over the mean-shift cap (sampled, see ``cluster_capped``).
+        self.cluster_capped = 0
+        self._parquet = ParquetFramesWriter(self.out_dir / frames_name, self.config)
         try:
-            self._mcap = McapAnnotatedWriter(self.out_dir / ANNOTATED_MCAP, self.config)
+            self._mcap = McapAnnotatedWriter(self.out_dir / mcap_name, self.config)
         except BaseException:
             self._parquet.abort()
+            self._parquet.partial_path.unlink(missing_ok=True)
             raise
         self._error: BaseException | None = None
         self._queue: queue.Queue[object] | None = None
@@ -86,6 +91,7 @@ class DriveOutputs:
         if self._closed:
             raise ReportsError(f"the outputs in {self.out_dir} are already closed")
         self.status_counts[record.status] += 1
+        self.cluster_capped += bool(record.ok and record.cluster_capped)
         if self._queue is None:
             self._write_now(record)
         else:
@@ -115,8 +121,31 @@ class DriveOutputs:
             return
         self._closed = True
         self._drain()
-        self._parquet.abort()
-        self._mcap.abort()
+        try:
+            self._parquet.abort()
+        finally:
+            self._mcap.abort()
+
+    def discard(self) -> None:
+        """Stop writing and delete both unfinished files (a unit of a job that is redone on resume)."""
+        try:
+            if not self._closed:
+                self.abort()
+        except (ReportsError, OSError):
+            pass  # the files are deleted anyway; the error that stopped the writing is the one reported
+        finally:
+            self._parquet.partial_path.unlink(missing_ok=True)
+            self._mcap.partial_path.unlink(missing_ok=True)
+
+    @property
+    def message_count(self) -> int:
+        """MCAP messages written so far."""
+        return self._mcap.messages_written
+
+    @property
+    def time_range(self) -> tuple[int, int] | None:
+        """Smallest and largest MCAP log time written so far."""
+        return self._mcap.time_range
 
     def __enter__(self) -> DriveOutputs:
         return self

@@ -1,14 +1,14 @@
 """Streams ``FrameRecord`` rows into ``frames.parquet`` in row groups, as frames finish.
 
-At most ``row_group_rows`` rows are held in memory. The file is written as ``frames.parquet.partial`` and
-renamed to its final name on ``close()``, so a reader never sees a half-written file under the real name;
-``abort()`` (or an exception inside ``with``) closes the partial file readable and leaves it under the
-``.partial`` name for inspection or resume.
+At most ``row_group_rows`` rows are held in memory. The file is written as ``frames.parquet.partial``,
+flushed to the disk and renamed to its final name on ``close()``, so a reader (or a resumed job) never
+sees a half-written file under the real name; ``abort()`` (or an exception inside ``with``) closes the
+partial file readable and leaves it under the ``.partial`` name for inspection. ``write_table`` takes
+rows that are already Arrow data (the merge of a job's parts) without a round trip through Python.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from reports.config import ReportsConfig
+from reports.durable import replace_durably
 from reports.errors import ReportsError
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
 from reports.records import FrameRecord
@@ -67,19 +68,34 @@ class ParquetFramesWriter:
         if self._writer is None or not self._columns["source"]:
             return
         batch = pa.RecordBatch.from_pydict(self._columns, schema=FRAMES_SCHEMA)
-        try:
-            self._writer.write_batch(batch, row_group_size=batch.num_rows)
-        except (OSError, pa.ArrowException) as exc:
-            raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
-        self.rows_written += batch.num_rows
         for values in self._columns.values():
             values.clear()
+        self._write_group(pa.Table.from_batches([batch]))
+
+    def write_table(self, table: pa.Table) -> None:
+        """Write rows of ``FRAMES_SCHEMA`` as they are, as one row group (after any buffered rows)."""
+        if self._writer is None:
+            raise ReportsError(f"{self.path} is already closed")
+        self.flush()
+        if table.num_rows:
+            self._write_group(table.cast(FRAMES_SCHEMA))
+
+    def _write_group(self, table: pa.Table) -> None:
+        assert self._writer is not None
+        try:
+            self._writer.write_table(table, row_group_size=table.num_rows)
+        except (OSError, pa.ArrowException) as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
+        self.rows_written += table.num_rows
 
     def close(self) -> Path:
-        """Write what is buffered, finish the file and give it its final name."""
+        """Write what is buffered, finish the file, flush it to the disk and give it its final name."""
         if self._writer is not None:
             self._finish()
-            os.replace(self.partial_path, self.path)
+            try:
+                replace_durably(self.partial_path, self.path)
+            except OSError as exc:
+                raise ReportsError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
         return self.path
 
     def abort(self) -> Path:
@@ -93,8 +109,11 @@ class ParquetFramesWriter:
         try:
             self.flush()
         finally:
-            self._writer.close()
-            self._writer = None
+            writer, self._writer = self._writer, None
+            try:
+                writer.close()
+            except (OSError, pa.ArrowException) as exc:
+                raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
 
     def __enter__(self) -> ParquetFramesWriter:
         return self

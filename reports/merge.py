@@ -1,0 +1,175 @@
+"""Merging a job's part files into ``frames.parquet`` and ``annotated.mcap``, streaming.
+
+Every job, resumed or not, ends here, so a resumed job's outputs are an uninterrupted one's by
+construction: the same parts, merged in an order that depends on their content and unit numbers only.
+
+- Rows: inputs in the drive's order; within an input, the topics' rows merged by record time (ties by
+  topic name, then frame index): the record order of the bag. At most one part per topic is read at a
+  time, and rows go out in row groups of ``row_group_rows``.
+- Messages: all parts merged by log time (ties by unit number, then by the part's own log-time order),
+  so the file is in log-time order, as Foxglove likes it. A part is opened only once the merge reaches
+  its first message time, so the parts open at once are those that overlap in time (about one per
+  camera topic), not the whole drive.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import deque
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+from mcap.reader import make_reader
+
+from reports.config import ReportsConfig
+from reports.errors import ReportsError
+from reports.manifest import UnitDone
+from reports.mcap_writer import SCHEMA_KINDS, McapAnnotatedWriter
+from reports.parquet_writer import ParquetFramesWriter
+
+
+@dataclass(frozen=True, slots=True)
+class Part:
+    """A landed unit and its two files."""
+
+    unit: UnitDone
+    frames: Path
+    mcap: Path
+
+
+# -- rows -----------------------------------------------------------------------------------------------
+
+
+def _topic_rows(parts: Sequence[Part]) -> Iterator[tuple[tuple[int, str, int], pa.Table, int]]:
+    """(sort key, table, row) of one topic's parts, in unit order, one part in memory at a time."""
+    for part in sorted(parts, key=lambda p: p.unit.start):
+        try:
+            table = pq.read_table(part.frames)
+        except (OSError, pa.ArrowException) as exc:
+            raise ReportsError(f"cannot read the part {part.frames}: {exc}") from exc
+        times = table.column("log_time_ns").to_pylist()
+        indices = table.column("frame_index").to_pylist()
+        topic = part.unit.topic
+        for row in range(table.num_rows):
+            yield (times[row], topic, indices[row]), table, row
+
+
+def merged_rows(parts: Sequence[Part]) -> Iterator[tuple[pa.Table, int]]:
+    """(table, row) of every row of ``parts`` in the output order (see the module docstring)."""
+    by_number = sorted(parts, key=lambda p: p.unit.number)
+    sources = list(dict.fromkeys(p.unit.source for p in by_number))  # units are numbered source by source
+    for source in sources:
+        mine = [p for p in by_number if p.unit.source == source]
+        topics = sorted({p.unit.topic for p in mine})
+        streams = [_topic_rows([p for p in mine if p.unit.topic == t]) for t in topics]
+        for _, table, row in heapq.merge(*streams, key=lambda item: item[0]):
+            yield table, row
+
+
+def _gather(rows: list[tuple[pa.Table, int]]) -> pa.Table:
+    """One table of the given rows, taken as runs of consecutive rows of the same part."""
+    pieces = []
+    for _, run in groupby(enumerate(rows), key=lambda item: (id(item[1][0]), item[1][1] - item[0])):
+        run = list(run)
+        table, first = run[0][1]
+        pieces.append(table.slice(first, len(run)))
+    return pa.concat_tables(pieces)
+
+
+def merge_frames(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> int:
+    """Write ``dest`` (``frames.parquet``) from the parts' rows; returns the rows written."""
+    writer = ParquetFramesWriter(dest, config)
+    try:
+        pending: list[tuple[pa.Table, int]] = []
+        for item in merged_rows(parts):
+            pending.append(item)
+            if len(pending) == config.row_group_rows:
+                writer.write_table(_gather(pending))
+                pending.clear()
+        if pending:
+            writer.write_table(_gather(pending))
+        rows = writer.rows_written
+        writer.close()
+    except BaseException:
+        _abandon(writer)
+        raise
+    return rows
+
+
+# -- messages -------------------------------------------------------------------------------------------
+
+
+class _PartMessages:
+    """One part's messages in log-time order, read lazily."""
+
+    def __init__(self, part: Part, stack: ExitStack) -> None:
+        self.part = part
+        f = stack.enter_context(open(part.mcap, "rb"))  # noqa: SIM115 (closed with the stack)
+        self._messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
+        self.count = 0
+
+    def next(self) -> tuple[Any, Any, Any] | None:
+        try:
+            item = next(self._messages, None)
+        except Exception as exc:  # the mcap reader reports damage as several exception types
+            raise ReportsError(f"cannot read the part {self.part.mcap}: {exc}") from exc
+        self.count += item is not None
+        return item
+
+
+def merge_annotated(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> int:
+    """Write ``dest`` (``annotated.mcap``) from the parts' messages in log-time order; returns how many."""
+    writer = McapAnnotatedWriter(dest, config)
+    try:
+        with ExitStack() as stack:
+            waiting = deque(
+                sorted(
+                    (p for p in parts if p.unit.messages and p.unit.time_range is not None),
+                    key=lambda p: (p.unit.time_range[0], p.unit.number),  # type: ignore[index]
+                )
+            )
+            heap: list[tuple[int, int, int]] = []
+            current: dict[int, tuple[_PartMessages, Any]] = {}
+
+            def advance(stream: _PartMessages) -> None:
+                item = stream.next()
+                if item is not None:
+                    number = stream.part.unit.number
+                    current[number] = (stream, item)
+                    heapq.heappush(heap, (item[2].log_time, number, stream.count))
+
+            while heap or waiting:
+                while waiting and (not heap or waiting[0].unit.time_range[0] <= heap[0][0]):  # type: ignore[index]
+                    advance(_PartMessages(waiting.popleft(), stack))
+                if not heap:
+                    continue
+                _, number, _ = heapq.heappop(heap)
+                stream, (schema, channel, message) = current.pop(number)
+                kind = SCHEMA_KINDS.get(schema.name if schema is not None else "")
+                if kind is None:
+                    raise ReportsError(f"the part {stream.part.mcap} has a message of unknown schema")
+                m = message
+                writer.write_message(channel.topic, kind, m.log_time, m.publish_time, m.sequence, m.data)
+                advance(stream)
+        count = writer.messages_written
+        writer.close()
+    except BaseException:
+        _abandon(writer)
+        raise
+    return count
+
+
+def _abandon(writer: ParquetFramesWriter | McapAnnotatedWriter) -> None:
+    """Close a merge's output after a failure and delete it: a resume merges again from the parts."""
+    try:
+        writer.abort()
+    except (ReportsError, OSError):
+        pass  # the failure being raised is the one to report
+    finally:
+        writer.partial_path.unlink(missing_ok=True)
