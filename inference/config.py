@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from inference.errors import ConfigError
@@ -20,12 +20,10 @@ def shared_models_dir() -> Path:
     return root / "models"
 
 
-def _default_enet() -> Path:
-    return shared_models_dir() / "enet_cityscapes.pth"
-
-
-def _default_lanenet() -> Path:
-    return shared_models_dir() / "lanenet_tusimple.pth"
+DEMO_WEIGHTS_DIR = Path(__file__).resolve().parent / "demo_weights"
+"""The project's own small demo checkpoints, trained on the synthetic generator (see its README)."""
+DEMO_ENET = DEMO_WEIGHTS_DIR / "enet_demo.pth"
+DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,7 +31,7 @@ class InferenceConfig:
     """How to run the two networks on frame batches.
 
     - ``enet_weights`` / ``lanenet_weights``: checkpoint files, in any format ``load_model`` reads
-      (default: the shared Cityscapes ENet and TuSimple LaneNet).
+      (default: the demo checkpoints of ``inference/demo_weights``; pass the public ones for real drives).
     - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available, else CPU).
     - ``threads``: torch CPU threads; ``None`` = every core this process may use. Set once per process.
     - ``compile``: wrap both networks in ``torch.compile`` (compiled once, at construction).
@@ -52,8 +50,8 @@ class InferenceConfig:
     - ``seed``: seed of the sampling under the cap.
     """
 
-    enet_weights: Path | str = field(default_factory=_default_enet)
-    lanenet_weights: Path | str = field(default_factory=_default_lanenet)
+    enet_weights: Path | str = DEMO_ENET
+    lanenet_weights: Path | str = DEMO_LANENET
     device: str = "auto"
     threads: int | None = None
     compile: bool = False

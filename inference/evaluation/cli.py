@@ -24,7 +24,7 @@ def _positive_int(text: str) -> int:
 
 
 def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
-    parser.add_argument("--weights", type=Path, help="checkpoint (default: the shared one of this network)")
+    parser.add_argument("--weights", type=Path, help="checkpoint (default: the demo one of this network)")
     parser.add_argument("--json", type=Path, help="also write the results here as JSON")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     parser.add_argument("--threads", type=_positive_int, help="torch CPU threads (default: all cores)")
