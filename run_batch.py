@@ -49,10 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="frames per unit of work, the most a crash can cost (default: 64)")
     add("--enet-weights", type=Path, metavar="PTH",
         help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours "
-        "(default: ../shared/models/enet_cityscapes.pth)")
+        "(default: the demo checkpoint trained on synthetic drives; for real drives pass the public "
+        "one, e.g. ../shared/models/enet_cityscapes.pth)")
     add("--lanenet-weights", type=Path, metavar="PTH",
         help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours "
-        "(default: ../shared/models/lanenet_tusimple.pth)")
+        "(default: the demo checkpoint; e.g. ../shared/models/lanenet_tusimple.pth)")
     add("--device", default="cpu", choices=["cpu", "cuda", "auto"],
         help="where the networks run; cuda runs them in half precision (default: cpu)")
     add("--threads", type=int, metavar="N", help="CPU threads for the networks (default: every core)")
@@ -81,8 +82,6 @@ def _terminated(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.refuse is None and not args.paths:
-        parser.error("give at least one INPUT (or --refuse FROM_DIR)")
     if args.refuse is not None and args.paths:
         parser.error("--refuse reads FROM_DIR's outputs; give no INPUT with it")
     # Imported after parsing, so that --help and usage errors are instant.
@@ -95,6 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     from reports.refuse import refuse_job
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
+    if args.refuse is None and not args.paths:
+        from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
+
+        if not args.quiet:
+            print(f"run_batch.py: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
+                  "generated once into the cache) with the checkpoints below", file=sys.stderr)  # fmt: skip
+        args.paths = [str(demo_drive())]
     try:
         config = JobConfig(
             inputs=tuple(Path(p) for p in args.paths),

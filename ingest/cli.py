@@ -31,7 +31,8 @@ def add_ingest_arguments(parser: argparse.ArgumentParser, paths_nargs: str = "+"
         nargs=paths_nargs,
         metavar="INPUT",
         help="ROS1 .bag files (split bags of one drive in any order), ROS2 bag folders, .mcap files, "
-        "image folders or video files; together they are one drive",
+        "image folders or video files; together they are one drive"
+        + (" (run_batch.py with none: the synthetic demo drive)" if paths_nargs == "*" else ""),
     )
     parser.add_argument(
         "--topics", nargs="+", metavar="TOPIC", help="image topics to read (default: every image topic)"

@@ -209,7 +209,7 @@ def test_cli_help_and_bad_input_is_one_sentence(tmp_path):
     assert run.returncode == 3
     assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
     assert "missing.bag" in run.stderr
-    run = _cli("--out", str(tmp_path / "out"))
+    run = _cli(str(tmp_path / "x.bag"), "--refuse", str(tmp_path), "--out", str(tmp_path / "out"))
     assert run.returncode == 2 and "INPUT" in run.stderr
 
 

@@ -1,0 +1,31 @@
+"""The demo drive: a short synthetic ATLASCAR2-style recording that ``run_batch.py`` processes when it is
+given no input, so a fresh checkout shows the whole job before any real drive or checkpoint is at hand."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ingest.synthetic.bag import write_drive
+
+DEMO_SEED = 7
+DEMO_FRAMES = 45  # 3 s at the Flea3's 15 fps
+DEMO_SIZE = (1280, 720)
+
+
+def cache_dir() -> Path:
+    """Where generated drives are kept: ``$ROADCONF_CACHE``, else ``$XDG_CACHE_HOME/roadconf``."""
+    env = os.environ.get("ROADCONF_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "roadconf"
+
+
+def demo_drive(directory: Path | None = None) -> Path:
+    """The demo drive's bag, generated on first use (deterministic from its seed, written atomically)."""
+    directory = directory or cache_dir()
+    path = directory / f"demo_drive_seed{DEMO_SEED}_{DEMO_FRAMES}f_{DEMO_SIZE[0]}x{DEMO_SIZE[1]}.bag"
+    if not path.is_file():
+        directory.mkdir(parents=True, exist_ok=True)
+        write_drive(path, DEMO_FRAMES, DEMO_SEED, DEMO_SIZE)
+    return path
