@@ -421,6 +421,8 @@ def finish_job(
             "frames_considered_per_s": round(total / active, 3) if active > 0 else None,
         },
     )
+    for name, loaded in (("enet", runner.enet), ("lanenet", runner.lanenet)):
+        info["checkpoints"][name]["named_format"] = loaded.meta.source_format  # e.g. roadconf/v1
     files["run"] = write_run_json(out_dir / RUN_JSON, info)
     try:
         files["report"] = build_report(out_dir, config.reports)

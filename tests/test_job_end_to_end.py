@@ -170,6 +170,8 @@ def test_run_json_and_report(job, shared, tmp_path):
     info = json.loads((config.out_dir / "run.json").read_text())
     assert info["frames"]["total"] == 5 and info["frames"]["ok"] == 3
     assert len(info["checkpoints"]["enet"]["sha256"]) == 64
+    assert info["checkpoints"]["enet"]["named_format"] == "torch_semantic_segmentation/enet"
+    assert info["checkpoints"]["lanenet"]["named_format"] == "lanenet_pytorch/lanenet"
     assert info["settings"]["inference"]["clustering"] == "fast"
     url = (config.out_dir / "report.html").as_uri()
     dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", url)
