@@ -1,12 +1,12 @@
 """End-to-end frames/s of the batch job on the real TuSimple clip, against the networks alone.
 
-Both are measured in one run on the same frames: the floor is the two networks' forward passes
-(``NetworkRunner._forward``, batches of 4, no clustering) and the job is ``run_job`` on a ROS1 bag of
-the clip (decode, pre-processing, forward, clustering, post-processing, fusion, PNG/JPEG encoding,
-Parquet/MCAP writing, run.json, report). Two views of the share of wall time that is not network
-forward: ``1 - floor / job`` across the two measurements (alternated, medians over ``--repeat``), and,
-within the job alone, ``1 - (sum of the job's own ENet + LaneNet forward times) / job wall`` (immune to
-the machine's load drifting between the two). Usage: ``python benchmarks/bench_job.py [--repeat 3]``.
+Measured in one run, alternated, on the same frames: the floor is the two networks' forward passes
+(``NetworkRunner._forward`` at the runner's own batch size, no clustering), and the job is ``run_job`` on
+ROS1 bags of the clip (decode, pre-processing, forward, clustering, post-processing, fusion, PNG/JPEG
+encoding, Parquet/MCAP parts, merge, run.json, report). The job runs on the clip once (20 frames) and
+three times over (60 frames): the difference is the steady per-frame cost without the fixed start-up
+and report costs, and ``1 - floor / steady`` is the share of a frame's wall time that is not network
+forward. Usage: ``python benchmarks/bench_job.py [--repeat 2] [--threads N]``.
 """
 
 from __future__ import annotations
@@ -27,11 +27,16 @@ sys.path.insert(0, str(ROOT))
 from inference.config import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from reports.job_config import JobConfig  # noqa: E402
-from reports.parquet_reader import read_scalars  # noqa: E402
 from reports.pipeline import run_job  # noqa: E402
 from tests.bagmaker import ImageStream, write_ros1_bag  # noqa: E402
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
+
+
+def _job_s(bag: Path, out: Path, inference: InferenceConfig) -> float:
+    t0 = time.perf_counter()
+    run_job(JobConfig(inputs=(bag,), out_dir=out, inference=inference, progress="quiet"))
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -49,39 +54,35 @@ def main() -> None:
         threads=args.threads,
     )
     runner = NetworkRunner(inference)
+    batch = runner.batch_size
+    results = []
     with tempfile.TemporaryDirectory() as tmp:
-        bag = write_ros1_bag(Path(tmp) / "clip.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
-        runner._forward(frames[:4])  # warm-up
-        results = []
+        short = write_ros1_bag(Path(tmp) / "clip20.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
+        long = write_ros1_bag(Path(tmp) / "clip60.bag", ImageStream("/camera/image_raw", frames * 3, "bgr8"))
+        runner._forward(frames[:batch])  # warm-up
         for r in range(args.repeat):
             t0 = time.perf_counter()
-            for i in range(0, len(frames), 4):
-                runner._forward(frames[i : i + 4])
-            floor = time.perf_counter() - t0
-            out = Path(tmp) / f"out{r}"
-            t0 = time.perf_counter()
-            result = run_job(JobConfig(inputs=(bag,), out_dir=out, inference=inference, progress="quiet"))
-            job = time.perf_counter() - t0
-            table = read_scalars(out / "frames.parquet").to_pydict()
-            stages = {
-                k: sum(v) / len(v) for k, v in table.items() if k.startswith("t_") and None not in v
-            }
-            forward_s = sum(table["t_enet_ms"]) / 1000 + sum(table["t_lanenet_ms"]) / 1000
+            for i in range(0, len(frames), batch):
+                runner._forward(frames[i : i + batch])
+            floor = (time.perf_counter() - t0) / len(frames)
+            job20 = _job_s(short, Path(tmp) / f"a{r}", inference)
+            job60 = _job_s(long, Path(tmp) / f"b{r}", inference)
+            steady = (job60 - job20) / 40
             results.append(
                 {
-                    "frames": result.total,
-                    "floor_s": round(floor, 2),
-                    "job_s": round(job, 2),
-                    "floor_fps": round(len(frames) / floor, 2),
-                    "job_fps": round(len(frames) / job, 2),
-                    "not_forward_share_vs_floor": round(1 - floor / job, 3),
-                    "not_forward_share_in_job": round(1 - forward_s / job, 3),
-                    "mean_stage_ms": {k: round(v, 1) for k, v in stages.items()},
+                    "forward_ms_per_frame": round(1000 * floor, 1),
+                    "job20_s": round(job20, 2),
+                    "job60_s": round(job60, 2),
+                    "job60_fps": round(60 / job60, 2),
+                    "steady_ms_per_frame": round(1000 * steady, 1),
+                    "steady_fps": round(1 / steady, 2),
+                    "fixed_s": round(job20 - 20 * steady, 2),
+                    "not_forward_share": round(1 - floor / steady, 3),
                 }
             )
-            print(json.dumps(results[-1]))
-        keys = ("floor_fps", "job_fps", "not_forward_share_vs_floor", "not_forward_share_in_job")
-        print(json.dumps({f"median_{k}": statistics.median(r[k] for r in results) for k in keys}))
+            print(json.dumps(results[-1]), flush=True)
+    keys = ("forward_ms_per_frame", "steady_ms_per_frame", "steady_fps", "job60_fps", "not_forward_share")
+    print(json.dumps({f"median_{k}": statistics.median(r[k] for r in results) for k in keys}))
 
 
 if __name__ == "__main__":
