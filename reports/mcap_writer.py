@@ -16,7 +16,6 @@ import contextlib
 import json
 from collections import Counter
 from pathlib import Path
-from types import TracebackType
 from typing import IO
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -25,7 +24,6 @@ from mcap import writer as mcap_writer_module
 from mcap.writer import CompressionType, Writer
 
 from reports.config import ReportsConfig
-from reports.durable import replace_durably
 from reports.errors import ReportsError
 from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
 from reports.mcap_messages import (
@@ -41,6 +39,7 @@ from reports.mcap_messages import (
     message_time_ns,
     stats_json,
 )
+from reports.partial_file import PartialFile
 from reports.protobuf_schemas import file_descriptor_set
 from reports.records import FrameRecord
 
@@ -57,7 +56,7 @@ SCHEMA_KINDS: dict[str, str] = {
 }
 
 
-class McapAnnotatedWriter:
+class McapAnnotatedWriter(PartialFile):
     """``with McapAnnotatedWriter(out / "annotated.mcap") as w: w.write(record)``."""
 
     def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
@@ -156,21 +155,8 @@ class McapAnnotatedWriter:
             self._add(topic + ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, seq, data)
         self._add(topic + STATS_SUFFIX, STATS, ns, seq, stats_json(record))
 
-    def close(self) -> Path:
-        """Write the summary and indexes, close the file and give it its final name."""
-        if self._stream is not None:
-            self._finish()
-            try:
-                replace_durably(self.partial_path, self.path)
-            except OSError as exc:
-                raise ReportsError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
-        return self.path
-
-    def abort(self) -> Path:
-        """Finish the file readable but leave it under its ``.partial`` name."""
-        if self._stream is not None:
-            self._finish()
-        return self.partial_path
+    def _is_open(self) -> bool:
+        return self._stream is not None
 
     def _finish(self) -> None:
         assert self._stream is not None
@@ -185,13 +171,3 @@ class McapAnnotatedWriter:
                 with contextlib.suppress(OSError):  # already failing: the first error is reported
                     stream.close()
 
-    def __enter__(self) -> McapAnnotatedWriter:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()

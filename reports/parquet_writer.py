@@ -10,16 +10,15 @@ rows that are already Arrow data (the merge of a job's parts) without a round tr
 from __future__ import annotations
 
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from reports.config import ReportsConfig
-from reports.durable import replace_durably
 from reports.errors import ReportsError
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
+from reports.partial_file import PartialFile
 from reports.records import FrameRecord
 from reports.row import png_row, scalar_row
 
@@ -27,7 +26,7 @@ PARTIAL_SUFFIX = ".partial"
 _DICTIONARY_COLUMNS = ["source", "topic", "encoding", "status", "region_source"]
 
 
-class ParquetFramesWriter:
+class ParquetFramesWriter(PartialFile):
     """``with ParquetFramesWriter(out / "frames.parquet") as w: w.write(record)``."""
 
     def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
@@ -88,21 +87,8 @@ class ParquetFramesWriter:
             raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
         self.rows_written += table.num_rows
 
-    def close(self) -> Path:
-        """Write what is buffered, finish the file, flush it to the disk and give it its final name."""
-        if self._writer is not None:
-            self._finish()
-            try:
-                replace_durably(self.partial_path, self.path)
-            except OSError as exc:
-                raise ReportsError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
-        return self.path
-
-    def abort(self) -> Path:
-        """Finish the file readable but leave it under its ``.partial`` name."""
-        if self._writer is not None:
-            self._finish()
-        return self.partial_path
+    def _is_open(self) -> bool:
+        return self._writer is not None
 
     def _finish(self) -> None:
         assert self._writer is not None
@@ -115,13 +101,3 @@ class ParquetFramesWriter:
             except (OSError, pa.ArrowException) as exc:
                 raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
 
-    def __enter__(self) -> ParquetFramesWriter:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
