@@ -13,23 +13,21 @@ from reports.job_config import JobConfig
 from reports.records import FrameRecord
 
 FUSION_ERROR = "fusion_error"
+#: Fusion statistics the record stores as they are (its map statistics it derives from the map).
+_FROM_STATS = (
+    "enet_regions", "lanenet_lines", "lanenet_lanes", "region_source", "region_area", "region_solidity",
+    "region_weight", "over_lane_limit",
+)  # fmt: skip
 
 
 def fused_fields(fused: FusedFrame, width: int, height: int) -> dict[str, Any]:
     """The record fields fusion decides: the map, counts, region lists, flags and overlay geometry
     (in pixels of a ``width``×``height`` input image)."""
-    stats = fused.stats
     outlines, lines, polygons = fused.geometry_at(width, height)
+    row = fused.stats.as_row()
     return {
         "confidence": fused.confidence,
-        "enet_regions": stats.enet_regions,
-        "lanenet_lines": stats.lanenet_lines,
-        "lanenet_lanes": stats.lanenet_lanes,
-        "region_source": [r.source for r in stats.regions],
-        "region_area": [r.area for r in stats.regions],
-        "region_solidity": [r.solidity for r in stats.regions],
-        "region_weight": [r.weight for r in stats.regions],
-        "over_lane_limit": stats.over_lane_limit,
+        **{name: row[name] for name in _FROM_STATS},
         "road_outlines": outlines,
         "lane_lines": lines,
         "lane_polygons": polygons,
