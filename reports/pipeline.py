@@ -21,7 +21,6 @@ import shutil
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -34,19 +33,18 @@ from reports.accounting import AccountingError, account_frames
 from reports.assemble import fused_record
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
-from reports.fingerprint import difference, job_fingerprint
+from reports.fingerprint import job_fingerprint
 from reports.job_config import JobConfig
-from reports.manifest import PROGRESS_JSON, JobManifest, ManifestError, UnitDone
+from reports.job_dir import check_new_out_dir, open_job, starts_fresh
+from reports.job_result import JobError, JobResult, JobStopped
+from reports.manifest import JobManifest, UnitDone
 from reports.merge import Part, merge_annotated, merge_frames
 from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET, DriveOutputs
 from reports.parts import (
-    PARTS_DIR,
     part_names,
     part_paths,
-    part_problem,
     parts_dir,
     remove_parts,
-    remove_strays,
 )
 from reports.progress import Progress
 from reports.records import FrameRecord
@@ -54,149 +52,6 @@ from reports.report import build_report
 from reports.run_info import build_run_info, describe_device, read_run_json, write_run_json
 
 RUN_JSON = "run.json"
-_PROBE = ".write-test"
-#: What a job of ours may leave in ``DIR`` before it has written its ``progress.json``.
-_EARLY_LEFTOVERS = (_PROBE, PARTS_DIR)
-
-
-class JobError(Exception):
-    """The job could not run (bad input, bad checkpoint, unwritable output): one sentence for the user."""
-
-
-class JobStopped(JobError):
-    """The job stopped part way (a full disk, an input that became unreadable): the units of work that
-    landed are kept, and ``resume=True`` (``--resume``) continues once the cause is fixed."""
-
-
-@dataclass(frozen=True, slots=True)
-class JobResult:
-    """What a finished job produced and how its frames ended."""
-
-    out_dir: Path
-    status_counts: dict[str, int]
-    wall_s: float
-    files: dict[str, Path]
-    #: Units of work in the job, and how many of them an earlier session had done already.
-    units: int = 0
-    units_reused: int = 0
-    #: ``resume`` found the job finished already and left it as it was.
-    already_complete: bool = False
-
-    @property
-    def total(self) -> int:
-        return sum(self.status_counts.values())
-
-    @property
-    def ok(self) -> int:
-        return self.status_counts.get("ok", 0)
-
-
-# -- the output directory -------------------------------------------------------------------------------
-
-
-def _probe_writable(out_dir: Path) -> None:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / _PROBE
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise JobError(f"cannot write to the output directory {out_dir}: {exc.strerror or exc}") from exc
-
-
-def _names(out_dir: Path) -> set[str]:
-    """The entries of an existing ``out_dir`` (none when it does not exist)."""
-    if not out_dir.exists():
-        return set()
-    if not out_dir.is_dir():
-        raise JobError(f"the output path {out_dir} exists and is not a directory")
-    try:
-        return {p.name for p in out_dir.iterdir()}
-    except OSError as exc:
-        raise JobError(f"cannot read the output directory {out_dir}: {exc.strerror or exc}") from exc
-
-
-def check_new_out_dir(out_dir: Path) -> None:
-    """Refuse an ``out_dir`` that already holds files, rather than overwrite a job (creates nothing)."""
-    if _names(out_dir):
-        if (out_dir / PROGRESS_JSON).is_file():
-            raise JobError(
-                f"the output directory {out_dir} is not empty: it holds a job already; rerun with "
-                "--resume to continue or finish it, or choose a new --out"
-            )
-        raise JobError(f"the output directory {out_dir} is not empty; choose a new --out")
-
-
-def prepare_out_dir(out_dir: Path) -> None:
-    """Create ``out_dir``; refuse one that already holds files, rather than overwrite a finished job."""
-    check_new_out_dir(out_dir)
-    _probe_writable(out_dir)
-
-
-def _starts_fresh(out_dir: Path) -> bool:
-    """Whether a resumed ``out_dir`` holds no job yet: missing, empty, or only what a job killed before
-    its first ``progress.json`` leaves."""
-    names = _names(out_dir)
-    if PROGRESS_JSON in names:
-        return False
-    early = {n for n in names if n.startswith(f".{PROGRESS_JSON}.") and n.endswith(".tmp")}
-    if names - set(_EARLY_LEFTOVERS) - early:
-        raise JobError(
-            f"--resume found no {PROGRESS_JSON} in {out_dir}, so it holds no unfinished job of this "
-            "program; choose a new --out"
-        )
-    return True
-
-
-def _open_job(
-    out_dir: Path, fingerprint: dict[str, Any], units: Sequence[WorkUnit], resume: bool
-) -> tuple[JobManifest, list[str]]:
-    """The job's manifest, a new one in a new ``out_dir`` or the checked one of the job to resume, and
-    what the user should be told about it (units that must be done again)."""
-    if not resume or _starts_fresh(out_dir):
-        if resume:
-            _probe_writable(out_dir)
-            remove_strays(out_dir, keep=set())
-            for tmp in out_dir.glob(f".{PROGRESS_JSON}.*.tmp"):
-                tmp.unlink()
-        else:
-            prepare_out_dir(out_dir)
-        return JobManifest(fingerprint, len(units)), []
-    try:
-        manifest = JobManifest.load(out_dir)
-    except ManifestError as exc:
-        raise JobError(f"cannot resume the job in {out_dir}: {exc}") from exc
-    changed = difference(manifest.fingerprint, fingerprint)
-    if changed:
-        raise JobError(
-            f"cannot resume the job in {out_dir}: {changed}; rerun with the inputs and settings it was "
-            "started with, or choose a new --out"
-        )
-    if manifest.units_total != len(units):
-        raise JobError(
-            f"cannot resume the job in {out_dir}: it had {manifest.units_total} units of work, this "
-            f"drive gives {len(units)}; choose a new --out"
-        )
-    _probe_writable(out_dir)
-    for tmp in out_dir.glob(".*.tmp"):  # a file being written when the job was killed
-        tmp.unlink()
-    if manifest.complete:
-        return manifest, []
-    notes = []
-    for number, done in sorted(manifest.done.items()):
-        unit = units[number] if number < len(units) else None
-        same = unit is not None and (unit.source, unit.topic, unit.start, unit.stop) == (
-            done.source, done.topic, done.start, done.stop,
-        )  # fmt: skip
-        problem = None if same else "it is not the unit this drive has under that number"
-        problem = problem or part_problem(out_dir, done)
-        if problem:
-            notes.append(f"warning: unit of work {number} is done again: {problem}")
-            del manifest.done[number]
-    remove_strays(out_dir, keep=set(manifest.done))
-    for name in (FRAMES_PARQUET, ANNOTATED_MCAP):  # a merge that was cut short
-        (out_dir / f"{name}.partial").unlink(missing_ok=True)
-    return manifest, notes
 
 
 # -- frames ---------------------------------------------------------------------------------------------
@@ -477,7 +332,7 @@ def run_job(config: JobConfig, *, resume: bool = False) -> JobResult:
         raise JobError(str(exc)) from exc
     with drive:
         if resume:
-            _starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
+            starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
         else:
             check_new_out_dir(out_dir)
         try:
@@ -491,7 +346,7 @@ def run_job(config: JobConfig, *, resume: bool = False) -> JobResult:
         except (OSError, ReportsError) as exc:
             raise JobError(f"cannot read the inputs and checkpoints to identify the job: {exc}") from exc
         try:
-            manifest, notes = _open_job(out_dir, fingerprint, units, resume)
+            manifest, notes = open_job(out_dir, fingerprint, units, resume)
         except OSError as exc:  # clearing what a killed job left: permissions changed since?
             raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
         todo = [n for n in range(len(units)) if n not in manifest.done]

@@ -19,9 +19,11 @@ import numpy as np
 from reports.assemble import fused_record
 from reports.errors import OutputReadError, ReportsError
 from reports.job_config import JobConfig
+from reports.job_dir import prepare_out_dir
+from reports.job_result import JobError, JobResult
 from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET, DriveOutputs
 from reports.parquet_reader import StoredMasks, iter_masks, open_frames
-from reports.pipeline import RUN_JSON, JobError, JobResult, prepare_out_dir
+from reports.pipeline import RUN_JSON
 from reports.progress import Progress
 from reports.records import FrameRecord
 from reports.report import build_report
