@@ -298,6 +298,16 @@ def _records(
     return records
 
 
+def _write_records(writer: Any, records: Sequence[RawRecord], typestore: Any) -> None:
+    """Write records through a rosbags writer, one connection per (topic, type)."""
+    conns: dict[tuple[str, str], Any] = {}
+    for rec in records:
+        key = (rec.topic, rec.msgtype)
+        if key not in conns:
+            conns[key] = writer.add_connection(rec.topic, rec.msgtype, typestore=typestore)
+        writer.write(conns[key], rec.log_time_ns, rec.data)
+
+
 def write_ros1_bag(
     path: Path,
     streams: ImageStream | Iterable[ImageStream],
@@ -314,12 +324,7 @@ def write_ros1_bag(
     if chunk_threshold:
         writer.chunk_threshold = chunk_threshold
     with writer:
-        conns: dict[tuple[str, str], Any] = {}
-        for rec in records:
-            key = (rec.topic, rec.msgtype)
-            if key not in conns:
-                conns[key] = writer.add_connection(rec.topic, rec.msgtype, typestore=ROS1_STORE)
-            writer.write(conns[key], rec.log_time_ns, rec.data)
+        _write_records(writer, records, ROS1_STORE)
     return path
 
 
@@ -334,12 +339,7 @@ def write_ros2_bag(
     records = _records(streams, extra, ros1=False)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Ros2Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns: dict[tuple[str, str], Any] = {}
-        for rec in records:
-            key = (rec.topic, rec.msgtype)
-            if key not in conns:
-                conns[key] = writer.add_connection(rec.topic, rec.msgtype, typestore=ROS2_STORE)
-            writer.write(conns[key], rec.log_time_ns, rec.data)
+        _write_records(writer, records, ROS2_STORE)
     return path
 
 
