@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Process recorded drives into road confidence maps: ``python run_batch.py INPUT... --out DIR``.
 
-Only parses arguments and calls ``reports.pipeline.run_job`` (or ``reports.refuse.refuse_job`` for
-``--refuse``); see README.md for the outputs and their schema.
+Only parses arguments and calls ``job.run_job`` (or ``job.rerun_fusion`` for ``--rerun-fusion``); see
+README.md for the outputs and their schema.
 """
 
 from __future__ import annotations
@@ -67,9 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="weight of a region: its solidity / N (the paper) or 1 / N (the older method)")
     add("--max-lanes", type=int, default=3, metavar="N",
         help="flag frames where LaneNet finds more lanes than the road can have (default: 3)")
-    add("--refuse", type=Path, metavar="FROM_DIR",
+    add("--rerun-fusion", type=Path, metavar="FROM_DIR",
         help="re-run post-processing and fusion from FROM_DIR's stored masks, without the networks "
         "(no INPUT; the fusion settings above apply)")
+    add("--refuse", type=Path, metavar="FROM_DIR", dest="refuse_alias", help=argparse.SUPPRESS)
     add("--quiet", action="store_true", help="print nothing but errors")
     return p  # fmt: skip
 
@@ -82,19 +83,21 @@ def _terminated(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.refuse is not None and args.paths:
-        parser.error("--refuse reads FROM_DIR's outputs; give no INPUT with it")
+    if args.refuse_alias is not None:
+        print("run_batch.py: warning: --refuse is deprecated and will go in the next release; use "
+              "--rerun-fusion FROM_DIR", file=sys.stderr)  # fmt: skip
+        args.rerun_fusion = args.rerun_fusion or args.refuse_alias
+    if args.rerun_fusion is not None and args.paths:
+        parser.error("--rerun-fusion reads FROM_DIR's outputs; give no INPUT with it")
     # Imported after parsing, so that --help and usage errors are instant.
     from fusion.config import FusionConfig
     from inference.config import InferenceConfig
     from ingest.config import IngestConfig
+    from job import JobConfig, JobError, JobStopped, rerun_fusion, run_job
     from postproc.config import PostprocConfig
-    from reports.job_config import JobConfig
-    from reports.pipeline import JobError, JobStopped, run_job
-    from reports.refuse import refuse_job
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
-    if args.refuse is None and not args.paths:
+    if args.rerun_fusion is None and not args.paths:
         from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
 
         if not args.quiet:
@@ -105,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         config = JobConfig(
             inputs=tuple(Path(p) for p in args.paths),
             out_dir=args.out,
-            ingest=config_from_args(args, IngestConfig(batch_size=max(args.batch_size or 4, 4))),
+            ingest=config_from_args(args, IngestConfig()),
             inference=InferenceConfig(
                 **{k: v for k, v in weights.items() if v is not None},
                 device=args.device,
@@ -121,12 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as exc:
         parser.error(str(exc))
-    if args.refuse is not None and args.resume:
-        parser.error("--resume continues a job of the networks; --refuse jobs are rerun from scratch")
+    if args.rerun_fusion is not None and args.resume:
+        parser.error("--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch")
     previous = signal.signal(signal.SIGTERM, _terminated)  # systemd, timeout, kill: stop as on Ctrl-C
     try:
-        if args.refuse is not None:
-            result = refuse_job(args.refuse, config)
+        if args.rerun_fusion is not None:
+            result = rerun_fusion(args.rerun_fusion, config)
         else:
             result = run_job(config, resume=args.resume)
     except JobStopped as exc:
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run_batch.py: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        if args.refuse is not None:
+        if args.rerun_fusion is not None:
             print("run_batch.py: interrupted; the outputs are incomplete", file=sys.stderr)
         else:
             print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume "

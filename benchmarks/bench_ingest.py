@@ -71,7 +71,7 @@ def _child(mode: str, path: str) -> None:
                 image = message_to_cvimage(reader.deserialize(raw, conn.msgtype), "bgr8")
                 count += image.shape[0] > 0
     else:
-        with open_drive([path], IngestConfig(batch_size=4, prefetch_batches=2)) as drive:
+        with open_drive([path], IngestConfig(prefetch_batches=2)) as drive:
             if mode == "frames":
                 for frame in drive.frames():
                     count += frame.ok

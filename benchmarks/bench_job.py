@@ -1,12 +1,12 @@
 """End-to-end frames/s of the batch job on the real TuSimple clip, against the networks alone.
 
-Measured in one run, alternated, on the same frames: the floor is the two networks' forward passes
-(``NetworkRunner._forward`` at the runner's own batch size, no clustering), and the job is ``run_job`` on
-ROS1 bags of the clip (decode, pre-processing, forward, clustering, post-processing, fusion, PNG/JPEG
-encoding, Parquet/MCAP parts, merge, run.json, report). The job runs on the clip once (20 frames) and
-three times over (60 frames): the difference is the steady per-frame cost without the fixed start-up
-and report costs, and ``1 - floor / steady`` is the share of a frame's wall time that is not network
-forward. Usage: ``python benchmarks/bench_job.py [--repeat 2] [--threads N]``.
+Measured in one run, alternated, on the same frames: the floor is the two networks' forward passes (both
+networks' ``Predictor.forward`` at the runner's own batch size, no clustering), and the job is
+``run_job`` on ROS1 bags of the clip (decode, pre-processing, forward, clustering, post-processing,
+fusion, PNG/JPEG encoding, Parquet/MCAP parts, merge, run.json, report). The job runs on the clip once
+(20 frames) and three times over (60 frames): the difference is the steady per-frame cost without the
+fixed start-up and report costs, and ``1 - floor / steady`` is the share of a frame's wall time that is
+not network forward. Usage: ``python benchmarks/bench_job.py [--repeat 2] [--threads N]``.
 """
 
 from __future__ import annotations
@@ -20,14 +20,14 @@ import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from inference.config import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
-from reports.job_config import JobConfig  # noqa: E402
-from reports.pipeline import run_job  # noqa: E402
+from job import JobConfig, run_job  # noqa: E402
 from tests.bagmaker import ImageStream, write_ros1_bag  # noqa: E402
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
@@ -59,11 +59,16 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         short = write_ros1_bag(Path(tmp) / "clip20.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
         long = write_ros1_bag(Path(tmp) / "clip60.bag", ImageStream("/camera/image_raw", frames * 3, "bgr8"))
-        runner._forward(frames[:batch])  # warm-up
+
+        def forward(images: list[np.ndarray]) -> None:
+            runner.segmenter.forward(images)
+            runner.lane_detector.forward(images)
+
+        forward(frames[:batch])  # warm-up
         for r in range(args.repeat):
             t0 = time.perf_counter()
             for i in range(0, len(frames), batch):
-                runner._forward(frames[i : i + batch])
+                forward(frames[i : i + batch])
             floor = (time.perf_counter() - t0) / len(frames)
             job20 = _job_s(short, Path(tmp) / f"a{r}", inference)
             job60 = _job_s(long, Path(tmp) / f"b{r}", inference)

@@ -31,13 +31,13 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import reports.manifest  # noqa: E402
+import job.drive_job as drive_job  # noqa: E402
+import job.manifest  # noqa: E402
 import reports.mcap_writer  # noqa: E402
 import reports.parquet_writer  # noqa: E402
-import reports.pipeline as pipeline  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
-from reports.job_config import JobConfig  # noqa: E402
-from reports.parts import PARTS_DIR  # noqa: E402
+from job import JobConfig  # noqa: E402
+from job.workdir import PARTS_DIR  # noqa: E402
 from tests.bagmaker import ImageStream, write_ros1_bag  # noqa: E402
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
@@ -91,9 +91,9 @@ def main() -> None:
     # the writers bind replace_durably at import: wrap it in each module that renames parts into place
     for module in (reports.parquet_writer, reports.mcap_writer):
         module.replace_durably = _part_renames(spent, module.replace_durably)  # type: ignore[attr-defined]
-    reports.manifest.JobManifest.save = _timed(spent, "progress.json", reports.manifest.JobManifest.save)
-    pipeline.merge_frames = _timed(spent, "merge parquet", pipeline.merge_frames)
-    pipeline.merge_annotated = _timed(spent, "merge mcap", pipeline.merge_annotated)
+    job.manifest.JobManifest.save = _timed(spent, "progress.json", job.manifest.JobManifest.save)
+    drive_job.merge_frames = _timed(spent, "merge parquet", drive_job.merge_frames)
+    drive_job.merge_annotated = _timed(spent, "merge mcap", drive_job.merge_annotated)
     with tempfile.TemporaryDirectory() as tmp:
         bag = write_ros1_bag(Path(tmp) / "clip.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
         config = JobConfig(
@@ -101,23 +101,23 @@ def main() -> None:
             progress="quiet",
         )  # fmt: skip
         t0 = time.perf_counter()
-        result = pipeline.run_job(config)
+        result = drive_job.run_job(config)
         job_s = time.perf_counter() - t0
         bookkeeping = dict(spent)
 
         # a crash after the last unit: every part is there, nothing is merged
         stopped = replace(config, out_dir=Path(tmp) / "stopped")
-        finish = pipeline.finish_job
+        finish = drive_job.DriveJob.finish
 
         def crash(*args: Any, **kwargs: Any) -> Any:
             raise _Stop
 
-        pipeline.finish_job = crash
+        drive_job.DriveJob.finish = crash  # type: ignore[method-assign]
         with contextlib.suppress(_Stop):
-            pipeline.run_job(stopped)
-        pipeline.finish_job = finish
+            drive_job.run_job(stopped)
+        drive_job.DriveJob.finish = finish  # type: ignore[method-assign]
         t0 = time.perf_counter()
-        pipeline.run_job(stopped, resume=True)
+        drive_job.run_job(stopped, resume=True)
         resume_s = time.perf_counter() - t0
     total = sum(bookkeeping.values())
     print(

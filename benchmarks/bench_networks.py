@@ -38,8 +38,9 @@ from inference.config import InferenceConfig, shared_models_dir  # noqa: E402
 from inference.formats import EXTERNAL_FORMATS, match_state_dict  # noqa: E402
 from inference.meanshift import cluster_lane_pixels  # noqa: E402
 from inference.meta import build_model  # noqa: E402
+from inference.predictor import LaneHead, SegmentationHead  # noqa: E402
 from inference.preprocess import preprocess  # noqa: E402
-from inference.runner import LanePredictor, NetworkRunner, SegmentationPredictor  # noqa: E402
+from inference.runner import NetworkRunner  # noqa: E402
 
 FRAMES = (
     "frames/aveiro/aveiro_street.jpg",
@@ -103,7 +104,7 @@ def weights_as_stored(path: Path) -> torch.nn.Module:
 
 def bench_network(name: str, path: Path, images: list[np.ndarray], args: argparse.Namespace) -> list[dict]:
     loaded = load_model(path)
-    wrap_ours = SegmentationPredictor if name == "enet" else LanePredictor
+    wrap_ours = SegmentationHead if name == "enet" else LaneHead
     wrap_ref = ReferenceSegmentation if name == "enet" else ReferenceLanes
     ours = wrap_ours(loaded.model).eval()
     reference = wrap_ref(weights_as_stored(path)).eval()

@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from inference.config import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
+from postproc.config import PostprocConfig  # noqa: E402
 from tests.job_support import all_lanes_checkpoint  # noqa: E402
 
 FRAME = "frames/tusimple/clip_0601_1494452927854312215/20.jpg"
@@ -58,7 +59,7 @@ def main() -> None:
         real = NetworkRunner(base).run([image])[0]
         bad = NetworkRunner(replace(base, lanenet_weights=lanes)).run([image])[0]
     rows = {}
-    horizon = round(base.horizon_fraction * 256)
+    horizon = round(PostprocConfig().horizon_fraction * 256)
     pixels = {name: int(o.lanenet_binary[horizon:].sum()) for name, o in (("real", real), ("all lanes", bad))}
     runs = [
         ("real frame, default cap", real, base),

@@ -42,7 +42,7 @@ from reports.mcap_writer import McapAnnotatedWriter  # noqa: E402
 from reports.outputs import DriveOutputs  # noqa: E402
 from reports.parquet_writer import ParquetFramesWriter  # noqa: E402
 from reports.row import png_row  # noqa: E402
-from tests.test_reports_support import clip_drive  # noqa: E402
+from tests.recordmaker import clip_drive  # noqa: E402
 
 
 def shared_dir() -> Path | None:

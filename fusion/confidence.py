@@ -1,25 +1,55 @@
 """The confidence map: C = sum over regions of w_i * P_i (paper, section 3.5).
 
-Each algorithm's regions are laid down with a per-pixel maximum before the algorithms are summed. For
-disjoint regions (ENet's connected components, lanes that only touch) this is exactly the paper's sum;
-where one algorithm's own regions overlap (the shared edge of two adjacent lanes, crossing lines) it
-keeps that algorithm from voting twice for the same pixel. As every w_i <= 1/N and at most N algorithms
-add, the map stays in [0, 1].
+Each region's mask is brought to the map's resolution (nearest neighbour), its solidity s_i measured
+there, and it weighs w_i = s_i / N, N the number of algorithms taking part ("solidity", the paper),
+or 1 / N ("uniform", the older method). Each algorithm's regions are laid down with a per-pixel
+maximum before the algorithms are summed. For disjoint regions (ENet's connected components, lanes
+that only touch) this is exactly the paper's sum; where one algorithm's own regions overlap (the
+shared edge of two adjacent lanes, crossing lines) it keeps that algorithm from voting twice for the
+same pixel. As every w_i <= 1/N and at most N algorithms add, the map stays in [0, 1].
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import cv2
 import numpy as np
 
 from fusion.config import DEFAULT_FUSION, FusionConfig
-from fusion.errors import FusionInputError
-from fusion.resize import to_output
+from fusion.errors import FusionConfigError, FusionInputError
 from fusion.solidity import solidity
 from fusion.stats import RegionStat
-from fusion.weights import region_weight
 from postproc.region import Region
+
+
+def to_output(mask: np.ndarray, output_size: tuple[int, int]) -> np.ndarray:
+    """``mask`` (bool H×W) resized to ``output_size`` (width, height) with nearest-neighbour."""
+    width, height = output_size
+    if mask.shape == (height, width):
+        return mask
+    resized = cv2.resize(mask.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
+    return resized.view(np.bool_)
+
+
+def scale_points(
+    points: np.ndarray, source_shape: tuple[int, ...], output_size: tuple[int, int]
+) -> np.ndarray:
+    """(K, 2) (x, y) pixel coordinates of an H×W source mapped to the map's pixels (centres aligned)."""
+    height, width = source_shape[:2]
+    scale = np.array([output_size[0] / width, output_size[1] / height], np.float32)
+    return ((np.asarray(points, np.float32) + 0.5) * scale - 0.5).astype(np.float32)
+
+
+def region_weight(solidity: float, n_representations: int, rule: str = "solidity") -> float:
+    """w_i = s_i / N ("solidity", the paper) or 1 / N ("uniform", the older method); 0 when N = 0."""
+    if n_representations <= 0:
+        return 0.0
+    if rule == "solidity":
+        return solidity / n_representations
+    if rule == "uniform":
+        return 1.0 / n_representations
+    raise FusionConfigError(f"unknown fusion rule {rule!r}; use 'solidity' or 'uniform'.")
 
 
 def _region_mask(region: object, name: str) -> np.ndarray:

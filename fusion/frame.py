@@ -1,123 +1,107 @@
-"""One call per frame for the batch job: ENet + LaneNet masks in, confidence map + statistics out.
+"""One call per frame: the algorithms' detections in, the confidence map with its statistics out.
 
-Also what "re-run fusion from stored masks" uses, since its inputs are exactly the stored masks.
+``fuse_frame(inputs, algorithms)`` runs each algorithm on the frame's inputs (the batch job passes the
+networks' masks; the re-fusion passes the masks stored in ``frames.parquet``), sums their regions
+into the map and keeps what there is to draw, in the map's pixels.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from fusion.confidence import confidence_map, count_representations
+from fusion.algorithms import ENET, LANENET, Detection, RoadAlgorithm, paper_algorithms
+from fusion.confidence import confidence_map, count_representations, scale_points
 from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.errors import FusionInputError
-from fusion.resize import scale_points
 from fusion.stats import FrameStats
-from postproc.config import DEFAULT_POSTPROC, PostprocConfig
 from postproc.errors import PostprocError
-from postproc.pipeline import LaneResult, enet_regions, lanenet_lanes
-from postproc.region import Region
 
-ENET = "enet"
-LANENET = "lanenet"
+#: Per algorithm, in the order they ran: a list of (K, 2) float32 (x, y) point arrays.
+Geometry = dict[str, list[np.ndarray]]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class FusedFrame:
-    """The fused result of one frame. All geometry is (x, y) float32 in pixels of ``confidence``.
+    """The fused result of one frame.
 
-    ``geometry_at(width, height)`` gives it in the camera image's pixels, for drawing.
-    ``timings_ms`` holds the milliseconds spent in ``"postproc"`` and in ``"fusion"``.
+    ``outlines``: each algorithm's region outlines, in the order of its regions; ``lines``: the lines
+    each drew its regions from (LaneNet's lane lines, left to right). Both are in pixels of
+    ``confidence``; ``geometry_at(width, height)`` gives them in the camera image's pixels, for drawing.
+    ``timings_ms`` holds the milliseconds spent in ``"postproc"`` (the algorithms) and ``"fusion"``.
     """
 
     confidence: np.ndarray
     stats: FrameStats
-    road_outlines: list[np.ndarray] = field(default_factory=list)
-    lane_lines: list[np.ndarray] = field(default_factory=list)
-    lane_polygons: list[np.ndarray] = field(default_factory=list)
-    timings_ms: dict[str, float] = field(default_factory=dict)
+    outlines: Geometry
+    lines: Geometry
+    timings_ms: dict[str, float]
 
-    def geometry_at(
-        self, width: int, height: int
-    ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-        """Road outlines, lane lines and lane polygons in pixels of a ``width``×``height`` image."""
+    def geometry_at(self, width: int, height: int) -> tuple[Geometry, Geometry]:
+        """``outlines`` and ``lines`` in pixels of a ``width``×``height`` image."""
         shape, size = self.confidence.shape, (width, height)
 
-        def scaled(group: list[np.ndarray]) -> list[np.ndarray]:
-            return [scale_points(points, shape, size) for points in group]
+        def scaled(geometry: Geometry) -> Geometry:
+            return {name: [scale_points(p, shape, size) for p in group] for name, group in geometry.items()}
 
-        return scaled(self.road_outlines), scaled(self.lane_lines), scaled(self.lane_polygons)
+        return scaled(self.outlines), scaled(self.lines)
 
 
-def _lane_geometry(
-    lanes: LaneResult, output_size: tuple[int, int]
-) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    shape = lanes.instances.shape
-    strips = [scale_points(line.row_strip(), shape, output_size) for line in lanes.lines]
-    polygons = [scale_points(polygon.vertices, shape, output_size) for polygon in lanes.polygons]
-    return strips, polygons
+def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
+    missing = [need for need in algorithm.needs if need not in inputs]
+    if missing:
+        raise FusionInputError(f"algorithm {algorithm.name!r} needs {missing[0]!r}, which this frame lacks.")
+    try:
+        return algorithm.detect(inputs)
+    except PostprocError as error:
+        raise FusionInputError(str(error)) from None
 
 
 def fuse_frame(
-    enet_road: np.ndarray | None,
-    lanenet_instances: np.ndarray | None,
-    postproc_config: PostprocConfig = DEFAULT_POSTPROC,
-    fusion_config: FusionConfig = DEFAULT_FUSION,
-    extra: Mapping[str, Sequence[Region]] | None = None,
+    inputs: Mapping[str, Any],
+    algorithms: Sequence[RoadAlgorithm] | None = None,
+    config: FusionConfig = DEFAULT_FUSION,
 ) -> FusedFrame:
-    """Post-process both networks' outputs and fuse them into one confidence map with its statistics.
+    """Run ``algorithms`` (default: the paper's two) on one frame's ``inputs`` and fuse their regions.
 
-    ``enet_road``: ENet's road mask, bool or 0/1 integers (any size, 512×1024 in the batch job; use
-    ``postproc.road_mask`` on train ids). ``lanenet_instances``: LaneNet's instance map (uint8, 0 = none,
-    k+1 = line k). ``None`` means that network did not run for this frame and takes no part in N.
-    ``extra``: regions of further algorithms by name, summed in like the other two.
-    Raises ``FusionInputError`` (one sentence) for unusable input.
+    ``inputs`` maps names to what the algorithms need: ``"enet_road"`` (ENet's road mask, bool or 0/1
+    integers, any size; use ``postproc.road_mask`` on train ids), ``"lanenet_instances"`` (uint8, 0 =
+    none, k+1 = line k), ``"image"`` (the BGR frame). Raises ``FusionInputError`` (one sentence) for
+    unusable input or clashing algorithm names.
     """
-    representations: dict[str, list[Region]] = {}
-    road_outlines: list[np.ndarray] = []
-    lane_lines: list[np.ndarray] = []
-    lane_polygons: list[np.ndarray] = []
-    n_lines = 0
+    algorithms = paper_algorithms() if algorithms is None else algorithms
     start = time.perf_counter()
-    try:
-        if enet_road is not None:
-            regions = enet_regions(enet_road, postproc_config, source=ENET)
-            representations[ENET] = regions
-            size = fusion_config.output_size
-            road_outlines = [scale_points(r.outline, r.mask.shape, size) for r in regions]
-        if lanenet_instances is not None:
-            lanes = lanenet_lanes(lanenet_instances, postproc_config)
-            representations[LANENET] = lanes.regions(LANENET)
-            lane_lines, lane_polygons = _lane_geometry(lanes, fusion_config.output_size)
-            n_lines = len(lanes.lines)
-    except PostprocError as error:
-        raise FusionInputError(str(error)) from None
-    for name, regions in (extra or {}).items():
-        if name in representations:
-            raise FusionInputError(f"an extra algorithm is named {name!r}, which is already taking part.")
-        representations[name] = list(regions)
-
+    detections: dict[str, Detection] = {}
+    for algorithm in algorithms:
+        if algorithm.name in detections:
+            raise FusionInputError(f"two algorithms are both named {algorithm.name!r}; names must be unique.")
+        detections[algorithm.name] = _detect(algorithm, inputs)
     postproc_done = time.perf_counter()
-    confidence, region_stats = confidence_map(representations, fusion_config)
-    n_lanes = len(lane_polygons)
+    size = config.output_size
+    outlines = {n: [scale_points(r.outline, d.shape, size) for r in d.regions] for n, d in detections.items()}
+    lines = {n: [scale_points(line, d.shape, size) for line in d.lines] for n, d in detections.items()}
+    representations = {n: d.regions for n, d in detections.items()}
+    confidence, region_stats = confidence_map(representations, config)
     positive = np.count_nonzero(confidence > 0)
+    enet, lanenet = detections.get(ENET), detections.get(LANENET)
     stats = FrameStats(
-        enet_regions=len(representations.get(ENET, [])),
-        lanenet_lines=n_lines,
-        lanenet_lanes=n_lanes,
-        n_representations=count_representations(representations, fusion_config.count_empty),
+        enet_regions=len(enet.regions) if enet else 0,
+        lanenet_lines=len(lanenet.lines) if lanenet else 0,
+        lanenet_lanes=len(lanenet.regions) if lanenet else 0,
+        n_representations=count_representations(representations, config.count_empty),
         regions=tuple(region_stats),
         confidence_mean=float(confidence.mean(dtype=np.float64)),
         confidence_max=float(confidence.max()),
         confidence_nonzero=float(positive / confidence.size),
         has_map=bool(positive),
-        over_lane_limit=n_lanes > postproc_config.max_lanes,
+        over_lane_limit=bool(lanenet and lanenet.over_limit),
     )
     timings = {
         "postproc": 1e3 * (postproc_done - start),
         "fusion": 1e3 * (time.perf_counter() - postproc_done),
     }
-    return FusedFrame(confidence, stats, road_outlines, lane_lines, lane_polygons, timings)
+    return FusedFrame(confidence, stats, outlines, lines, timings)

@@ -1,42 +1,45 @@
-"""ENet and LaneNet: models, checkpoints, pre-processing, batched runner and lane clustering.
+"""ENet and LaneNet: models, checkpoints, pre-processing, one predictor per network, the batched runner
+and lane clustering.
 
-The main names are importable from here (``from inference import NetworkRunner``); they are loaded on
-first use, so importing ``inference.config`` alone stays light.
+``NetworkRunner`` runs both networks on a job's frames; a ``Predictor`` runs one of them (the
+evaluation and the benchmarks); ``load_model`` reads a checkpoint (untrusted: ``weights_only``).
 """
 
-from __future__ import annotations
+from inference.checkpoints import LoadedModel, convert_checkpoint, load_model, save_checkpoint
+from inference.config import InferenceConfig
+from inference.enet import ENet, enet
+from inference.errors import CheckpointError, ConfigError, ImageError, InferenceError
+from inference.hardware import Placement
+from inference.lanenet import LaneNet, lanenet
+from inference.lanes import LaneClustering, LaneClusters
+from inference.meta import ModelMeta
+from inference.onnx_export import check_onnx, export_onnx
+from inference.predictor import Predictor
+from inference.runner import FrameOutputs, NetworkOutputs, NetworkRunner, Timings
 
-import importlib
-from typing import Any
-
-_EXPORTS = {
-    "NetworkRunner": "inference.runner",
-    "NetworkOutputs": "inference.runner",
-    "FrameOutputs": "inference.runner",
-    "Timings": "inference.runner",
-    "InferenceConfig": "inference.config",
-    "LoadedModel": "inference.checkpoints",
-    "load_model": "inference.checkpoints",
-    "save_checkpoint": "inference.checkpoints",
-    "convert_checkpoint": "inference.checkpoints",
-    "ModelMeta": "inference.meta",
-    "ENet": "inference.enet",
-    "LaneNet": "inference.lanenet",
-    "enet": "inference.enet",
-    "lanenet": "inference.lanenet",
-    "export_onnx": "inference.onnx_export",
-    "check_onnx": "inference.onnx_export",
-    "InferenceError": "inference.errors",
-    "CheckpointError": "inference.errors",
-    "ImageError": "inference.errors",
-    "ConfigError": "inference.errors",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'inference' has no attribute {name!r}")
-    return getattr(importlib.import_module(module), name)
+__all__ = [
+    "CheckpointError",
+    "ConfigError",
+    "ENet",
+    "FrameOutputs",
+    "ImageError",
+    "InferenceConfig",
+    "InferenceError",
+    "LaneClustering",
+    "LaneClusters",
+    "LaneNet",
+    "LoadedModel",
+    "ModelMeta",
+    "NetworkOutputs",
+    "NetworkRunner",
+    "Placement",
+    "Predictor",
+    "Timings",
+    "check_onnx",
+    "convert_checkpoint",
+    "enet",
+    "export_onnx",
+    "lanenet",
+    "load_model",
+    "save_checkpoint",
+]

@@ -1,14 +1,18 @@
 """Loading and saving checkpoints: untrusted files read safely, formats auto-detected, mapping checked.
 
-``load_model(path)`` reads any supported file with ``torch.load(weights_only=True)`` (a file that
-needs arbitrary unpickling is refused), recognises its format from its keys (a public
+``load_model(path)`` reads any supported file once, with ``torch.load(weights_only=True)`` (a file
+that needs arbitrary unpickling is refused), recognises its format from its keys (a public
 implementation's bare state dict, see ``inference.formats``, or our own ``roadconf/v1``), builds the
-matching module and loads the checked weights. ``save_checkpoint`` writes ``roadconf/v1``: the
-weights plus architecture, layout, class names and pre-processing, in plain types only.
+matching module and loads the checked weights; the ``LoadedModel`` says where it came from (path,
+size, sha256 of those very bytes, serialisation and named format), which is what run.json records.
+``save_checkpoint`` writes ``roadconf/v1``: the weights plus architecture, layout, class names and
+pre-processing, in plain types only.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
 import pickle
 import re
@@ -27,30 +31,67 @@ from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
 
 OWN_FORMAT = "roadconf/v1"
+# torch's legacy (non-zip) serialisation starts with a pickled magic number.
+_TORCH_LEGACY_MAGIC = (0x1950A86A20F9469CFC6C).to_bytes(10, "little")
+
+
+def file_format(head: bytes, suffix: str = "") -> str:
+    """ "torch-zip", "torch-legacy", "onnx" (by ``suffix``) or "unknown", from a file's first bytes."""
+    if head.startswith(b"PK\x03\x04"):
+        return "torch-zip"
+    if head[:1] == b"\x80" and _TORCH_LEGACY_MAGIC in head[:16]:
+        return "torch-legacy"
+    if suffix.lower() == ".onnx":
+        return "onnx"
+    return "unknown"
 
 
 @dataclass(frozen=True, slots=True)
 class LoadedModel:
-    """A model in eval mode on the CPU with its metadata (``meta.preprocessing`` says how to feed it)."""
+    """A model in eval mode on the CPU with its metadata (``meta.preprocessing`` says how to feed it)
+    and the identity of the file it was read from."""
 
     model: nn.Module
     meta: ModelMeta
     path: Path
+    sha256: str = ""
+    size_bytes: int = 0
+    #: How the file is serialised ("torch-zip", "torch-legacy"); ``meta.source_format`` names its layout.
+    file_format: str = "unknown"
     subnormals_zeroed: int = 0
 
+    def describe(self) -> dict[str, object]:
+        """The checkpoint as run.json records it."""
+        return {
+            "path": str(self.path.resolve()),
+            "size_bytes": self.size_bytes,
+            "sha256": self.sha256,
+            "format": self.file_format,
+            "named_format": self.meta.source_format,
+        }
 
-def read_checkpoint(path: str | os.PathLike[str]) -> object:
-    """``torch.load(path, weights_only=True)``, with every failure turned into one clear sentence."""
-    p = Path(path)
+
+def _read_bytes(p: Path) -> bytes:
     if not p.exists():
         raise CheckpointError(f"checkpoint {p} does not exist.")
     if not p.is_file():
         raise CheckpointError(f"checkpoint {p} is not a file.")
     try:
+        return p.read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"checkpoint {p} cannot be read: {exc.strerror or exc}.") from None
+
+
+def read_checkpoint(path: str | os.PathLike[str], data: bytes | None = None) -> object:
+    """``torch.load(path, weights_only=True)`` (of ``data``, the file's bytes, when given), with every
+    failure turned into one clear sentence."""
+    p = Path(path)
+    data = _read_bytes(p) if data is None else data
+    try:
         with warnings.catch_warnings():
             # torch's note on newer pickle protocols; the file is refused or read, either way said here
             warnings.filterwarnings("ignore", message="Detected pickle protocol")
-            return torch.load(p, map_location="cpu", weights_only=True)
+            return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         raise CheckpointError(_unpickling_refusal(p, str(exc))) from None
     except Exception as exc:  # torch.load reports damage as RuntimeError, EOFError, ValueError, OSError...
@@ -158,7 +199,8 @@ def load_model(path: str | os.PathLike[str], *, arch: str | None = None) -> Load
     """Read, recognise, build and load a checkpoint; ``arch`` ("enet"/"lanenet") refuses any other model."""
     p = Path(path)
     label = f"checkpoint {p.name}"
-    meta, state, fmt = _identify(read_checkpoint(p), label)
+    data = _read_bytes(p)
+    meta, state, fmt = _identify(read_checkpoint(p, data), label)
     if arch is not None and meta.arch != arch:
         raise CheckpointError(
             f"{label} holds {meta.arch_name} weights, but {ARCHS.get(arch, arch)} weights were expected here."
@@ -167,7 +209,10 @@ def load_model(path: str | os.PathLike[str], *, arch: str | None = None) -> Load
     rename = identity_rename if fmt is None else fmt.rename_for(model)
     label = f"{label} ({meta.source_format})"
     model.load_state_dict(match_state_dict(state, model, rename, label))
-    return LoadedModel(model.eval(), meta, p, zero_subnormals(model))
+    return LoadedModel(
+        model.eval(), meta, p, hashlib.sha256(data).hexdigest(), len(data), file_format(data[:16], p.suffix),
+        zero_subnormals(model),
+    )
 
 
 def zero_subnormals(model: nn.Module) -> int:

@@ -20,6 +20,10 @@ def shared_models_dir() -> Path:
     return root / "models"
 
 
+DEFAULT_HORIZON_FRACTION = 50 / 256
+"""The original LaneNet code zeroes rows 0-49 of 256 before clustering: lines converge there and the top
+is sky. The default of ``PostprocConfig.horizon_fraction``, the one setting of the horizon."""
+
 DEMO_WEIGHTS_DIR = Path(__file__).resolve().parent / "demo_weights"
 """The project's own small demo checkpoints, trained on the synthetic generator (see its README)."""
 DEMO_ENET = DEMO_WEIGHTS_DIR / "enet_demo.pth"
@@ -36,11 +40,10 @@ class InferenceConfig:
     - ``threads``: torch CPU threads; ``None`` = every core this process may use. Set once per process.
     - ``compile``: wrap both networks in ``torch.compile`` (compiled once, at construction).
     - ``half``: float16 weights and activations; ``None`` = on for CUDA, off for CPU (not offered there).
-    - ``batch_size``: frames per forward pass (the last batch is padded to it when compiled);
+    - ``batch_size``: frames per forward pass, and per batch the job decodes (the last batch is padded
+      to it when compiled);
       ``None`` = 1 on the CPU, where bigger batches push ENet's activations out of the caches and run
       slower per frame (about 170 ms at 1 against 240-280 ms at 4 on the 2-core machine), 8 on CUDA.
-    - ``horizon_fraction``: fraction of LaneNet rows, from the top, cleared before clustering (the
-      original code clears rows 0-49 of 256).
     - ``clustering``: ``"fast"`` (vectorised mean shift) or ``"sklearn"`` (the reference).
     - ``bandwidth``: mean-shift bandwidth in embedding units (the original: 1.5).
     - ``max_cluster_points``: cap on lane pixels clustered per frame (a sample; the rest go to the
@@ -57,7 +60,6 @@ class InferenceConfig:
     compile: bool = False
     half: bool | None = None
     batch_size: int | None = None
-    horizon_fraction: float = 50 / 256
     clustering: str = "fast"
     bandwidth: float = 1.5
     max_cluster_points: int | None = 20000
@@ -73,8 +75,6 @@ class InferenceConfig:
             raise ConfigError(f"threads must be at least 1 (or None for all cores), got {self.threads}.")
         if self.batch_size is not None and self.batch_size < 1:
             raise ConfigError(f"batch_size must be at least 1, got {self.batch_size}.")
-        if not 0.0 <= self.horizon_fraction < 1.0:
-            raise ConfigError(f"horizon_fraction must be in [0, 1), got {self.horizon_fraction}.")
         if self.clustering not in CLUSTERING:
             raise ConfigError(f"clustering must be one of {', '.join(CLUSTERING)}, got {self.clustering!r}.")
         if not self.bandwidth > 0:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import torch
 
+from inference.config import InferenceConfig
 from inference.errors import ConfigError
 
 
@@ -49,3 +51,30 @@ def set_threads(threads: int | None) -> int:
     if torch.get_num_threads() != count:
         torch.set_num_threads(count)
     return count
+
+
+@dataclass(frozen=True, slots=True)
+class Placement:
+    """Where and how a job's networks run, decided once from its ``InferenceConfig``: device, precision,
+    CPU threads (set for the process) and frames per forward pass."""
+
+    device: torch.device
+    half: bool
+    threads: int
+    batch_size: int
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return torch.float16 if self.half else torch.float32
+
+    @classmethod
+    def resolve(cls, config: InferenceConfig) -> Placement:
+        """``batch_size`` None means 1 on the CPU (fastest per frame there: ENet's activations stay in
+        the caches) and 8 on CUDA."""
+        device = resolve_device(config.device)
+        return cls(
+            device=device,
+            half=resolve_half(config.half, device),
+            threads=set_threads(config.threads),
+            batch_size=config.batch_size or (8 if device.type == "cuda" else 1),
+        )

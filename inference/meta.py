@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from torch import nn
 
 from inference.enet import ENet
+from inference.errors import CheckpointError
 from inference.lanenet import LaneNet
 from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
@@ -48,6 +49,16 @@ class ModelMeta:
     @property
     def arch_name(self) -> str:
         return ARCHS.get(self.arch, self.arch)
+
+    def class_index(self, name: str) -> int:
+        """The argmax index of class ``name`` (e.g. ENet's "road"); ``CheckpointError`` when it has none."""
+        try:
+            return self.class_names.index(name)
+        except ValueError:
+            raise CheckpointError(
+                f"the {self.arch_name} checkpoint has no class {name!r} (its classes: "
+                f"{', '.join(self.class_names)})."
+            ) from None
 
 
 def build_model(meta: ModelMeta) -> nn.Module:

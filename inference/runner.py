@@ -1,31 +1,25 @@
 """The batched runner: frames in; per frame ENet classes + road, LaneNet lane mask, embedding, lane instances.
 
 Both networks are loaded once (``InferenceConfig`` says which files, device, precision, threads and
-whether to ``torch.compile``). Per batch: one resize per frame and network, one normalised tensor
-per network, one forward pass each under ``torch.inference_mode``, argmax on the device, then the
-lane pixels below the horizon are clustered per frame with mean shift (``inference.meanshift``).
+whether to ``torch.compile``), each as a ``Predictor``. Per batch: each network's forward pass, then the
+lane pixels below the horizon are clustered per frame with mean shift (``inference.lanes``).
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
-import torch
-from torch import nn
 
 from inference.checkpoints import LoadedModel, load_model
-from inference.config import InferenceConfig
+from inference.config import DEFAULT_HORIZON_FRACTION, InferenceConfig
 from inference.errors import ConfigError, ImageError
-from inference.hardware import resolve_device, resolve_half, set_threads
-from inference.meanshift import cluster_lane_pixels
-from inference.preprocess import check_image, normalise, resize_batch
+from inference.hardware import Placement
+from inference.lanes import LaneClustering, LaneClusters
+from inference.predictor import Predictor
+from inference.preprocess import check_image
 from ingest.frame import Frame
-
-ROAD_CLASS = 0  # Cityscapes train id of "road"
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,21 +32,12 @@ class Timings:
     clustering_ms: float
 
 
-class LaneClusters(NamedTuple):
-    """One frame's lane instances (uint8, cluster id + 1), their count, whether capped, and the time taken."""
-
-    instances: np.ndarray
-    n_lanes: int
-    capped: bool
-    ms: float
-
-
 @dataclass(frozen=True, slots=True)
 class NetworkOutputs:
     """What the two networks say about one frame, at their own input sizes.
 
     - ``enet_trainids``: (512, 1024) uint8 Cityscapes train ids (argmax of the 19 logits);
-      ``enet_road``: the same size, bool, train id == 0 (road).
+      ``enet_road``: the same size, bool, the checkpoint's "road" class.
     - ``lanenet_binary``: (256, 512) uint8, 1 = lane-line pixel (argmax of the binary branch, no row cleared).
     - ``lanenet_embedding``: (4, 256, 512) pixel embeddings (``InferenceConfig.embedding_dtype``).
     - ``lanenet_instances``: (256, 512) uint8, cluster id + 1 of each lane pixel below the horizon, 0 = none.
@@ -92,120 +77,41 @@ class FrameOutputs:
     error: str = ""
 
 
-def class_map(logits: torch.Tensor) -> torch.Tensor:
-    """Argmax over the class axis as uint8 (first maximum on ties).
-
-    ``max(dim=1).indices`` rather than ``argmax(dim=1)``: same result, but ~4x faster on the CPU for
-    ENet's (N, 19, 512, 1024) logits (argmax over a non-innermost axis takes a slow path).
-    """
-    return logits.max(dim=1).indices.to(torch.uint8)
-
-
-class SegmentationPredictor(nn.Module):
-    """ENet with the argmax folded in, so a compiled graph never writes the full-size logits out."""
-
-    def __init__(self, net: nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return class_map(self.net(x))
-
-
-class LanePredictor(nn.Module):
-    """LaneNet returning the binary argmax (uint8) and the embedding (float32)."""
-
-    def __init__(self, net: nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        binary, embedding = self.net(x)
-        return class_map(binary), embedding.float()
-
-
 class NetworkRunner:
-    """Runs ENet and LaneNet on batches of BGR frames; construct once per job (loading, compiling)."""
+    """Runs ENet and LaneNet on batches of BGR frames; construct once per job (loading, compiling).
 
-    def __init__(self, config: InferenceConfig | None = None) -> None:
+    ``horizon_fraction``: the share of LaneNet's rows, from the top, whose lane pixels are not clustered
+    (the batch job passes ``PostprocConfig.horizon_fraction``, which clears the same rows afterwards).
+    """
+
+    def __init__(
+        self, config: InferenceConfig | None = None, *, horizon_fraction: float = DEFAULT_HORIZON_FRACTION
+    ) -> None:
         self.config = config = config or InferenceConfig()
-        self.torch_device = resolve_device(config.device)
-        self.device = str(self.torch_device)  # "cpu" or "cuda", for reports
-        self.half = resolve_half(config.half, self.torch_device)
-        self.threads = set_threads(config.threads)
-        self.batch_size = config.batch_size or (8 if self.torch_device.type == "cuda" else 1)
+        if not 0.0 <= horizon_fraction < 1.0:
+            raise ConfigError(f"horizon_fraction must be in [0, 1), got {horizon_fraction}.")
+        self.placement = Placement.resolve(config)
         self.enet: LoadedModel = load_model(config.enet_weights, arch="enet")
         self.lanenet: LoadedModel = load_model(config.lanenet_weights, arch="lanenet")
-        self.checkpoints = {"enet": self.enet.path, "lanenet": self.lanenet.path}
-        self.dtype = torch.float16 if self.half else torch.float32
-        self._segment = self._prepare(SegmentationPredictor(self.enet.model))
-        self._lanes = self._prepare(LanePredictor(self.lanenet.model))
-        self.horizon_rows = round(config.horizon_fraction * self.lanenet.meta.preprocessing.input_size[1])
-        if config.compile:
-            self._warm_up()
+        self.road_class = self.enet.meta.class_index("road")
+        self.segmenter = Predictor(self.enet, self.placement, config.compile)
+        self.lane_detector = Predictor(self.lanenet, self.placement, config.compile)
+        self.horizon_rows = round(horizon_fraction * self.lanenet.meta.preprocessing.input_size[1])
+        self.cluster_lanes = LaneClustering(config, self.horizon_rows, self.placement.device)
 
-    def _prepare(self, module: nn.Module) -> Callable[..., object]:
-        module = module.to(self.torch_device, self.dtype).eval()
-        return torch.compile(module, dynamic=False) if self.config.compile else module
+    @property
+    def models(self) -> dict[str, LoadedModel]:
+        """The two loaded checkpoints by network name."""
+        return {"enet": self.enet, "lanenet": self.lanenet}
 
-    def _warm_up(self) -> None:
-        """Compile both graphs now, on a dummy full batch, so a job pays it once and up front."""
-        dummy = [np.zeros((8, 8, 3), dtype=np.uint8)] * self.batch_size
-        try:
-            self._forward(dummy)
-        except Exception as exc:  # inductor reports a missing compiler etc. as many exception types
-            first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
-            raise ConfigError(f"torch.compile failed ({first}); run with compile=False.") from None
+    @property
+    def device(self) -> str:
+        """"cpu" or "cuda", for reports."""
+        return str(self.placement.device)
 
-    def _sync(self) -> None:
-        if self.torch_device.type == "cuda":
-            torch.cuda.synchronize(self.torch_device)
-
-    def _forward(
-        self, images: Sequence[np.ndarray]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
-        """(trainids, binary, embeddings, [preprocess, enet, lanenet] ms per frame) for one batch."""
-        n = len(images)
-        pad = self.batch_size - n if self.config.compile else 0
-        t0 = time.perf_counter()
-        enet_in = resize_batch(images, self.enet.meta.preprocessing.input_size)
-        lane_in = resize_batch(images, self.lanenet.meta.preprocessing.input_size)
-        if pad > 0:  # a compiled graph is specialised to the batch size: pad rather than recompile
-            enet_in = np.concatenate([enet_in, np.zeros((pad, *enet_in.shape[1:]), np.uint8)])
-            lane_in = np.concatenate([lane_in, np.zeros((pad, *lane_in.shape[1:]), np.uint8)])
-        with torch.inference_mode():
-            x_enet = normalise(enet_in, self.enet.meta.preprocessing, self.torch_device, self.dtype)
-            x_lane = normalise(lane_in, self.lanenet.meta.preprocessing, self.torch_device, self.dtype)
-            self._sync()
-            t1 = time.perf_counter()
-            trainids = self._segment(x_enet)[:n].cpu().numpy()
-            t2 = time.perf_counter()
-            binary, embedding = self._lanes(x_lane)
-            binary, embedding = binary[:n].cpu().numpy(), embedding[:n].cpu().numpy()
-            t3 = time.perf_counter()
-        per_frame = [1000.0 * dt / n for dt in (t1 - t0, t2 - t1, t3 - t2)]
-        return trainids, binary, embedding, per_frame
-
-    def cluster_lanes(self, embedding: np.ndarray, binary: np.ndarray) -> LaneClusters:
-        """Lane instances of one frame: LaneNet's lane pixels below the horizon, clustered by embedding.
-
-        An empty lane mask gives zero lines and an all-zero instance map.
-        """
-        t0 = time.perf_counter()
-        mask = binary == 1
-        mask[: self.horizon_rows] = False
-        result = cluster_lane_pixels(
-            embedding,
-            mask,
-            bandwidth=self.config.bandwidth,
-            method=self.config.clustering,
-            max_points=self.config.max_cluster_points,
-            seed=self.config.seed,
-            # on a GPU run, cluster there too; on the CPU the mean shift's own default applies
-            **({"device": self.torch_device} if self.torch_device.type == "cuda" else {}),
-        )
-        ms = 1000.0 * (time.perf_counter() - t0)
-        return LaneClusters(result.instances, int(result.centers.shape[0]), bool(result.capped), ms)
+    @property
+    def batch_size(self) -> int:
+        return self.placement.batch_size
 
     def run(self, images: Sequence[np.ndarray]) -> list[NetworkOutputs]:
         """Outputs for each BGR uint8 image (any size; resized to each network's input, never cropped).
@@ -219,20 +125,25 @@ class NetworkRunner:
         keep = np.float16 if self.config.embedding_dtype == "float16" else np.float32
         for start in range(0, len(images), self.batch_size):
             batch = images[start : start + self.batch_size]
-            trainids, binary, embedding, (pre_ms, enet_ms, lane_ms) = self._forward(batch)
+            enet = self.segmenter.forward(batch)
+            lanes = self.lane_detector.forward(batch)
+            (trainids,), (binary, embedding) = enet.arrays, lanes.arrays
             for i, image in enumerate(batch):
-                instances, n_lanes, capped, cluster_ms = self.cluster_lanes(embedding[i], binary[i])
+                clusters: LaneClusters = self.cluster_lanes(embedding[i], binary[i])
                 outputs.append(
                     NetworkOutputs(
                         enet_trainids=trainids[i],
-                        enet_road=trainids[i] == ROAD_CLASS,
+                        enet_road=trainids[i] == self.road_class,
                         lanenet_binary=binary[i],
                         lanenet_embedding=embedding[i].astype(keep, copy=False),
-                        lanenet_instances=instances,
-                        n_lanes=n_lanes,
-                        cluster_capped=capped,
+                        lanenet_instances=clusters.instances,
+                        n_lanes=clusters.n_lanes,
+                        cluster_capped=clusters.capped,
                         image_size=(int(image.shape[1]), int(image.shape[0])),
-                        timings=Timings(pre_ms, enet_ms, lane_ms, cluster_ms),
+                        timings=Timings(
+                            enet.preprocess_ms + lanes.preprocess_ms, enet.forward_ms, lanes.forward_ms,
+                            clusters.ms,
+                        ),
                     )
                 )
         return outputs

@@ -24,9 +24,8 @@ class IngestConfig:
         end_s: end of the time window, seconds from the drive's start (exclusive); ``None`` = to the end.
         every: stride: keep frames whose index is a multiple of ``every`` (indices stay those of the
             full topic, so ``every=2`` gives 0, 2, 4, ...).
-        batch_size: frames per batch from ``Drive.batches``.
-        prefetch_batches: depth of the bounded queue between the decode thread and the consumer; peak
-            memory is about ``(prefetch_batches + 2) * batch_size`` frames.
+        prefetch_batches: depth of the bounded queue between the decode thread and the consumer of
+            ``Drive.batches``; peak memory is about ``(prefetch_batches + 2) * batch_size`` frames.
         max_pixels: largest image (width x height) decoded; bigger ones become ``bad_size`` records
             rather than exhausting memory on a corrupt header. Default: 8K UHD (7680 x 4320), more
             than any car camera records; a JPEG or PNG is checked against it from its header, before
@@ -40,7 +39,6 @@ class IngestConfig:
     start_s: float | None = None
     end_s: float | None = None
     every: int = 1
-    batch_size: int = 4
     prefetch_batches: int = 2
     max_pixels: int = DEFAULT_MAX_PIXELS
     folder_fps: float = 10.0
@@ -51,8 +49,6 @@ class IngestConfig:
             object.__setattr__(self, "topics", tuple(self.topics))
         if self.every < 1:
             raise IngestConfigError(f"every must be >= 1, got {self.every}")
-        if self.batch_size < 1:
-            raise IngestConfigError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.prefetch_batches < 1:
             raise IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}")
         if self.max_pixels < 1:

@@ -6,6 +6,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 
+from ingest.accounting import account_frames
 from ingest.bag_source import open_ros1, open_ros2
 from ingest.config import IngestConfig
 from ingest.detect import detect_kind
@@ -188,12 +189,23 @@ class Drive:
         for path, source in self._sources.items():
             yield from read_frames(source, self.ranges(path), every, max_pixels)
 
-    def batches(self, unit: WorkUnit | None = None, batch_size: int | None = None) -> Iterator[list[Frame]]:
-        """``frames(unit)`` in lists of ``batch_size``, decoded ahead by a thread (bounded queue)."""
-        if unit is not None:
+    def accounted_frames(self, unit: WorkUnit) -> Iterator[Frame]:
+        """``frames(unit)`` held to ingest's promise: every selected message of the unit exactly once, in
+        index order (see ``ingest.accounting``); raises ``AccountingError`` on a reader bug."""
+        record_time = lambda i: self.record_time_ns(unit.source, unit.topic, i)  # noqa: E731
+        return account_frames(self.frames(unit), unit, self.config.every, record_time)
+
+    def batches(self, unit: WorkUnit | None = None, batch_size: int = 4) -> Iterator[list[Frame]]:
+        """``frames(unit)`` in lists of ``batch_size`` (a unit's accounted, see ``accounted_frames``),
+        decoded ahead by a thread (bounded queue). The consumer picks the size: a network's batch."""
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if unit is None:
+            make = self.frames
+        else:
             self._unit_ranges(unit)  # fail here, not in the thread, on a unit of another drive
-        size = batch_size or self.config.batch_size
-        return prefetch_batches(lambda: self.frames(unit), size, self.config.prefetch_batches)
+            make = lambda: self.accounted_frames(unit)  # noqa: E731
+        return prefetch_batches(make, batch_size, self.config.prefetch_batches)
 
     def close(self) -> None:
         """Close every source."""

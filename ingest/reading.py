@@ -29,16 +29,18 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
         d = source.decode(raw, max_pixels)
     except FrameError as err:
         return Frame(
-            source.path, raw.topic, index, err.stamp_ns, raw.log_time_ns, err.encoding,
-            err.width, err.height, None, err.status, str(err),
-        )  # fmt: skip
+            source=source.path, topic=raw.topic, index=index, stamp_ns=err.stamp_ns,
+            log_time_ns=raw.log_time_ns, encoding=err.encoding, width=err.width, height=err.height,
+            status=err.status, error=str(err),
+        )
     except Exception as err:  # whatever else a malformed message trips over is its own record too
         return Frame(
-            source.path, raw.topic, index, 0, raw.log_time_ns, "", 0, 0, None,
-            status.DECODE_ERROR, f"{type(err).__name__}: {err}",
-        )  # fmt: skip
+            source=source.path, topic=raw.topic, index=index, log_time_ns=raw.log_time_ns,
+            status=status.DECODE_ERROR, error=f"{type(err).__name__}: {err}",
+        )
     return Frame(
-        source.path, raw.topic, index, d.stamp_ns, raw.log_time_ns, d.encoding, d.width, d.height, d.image
+        source=source.path, topic=raw.topic, index=index, stamp_ns=d.stamp_ns, log_time_ns=raw.log_time_ns,
+        encoding=d.encoding, width=d.width, height=d.height, image=d.image,
     )
 
 
@@ -76,9 +78,9 @@ class _Reading:
         self.lost += len(missing)
         for log_time, topic, index in sorted(missing):
             yield Frame(
-                self.source.path, topic, index, 0, log_time, "", 0, 0, None, status.READ_ERROR,
-                f"message {index} of {topic} could not be read: {why}",
-            )  # fmt: skip
+                source=self.source.path, topic=topic, index=index, log_time_ns=log_time,
+                status=status.READ_ERROR, error=f"message {index} of {topic} could not be read: {why}",
+            )
 
 
 def read_frames(

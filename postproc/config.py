@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from inference.config import DEFAULT_HORIZON_FRACTION
 from postproc.errors import PostprocConfigError
 
 
@@ -13,9 +14,10 @@ class PostprocConfig:
 
     Defaults reproduce the paper and the original LaneNet code:
 
-    - ``road_class = 0``: Cityscapes train id of "road" in ENet's argmax.
     - ``horizon_fraction = 50/256``: rows above this fraction of the height are cleared in both models'
-      masks (the original LaneNet code zeroes rows 0-49 of 256: lines converge there and the top is sky).
+      masks, and LaneNet's lane pixels there are not clustered (the original LaneNet code zeroes rows
+      0-49 of 256: lines converge there and the top is sky). The one setting of the horizon: the batch
+      job gives it to the networks' runner too.
     - ``min_blob_pixels_ref = 4500`` at ``ref_size = (1280, 720)`` (0.49 % of the frame): connected regions
       smaller than this are removed; the threshold is scaled by area to the resolution a mask is worked at
       (2,560 px for ENet at 1024×512, 640 px for LaneNet at 512×256).
@@ -24,8 +26,7 @@ class PostprocConfig:
       ``max_lanes + 1`` lines) is flagged as a probable false detection (the paper's limit).
     """
 
-    road_class: int = 0
-    horizon_fraction: float = 50 / 256
+    horizon_fraction: float = DEFAULT_HORIZON_FRACTION
     min_blob_pixels_ref: float = 4500
     ref_size: tuple[int, int] = (1280, 720)
     connectivity: int = 8

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from postproc.validate import check_instance_map
+from postproc.masks import check_instance_map
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -6,13 +6,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from postproc.blobs import remove_small_blobs, remove_small_instance_blobs
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
-from postproc.horizon import clear_top
 from postproc.lines import LaneLine, sort_lines
+from postproc.masks import (
+    as_road_mask,
+    check_instance_map,
+    clear_top,
+    remove_small_blobs,
+    remove_small_instance_blobs,
+)
 from postproc.polygons import LanePolygon, lane_polygons
 from postproc.region import Region, road_regions
-from postproc.validate import as_road_mask, check_instance_map
 
 
 def clean_road(road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> np.ndarray:

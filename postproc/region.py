@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from postproc.validate import check_bool_mask
+from postproc.masks import check_bool_mask
 
 
 @dataclass(frozen=True, slots=True, eq=False)

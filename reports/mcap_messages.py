@@ -62,6 +62,11 @@ def message_time_ns(stamp_ns: int, log_time_ns: int) -> int:
     return int(stamp_ns) if stamp_ns > 0 else max(int(log_time_ns), 0)
 
 
+def message_sequence(index: int) -> int:
+    """The MCAP ``sequence`` of a frame's messages: its index within its topic, mod 2^32."""
+    return int(index) & 0xFFFFFFFF
+
+
 def frame_id_for(topic: str) -> str:
     """A ROS-style frame id from a topic: no leading slash, only ``[A-Za-z0-9_./-]``."""
     return re.sub(r"[^A-Za-z0-9_./-]", "_", topic).strip("/") or "camera"
@@ -88,12 +93,12 @@ def compressed_image(ns: int, frame_id: str, data: bytes, fmt: str) -> Compresse
 def counts_text(rec: FrameRecord) -> str:
     """The one-line summary drawn on the frame."""
     if not rec.ok:
-        return f"frame {rec.frame_index}: {rec.status}"
+        return f"frame {rec.index}: {rec.status}"
     mean = rec.confidence_mean
     conf = "no map" if not rec.has_map else f"mean C {mean:.2f}"
     flags = " · over lane limit" if rec.over_lane_limit else ""
     return (
-        f"frame {rec.frame_index} · ENet {rec.enet_regions} region(s) · LaneNet {rec.lanenet_lines} line(s), "
+        f"frame {rec.index} · ENet {rec.enet_regions} region(s) · LaneNet {rec.lanenet_lines} line(s), "
         f"{rec.lanenet_lanes} lane(s) · {conf}{flags}"
     )
 

@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 from reports.config import ReportsConfig
 from reports.errors import ReportsError
 from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
+from reports.layout import PARTIAL_SUFFIX
 from reports.mcap_messages import (
     ANNOTATIONS_SUFFIX,
     CONFIDENCE_SUFFIX,
@@ -36,6 +37,7 @@ from reports.mcap_messages import (
     compressed_image,
     frame_id_for,
     image_annotations,
+    message_sequence,
     message_time_ns,
     stats_json,
 )
@@ -43,7 +45,6 @@ from reports.partial_file import PartialFile
 from reports.protobuf_schemas import file_descriptor_set
 from reports.records import FrameRecord
 
-PARTIAL_SUFFIX = ".partial"
 LIBRARY = f"atlascar-roadconf (reports.mcap_writer), {mcap_writer_module.LIBRARY_IDENTIFIER}"
 _COMPRESSION = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
@@ -137,7 +138,7 @@ class McapAnnotatedWriter(PartialFile):
         if self._stream is None:
             raise ReportsError(f"{self.path} is already closed")
         ns = message_time_ns(record.stamp_ns, record.log_time_ns)
-        seq = record.frame_index & 0xFFFFFFFF
+        seq = message_sequence(record.index)
         frame_id = frame_id_for(record.topic)
         topic = record.topic
         if record.image is not None:

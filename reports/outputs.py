@@ -1,10 +1,10 @@
 """``DriveOutputs``: both per-frame outputs of a run (``frames.parquet`` and ``annotated.mcap``) behind one
 ``write(record)``, optionally on a writer thread so PNG/JPEG encoding and writing overlap with the networks.
 
-The queue to the thread is bounded, so a slow disk slows the pipeline down instead of filling memory.
+The queue to the thread is bounded, so a slow disk slows the job down instead of filling memory.
 An error on the thread is raised (as a ``ReportsError``) by the next ``write`` or by ``close``; the files
 are then left readable under their ``.partial`` names. A record handed to ``write`` is read later on the
-thread: its arrays must not be changed afterwards (the pipeline makes new arrays per frame anyway).
+thread: its arrays must not be changed afterwards (the job makes new arrays per frame anyway).
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ from types import TracebackType
 
 from reports.config import ReportsConfig
 from reports.errors import ReportsError
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET
 from reports.mcap_writer import McapAnnotatedWriter
 from reports.parquet_writer import ParquetFramesWriter
 from reports.records import FrameRecord
 
-FRAMES_PARQUET = "frames.parquet"
-ANNOTATED_MCAP = "annotated.mcap"
 _STOP = object()
 
 

@@ -14,40 +14,27 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ingest.frame import FrameInfo
 from reports.errors import OutputReadError
 from reports.image_codec import decode_image
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS, SCHEMA_VERSION
-
-_IDENTITY = (
-    "source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height",
-    "encoding", "status", "error", "cluster_capped",
-)  # fmt: skip
+from reports.row import INFO_COLUMNS, info_from_row
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class StoredMasks:
-    """One row's identity and its masks as stored (None where the row has none)."""
+@dataclass(frozen=True, slots=True, eq=False, kw_only=True)
+class StoredMasks(FrameInfo):
+    """One row's ``FrameInfo`` and its masks as stored (None where the row has none)."""
 
-    source: str
-    topic: str
-    frame_index: int
-    stamp_ns: int
-    log_time_ns: int
-    width: int
-    height: int
-    encoding: str
-    status: str
-    error: str
     #: Whether mean shift clustered a sample of the lane pixels (None for failed rows).
-    cluster_capped: bool | None
+    cluster_capped: bool | None = None
     #: ENet road mask, bool, at ENet's output size.
-    enet_road: np.ndarray | None
+    enet_road: np.ndarray | None = None
     #: LaneNet binary argmax, uint8 0/1.
-    lanenet_binary: np.ndarray | None
+    lanenet_binary: np.ndarray | None = None
     #: LaneNet instances, uint8 cluster id + 1.
-    lanenet_instances: np.ndarray | None
+    lanenet_instances: np.ndarray | None = None
     #: The stored round(255 × C_M), uint8.
-    confidence_u8: np.ndarray | None
+    confidence_u8: np.ndarray | None = None
 
     @property
     def confidence(self) -> np.ndarray | None:
@@ -84,16 +71,15 @@ def read_scalars(path: Path | str, columns: Sequence[str] = SCALAR_COLUMNS) -> p
 def iter_masks(path: Path | str, batch_rows: int = 64) -> Iterator[StoredMasks]:
     """Every row's identity and decoded masks, in file order, one batch of rows in memory at a time."""
     pf = open_frames(path)
-    for batch in pf.iter_batches(batch_size=batch_rows, columns=[*_IDENTITY, *PNG_COLUMNS]):
-        cols = batch.to_pydict()
-        for i in range(batch.num_rows):
-            key = f"{cols['source'][i]}|{cols['topic'][i]}|{cols['frame_index'][i]}"
-            masks = {
-                field: _decode(cols[column][i], f"{column} of {key}") for column, field in PNG_COLUMNS.items()
-            }
+    columns = [*INFO_COLUMNS.values(), "cluster_capped", *PNG_COLUMNS]
+    for batch in pf.iter_batches(batch_size=batch_rows, columns=columns):
+        for row in batch.to_pylist():
+            info = info_from_row(row)
+            masks = {field: _decode(row[col], f"{col} of {info.key}") for col, field in PNG_COLUMNS.items()}
             enet, binary = masks["enet_road"], masks["lanenet_binary"]
             yield StoredMasks(
-                **{name: cols[name][i] for name in _IDENTITY},
+                **info.info_fields(),
+                cluster_capped=row["cluster_capped"],
                 enet_road=None if enet is None else enet != 0,
                 lanenet_binary=None if binary is None else (binary != 0).view(np.uint8),
                 lanenet_instances=masks["lanenet_instances"],

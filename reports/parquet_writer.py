@@ -17,12 +17,12 @@ import pyarrow.parquet as pq
 
 from reports.config import ReportsConfig
 from reports.errors import ReportsError
+from reports.layout import PARTIAL_SUFFIX
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
 from reports.row import png_row, scalar_row
 
-PARTIAL_SUFFIX = ".partial"
 _DICTIONARY_COLUMNS = ["source", "topic", "encoding", "status", "region_source"]
 
 

@@ -1,6 +1,6 @@
 """``FrameRecord``: everything the outputs need about one image message, as one frozen row.
 
-The pipeline builds one record per image message considered (processed or failed) and hands it to the
+The batch job builds one record per image message considered (processed or failed) and hands it to the
 writers. A record holds the raw network masks (stored in the Parquet so fusion can be re-run without the
 networks), the post-processing counts and region lists, the fused confidence map, per-stage timings, the
 input image (for the MCAP) and the overlay geometry in the input image's pixel coordinates.
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ingest.frame import Frame
+from ingest.frame import FrameInfo
 from reports.errors import RecordError
 
 #: Pipeline stages with a timing column ``t_<stage>_ms`` in the Parquet, in pipeline order.
@@ -31,20 +31,11 @@ STAGES: tuple[str, ...] = ("decode", "preprocess", "enet", "lanenet", "cluster",
 REGION_SOURCES: tuple[str, ...] = ("enet", "lanenet")
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class FrameRecord:
-    """One row of ``frames.parquet`` and the MCAP messages of one frame. See the module docstring."""
+@dataclass(frozen=True, slots=True, eq=False, kw_only=True)
+class FrameRecord(FrameInfo):
+    """One row of ``frames.parquet`` and the MCAP messages of one frame: the message's ``FrameInfo``
+    (identity and status) and the results. See the module docstring."""
 
-    source: str
-    topic: str
-    frame_index: int
-    stamp_ns: int
-    log_time_ns: int
-    width: int
-    height: int
-    encoding: str = ""
-    status: str = "ok"
-    error: str = ""
     #: ENet's road class (bool, or uint8 where non-zero = road) at ENet's output size, e.g. 512×1024.
     enet_road: np.ndarray | None = None
     #: LaneNet's binary argmax (uint8 0/1) at its output size, 256×512, before any row is cleared.
@@ -85,10 +76,6 @@ class FrameRecord:
         _validate(self)
 
     @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
     def confidence_mean(self) -> float | None:
         """Mean of C_M over the map, or None without a map array."""
         return None if self.confidence is None else float(self.confidence.mean(dtype=np.float64))
@@ -105,52 +92,15 @@ class FrameRecord:
         """True when the frame got a confidence map, i.e. some pixel is above 0."""
         return self.confidence is not None and bool(np.any(self.confidence > 0))
 
-    @property
-    def key(self) -> str:
-        """``source|topic|index``: identifies the frame in messages."""
-        return f"{self.source}|{self.topic}|{self.frame_index}"
-
     @classmethod
-    def from_frame(cls, frame: Frame, **results: Any) -> FrameRecord:
-        """A record with the identity, status and image of an ingest ``Frame`` plus the given results."""
-        return cls(
-            source=frame.source,
-            topic=frame.topic,
-            frame_index=frame.index,
-            stamp_ns=frame.stamp_ns,
-            log_time_ns=frame.log_time_ns,
-            width=frame.width,
-            height=frame.height,
-            encoding=frame.encoding,
-            status=frame.status,
-            error=frame.error,
-            image=frame.image,
-            **results,
-        )
+    def of(cls, info: FrameInfo, **results: Any) -> FrameRecord:
+        """A record of the message ``info`` (an ingest ``Frame``: its image is kept) with ``results``."""
+        return cls(**info.info_fields(), **{"image": getattr(info, "image", None), **results})
 
     def failed(self, status: str, error: str) -> FrameRecord:
         """The same frame recorded as failed at a later stage: results dropped, image and timings kept."""
-        return replace(
-            self,
-            status=status,
-            error=error,
-            enet_road=None,
-            lanenet_binary=None,
-            lanenet_instances=None,
-            confidence=None,
-            enet_regions=0,
-            lanenet_lines=0,
-            lanenet_lanes=0,
-            region_source=(),
-            region_area=(),
-            region_solidity=(),
-            region_weight=(),
-            over_lane_limit=False,
-            cluster_capped=False,
-            road_outlines=(),
-            lane_lines=(),
-            lane_polygons=(),
-        )
+        info = replace(self.info, status=status, error=error)
+        return FrameRecord.of(info, image=self.image, timings_ms=self.timings_ms)
 
 
 def _points(value: Any, name: str, rec: FrameRecord) -> np.ndarray:
@@ -175,8 +125,8 @@ def _mask(arr: np.ndarray | None, name: str, rec: FrameRecord, dtypes: Sequence[
 def _validate(rec: FrameRecord) -> None:
     if not rec.status:
         raise RecordError(f"{rec.key}: status must be 'ok' or an error kind, not empty")
-    if rec.frame_index < 0:
-        raise RecordError(f"{rec.key}: frame_index must be >= 0")
+    if rec.index < 0:
+        raise RecordError(f"{rec.key}: index must be >= 0")
     _mask(rec.enet_road, "enet_road", rec, (np.bool_, np.uint8))
     _mask(rec.lanenet_binary, "lanenet_binary", rec, (np.uint8, np.bool_))
     _mask(rec.lanenet_instances, "lanenet_instances", rec, (np.uint8,))

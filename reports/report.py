@@ -9,27 +9,18 @@ what is missing and shows the rest.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from reports.config import ReportsConfig
+from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page
-from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import read_scalars
 from reports.plots import lanes_histogram, regions_per_frame, stage_times
 from reports.report_data import choose_samples, summarise
-from reports.run_info import read_run_json
+from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
-
-REPORT_HTML = "report.html"
-RUN_JSON = "run.json"
-
-
-def _write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
@@ -65,7 +56,7 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         note = "No frame was processed, so there is no sample to show."
     else:
         try:
-            messages = read_frame_messages(mcap_path, choices)
+            messages = read_frame_messages(mcap_path, [c.frame for c in choices])
         except OutputReadError as exc:
             messages, note = [], str(exc)
         missing = 0
@@ -79,8 +70,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
                     filename=f"report_sample_{n:02d}.jpg",
                     data=thumbnail_jpeg(picture, config.thumb_width),
                     mime="image/jpeg",
-                    alt=f"frame {choice.frame_index} of {choice.topic}",
-                    caption=f"{choice.topic} #{choice.frame_index}: {choice.caption}",
+                    alt=f"frame {choice.frame.index} of {choice.frame.topic}",
+                    caption=f"{choice.frame.topic} #{choice.frame.index}: {choice.caption}",
                     tag=choice.reason,
                 )
             )
@@ -105,9 +96,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         for old in out.glob("report_sample_*.jpg"):
             old.unlink()
         for picture in (regions, lanes, timing, *samples):
-            _write_bytes(out / picture.filename, picture.data)
-        html_path = out / REPORT_HTML
-        _write_bytes(html_path, page.encode("utf-8"))
+            write_bytes_durably(out / picture.filename, picture.data)
+        html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))
     except OSError as exc:
         raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
     return html_path

@@ -8,7 +8,9 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from ingest.frame import FrameInfo
 from reports.records import STAGES
+from reports.row import INFO_COLUMNS, info_from_row
 
 #: The lane-count classes of the histogram (the paper's Fig. 14).
 LANE_CLASSES: tuple[str, ...] = ("0", "1", "2", "3", ">3")
@@ -137,11 +139,7 @@ class SampleChoice:
     """A frame picked for the sample strip, with why."""
 
     row: int
-    source: str
-    topic: str
-    frame_index: int
-    stamp_ns: int
-    log_time_ns: int
+    frame: FrameInfo
     reason: str  # "over lane limit", "no map" or "typical"
     caption: str
 
@@ -169,8 +167,8 @@ def choose_samples(table: pa.Table, total: int, worst: int) -> list[SampleChoice
     """The worst frames (over the lane limit first, then without a map), then typical ones spread over the
     drive, ``total`` in all; only processed frames, since failed ones have no overlays."""
     names = [
-        "source", "topic", "frame_index", "stamp_ns", "log_time_ns", "status", "has_map",
-        "over_lane_limit", "lanenet_lanes", "lanenet_lines", "enet_regions", "confidence_mean",
+        *INFO_COLUMNS.values(), "has_map", "over_lane_limit", "lanenet_lanes", "lanenet_lines",
+        "enet_regions", "confidence_mean",
     ]  # fmt: skip
     rows = table.select(names).to_pylist()
     ok_rows = [i for i, r in enumerate(rows) if r["status"] == "ok"]
@@ -190,15 +188,6 @@ def choose_samples(table: pa.Table, total: int, worst: int) -> list[SampleChoice
     rank = {"over lane limit": 0, "no map": 1, "typical": 2}
     worst_first = sorted(chosen, key=lambda i: (rank[chosen[i]], i))
     return [
-        SampleChoice(
-            row=i,
-            source=rows[i]["source"],
-            topic=rows[i]["topic"],
-            frame_index=int(rows[i]["frame_index"]),
-            stamp_ns=int(rows[i]["stamp_ns"]),
-            log_time_ns=int(rows[i]["log_time_ns"]),
-            reason=chosen[i],
-            caption=_caption(rows[i]),
-        )
+        SampleChoice(row=i, frame=info_from_row(rows[i]), reason=chosen[i], caption=_caption(rows[i]))
         for i in worst_first
     ]

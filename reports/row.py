@@ -1,30 +1,41 @@
-"""What a ``FrameRecord`` becomes as a row: its scalar columns and its PNG-encoded masks.
+"""What a ``FrameRecord`` becomes as a row: its scalar columns and its PNG-encoded masks, and the one
+mapping between a frame's ``FrameInfo`` and its identity columns.
 
-Shared by the Parquet writer (all columns) and the MCAP ``T/stats`` message (the scalars).
+Shared by the Parquet writer (all columns), its reader, the report and the MCAP ``T/stats`` message
+(the scalars).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
+from ingest.frame import FRAME_INFO_FIELDS, FrameInfo
 from reports.image_codec import confidence_to_u8, encode_png, mask_to_u8
 from reports.records import STAGES, FrameRecord
+
+#: The column of each ``FrameInfo`` field: the same name, but ``index`` is ``frame_index`` in a table.
+INFO_COLUMNS: dict[str, str] = {n: "frame_index" if n == "index" else n for n in FRAME_INFO_FIELDS}
+
+
+def info_row(info: FrameInfo) -> dict[str, Any]:
+    """A frame's identity and status as columns (numpy scalars as plain Python values)."""
+    values = {column: getattr(info, name) for name, column in INFO_COLUMNS.items()}
+    return {k: v.item() if isinstance(v, np.generic) else v for k, v in values.items()}
+
+
+def info_from_row(row: Mapping[str, Any]) -> FrameInfo:
+    """The ``FrameInfo`` of a row read back (a dict holding at least the identity columns)."""
+    return FrameInfo(**{name: row[column] for name, column in INFO_COLUMNS.items()})
 
 
 def scalar_row(rec: FrameRecord) -> dict[str, Any]:
     """The record's non-image columns; results are None when the frame failed (see ``parquet_schema``)."""
     ok = rec.ok
     row: dict[str, Any] = {
-        "source": rec.source,
-        "topic": rec.topic,
-        "frame_index": int(rec.frame_index),
-        "stamp_ns": int(rec.stamp_ns),
-        "log_time_ns": int(rec.log_time_ns),
-        "width": int(rec.width),
-        "height": int(rec.height),
-        "encoding": rec.encoding,
-        "status": rec.status,
-        "error": rec.error,
+        **info_row(rec),
         "enet_regions": int(rec.enet_regions) if ok else None,
         "lanenet_lines": int(rec.lanenet_lines) if ok else None,
         "lanenet_lanes": int(rec.lanenet_lanes) if ok else None,

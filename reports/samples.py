@@ -15,10 +15,16 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
+from ingest.frame import FrameInfo
 from reports.errors import OutputReadError
 from reports.image_codec import decode_image, encode_jpeg
-from reports.mcap_messages import ANNOTATIONS_SUFFIX, CONFIDENCE_SUFFIX, IMAGE_SUFFIX, message_time_ns
-from reports.report_data import SampleChoice
+from reports.mcap_messages import (
+    ANNOTATIONS_SUFFIX,
+    CONFIDENCE_SUFFIX,
+    IMAGE_SUFFIX,
+    message_sequence,
+    message_time_ns,
+)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -30,21 +36,21 @@ class FrameMessages:
     annotations: ImageAnnotations | None
 
 
-def read_frame_messages(mcap_path: Path, choices: Sequence[SampleChoice]) -> list[FrameMessages]:
-    """For each chosen frame, its image, confidence picture and annotations, matched by topic, time and
-    sequence (= frame index)."""
-    found: list[dict[str, object]] = [{} for _ in choices]
+def read_frame_messages(mcap_path: Path, frames: Sequence[FrameInfo]) -> list[FrameMessages]:
+    """For each frame, its image, confidence picture and annotations, matched by topic, time and
+    sequence (``reports.mcap_messages``)."""
+    found: list[dict[str, object]] = [{} for _ in frames]
     try:
         with open(mcap_path, "rb") as f:
             reader = make_reader(f)
-            for n, choice in enumerate(choices):
-                ns = message_time_ns(choice.stamp_ns, choice.log_time_ns)
-                topics = [choice.topic + s for s in (IMAGE_SUFFIX, CONFIDENCE_SUFFIX, ANNOTATIONS_SUFFIX)]
+            for n, frame in enumerate(frames):
+                ns = message_time_ns(frame.stamp_ns, frame.log_time_ns)
+                topics = [frame.topic + s for s in (IMAGE_SUFFIX, CONFIDENCE_SUFFIX, ANNOTATIONS_SUFFIX)]
                 for _schema, channel, message in reader.iter_messages(
                     topics=topics, starting_at=ns, ending_at=ns
                 ):
-                    if message.sequence == choice.frame_index & 0xFFFFFFFF:
-                        found[n].setdefault(channel.topic[len(choice.topic) :], message.data)
+                    if message.sequence == message_sequence(frame.index):
+                        found[n].setdefault(channel.topic[len(frame.topic) :], message.data)
     except (OSError, McapError, ValueError) as exc:
         raise OutputReadError(f"{mcap_path} is not a readable MCAP file: {exc}") from exc
     out = []

@@ -42,7 +42,7 @@ def test_demo_writes_every_output(demo_out):
 def test_demo_finds_the_road_and_the_lanes(demo_out):
     ious, lines = [], []
     for stored in iter_masks(demo_out / "frames.parquet"):
-        truth = render_frame(drive_scene(DEMO_SEED, stored.frame_index), DEMO_SIZE).road_mask
+        truth = render_frame(drive_scene(DEMO_SEED, stored.index), DEMO_SIZE).road_mask
         h, w = stored.enet_road.shape
         truth = cv2.resize(truth.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
         ious.append((stored.enet_road & truth).sum() / max((stored.enet_road | truth).sum(), 1))

@@ -10,16 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fusion import (
+    Detection,
     EnetRoad,
     FusionConfig,
     FusionConfigError,
     FusionInputError,
     LanenetLanes,
     Region,
-    RoadRepresentation,
-    collect_regions,
+    RoadAlgorithm,
     confidence_map,
-    fuse,
+    fuse_frame,
     region_weight,
     solidity,
 )
@@ -150,24 +150,27 @@ class LowerTrapezoidPrior:
     """A stand-in classical detector: the road is a trapezoid in the lower part of the image."""
 
     name: str = "prior"
+    needs: tuple[str, ...] = ("size",)
 
-    def regions(self, outputs):
-        height, width = outputs["size"]
+    def detect(self, inputs):
+        height, width = inputs["size"]
         top, bottom = 0.6 * height, height - 1
         vertices = np.array([[0.4 * width, top], [0, bottom], [width - 1, bottom], [0.6 * width, top]])
-        return [Region(self.name, fill_polygon(vertices, (height, width)), vertices.astype(np.float32))]
+        region = Region(self.name, fill_polygon(vertices, (height, width)), vertices.astype(np.float32))
+        return Detection([region], (height, width))
 
 
 def test_a_third_algorithm_plugs_in_without_touching_fusion():
     prior = LowerTrapezoidPrior()
-    assert isinstance(prior, RoadRepresentation)
+    assert isinstance(prior, RoadAlgorithm)
     road = np.zeros((512, 1024), bool)
     road[300:, :] = True
     instances = np.zeros((256, 512), np.uint8)
     instances[100:250, 100:106] = 1
     instances[100:250, 400:406] = 2
     outputs = {"enet_road": road, "lanenet_instances": instances, "size": (256, 512)}
-    cmap, stats = fuse([EnetRoad(), LanenetLanes(), prior], outputs, FusionConfig())
+    fused = fuse_frame(outputs, [EnetRoad(), LanenetLanes(), prior], FusionConfig())
+    cmap, stats = fused.confidence, fused.stats.regions
     assert [s.source for s in stats] == ["enet", "lanenet", "prior"]
     assert all(s.weight == pytest.approx(s.solidity / 3) for s in stats)
     assert all(s.solidity == 1.0 for s in stats)  # three convex regions
@@ -179,10 +182,10 @@ def test_a_third_algorithm_plugs_in_without_touching_fusion():
 def test_bad_algorithm_sets_raise_one_clear_sentence():
     road = np.zeros((64, 128), bool)
     with pytest.raises(FusionInputError, match="both named 'enet'"):
-        collect_regions([EnetRoad(), EnetRoad()], {"enet_road": road})
-    with pytest.raises(FusionInputError, match="needs output 'lanenet_instances'"):
-        collect_regions([LanenetLanes()], {"enet_road": road})
+        fuse_frame({"enet_road": road}, [EnetRoad(), EnetRoad()])
+    with pytest.raises(FusionInputError, match="needs 'lanenet_instances'"):
+        fuse_frame({"enet_road": road}, [LanenetLanes()])
     with pytest.raises(FusionInputError, match="without a non-empty 2-D boolean mask"):
         confidence_map({"third": [_region(np.ones((4, 4), np.uint8))]})
     with pytest.raises(FusionInputError, match=r"for ENet train ids use postproc\.road_mask"):
-        collect_regions([EnetRoad()], {"enet_road": np.full((64, 128), 7, np.uint8)})
+        fuse_frame({"enet_road": np.full((64, 128), 7, np.uint8)}, [EnetRoad()])

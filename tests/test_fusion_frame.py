@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -10,11 +11,25 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from fusion import FusionConfig, FusionInputError, Region, confidence_map, fuse_frame, solidity
+from fusion import (
+    Detection,
+    EnetRoad,
+    FusionConfig,
+    FusionInputError,
+    Region,
+    confidence_map,
+    fuse_frame,
+    paper_algorithms,
+    solidity,
+)
 from postproc import PostprocConfig, enet_regions, lanenet_lanes, road_mask
 
 TUSIMPLE = "clip_0601_1494452927854312215_20"
 AVEIRO = "aveiro_street"
+
+
+def _inputs(road, instances) -> dict:
+    return {"enet_road": road, "lanenet_instances": instances}
 
 
 def _load(shared: Path, frame: str) -> tuple[np.ndarray, np.ndarray]:
@@ -38,7 +53,7 @@ def test_real_frames_fuse_into_a_map_with_the_expected_counts(
     frames, frame, regions, lines, lanes, over_limit
 ):
     road, instances = frames[frame]
-    fused = fuse_frame(road, instances)
+    fused = fuse_frame(_inputs(road, instances))
     stats = fused.stats
     assert (stats.enet_regions, stats.lanenet_lines, stats.lanenet_lanes) == (regions, lines, lanes)
     assert stats.over_lane_limit is over_limit  # the paper's limit: more than 3 lanes is a false detection
@@ -53,21 +68,23 @@ def test_real_frames_fuse_into_a_map_with_the_expected_counts(
     for region in stats.regions:
         assert 0.0 < region.solidity <= 1.0
         assert region.weight == pytest.approx(region.solidity / 2)
-    assert len(fused.road_outlines) == regions
-    assert len(fused.lane_lines) == lines
-    assert len(fused.lane_polygons) == lanes and all(p.shape == (4, 2) for p in fused.lane_polygons)
-    for points in (*fused.road_outlines, *fused.lane_lines, *fused.lane_polygons):
+    road_outlines, lane_lines = fused.outlines["enet"], fused.lines["lanenet"]
+    lane_polygons = fused.outlines["lanenet"]
+    assert len(road_outlines) == regions
+    assert len(lane_lines) == lines
+    assert len(lane_polygons) == lanes and all(p.shape == (4, 2) for p in lane_polygons)
+    for points in (*road_outlines, *lane_lines, *lane_polygons):
         assert points.min() >= -0.5 and points[:, 0].max() <= 511.5 and points[:, 1].max() <= 255.5
-    outlines, strips, polygons = fused.geometry_at(1280, 720)
-    assert len(outlines) == regions
-    assert [len(p) for p in strips] == [len(p) for p in fused.lane_lines]
-    for small, big in zip(fused.lane_polygons, polygons, strict=True):
+    outlines, strips = fused.geometry_at(1280, 720)
+    assert len(outlines["enet"]) == regions
+    assert [len(p) for p in strips["lanenet"]] == [len(p) for p in lane_lines]
+    for small, big in zip(lane_polygons, outlines["lanenet"], strict=True):
         np.testing.assert_allclose(big, (small + 0.5) * [1280 / 512, 720 / 256] - 0.5, rtol=1e-5)
 
 
 def test_the_map_is_the_sum_of_its_weighted_regions(frames):
     road, instances = frames[AVEIRO]
-    fused = fuse_frame(road, instances)
+    fused = fuse_frame(_inputs(road, instances))
     expected = np.zeros((256, 512), np.float32)
     enet = enet_regions(road)
     lanes = lanenet_lanes(instances).regions()
@@ -86,8 +103,8 @@ def test_the_map_is_the_sum_of_its_weighted_regions(frames):
 
 def test_uniform_rule_gives_at_least_the_solidity_map(frames):
     road, instances = frames[TUSIMPLE]
-    by_solidity = fuse_frame(road, instances)
-    uniform = fuse_frame(road, instances, fusion_config=FusionConfig(rule="uniform"))
+    by_solidity = fuse_frame(_inputs(road, instances))
+    uniform = fuse_frame(_inputs(road, instances), config=FusionConfig(rule="uniform"))
     assert np.all(by_solidity.confidence <= uniform.confidence + 1e-6)
     assert uniform.stats.confidence_mean > by_solidity.stats.confidence_mean
     assert {r.weight for r in uniform.stats.regions} == {0.5}
@@ -96,44 +113,57 @@ def test_uniform_rule_gives_at_least_the_solidity_map(frames):
 
 def test_lane_limit_is_a_setting(frames):
     road, instances = frames[TUSIMPLE]
-    assert not fuse_frame(road, instances, PostprocConfig(max_lanes=4)).stats.over_lane_limit
+    algorithms = paper_algorithms(PostprocConfig(max_lanes=4))
+    assert not fuse_frame(_inputs(road, instances), algorithms).stats.over_lane_limit
 
 
 def test_roundabout_case_rests_on_enet_alone(frames):
     road, _ = frames[AVEIRO]
     no_lanes = np.zeros((256, 512), np.uint8)
-    fused = fuse_frame(road, no_lanes)
+    fused = fuse_frame(_inputs(road, no_lanes))
     stats = fused.stats
     assert (stats.lanenet_lines, stats.lanenet_lanes, stats.n_representations) == (0, 0, 2)
     assert stats.has_map and stats.confidence_max <= 0.5
     assert stats.confidence_max == pytest.approx(stats.regions[0].solidity / 2)
-    alone = fuse_frame(road, no_lanes, fusion_config=FusionConfig(count_empty=False))
+    alone = fuse_frame(_inputs(road, no_lanes), config=FusionConfig(count_empty=False))
     assert alone.stats.n_representations == 1
     assert alone.stats.confidence_max == pytest.approx(alone.stats.regions[0].solidity)
-    without_lanenet = fuse_frame(road, None)
+    without_lanenet = fuse_frame({"enet_road": road}, [EnetRoad()])
     assert without_lanenet.stats.n_representations == 1
     np.testing.assert_array_equal(without_lanenet.confidence, alone.confidence)
 
 
 def test_a_frame_with_nothing_found_has_no_map():
-    fused = fuse_frame(np.zeros((512, 1024), bool), np.zeros((256, 512), np.uint8))
+    fused = fuse_frame(_inputs(np.zeros((512, 1024), bool), np.zeros((256, 512), np.uint8)))
     assert not fused.stats.has_map
     assert fused.stats.confidence_mean == 0.0 and fused.stats.confidence_nonzero == 0.0
-    assert fused.stats.regions == () and fused.road_outlines == [] and fused.lane_polygons == []
+    assert fused.stats.regions == () and fused.outlines == {"enet": [], "lanenet": []}
+
+
+@dataclass(frozen=True)
+class _Fixed:
+    """An algorithm that returns the same regions for every frame."""
+
+    name: str
+    regions: list
+    needs: tuple[str, ...] = ()
+
+    def detect(self, inputs) -> Detection:
+        return Detection(list(self.regions), (256, 512))
 
 
 def test_extra_algorithm_regions_join_the_sum(frames):
     road, instances = frames[AVEIRO]
     prior = np.zeros((256, 512), bool)
     prior[200:, 100:400] = True
-    extra = {"prior": [Region("prior", prior, np.zeros((0, 2), np.float32))]}
-    fused = fuse_frame(road, instances, extra=extra)
+    extra = _Fixed("prior", [Region("prior", prior, np.zeros((0, 2), np.float32))])
+    fused = fuse_frame(_inputs(road, instances), [*paper_algorithms(), extra])
     assert fused.stats.n_representations == 3
     last = fused.stats.regions[-1]
     assert last.source == "prior" and last.weight == pytest.approx(1 / 3)
     assert fused.confidence.max() <= 1.0
-    with pytest.raises(FusionInputError, match="already taking part"):
-        fuse_frame(road, instances, extra={"enet": []})
+    with pytest.raises(FusionInputError, match="both named 'enet'"):
+        fuse_frame(_inputs(road, instances), [*paper_algorithms(), _Fixed("enet", [])])
 
 
 def test_refusion_from_stored_masks_gives_the_same_map(frames, tmp_path):
@@ -143,12 +173,12 @@ def test_refusion_from_stored_masks_gives_the_same_map(frames, tmp_path):
     stored_road = cv2.imread(str(tmp_path / "road.png"), cv2.IMREAD_UNCHANGED)
     assert stored_road.dtype == np.uint8 and stored_road.max() == 1
     stored_instances = cv2.imread(str(tmp_path / "instances.png"), cv2.IMREAD_UNCHANGED)
-    again = fuse_frame(stored_road, stored_instances)
-    np.testing.assert_array_equal(again.confidence, fuse_frame(road, instances).confidence)
+    again = fuse_frame(_inputs(stored_road, stored_instances))
+    np.testing.assert_array_equal(again.confidence, fuse_frame(_inputs(road, instances)).confidence)
 
 
 def test_stats_row_goes_to_parquet(frames, tmp_path):
-    rows = [fuse_frame(*frames[name]).stats.as_row() for name in (TUSIMPLE, AVEIRO)]
+    rows = [fuse_frame(_inputs(*frames[name])).stats.as_row() for name in (TUSIMPLE, AVEIRO)]
     path = tmp_path / "stats.parquet"
     pq.write_table(pa.Table.from_pylist(rows), path)
     table = pq.read_table(path).to_pylist()
@@ -170,7 +200,7 @@ def test_stats_row_goes_to_parquet(frames, tmp_path):
 )
 def test_bad_input_raises_one_fusion_error(road, instances, match):
     with pytest.raises(FusionInputError, match=match):
-        fuse_frame(road, instances)
+        fuse_frame(_inputs(road, instances))
 
 
 def test_confidence_map_matches_fuse_frame_for_enet_regions(frames):

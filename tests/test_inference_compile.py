@@ -9,12 +9,13 @@ import torch
 
 from inference.config import InferenceConfig
 from inference.enet import enet
-from inference.runner import NetworkRunner, SegmentationPredictor
+from inference.predictor import SegmentationHead
+from inference.runner import NetworkRunner
 
 
 def test_enet_predictor_traces_as_one_graph() -> None:
     torch._dynamo.reset()
-    model = SegmentationPredictor(enet())
+    model = SegmentationHead(enet())
     compiled = torch.compile(model, fullgraph=True, backend="aot_eager", dynamic=False)
     x = torch.randn(2, 3, 64, 128, generator=torch.Generator().manual_seed(0))
     with torch.inference_mode():
@@ -32,7 +33,7 @@ def test_compiled_runner_matches_eager(shared) -> None:
     image = cv2.imread(str(shared / "frames" / "aveiro" / "aveiro_street.jpg"))
     eager = NetworkRunner(InferenceConfig(**settings)).run([image])[0]  # type: ignore[arg-type]
     compiled_runner = NetworkRunner(InferenceConfig(**settings, compile=True))  # type: ignore[arg-type]
-    assert hasattr(compiled_runner._lanes, "_orig_mod")  # really compiled
+    assert hasattr(compiled_runner.lane_detector.module, "_orig_mod")  # really compiled
     compiled = compiled_runner.run([image])[0]  # one frame in a batch of 2: padded, not recompiled
     assert (compiled.enet_trainids == eager.enet_trainids).mean() > 0.999
     assert (compiled.lanenet_binary == eager.lanenet_binary).mean() > 0.999

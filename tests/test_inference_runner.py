@@ -62,7 +62,7 @@ def test_output_contract(runner, images, outputs) -> None:
         assert out.timings.enet_ms > 0 and out.timings.lanenet_ms > 0 and out.timings.clustering_ms > 0
         assert set(out.timings_ms) == {"preprocess", "enet", "lanenet", "cluster"}
     assert runner.device == "cpu"
-    assert set(runner.checkpoints) == {"enet", "lanenet"} and runner.checkpoints["enet"].is_file()
+    assert set(runner.models) == {"enet", "lanenet"} and runner.models["enet"].path.is_file()
 
 
 def test_batch_size_does_not_change_results(shared, images, outputs) -> None:
@@ -94,7 +94,10 @@ def test_cap_and_sklearn_reference_are_used(shared, outputs) -> None:
 
 def test_run_frames_keeps_bad_frames_as_records(runner, images) -> None:
     def frame(i: int, image: object, status: str = "ok", error: str = "") -> Frame:
-        return Frame("drive.bag", "/cam", i, i, i, "bgr8", 0, 0, image, status, error)  # type: ignore[arg-type]
+        return Frame(
+            source="drive.bag", topic="/cam", index=i, stamp_ns=i, log_time_ns=i, encoding="bgr8",
+            image=image, status=status, error=error,  # type: ignore[arg-type]
+        )
 
     frames = [
         frame(0, images[0]),
@@ -127,12 +130,16 @@ def test_a_lanenet_file_given_as_enet_is_refused(shared) -> None:
         ({"half": True}, "half precision is only offered on CUDA"),
         ({"batch_size": 0}, "batch_size"),
         ({"clustering": "dbscan"}, "clustering must be one of"),
-        ({"horizon_fraction": 1.5}, "horizon_fraction"),
     ],
 )
 def test_bad_settings(shared, kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         NetworkRunner(_config(shared, **kwargs))
+
+
+def test_a_bad_horizon_is_refused(shared) -> None:
+    with pytest.raises(ConfigError, match="horizon_fraction"):
+        NetworkRunner(_config(shared), horizon_fraction=1.5)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
@@ -151,7 +158,7 @@ def test_threads_are_set(shared) -> None:
 
 
 def test_class_map_is_the_argmax_with_first_maximum_on_ties() -> None:
-    from inference.runner import class_map
+    from inference.predictor import class_map
 
     logits = torch.randint(0, 3, (2, 19, 16, 32)).float()  # many ties
     np.testing.assert_array_equal(class_map(logits).numpy(), logits.argmax(dim=1).numpy())

@@ -180,9 +180,9 @@ def test_units_partition_the_selection(two_cameras):
 
 def test_batches_match_frames_and_are_bounded_in_size(two_cameras):
     path, _, _ = two_cameras
-    with open_drive([path], IngestConfig(batch_size=4)) as drive:
+    with open_drive([path], IngestConfig()) as drive:
         frames = [(f.topic, f.index) for f in drive.frames()]
-        batches = list(drive.batches())
+        batches = list(drive.batches(batch_size=4))
         assert [len(b) for b in batches] == [4] * 7 + [2]
         assert [(f.topic, f.index) for b in batches for f in b] == frames
         first = next(iter(drive.batches(batch_size=3)))  # leaving early stops the decode thread

@@ -81,12 +81,12 @@ def clip(shared):
 
 def _streaming_peak(path):
     """Peak Python/numpy memory while every frame of the bag passes through ``batches``."""
-    with open_drive([path], IngestConfig(batch_size=8, prefetch_batches=2)) as drive:
+    with open_drive([path], IngestConfig(prefetch_batches=2)) as drive:
         total = drive.count()
         tracemalloc.start()
         base = tracemalloc.get_traced_memory()[0]
         seen = 0
-        for batch in drive.batches():
+        for batch in drive.batches(batch_size=8):
             seen += len(batch)
         peak = tracemalloc.get_traced_memory()[1] - base
         tracemalloc.stop()

@@ -15,15 +15,17 @@ from mcap.reader import make_reader
 
 from inference.config import InferenceConfig
 from ingest import Drive, Frame, WorkUnit, status
-from reports.accounting import AccountingError, account_frames
-from reports.job_config import JobConfig
-from reports.pipeline import JobError, run_job
+from ingest.accounting import AccountingError, account_frames
+from job import JobConfig, JobError, run_job
 from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
 from tests.job_support import all_lanes_checkpoint, assert_same_outputs, job_outputs, small_checkpoints
 
 
 def _frame(index: int, topic: str = "/cam") -> Frame:
-    return Frame("bag", topic, index, 0, 1000 + index, "bgr8", 1, 1, np.zeros((1, 1, 3), np.uint8))
+    return Frame(
+        source="bag", topic=topic, index=index, log_time_ns=1000 + index, encoding="bgr8", width=1, height=1,
+        image=np.zeros((1, 1, 3), np.uint8),
+    )
 
 
 def test_skipped_messages_become_read_error_rows_in_their_place():
@@ -134,7 +136,7 @@ def test_a_frame_of_nothing_but_lane_pixels_is_capped_and_recorded(small, shared
     table = pq.read_table(job.out_dir / "frames.parquet").to_pylist()
     assert [r["status"] for r in table] == ["ok", "ok"]
     assert all(r["cluster_capped"] for r in table)
-    horizon = round(inference.horizon_fraction * 256)
+    horizon = round(job.postproc.horizon_fraction * 256)
     for row in table:
         binary = cv2.imdecode(np.frombuffer(row["lanenet_binary_png"], np.uint8), cv2.IMREAD_UNCHANGED)
         instances = cv2.imdecode(np.frombuffer(row["lanenet_instances_png"], np.uint8), cv2.IMREAD_UNCHANGED)

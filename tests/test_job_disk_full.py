@@ -18,8 +18,7 @@ import pytest
 
 import run_batch
 from inference.config import InferenceConfig
-from reports.job_config import JobConfig
-from reports.pipeline import JobStopped, run_job
+from job import JobConfig, JobStopped, run_job
 from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
 from tests.job_support import assert_same_outputs, job_outputs, one_sentence, small_checkpoints
 
@@ -101,20 +100,20 @@ def _fail_on_call(monkeypatch, owner, name: str, n: int, error=_no_room) -> None
 
 
 def _where(stage: str):
-    import reports.manifest
+    import job.drive_job
+    import job.manifest
     import reports.mcap_writer
     import reports.parquet_writer
-    import reports.pipeline
 
     return {
         # a unit's MCAP part, in the middle of its second unit (writer thread)
         "part": (reports.mcap_writer.McapAnnotatedWriter, "write_message", 30),
         # progress.json after the third unit landed
-        "progress": (reports.manifest, "write_bytes_durably", 4),
+        "progress": (job.manifest, "write_bytes_durably", 4),
         # the Parquet merge (it writes the rows as one row group)
         "merge": (reports.parquet_writer.ParquetFramesWriter, "write_table", 1),
         # the report's plots
-        "report": (reports.pipeline, "build_report", 1),
+        "report": (job.drive_job, "build_report", 1),
     }[stage]
 
 

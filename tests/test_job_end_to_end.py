@@ -20,12 +20,11 @@ from sklearn.metrics import adjusted_rand_score
 
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
-from reports.job_config import JobConfig
+from job import JobConfig, JobError, rerun_fusion, run_job
 from reports.parquet_reader import iter_masks
-from reports.pipeline import JobError, run_job
-from reports.refuse import refuse_job
 from tests.bagmaker import ROS1_STORE, ImageStream, RawRecord, load_frame, serialize, write_ros1_bag
 from tests.externals import read_mcap_with_node, run_chromium
+from tests.job_support import assert_same_outputs, job_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIP = "clip_0601_1494452927854312215_20"
@@ -108,7 +107,7 @@ def test_one_row_per_image_message_in_order(job):
 
 def test_stored_masks_match_the_original_implementations(job, shared):
     _, config = job
-    stored = {(m.topic, m.frame_index): m for m in iter_masks(config.out_dir / "frames.parquet")}
+    stored = {(m.topic, m.index): m for m in iter_masks(config.out_dir / "frames.parquet")}
     for key, name in (((RAW_TOPIC, 1), CLIP), ((JPEG_TOPIC, 0), "aveiro_street")):
         got, want = stored[key], _expected(shared, name)
         assert got.enet_road.shape == (512, 1024)
@@ -182,10 +181,10 @@ def test_fusion_re_runs_from_the_stored_masks_alone(job, tmp_path):
     _, config = job
     out = tmp_path / "uniform"
     uniform = JobConfig(inputs=(), out_dir=out, fusion=FusionConfig(rule="uniform"), progress="quiet")
-    result = refuse_job(config.out_dir, uniform)
+    result = rerun_fusion(config.out_dir, uniform)
     assert result.total == 5 and result.ok == 3
-    old = {(m.topic, m.frame_index): m for m in iter_masks(config.out_dir / "frames.parquet")}
-    new = {(m.topic, m.frame_index): m for m in iter_masks(out / "frames.parquet")}
+    old = {(m.topic, m.index): m for m in iter_masks(config.out_dir / "frames.parquet")}
+    new = {(m.topic, m.index): m for m in iter_masks(out / "frames.parquet")}
     assert old.keys() == new.keys()
     for key, m in new.items():
         if m.status == "ok":
@@ -213,6 +212,20 @@ def test_cli_help_and_bad_input_is_one_sentence(tmp_path):
     assert "missing.bag" in run.stderr
     run = _cli(str(tmp_path / "x.bag"), "--refuse", str(tmp_path), "--out", str(tmp_path / "out"))
     assert run.returncode == 2 and "INPUT" in run.stderr
+    run = _cli(str(tmp_path / "x.bag"), "--rerun-fusion", str(tmp_path), "--out", str(tmp_path / "out"))
+    assert run.returncode == 2 and "INPUT" in run.stderr and "deprecated" not in run.stderr
+
+
+def test_the_fusion_re_run_from_the_command_line_and_its_deprecated_spelling(job, tmp_path):
+    _, config = job
+    source = str(config.out_dir)
+    new = _cli("--rerun-fusion", source, "--fusion-rule", "uniform", "--out", str(tmp_path / "a"))
+    assert new.returncode == 0, new.stderr
+    assert "deprecated" not in new.stderr
+    old = _cli("--refuse", source, "--fusion-rule", "uniform", "--out", str(tmp_path / "b"))
+    assert old.returncode == 0, old.stderr
+    assert "--refuse is deprecated" in old.stderr and "--rerun-fusion FROM_DIR" in old.stderr
+    assert_same_outputs(job_outputs(tmp_path / "b"), job_outputs(tmp_path / "a"))
 
 
 def test_the_finished_job_is_marked_complete_and_leaves_no_parts(job):

@@ -24,29 +24,27 @@ sys.path.insert(0, {root!r})
 from pathlib import Path
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
-from ingest.config import IngestConfig
-from reports.job_config import JobConfig
-import reports.pipeline as pipeline
+from job import JobConfig
+from job.drive_job import DriveJob, run_job
 
 bag, out, enet, lanenet = map(Path, sys.argv[1:5])
 peaks = []
-run_unit = pipeline.run_unit
+run_unit = DriveJob.run_unit
 def measured(*args, **kwargs):
     done = run_unit(*args, **kwargs)
     peaks.append((done.number, done.rows, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
     return done
-pipeline.run_unit = measured
+DriveJob.run_unit = measured
 config = JobConfig(
     inputs=(bag,),
     out_dir=out,
-    ingest=IngestConfig(batch_size=32),
     inference=InferenceConfig(
         enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1, batch_size=32
     ),
     fusion=FusionConfig(output_size=(64, 32)),
     progress="quiet",
 )
-result = pipeline.run_job(config)
+result = run_job(config)
 end = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 print(json.dumps({{"units": peaks, "end_kb": end, "rows": result.total}}))
 """

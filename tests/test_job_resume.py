@@ -27,8 +27,7 @@ import pytest
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
 from ingest.config import IngestConfig
-from reports.job_config import JobConfig
-from reports.pipeline import JobError, run_job
+from job import JobConfig, JobError, run_job
 from tests.bagmaker import (
     ImageStream,
     RawRecord,
@@ -213,13 +212,13 @@ def test_killed_saving_progress_during_the_merge_and_while_removing_the_parts(jo
     assert len(list((out / ".parts").glob("*.mcap"))) == 2  # the second unit landed, but is not listed
 
     # as the merge opens its third MCAP part: the Parquet is merged and in place, the MCAP half done
-    _run_to_its_own_kill([*args, "--resume"], _killer("reports.merge:make_reader", 3))
+    _run_to_its_own_kill([*args, "--resume"], _killer("job.merge:make_reader", 3))
     assert _units_done(out) == UNITS
     assert (out / "frames.parquet").is_file()
     assert (out / "annotated.mcap.partial").is_file() and not (out / "annotated.mcap").exists()
     assert not (out / "run.json").exists()  # nothing says the job finished
 
-    _run_to_its_own_kill([*args, "--resume"], _killer("reports.pipeline:remove_parts", 1))
+    _run_to_its_own_kill([*args, "--resume"], _killer("job.drive_job:remove_parts", 1))
     assert json.loads((out / "progress.json").read_text())["complete"] is True
     assert (out / ".parts").is_dir()
     finished = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}

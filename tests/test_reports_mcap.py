@@ -24,7 +24,7 @@ from reports.mcap_messages import STATS_JSON_SCHEMA, frame_id_for, message_time_
 from reports.mcap_writer import McapAnnotatedWriter
 from reports.records import FrameRecord
 from tests.externals import read_mcap_with_node
-from tests.test_reports_support import HOSTILE_TOPIC, clip_drive
+from tests.recordmaker import HOSTILE_TOPIC, clip_drive
 
 TOPIC = "/camera/front/image_raw"
 EXPECTED_SCHEMAS = {
@@ -92,7 +92,7 @@ def test_schemas_channels_and_one_message_per_frame_and_topic(mcap_file, drive):
     )
     assert set(by_frame.values()) == {1}
     for rec in drive:
-        assert (rec.topic + "/stats", rec.frame_index, rec.stamp_ns) in by_frame
+        assert (rec.topic + "/stats", rec.index, rec.stamp_ns) in by_frame
     assert all(m.publish_time == m.log_time for _, _, m in messages)
 
 
@@ -101,22 +101,22 @@ def test_images_confidence_and_annotations_match_the_records(mcap_file, drive):
     found = {(c.topic, m.sequence): m.data for _, c, m in messages}
     for rec in drive:
         if rec.image is None:
-            assert (rec.topic + "/image", rec.frame_index) not in found
+            assert (rec.topic + "/image", rec.index) not in found
             continue
-        image = CompressedImage.FromString(found[(rec.topic + "/image", rec.frame_index)])
+        image = CompressedImage.FromString(found[(rec.topic + "/image", rec.index)])
         assert image.format == "jpeg" and image.frame_id == frame_id_for(rec.topic)
         assert image.timestamp.ToNanoseconds() == rec.stamp_ns
         decoded = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_COLOR)
         assert decoded.shape == rec.image.shape
         assert cv2.PSNR(decoded, rec.image) > 30
 
-        conf = CompressedImage.FromString(found[(rec.topic + "/confidence", rec.frame_index)])
+        conf = CompressedImage.FromString(found[(rec.topic + "/confidence", rec.index)])
         assert conf.format == "png"
         picture = cv2.imdecode(np.frombuffer(conf.data, np.uint8), cv2.IMREAD_COLOR)
         assert np.array_equal(picture, colorize_confidence(confidence_to_u8(rec.confidence)))
         assert not picture[rec.confidence == 0].any()
 
-        ann = ImageAnnotations.FromString(found[(rec.topic + "/annotations", rec.frame_index)])
+        ann = ImageAnnotations.FromString(found[(rec.topic + "/annotations", rec.index)])
         loops = [p for p in ann.points if p.type == PointsAnnotation.LINE_LOOP]
         strips = [p for p in ann.points if p.type == PointsAnnotation.LINE_STRIP]
         assert len(loops) == len(rec.road_outlines) + len(rec.lane_polygons)
@@ -173,7 +173,7 @@ def test_stats_are_strict_json_following_their_schema(mcap_file, drive):
         if c.topic.endswith("/stats")
     }
     for rec in drive:
-        obj = stats[(rec.topic, rec.frame_index)]
+        obj = stats[(rec.topic, rec.index)]
         _check_json(obj, STATS_JSON_SCHEMA)
         assert obj["status"] == rec.status and obj["error"] == rec.error
         assert obj["stamp"] == {"sec": rec.stamp_ns // 10**9, "nsec": rec.stamp_ns % 10**9}
@@ -214,7 +214,7 @@ def test_zstd_and_stamp_zero_falls_back_to_record_time(tmp_path, drive):
     zero = FrameRecord(
         source="duck.bag",
         topic="/gym/observations",
-        frame_index=0,
+        index=0,
         stamp_ns=0,
         log_time_ns=1_700_000_000_123_456_789,
         width=drive[0].width,
@@ -264,7 +264,7 @@ def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
         base = TOPIC if topic.startswith(TOPIC) else HOSTILE_TOPIC
         want = EXPECTED_SCHEMAS[topic[len(base) :]]
         assert (channel["schemaName"], channel["schemaEncoding"], channel["messageEncoding"]) == want
-    records = {(r.topic, r.frame_index): r for r in drive}
+    records = {(r.topic, r.index): r for r in drive}
     for msg in out["channels"][TOPIC + "/annotations"]["messages"]:
         rec = records[(TOPIC, msg["sequence"])]
         assert msg["logTime"] == str(rec.stamp_ns)
@@ -275,4 +275,4 @@ def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
     images = out["channels"][TOPIC + "/image"]["messages"]
     assert all(m["format"] == "jpeg" and m["bytes"] > 10_000 for m in images)
     stats = out["channels"][TOPIC + "/stats"]["messages"]
-    assert [s["frame_index"] for s in stats] == [r.frame_index for r in drive if r.topic == TOPIC]
+    assert [s["frame_index"] for s in stats] == [r.index for r in drive if r.topic == TOPIC]

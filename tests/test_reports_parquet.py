@@ -19,7 +19,7 @@ from reports.image_codec import confidence_to_u8, decode_image, encode_png
 from reports.parquet_reader import iter_masks, open_frames, read_scalars
 from reports.parquet_schema import FRAMES_SCHEMA
 from reports.parquet_writer import ParquetFramesWriter
-from tests.test_reports_support import CLIP_EXPECTED, HOSTILE_TOPIC, clip_drive
+from tests.recordmaker import CLIP_EXPECTED, HOSTILE_TOPIC, clip_drive
 
 # The required columns of issue 5's table, with their types.
 REQUIRED = {
@@ -73,7 +73,7 @@ def test_one_row_per_record_in_order_and_in_row_groups(written, drive):
     assert pf.metadata.num_row_groups == -(-len(drive) // ROW_GROUP)
     assert [pf.metadata.row_group(i).num_rows for i in range(pf.metadata.num_row_groups)] == [8, 8, 7]
     table = read_scalars(written)
-    assert table.column("frame_index").to_pylist() == [r.frame_index for r in drive]
+    assert table.column("frame_index").to_pylist() == [r.index for r in drive]
     assert table.column("topic").to_pylist() == [r.topic for r in drive]
     assert table.column("stamp_ns").to_pylist() == [r.stamp_ns for r in drive]
     assert table.column("lanenet_lanes").to_pylist() == [r.lanenet_lanes if r.ok else None for r in drive]
@@ -117,10 +117,10 @@ def test_stored_masks_decode_exactly(written, drive):
     stored = list(iter_masks(written, batch_rows=5))
     assert len(stored) == len(drive)
     for got, rec in zip(stored, drive, strict=True):
-        assert (got.source, got.topic, got.frame_index, got.status) == (
+        assert (got.source, got.topic, got.index, got.status) == (
             rec.source,
             rec.topic,
-            rec.frame_index,
+            rec.index,
             rec.status,
         )
         if not rec.ok:

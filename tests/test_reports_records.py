@@ -13,7 +13,7 @@ from reports.records import FrameRecord
 
 def _base(**kw):
     fields = dict(
-        source="a.bag", topic="/cam", frame_index=3, stamp_ns=10, log_time_ns=11, width=64, height=32
+        source="a.bag", topic="/cam", index=3, stamp_ns=10, log_time_ns=11, width=64, height=32
     )
     fields.update(kw)
     return FrameRecord(**fields)
@@ -34,8 +34,11 @@ def test_confidence_statistics_are_derived_from_the_map():
 
 def test_from_frame_copies_identity_and_failed_drops_results():
     img = np.zeros((32, 64, 3), np.uint8)
-    frame = Frame("s.bag", "/t", 7, 100, 101, "rgb8", 64, 32, img)
-    rec = FrameRecord.from_frame(
+    frame = Frame(
+        source="s.bag", topic="/t", index=7, stamp_ns=100, log_time_ns=101, encoding="rgb8", width=64,
+        height=32, image=img,
+    )
+    rec = FrameRecord.of(
         frame,
         enet_road=np.ones((8, 16), bool),
         confidence=np.full((8, 16), 0.25, np.float32),
@@ -47,7 +50,7 @@ def test_from_frame_copies_identity_and_failed_drops_results():
         timings_ms={"decode": 1.0, "enet": 20.0},
         road_outlines=[[[0, 0], [10, 0], [10, 10]]],
     )
-    assert (rec.frame_index, rec.stamp_ns, rec.log_time_ns, rec.encoding) == (7, 100, 101, "rgb8")
+    assert (rec.index, rec.stamp_ns, rec.log_time_ns, rec.encoding) == (7, 100, 101, "rgb8")
     assert rec.image is img and rec.region_source == ("enet",)
     assert rec.road_outlines[0].shape == (3, 2) and rec.road_outlines[0].dtype == np.float64
     failed = rec.failed("lanenet_error", "LaneNet produced NaN logits")
@@ -57,8 +60,11 @@ def test_from_frame_copies_identity_and_failed_drops_results():
 
 
 def test_from_a_failed_ingest_frame():
-    frame = Frame("s.bag", "/t", 2, 5, 6, "rgb8", 640, 480, None, "decode_error", "30 bytes for 640×480 rgb8")
-    rec = FrameRecord.from_frame(frame)
+    frame = Frame(
+        source="s.bag", topic="/t", index=2, stamp_ns=5, log_time_ns=6, encoding="rgb8", width=640,
+        height=480, status="decode_error", error="30 bytes for 640×480 rgb8",
+    )
+    rec = FrameRecord.of(frame)
     assert rec.status == "decode_error" and rec.error.startswith("30 bytes") and rec.image is None
 
 

@@ -18,9 +18,9 @@ from reports.outputs import DriveOutputs
 from reports.parquet_reader import read_scalars
 from reports.report import build_report
 from reports.report_data import choose_samples, summarise
-from reports.run_info import build_run_info, count_by_status, write_run_json
+from reports.run_json import build_run_info, count_by_status, write_run_json
 from tests.externals import run_chromium
-from tests.test_reports_support import HOSTILE_TOPIC, clip_drive
+from tests.recordmaker import HOSTILE_TOPIC, clip_drive
 
 SECTIONS = ("summary", "failures", "regions", "lanes", "timing", "samples", "run")
 
@@ -65,11 +65,13 @@ def out_dir(drive, shared, tmp_path_factory):
     with DriveOutputs(out) as outputs:  # on the writer thread, as the pipeline uses it
         for rec in drive:
             outputs.write(rec)
+    bag = shared / "bags" / "duckietown_compressed.bag"
     info = build_run_info(
-        inputs=[shared / "bags" / "duckietown_compressed.bag"],
+        inputs=[{"path": str(bag), "kind": "file", "size_bytes": bag.stat().st_size, "files": 1}],
         topics=sorted({r.topic for r in drive}),
         settings={"reports": ReportsConfig()},
-        checkpoints={"enet": shared / "models" / "enet_cityscapes.pth"},
+        checkpoints={"enet": {"path": "enet_cityscapes.pth", "sha256": "c55888c1"}},
+        libraries={"python": "3.11"},
         device="cpu",
         started=start,
         finished=start + timedelta(seconds=12),
@@ -143,8 +145,8 @@ def test_summary_and_sample_choice_from_the_parquet(out_dir, drive):
     reasons = [c.reason for c in choices]
     assert reasons[:2] == ["over lane limit", "no map"] and set(reasons[2:]) == {"typical"}
     over = next(c for c in choices if c.reason == "over lane limit")
-    assert drive[[r.frame_index for r in drive[:22]].index(over.frame_index)].over_lane_limit
-    assert len({(c.topic, c.frame_index) for c in choices}) == 5
+    assert drive[[r.index for r in drive[:22]].index(over.frame.index)].over_lane_limit
+    assert len({(c.frame.topic, c.frame.index) for c in choices}) == 5
 
 
 def test_report_without_mcap_or_run_json_still_renders(out_dir, tmp_path):

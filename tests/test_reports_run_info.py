@@ -1,4 +1,4 @@
-"""run.json helpers: sizes, sha256s and formats of the real checkpoints and bags, counts, atomic writing."""
+"""run.json: sizes, sha256s and formats of the real checkpoints and bags, counts, durable writing."""
 
 from __future__ import annotations
 
@@ -10,26 +10,17 @@ from pathlib import Path
 
 import pytest
 
+from inference import CheckpointError, InferenceConfig, NetworkRunner, load_model
+from inference.checkpoints import file_format
+from job.identity import describe_device, describe_input, library_versions
 from reports.config import ReportsConfig
-from reports.errors import OutputReadError, ReportsError
-from reports.run_info import (
-    build_run_info,
-    checkpoint_format,
-    count_by_status,
-    describe_checkpoint,
-    describe_device,
-    describe_input,
-    json_safe,
-    library_versions,
-    read_run_json,
-    sha256_file,
-    write_run_json,
-)
+from reports.errors import OutputReadError
+from reports.run_json import build_run_info, count_by_status, json_safe, read_run_json, write_run_json
 
 
 def test_real_checkpoints_are_hashed_and_recognised(shared):
-    enet = describe_checkpoint(shared / "models" / "enet_cityscapes.pth")
-    lanenet = describe_checkpoint(shared / "models" / "lanenet_tusimple.pth")
+    enet = load_model(shared / "models" / "enet_cityscapes.pth").describe()
+    lanenet = load_model(shared / "models" / "lanenet_tusimple.pth").describe()
     # shared/README.md gives the sha256s as c55888c1…9888a and 2e11babc…15da.
     assert enet["sha256"].startswith("c55888c1") and enet["sha256"].endswith("9888a")
     assert lanenet["sha256"].startswith("2e11babc") and lanenet["sha256"].endswith("15da")
@@ -42,14 +33,17 @@ def test_zip_checkpoints_and_other_files(tmp_path):
     torch = pytest.importorskip("torch")
     path = tmp_path / "w.pt"
     torch.save({"w": torch.zeros(3)}, path)
-    assert checkpoint_format(path) == "torch-zip"
-    (tmp_path / "m.onnx").write_bytes(b"\x08\x07")
-    assert checkpoint_format(tmp_path / "m.onnx") == "onnx"
-    (tmp_path / "x.bin").write_bytes(b"hello")
-    assert checkpoint_format(tmp_path / "x.bin") == "unknown"
-    assert sha256_file(tmp_path / "x.bin") == hashlib.sha256(b"hello").hexdigest()
-    with pytest.raises(ReportsError, match="does not exist"):
-        describe_checkpoint(tmp_path / "nope.pth")
+    assert file_format(path.read_bytes()[:16]) == "torch-zip"
+    assert file_format(b"\x08\x07", ".onnx") == "onnx"
+    assert file_format(b"hello", ".bin") == "unknown"
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_model(tmp_path / "nope.pth")
+
+
+def test_a_checkpoint_is_hashed_from_the_bytes_it_was_loaded_from(shared):
+    path = shared / "models" / "enet_cityscapes.pth"
+    described = load_model(path).describe()
+    assert described["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def test_inputs_file_and_ros2_directory(shared):
@@ -82,12 +76,20 @@ def test_counts_and_json_safety():
 
 def test_run_info_is_complete_and_written_atomically(tmp_path, shared):
     start = datetime(2024, 5, 1, 22, 0, 0, tzinfo=UTC)
+    runner = NetworkRunner(
+        InferenceConfig(
+            enet_weights=shared / "models" / "enet_cityscapes.pth",
+            lanenet_weights=shared / "models" / "lanenet_tusimple.pth",
+            device="cpu",
+        )
+    )
     info = build_run_info(
-        inputs=[shared / "bags" / "duckietown_compressed.bag"],
+        inputs=[describe_input(shared / "bags" / "duckietown_compressed.bag")],
         topics=["/gym/observations"],
         settings={"reports": ReportsConfig(), "batch_size": 4, "every": 1},
-        checkpoints={"lanenet": shared / "models" / "lanenet_tusimple.pth"},
-        device=describe_device("cpu"),
+        checkpoints={"lanenet": runner.lanenet.describe()},
+        libraries=library_versions(),
+        device=describe_device(runner),
         started=start,
         finished=start + timedelta(seconds=40),
         status_counts=count_by_status(["ok"] * 18 + ["decode_error"] * 2),

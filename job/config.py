@@ -1,4 +1,5 @@
-"""The whole job's settings in one typed place: one frozen dataclass per stage, gathered here."""
+"""The whole job's settings in one typed place: the composition root of the five stages' frozen
+dataclasses, and the job's own (progress, units of work)."""
 
 from __future__ import annotations
 

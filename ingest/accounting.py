@@ -1,9 +1,9 @@
-"""Exactly one frame per image message of a unit of work, whatever the reader does.
+"""Exactly one frame per selected image message of a unit of work, whatever the reader does.
 
-Ingest promises a frame (decoded, or a record of its error) for every selected message of a unit; this
-guard holds the job to it without trusting it: an index the reader skipped becomes a ``read_error``
-frame in its place, and an index it returns twice, out of order or from outside the unit stops the
-job (a bug, never a silently wrong table).
+Ingest promises a frame (decoded, or a record of its error) for every selected message of a unit;
+``Drive.batches`` holds the reader to it without trusting it: an index the reader skipped becomes a
+``read_error`` frame in its place, and an index it returns twice, out of order or from outside the
+unit raises ``AccountingError`` (a bug, never a silently wrong table).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ class AccountingError(Exception):
 def missing_frame(unit: WorkUnit, index: int, log_time_ns: int) -> Frame:
     """The record of a selected message the reader never returned."""
     return Frame(
-        unit.source, unit.topic, index, 0, log_time_ns, "", 0, 0, None, status.READ_ERROR,
-        f"message {index} of {unit.topic} was not returned by the reader",
+        source=unit.source, topic=unit.topic, index=index, log_time_ns=log_time_ns,
+        status=status.READ_ERROR, error=f"message {index} of {unit.topic} was not returned by the reader",
     )  # fmt: skip
 
 

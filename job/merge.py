@@ -27,9 +27,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
+from job.manifest import UnitDone
 from reports.config import ReportsConfig
 from reports.errors import ReportsError
-from reports.manifest import UnitDone
 from reports.mcap_writer import SCHEMA_KINDS, McapAnnotatedWriter
 from reports.parquet_writer import ParquetFramesWriter
 

@@ -75,7 +75,7 @@ def derived_record(
     masks: dict[str, np.ndarray],
     source: str,
     topic: str,
-    frame_index: int,
+    index: int,
     stamp_ns: int,
     lane_limit: int = 4,
     drop_lanes: bool = False,
@@ -136,7 +136,7 @@ def derived_record(
     return FrameRecord(
         source=source,
         topic=topic,
-        frame_index=frame_index,
+        index=index,
         stamp_ns=stamp_ns,
         log_time_ns=stamp_ns + 3_000_000,
         width=w,
@@ -156,11 +156,11 @@ def derived_record(
         over_lane_limit=len(polygons) > lane_limit,
         cluster_capped=False,
         timings_ms={
-            "decode": 4.0 + frame_index % 3,
+            "decode": 4.0 + index % 3,
             "preprocess": 2.5,
-            "enet": 180.0 + 7 * (frame_index % 5),
-            "lanenet": 150.0 + 5 * (frame_index % 4),
-            "cluster": 20.0 + frame_index % 7,
+            "enet": 180.0 + 7 * (index % 5),
+            "lanenet": 150.0 + 5 * (index % 4),
+            "cluster": 20.0 + index % 7,
             "postproc": 6.0,
             "fusion": 1.5,
         },
@@ -172,12 +172,12 @@ def derived_record(
 
 
 def failed_record(
-    *, source: str, topic: str, frame_index: int, stamp_ns: int, status: str, error: str
+    *, source: str, topic: str, index: int, stamp_ns: int, status: str, error: str
 ) -> FrameRecord:
     return FrameRecord(
         source=source,
         topic=topic,
-        frame_index=frame_index,
+        index=index,
         stamp_ns=stamp_ns,
         log_time_ns=stamp_ns + 3_000_000,
         width=640,
@@ -213,7 +213,7 @@ def clip_drive(
                 masks=masks,
                 source=source,
                 topic=topic,
-                frame_index=index,
+                index=index,
                 stamp_ns=stamp,
                 drop_lanes=n in (5, 6),
                 drop_road=n == 6,
@@ -226,7 +226,7 @@ def clip_drive(
                 failed_record(
                     source=source,
                     topic=topic,
-                    frame_index=len(records),
+                    index=len(records),
                     stamp_ns=stamp,
                     status="decode_error",
                     error="sensor_msgs/Image claims 640×480 rgb8 but carries 30 bytes",
@@ -237,7 +237,7 @@ def clip_drive(
         failed_record(
             source=source,
             topic=topic,
-            frame_index=len(records),
+            index=len(records),
             stamp_ns=stamp,
             status="bad_jpeg",
             error="CompressedImage holds 10 bytes, not a decodable JPEG",
@@ -250,7 +250,7 @@ def clip_drive(
             masks=expected_masks(shared, AVEIRO_EXPECTED),
             source=source,
             topic=HOSTILE_TOPIC,
-            frame_index=0,
+            index=0,
             stamp_ns=STAMP0 + 25_000_000,
         )
     )

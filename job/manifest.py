@@ -5,7 +5,7 @@ either the units before that one or the units including it, and each unit it lis
 complete under ``DIR/.parts`` (they are renamed into place before the unit is listed). Layout::
 
     {"format": "roadconf.progress/1",
-     "fingerprint": {...see reports.fingerprint...},
+     "fingerprint": {...see job.identity...},
      "units_total": n, "complete": false,
      "sessions": [{"started": ISO-8601, "ended": ISO-8601 | null, "outcome": "..." | null,
                    "units_at_start": k}, ...],
@@ -26,13 +26,12 @@ from pathlib import Path
 from typing import Any
 
 from reports.durable import write_bytes_durably
-from reports.errors import ReportsError
 
 PROGRESS_JSON = "progress.json"
 FORMAT = "roadconf.progress/1"
 
 
-class ManifestError(ReportsError):
+class ManifestError(Exception):
     """``progress.json`` is missing, unreadable or not ours: the job cannot be resumed from it."""
 
 

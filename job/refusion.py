@@ -16,19 +16,19 @@ from pathlib import Path
 
 import numpy as np
 
-from reports.assemble import fused_record
+from fusion import RoadAlgorithm, paper_algorithms
+from job.config import JobConfig
+from job.frames import fused_record
+from job.progress import Progress
+from job.result import JobError, JobResult
+from job.workdir import prepare_out_dir
 from reports.errors import OutputReadError, ReportsError
-from reports.job_config import JobConfig
-from reports.job_dir import prepare_out_dir
-from reports.job_result import JobError, JobResult
-from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET, DriveOutputs
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
+from reports.outputs import DriveOutputs
 from reports.parquet_reader import StoredMasks, iter_masks, open_frames
-from reports.pipeline import RUN_JSON
-from reports.progress import Progress
 from reports.records import FrameRecord
 from reports.report import build_report
-from reports.report_data import SampleChoice
-from reports.run_info import build_run_info, read_run_json, write_run_json
+from reports.run_json import build_run_info, read_run_json, write_run_json
 from reports.samples import read_frame_messages
 
 _CHUNK = 64
@@ -39,22 +39,12 @@ def _chunks(rows: Iterator[StoredMasks]) -> Iterator[list[StoredMasks]]:
         yield chunk
 
 
-def refused_record(stored: StoredMasks, image: np.ndarray | None, config: JobConfig) -> FrameRecord:
+def fused_again(
+    stored: StoredMasks, image: np.ndarray | None, algorithms: list[RoadAlgorithm], config: JobConfig
+) -> FrameRecord:
     """The row again, with post-processing and fusion re-run on its stored masks."""
-    base = FrameRecord(
-        source=stored.source,
-        topic=stored.topic,
-        frame_index=stored.frame_index,
-        stamp_ns=stored.stamp_ns,
-        log_time_ns=stored.log_time_ns,
-        width=stored.width,
-        height=stored.height,
-        encoding=stored.encoding,
-        status=stored.status,
-        error=stored.error,
-        image=image,
-    )
-    if stored.status != "ok":
+    base = FrameRecord.of(stored.info, image=image)
+    if not stored.ok:
         return base
     return fused_record(
         base,
@@ -62,11 +52,12 @@ def refused_record(stored: StoredMasks, image: np.ndarray | None, config: JobCon
         stored.lanenet_binary,
         stored.lanenet_instances,
         bool(stored.cluster_capped),
-        config,
+        algorithms,
+        config.fusion,
     )
 
 
-def refuse_job(from_dir: Path, config: JobConfig) -> JobResult:
+def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     """Write ``config.out_dir`` from ``from_dir``'s stored masks under ``config``'s post-processing and
     fusion settings; raises ``JobError`` with one sentence when it cannot."""
     started = datetime.now(UTC)
@@ -78,9 +69,10 @@ def refuse_job(from_dir: Path, config: JobConfig) -> JobResult:
     except OutputReadError as exc:
         raise JobError(f"cannot re-run fusion from {from_dir}: {exc}") from exc
     if from_dir.resolve() == out_dir.resolve():
-        raise JobError("--refuse needs a new --out directory; it never overwrites the job it reads")
+        raise JobError("re-running fusion needs a new --out directory; it never overwrites the job it reads")
     prepare_out_dir(out_dir)
     mcap = from_dir / ANNOTATED_MCAP
+    algorithms = paper_algorithms(config.postproc)
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
     try:
@@ -88,13 +80,9 @@ def refuse_job(from_dir: Path, config: JobConfig) -> JobResult:
             for chunk in _chunks(iter_masks(from_dir / FRAMES_PARQUET)):
                 images = [None] * len(chunk)
                 if mcap.exists():
-                    choices = [
-                        SampleChoice(i, s.source, s.topic, s.frame_index, s.stamp_ns, s.log_time_ns, "", "")
-                        for i, s in enumerate(chunk)
-                    ]
-                    images = [m.image for m in read_frame_messages(mcap, choices)]
+                    images = [m.image for m in read_frame_messages(mcap, chunk)]
                 for stored, image in zip(chunk, images, strict=True):
-                    record = refused_record(stored, image, config)
+                    record = fused_again(stored, image, algorithms, config)
                     outputs.write(record)
                     counts[record.status] += 1
                 progress.update(len(chunk))
@@ -103,15 +91,16 @@ def refuse_job(from_dir: Path, config: JobConfig) -> JobResult:
     finally:
         progress.close()
     info = build_run_info(
-        inputs=[from_dir / FRAMES_PARQUET],
+        inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}],
         topics=old_run.get("topics", []),
         settings=config.settings(),
         checkpoints={},
+        libraries=old_run.get("libraries", {}),
         device="none (fusion re-run from stored masks)",
         started=started,
         finished=datetime.now(UTC),
         status_counts=counts,
-        extra={"refused_from": str(from_dir), "original_run": old_run},
+        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run},
     )
     files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
     try:

@@ -1,0 +1,92 @@
+"""The algorithms that take part in the fusion: what one must offer, and the paper's two.
+
+A road algorithm is a small object with a ``name``, the frame inputs it ``needs`` (``"image"``, the
+BGR frame, or a network's output such as ``"enet_road"`` and ``"lanenet_instances"``), and
+``detect(inputs)`` returning what it found in one frame as a ``Detection``: its road regions (each a
+mask at the algorithm's own working resolution, with an outline for drawing) and any lines it drew
+them from. ``fuse_frame`` runs a list of them; a third network or a classical detector takes part by
+implementing this, with no change to fusion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from postproc.config import DEFAULT_POSTPROC, PostprocConfig
+from postproc.pipeline import enet_regions, lanenet_lanes
+from postproc.region import Region
+
+ENET = "enet"
+LANENET = "lanenet"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Detection:
+    """What one algorithm found in one frame.
+
+    ``regions``: its road regions in the order it ranks them; ``shape``: (H, W) of the resolution it
+    worked at (of every region mask, outline and line); ``lines``: point strips (K, 2) of (x, y) it
+    drew the regions from (LaneNet's lane lines, left to right), for drawing; ``over_limit``: it found
+    more than is plausible (LaneNet: more lanes than the road can have).
+    """
+
+    regions: list[Region]
+    shape: tuple[int, int]
+    lines: list[np.ndarray] = field(default_factory=list)
+    over_limit: bool = False
+
+
+@runtime_checkable
+class RoadAlgorithm(Protocol):
+    """An algorithm that returns road regions for a frame (see the module docstring)."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def needs(self) -> tuple[str, ...]: ...
+
+    def detect(self, inputs: Mapping[str, Any]) -> Detection:
+        """What it finds in one frame's ``inputs`` (keys: at least ``needs``); no regions for none."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class EnetRoad:
+    """ENet's road representation: the connected regions of its cleaned road mask, largest first."""
+
+    config: PostprocConfig = DEFAULT_POSTPROC
+    name: str = ENET
+    needs: tuple[str, ...] = ("enet_road",)
+
+    def detect(self, inputs: Mapping[str, Any]) -> Detection:
+        road = inputs["enet_road"]
+        return Detection(enet_regions(road, self.config, source=self.name), road.shape[:2])
+
+
+@dataclass(frozen=True, slots=True)
+class LanenetLanes:
+    """LaneNet's road representation: the lane polygons between its sorted lines, left to right."""
+
+    config: PostprocConfig = DEFAULT_POSTPROC
+    name: str = LANENET
+    needs: tuple[str, ...] = ("lanenet_instances",)
+
+    def detect(self, inputs: Mapping[str, Any]) -> Detection:
+        lanes = lanenet_lanes(inputs["lanenet_instances"], self.config)
+        regions = lanes.regions(self.name)
+        return Detection(
+            regions,
+            lanes.instances.shape[:2],
+            [line.row_strip() for line in lanes.lines],
+            over_limit=len(regions) > self.config.max_lanes,
+        )
+
+
+def paper_algorithms(config: PostprocConfig = DEFAULT_POSTPROC) -> list[RoadAlgorithm]:
+    """The paper's two: ENet's road and LaneNet's lanes."""
+    return [EnetRoad(config), LanenetLanes(config)]

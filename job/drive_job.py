@@ -1,0 +1,346 @@
+"""One drive's batch job: ingest → networks → post-processing and fusion → Parquet, MCAP, run.json and report.
+
+Importable and usable from Python (``run_job(JobConfig(...), resume=False)``); ``run_batch.py`` only
+parses arguments. Decoding runs on ingest's background thread and writing on the outputs' writer
+thread, so both overlap with the networks on the main thread. Every image message considered becomes
+exactly one row.
+
+The drive is processed in units of work (one topic of one input, ``unit_frames`` frames at a time, see
+``ingest.Drive.units``), in order. Each finished unit lands atomically as two part files in
+``DIR/.parts`` and an entry in ``DIR/progress.json``; at the end the parts are merged into
+``frames.parquet`` and ``annotated.mcap`` (``job.merge``), ``run.json`` and the report are written,
+and the parts are removed. A job killed at any moment is continued by ``resume=True``: the units that
+landed are kept (after a check), the one in flight is redone, and since an uninterrupted job goes
+through the same parts and the same merge, the outputs are the same.
+
+``run_job`` opens what a job needs (the drive, the networks, its identity and output directory) into
+one ``DriveJob``, whose methods are the job's steps in order: ``run`` → ``run_unit`` (each unit) →
+``finish`` (merge, run.json, report).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import time
+from collections import Counter
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from fusion import RoadAlgorithm, paper_algorithms
+from inference import InferenceError, NetworkRunner
+from ingest import AccountingError, Drive, Frame, IngestError, WorkUnit, open_drive
+from job.config import JobConfig
+from job.frames import records_of_batch
+from job.identity import JobIdentity, identify_job
+from job.manifest import JobManifest, UnitDone
+from job.merge import Part, merge_annotated, merge_frames
+from job.progress import Progress
+from job.result import JobError, JobResult, JobStopped
+from job.workdir import (
+    check_new_out_dir,
+    open_job,
+    part_names,
+    part_paths,
+    parts_dir,
+    remove_parts,
+    starts_fresh,
+)
+from reports.durable import is_disk_full
+from reports.errors import ReportsError
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
+from reports.outputs import DriveOutputs
+from reports.report import build_report
+from reports.run_json import build_run_info, read_run_json, write_run_json
+
+
+def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame], float]]:
+    """Batches with the milliseconds per frame the consumer waited for each (decode not overlapped)."""
+    while True:
+        start = time.perf_counter()
+        try:
+            batch = next(batches)
+        except StopIteration:
+            return
+        yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
+
+
+def _parse_time(text: str | None, default: datetime) -> datetime:
+    try:
+        return datetime.fromisoformat(text) if text else default
+    except ValueError:
+        return default
+
+
+def _active_s(sessions: Sequence[dict[str, Any]]) -> float:
+    """Seconds the job ran, over its sessions (a killed session counts to its last landed unit)."""
+    total = 0.0
+    for s in sessions:
+        start = _parse_time(s.get("started"), datetime.now(UTC))
+        end = _parse_time(s.get("ended") or s.get("updated"), start)
+        total += max((end - start).total_seconds(), 0.0)
+    return total
+
+
+def _counts(manifest: JobManifest) -> dict[str, int]:
+    counts: Counter[str] = Counter()
+    for unit in manifest.done.values():
+        counts.update(unit.status_counts)
+    return dict(counts)
+
+
+@dataclass
+class DriveJob:
+    """What one drive's job shares between its steps: settings, drive, networks, the algorithms taking
+    part, its identity, the output directory and its manifest, and the progress shown."""
+
+    config: JobConfig
+    drive: Drive
+    runner: NetworkRunner
+    algorithms: list[RoadAlgorithm]
+    identity: JobIdentity
+    units: list[WorkUnit]
+    manifest: JobManifest
+    progress: Progress
+    started: float
+
+    @property
+    def out_dir(self) -> Path:
+        return Path(self.config.out_dir)
+
+    def _kept(self) -> str:
+        return f"{len(self.manifest.done)} of {self.manifest.units_total} units of work are saved"
+
+    # -- the steps ----------------------------------------------------------------------------------------
+
+    def run(self, notes: Sequence[str]) -> JobResult:
+        """Process every unit not done yet, then finish; a job found complete is left as it is."""
+        manifest, progress = self.manifest, self.progress
+        if manifest.complete:
+            progress.log(f"the job in {self.out_dir} is complete already; nothing was done")
+            return self._result_of_complete()
+        for note in notes:
+            progress.log(note)
+        open_warnings = list(self.drive.warnings)
+        for warning in open_warnings:
+            progress.log(f"warning: {warning}")
+        reused = len(manifest.done)
+        if reused:
+            progress.log(
+                f"resuming the job in {self.out_dir}: {reused} of {len(self.units)} units of work "
+                f"({manifest.rows()} frames) are done already"
+            )
+        manifest.begin_session()
+        try:
+            manifest.save(self.out_dir)
+            for number in self.todo():
+                manifest.done[number] = self.run_unit(number)
+                manifest.sessions[-1]["updated"] = datetime.now(UTC).isoformat()
+                manifest.save(self.out_dir)
+            files = self.finish(open_warnings)
+        except KeyboardInterrupt:
+            self._save_quietly("interrupted")
+            raise
+        except JobError as exc:
+            self._save_quietly(f"stopped: {exc}")
+            raise
+        except (IngestError, ReportsError, OSError, AccountingError) as exc:
+            error = self._stopped(exc)
+            self._save_quietly(f"stopped: {error}")
+            raise error from exc
+        wall = time.perf_counter() - self.started
+        return JobResult(self.out_dir, _counts(manifest), wall, files, len(self.units), reused)
+
+    def todo(self) -> list[int]:
+        """The numbers of the units not done yet, in order."""
+        return [n for n in range(len(self.units)) if n not in self.manifest.done]
+
+    def run_unit(self, number: int) -> UnitDone:
+        """Process one unit into its two part files (renamed into place when complete) and describe it.
+
+        On any failure the unit's unfinished files are deleted and the error raised."""
+        unit = self.units[number]
+        frames_name, mcap_name = part_names(number)
+        warnings_before = list(self.drive.warnings)
+        outputs = DriveOutputs(
+            parts_dir(self.out_dir), self.config.reports, frames_name=frames_name, mcap_name=mcap_name
+        )
+        batches = self.drive.batches(unit, self.runner.batch_size)
+        try:
+            with contextlib.closing(batches):  # stops the decode thread on any way out
+                for batch, wait_ms in _timed_batches(batches):
+                    for record in records_of_batch(
+                        batch, self.runner, self.algorithms, self.config.fusion, wait_ms
+                    ):
+                        outputs.write(record)
+                    self.progress.update(len(batch))
+            outputs.close()
+        except BaseException:
+            outputs.discard()
+            raise
+        frames_path, mcap_path = part_paths(self.out_dir, number)
+        return UnitDone(
+            number=number,
+            source=unit.source,
+            topic=unit.topic,
+            start=unit.start,
+            stop=unit.stop,
+            rows=sum(outputs.status_counts.values()),
+            status_counts=dict(outputs.status_counts),
+            cluster_capped=outputs.cluster_capped,
+            messages=outputs.message_count,
+            time_range=outputs.time_range,
+            parquet_bytes=frames_path.stat().st_size,
+            mcap_bytes=mcap_path.stat().st_size,
+            warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
+        )
+
+    def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
+        """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""
+        out_dir, manifest = self.out_dir, self.manifest
+        parts = [Part(manifest.done[n], *part_paths(out_dir, n)) for n in range(manifest.units_total)]
+        self._check_room(parts)
+        files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
+        rows = merge_frames(parts, files["frames"], self.config.reports)
+        messages = merge_annotated(parts, files["mcap"], self.config.reports)
+        if rows != manifest.rows() or messages != sum(p.unit.messages for p in parts):
+            raise JobError(
+                f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
+                "recorded other counts; this is a bug, please report it"
+            )
+        manifest.end_session("complete")
+        files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
+        try:
+            files["report"] = build_report(out_dir, self.config.reports)
+        except BaseException:
+            files["run"].unlink(missing_ok=True)  # only a finished job has a run.json
+            raise
+        manifest.complete = True
+        manifest.save(out_dir)
+        remove_parts(out_dir)
+        return files
+
+    # -- helpers of the steps -----------------------------------------------------------------------------
+
+    def _run_info(self, parts: Sequence[Part], open_warnings: Sequence[str]) -> dict[str, Any]:
+        counts: Counter[str] = Counter()
+        for p in parts:
+            counts.update(p.unit.status_counts)
+        now = datetime.now(UTC)
+        active = _active_s(self.manifest.sessions)
+        ok, total = counts.get("ok", 0), sum(counts.values())
+        warnings = [*open_warnings, *(w for p in parts for w in p.unit.warnings)]
+        return build_run_info(
+            inputs=self.identity.inputs,
+            topics=list(self.drive.topics),
+            settings=self.config.settings(),
+            checkpoints=self.identity.checkpoints,
+            libraries=self.identity.libraries,
+            device=self.identity.device,
+            started=_parse_time(self.manifest.first_started, now),
+            finished=now,
+            status_counts=counts,
+            extra={
+                "warnings": list(dict.fromkeys(warnings)),
+                "cluster_capped": sum(p.unit.cluster_capped for p in parts),
+                "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
+                "sessions": self.manifest.sessions,
+                "active_s": round(active, 3),
+                "frames_per_s": round(ok / active, 3) if active > 0 else None,
+                "frames_considered_per_s": round(total / active, 3) if active > 0 else None,
+            },
+        )
+
+    def _check_room(self, parts: Sequence[Part]) -> None:
+        """Refuse to start a merge that cannot fit: it writes about as many bytes as the parts hold."""
+        need = sum(p.unit.parquet_bytes + p.unit.mcap_bytes for p in parts)
+        free = shutil.disk_usage(self.out_dir).free
+        if free < need:
+            raise JobStopped(
+                f"the disk holding {self.out_dir} is full: merging the parts needs about {need / 1e6:.1f} "
+                f"MB and {free / 1e6:.1f} MB are free ({self._kept()}); free some space and rerun with "
+                "--resume to continue"
+            )
+
+    def _stopped(self, exc: BaseException) -> JobError:
+        """The one sentence for an error that stopped a running job, saying what is kept and what to do."""
+        out_dir = self.out_dir
+        if isinstance(exc, AccountingError):
+            return JobError(f"the job stopped because {exc}; this is a bug, please report it")
+        if is_disk_full(exc):
+            return JobStopped(
+                f"the disk holding {out_dir} is full ({self._kept()}); free some space and rerun with "
+                "--resume to continue"
+            )
+        if isinstance(exc, IngestError):
+            why = str(exc).rstrip(".")
+            return JobStopped(f"{why} ({self._kept()}); rerun with --resume once it is fixed")
+        detail = str(exc) if isinstance(exc, ReportsError) else (getattr(exc, "strerror", None) or str(exc))
+        return JobStopped(
+            f"writing the outputs in {out_dir} failed: {detail} ({self._kept()}); rerun with --resume once "
+            "it is fixed"
+        )
+
+    def _save_quietly(self, outcome: str) -> None:
+        """Record how the session ended, if the disk lets us (it may be why we stop)."""
+        self.manifest.end_session(outcome)
+        with contextlib.suppress(OSError):
+            self.manifest.save(self.out_dir)
+
+    def _result_of_complete(self) -> JobResult:
+        out_dir = self.out_dir
+        try:
+            remove_parts(out_dir)  # a job killed while it removed them
+        except OSError as exc:
+            raise JobError(f"cannot remove the parts left in {out_dir}: {exc.strerror or exc}") from exc
+        names = {"frames": FRAMES_PARQUET, "mcap": ANNOTATED_MCAP, "run": RUN_JSON, "report": REPORT_HTML}
+        files = {key: out_dir / name for key, name in names.items()}
+        try:
+            read_run_json(files["run"])
+        except ReportsError as exc:
+            raise JobError(f"the job in {out_dir} is marked complete but {exc}; choose a new --out") from exc
+        n = self.manifest.units_total
+        wall = time.perf_counter() - self.started
+        return JobResult(out_dir, _counts(self.manifest), wall, files, n, n, already_complete=True)
+
+
+def run_job(config: JobConfig, *, resume: bool = False) -> JobResult:
+    """Run the whole job (or continue it, with ``resume``); raises ``JobError`` with one sentence when it
+    cannot run, and ``JobStopped`` when it stopped part way and can be resumed."""
+    started = time.perf_counter()
+    out_dir = Path(config.out_dir)
+    try:
+        drive = open_drive(list(config.inputs), config.ingest)
+    except IngestError as exc:
+        raise JobError(str(exc)) from exc
+    with drive:
+        if resume:
+            starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
+        else:
+            check_new_out_dir(out_dir)
+        try:
+            runner = NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
+        except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
+            raise JobError(str(exc)) from exc
+        units = drive.units(config.unit_frames)
+        try:
+            identity = identify_job(config, runner)
+        except OSError as exc:
+            raise JobError(f"cannot read the inputs to identify the job: {exc.strerror or exc}") from exc
+        try:
+            manifest, notes = open_job(out_dir, identity.fingerprint(config), units, resume)
+        except OSError as exc:  # clearing what a killed job left: permissions changed since?
+            raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
+        todo = [n for n in range(len(units)) if n not in manifest.done]
+        progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
+        job = DriveJob(
+            config, drive, runner, paper_algorithms(config.postproc), identity, units, manifest, progress,
+            started,
+        )  # fmt: skip
+        try:
+            return job.run(notes)
+        finally:
+            progress.close()

@@ -1,0 +1,214 @@
+"""A job's identity, described once: its inputs, checkpoints, device and libraries, used both for the
+fingerprint a resume checks and for ``run.json``.
+
+The fingerprint is plain JSON kept in ``progress.json``: the inputs (path, size and modification time
+of every file, not their bytes, which would mean reading a whole drive), every setting that changes a
+frame's row or messages, the checkpoints' sha256s (hashed once, as they were loaded), the device and
+precision the networks run with, and the versions of the libraries that compute or encode the
+outputs. A resume compares it field by field and names the first that differs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from inference import NetworkRunner
+from job.config import JobConfig
+from reports.run_json import json_safe
+
+PROJECT = "atlascar-roadconf"
+#: Distributions whose versions go into ``run.json`` and the fingerprint (absent ones are null).
+LIBRARIES: tuple[str, ...] = (
+    "torch",
+    "numpy",
+    "opencv-python-headless",
+    "rosbags",
+    "rosbags-image",
+    "mcap",
+    "foxglove-schemas-protobuf",
+    "protobuf",
+    "pyarrow",
+    "scikit-learn",
+    "onnxruntime",
+    "matplotlib",
+)
+#: Settings that never change an output row or message: how progress is shown, decode-ahead depth,
+#: and what the report draws (the report is rebuilt from the merged outputs at the end anyway). The
+#: checkpoints' paths are left out too: their sha256s are in, so a moved checkpoint is the same one;
+#: and the threads setting, since the device part has the number of threads it resolved to (the last
+#: bits of the networks' sums depend on it).
+NOT_IN_FINGERPRINT: frozenset[str] = frozenset(
+    {
+        "ingest.prefetch_batches",
+        "inference.enet_weights",
+        "inference.lanenet_weights",
+        "inference.threads",
+        "reports.sample_frames",
+        "reports.worst_frames",
+        "reports.thumb_width",
+        "reports.overlay_alpha",
+        "reports.plot_dpi",
+    }
+)
+
+
+def _files(path: Path) -> Iterator[Path]:
+    if path.is_dir():
+        yield from sorted(p for p in path.rglob("*") if p.is_file())
+    elif path.exists():
+        yield path
+
+
+def describe_input(path: Path | str) -> dict[str, Any]:
+    """An input as it is on disk: resolved path, kind (file, directory, missing), file count, total size
+    and a digest of the listing (each file's relative name, size and modification time), which changes
+    when any file does."""
+    p = Path(path)
+    listing = hashlib.sha256()
+    count = size = 0
+    for f in _files(p):
+        st = f.stat()
+        name = f.relative_to(p).as_posix() if p.is_dir() else f.name
+        listing.update(f"{name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode("utf-8", "surrogateescape"))
+        count += 1
+        size += st.st_size
+    kind = "directory" if p.is_dir() else "file" if p.is_file() else "missing"
+    return {
+        "path": str(p.resolve()),
+        "kind": kind,
+        "files": count,
+        "size_bytes": size if kind != "missing" else None,
+        "listing": listing.hexdigest(),
+    }
+
+
+def library_versions(names: Iterable[str] = LIBRARIES) -> dict[str, str | None]:
+    """Installed versions of ``names`` plus Python and the platform."""
+    out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def project_version() -> str | None:
+    try:
+        return metadata.version(PROJECT)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def describe_device(runner: NetworkRunner) -> dict[str, Any]:
+    """Where the networks ran: the device, its precision, torch's CPU threads and, for CUDA, the GPU."""
+    place = runner.placement
+    info: dict[str, Any] = {
+        "name": runner.device,
+        "half": place.half,
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+    }
+    if place.device.type == "cuda":
+        info["gpu"] = torch.cuda.get_device_name(place.device)
+    return info
+
+
+def output_settings(config: JobConfig) -> dict[str, Any]:
+    """``config.settings()`` as JSON, less the settings of ``NOT_IN_FINGERPRINT``."""
+    out: dict[str, Any] = {}
+    for stage, values in json_safe(config.settings()).items():
+        out[stage] = {k: v for k, v in values.items() if f"{stage}.{k}" not in NOT_IN_FINGERPRINT}
+    out["job"] = {"unit_frames": config.unit_frames}
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class JobIdentity:
+    """What a job runs on, described once (see the module docstring)."""
+
+    inputs: list[dict[str, Any]]
+    checkpoints: dict[str, dict[str, Any]]
+    device: dict[str, Any]
+    libraries: dict[str, str | None]
+
+    def fingerprint(self, config: JobConfig) -> dict[str, Any]:
+        """The fingerprint of a job about to run ``config`` on this identity."""
+        # a kernel update between crash and resume changes no output: the platform is left out
+        libraries = {k: v for k, v in self.libraries.items() if k != "platform"}
+        return {
+            "inputs": self.inputs,
+            "settings": output_settings(config),
+            "checkpoints": {name: c["sha256"] for name, c in self.checkpoints.items()},
+            "device": {
+                "name": self.device["name"],
+                "half": self.device["half"],
+                "gpu": self.device.get("gpu"),
+                "threads": self.device["torch_threads"],
+            },
+            "libraries": {PROJECT: project_version(), **libraries},
+        }
+
+
+def identify_job(config: JobConfig, runner: NetworkRunner) -> JobIdentity:
+    """Describe ``config``'s inputs on disk and the runner's checkpoints and device (``OSError`` when an
+    input cannot be listed)."""
+    return JobIdentity(
+        inputs=[describe_input(p) for p in config.inputs],
+        checkpoints={name: model.describe() for name, model in runner.models.items()},
+        device=describe_device(runner),
+        libraries=library_versions(),
+    )
+
+
+def _leaves(value: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    if isinstance(value, Mapping):
+        for key in value:
+            yield from _leaves(value[key], f"{prefix}.{key}" if prefix else str(key))
+    else:
+        yield prefix, value
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _what(name: str, old: Any, new: Any) -> str:
+    then_now = f"({_short(old)} then, {_short(new)} now)"
+    if name.startswith("settings."):
+        return f"the setting {name.removeprefix('settings.')} changed {then_now}"
+    if name.startswith("checkpoints."):
+        return f"the {name.removeprefix('checkpoints.')} checkpoint is another file (its sha256 differs)"
+    if name.startswith("device."):
+        return f"the device the networks run on changed ({name.removeprefix('device.')}: {then_now[1:]}"
+    if name.startswith("libraries."):
+        return f"the installed {name.removeprefix('libraries.')} changed {then_now}"
+    return f"{name} changed {then_now}"
+
+
+def difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str | None:
+    """What differs between two fingerprints, as words for a sentence; ``None`` when they are equal."""
+    old_inputs, new_inputs = list(old.get("inputs", [])), list(new.get("inputs", []))
+    if len(old_inputs) != len(new_inputs):
+        return f"the number of inputs changed ({len(old_inputs)} then, {len(new_inputs)} now)"
+    for i, (a, b) in enumerate(zip(old_inputs, new_inputs, strict=True)):
+        if a.get("path") != b.get("path"):
+            return f"input {i + 1} is another path ({a.get('path')} then, {b.get('path')} now)"
+        if a != b:
+            return f"the input {b.get('path')} changed since (its files, size or modification time differ)"
+    rest = lambda fp: {k: v for k, v in fp.items() if k != "inputs"}  # noqa: E731
+    before, after = dict(_leaves(rest(old))), dict(_leaves(rest(new)))
+    for name in [*before, *(k for k in after if k not in before)]:
+        if before.get(name) != after.get(name):
+            return _what(name, before.get(name), after.get(name))
+    return None
