@@ -55,12 +55,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours "
         "(default: the demo checkpoint; e.g. ../shared/models/lanenet_tusimple.pth)")
     add("--device", default="cpu", choices=["cpu", "cuda", "auto"],
-        help="where the networks run; cuda runs them in half precision (default: cpu)")
+        help="where the networks run (default: cpu)")
+    add("--runtime", default="auto", choices=["auto", "openvino", "torch"],
+        help="what runs the networks: openvino (the CPU runtime, its model built once per checkpoint "
+        "and cached), torch (the reference; the CUDA runtime) or auto (default)")
+    add("--precision", default="fp32", choices=["fp32", "bf16", "fp16"],
+        help="fp32: exact, the stored masks are the original implementations' (default); bf16: fast, "
+        "on the CPU's AMX units, masks >= 99.5 %% the same; fp16: CUDA only")
     add("--threads", type=int, metavar="N", help="CPU threads for the networks (default: every core)")
     add("--compile", action="store_true",
-        help="torch.compile both networks: a slower start, faster frames on long drives")
+        help="torch.compile both networks (torch runtime): a slower start, faster frames on long drives")
     add("--batch-size", type=int, metavar="N",
-        help="frames per network forward (default: 1 on the CPU, where ENet is fastest so, 8 on CUDA)")
+        help="frames per submission to the networks (default: OpenVINO's streams on the CPU, 8 on CUDA)")
     add("--clustering", default="fast", choices=["fast", "sklearn"],
         help="lane mean shift: our vectorised one or scikit-learn's reference (default: fast)")
     add("--fusion-rule", default="solidity", choices=["solidity", "uniform"],
@@ -112,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
             inference=InferenceConfig(
                 **{k: v for k, v in weights.items() if v is not None},
                 device=args.device,
+                runtime=args.runtime,
+                precision=args.precision,
                 threads=args.threads,
                 compile=args.compile,
                 batch_size=args.batch_size,

@@ -37,10 +37,10 @@ from inference.checkpoints import load_model  # noqa: E402
 from inference.config import InferenceConfig, shared_models_dir  # noqa: E402
 from inference.formats import EXTERNAL_FORMATS, match_state_dict  # noqa: E402
 from inference.meanshift import cluster_lane_pixels  # noqa: E402
-from inference.meta import build_model  # noqa: E402
-from inference.predictor import LaneHead, SegmentationHead  # noqa: E402
+from inference.models import build_model  # noqa: E402
 from inference.preprocess import preprocess  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
+from inference.torch_runtime import LaneHead, SegmentationHead  # noqa: E402
 
 FRAMES = (
     "frames/aveiro/aveiro_street.jpg",

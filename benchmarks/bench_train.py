@@ -29,7 +29,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from inference.meta import build_model  # noqa: E402
+from inference.models import build_model  # noqa: E402
 from inference.train.batches import StepBatches  # noqa: E402
 from inference.train.demo import NETWORK_SIZE, RENDER_SIZE, TRAIN_SEED0, demo_configs  # noqa: E402
 from inference.train.loop import _Run, deterministic  # noqa: E402

@@ -1,45 +1,18 @@
-"""ENet and LaneNet: models, checkpoints, pre-processing, one predictor per network, the batched runner
-and lane clustering.
+"""ENet and LaneNet: checkpoints, models, runtimes, the batched runner and lane clustering.
 
-``NetworkRunner`` runs both networks on a job's frames; a ``Predictor`` runs one of them (the
-evaluation and the benchmarks); ``load_model`` reads a checkpoint (untrusted: ``weights_only``).
+- ``inference.config.InferenceConfig``: how the networks run (device, runtime, precision, threads...).
+- ``inference.runner.NetworkRunner``: both networks on a job's frames (``submit`` / ``run_frames``).
+- ``inference.network.open_network``: one network on its runtime (OpenVINO or torch), the one way a
+  model runs; ``inference.model_cache`` keeps the OpenVINO models built from checkpoints.
+- ``inference.checkpoints.load_model``: read a checkpoint (untrusted: ``weights_only``), with
+  ``inference.meta`` (what it holds) and ``inference.models`` (the torch modules).
+- ``inference.lanes`` / ``inference.meanshift``: lane clustering; ``evaluation/``, ``train/``.
+
+Only the light names are imported here: a CPU job on the OpenVINO runtime never imports torch once
+its networks are built, which keeps start-up at a second.
 """
 
-from inference.checkpoints import LoadedModel, convert_checkpoint, load_model, save_checkpoint
 from inference.config import InferenceConfig
-from inference.enet import ENet, enet
 from inference.errors import CheckpointError, ConfigError, ImageError, InferenceError
-from inference.hardware import Placement
-from inference.lanenet import LaneNet, lanenet
-from inference.lanes import LaneClustering, LaneClusters
-from inference.meta import ModelMeta
-from inference.onnx_export import check_onnx, export_onnx
-from inference.predictor import Predictor
-from inference.runner import FrameOutputs, NetworkOutputs, NetworkRunner, Timings
 
-__all__ = [
-    "CheckpointError",
-    "ConfigError",
-    "ENet",
-    "FrameOutputs",
-    "ImageError",
-    "InferenceConfig",
-    "InferenceError",
-    "LaneClustering",
-    "LaneClusters",
-    "LaneNet",
-    "LoadedModel",
-    "ModelMeta",
-    "NetworkOutputs",
-    "NetworkRunner",
-    "Placement",
-    "Predictor",
-    "Timings",
-    "check_onnx",
-    "convert_checkpoint",
-    "enet",
-    "export_onnx",
-    "lanenet",
-    "load_model",
-    "save_checkpoint",
-]
+__all__ = ["CheckpointError", "ConfigError", "ImageError", "InferenceConfig", "InferenceError"]

@@ -26,49 +26,31 @@ from torch import nn
 
 from inference.errors import CheckpointError
 from inference.formats import EXTERNAL_FORMATS, ExternalFormat, identity_rename, match_state_dict
-from inference.meta import ARCHS, ModelMeta, build_model
+from inference.meta import ARCHS, ModelInfo, ModelMeta, file_format
+from inference.models import build_model
 from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
 
 OWN_FORMAT = "roadconf/v1"
-# torch's legacy (non-zip) serialisation starts with a pickled magic number.
-_TORCH_LEGACY_MAGIC = (0x1950A86A20F9469CFC6C).to_bytes(10, "little")
-
-
-def file_format(head: bytes, suffix: str = "") -> str:
-    """ "torch-zip", "torch-legacy", "onnx" (by ``suffix``) or "unknown", from a file's first bytes."""
-    if head.startswith(b"PK\x03\x04"):
-        return "torch-zip"
-    if head[:1] == b"\x80" and _TORCH_LEGACY_MAGIC in head[:16]:
-        return "torch-legacy"
-    if suffix.lower() == ".onnx":
-        return "onnx"
-    return "unknown"
-
-
 @dataclass(frozen=True, slots=True)
 class LoadedModel:
-    """A model in eval mode on the CPU with its metadata (``meta.preprocessing`` says how to feed it)
-    and the identity of the file it was read from."""
+    """A model in eval mode on the CPU with what it is (``info.meta.preprocessing`` says how to feed it,
+    the rest where its weights came from)."""
 
     model: nn.Module
-    meta: ModelMeta
-    path: Path
-    sha256: str = ""
-    size_bytes: int = 0
-    #: How the file is serialised ("torch-zip", "torch-legacy"); ``meta.source_format`` names its layout.
-    file_format: str = "unknown"
+    info: ModelInfo
     subnormals_zeroed: int = 0
 
+    @property
+    def meta(self) -> ModelMeta:
+        return self.info.meta
+
+    @property
+    def path(self) -> Path:
+        return self.info.path
+
     def describe(self) -> dict[str, object]:
-        """The checkpoint as run.json records it."""
-        return {
-            "path": str(self.path.resolve()),
-            "size_bytes": self.size_bytes,
-            "sha256": self.sha256,
-            "format": self.file_format,
-            "named_format": self.meta.source_format,
-        }
+        return self.info.describe()
 
 
 def _read_bytes(p: Path) -> bytes:
@@ -209,10 +191,8 @@ def load_model(path: str | os.PathLike[str], *, arch: str | None = None) -> Load
     rename = identity_rename if fmt is None else fmt.rename_for(model)
     label = f"{label} ({meta.source_format})"
     model.load_state_dict(match_state_dict(state, model, rename, label))
-    return LoadedModel(
-        model.eval(), meta, p, hashlib.sha256(data).hexdigest(), len(data), file_format(data[:16], p.suffix),
-        zero_subnormals(model),
-    )
+    info = ModelInfo(meta, p, hashlib.sha256(data).hexdigest(), len(data), file_format(data[:16], p.suffix))
+    return LoadedModel(model.eval(), info, zero_subnormals(model))
 
 
 def zero_subnormals(model: nn.Module) -> int:

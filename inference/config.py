@@ -9,6 +9,8 @@ from pathlib import Path
 from inference.errors import ConfigError
 
 DEVICES = ("cpu", "cuda", "auto")
+RUNTIMES = ("auto", "openvino", "torch")
+PRECISIONS = ("fp32", "bf16", "fp16")
 CLUSTERING = ("fast", "sklearn")
 EMBEDDING_DTYPES = ("float16", "float32")
 
@@ -37,13 +39,18 @@ class InferenceConfig:
     - ``enet_weights`` / ``lanenet_weights``: checkpoint files, in any format ``load_model`` reads
       (default: the demo checkpoints of ``inference/demo_weights``; pass the public ones for real drives).
     - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available, else CPU).
-    - ``threads``: torch CPU threads; ``None`` = every core this process may use. Set once per process.
-    - ``compile``: wrap both networks in ``torch.compile`` (compiled once, at construction).
-    - ``half``: float16 weights and activations; ``None`` = on for CUDA, off for CPU (not offered there).
-    - ``batch_size``: frames per forward pass, and per batch the job decodes (the last batch is padded
-      to it when compiled);
-      ``None`` = 1 on the CPU, where bigger batches push ENet's activations out of the caches and run
-      slower per frame (about 170 ms at 1 against 240-280 ms at 4 on the 2-core machine), 8 on CUDA.
+    - ``runtime``: what runs the networks: ``"openvino"`` (the CPU runtime: 2-3x torch's speed
+      here, its model built once per checkpoint and cached on disk), ``"torch"`` (the reference, eager
+      or compiled; the CUDA runtime) or ``"auto"`` (OpenVINO on the CPU, torch on CUDA, torch when
+      ``compile`` is asked for).
+    - ``precision``: ``"fp32"`` (exact: the stored masks are the originals'), ``"bf16"`` (fast: the
+      CPU's AMX units, masks >= 99.5 % the same) or ``"fp16"`` (CUDA only).
+    - ``threads``: CPU threads of the networks; ``None`` = every core this process may use.
+    - ``compile``: wrap both networks in ``torch.compile`` (torch runtime; compiled at construction).
+    - ``batch_size``: frames per submission to the networks, and per batch the job decodes;
+      ``None`` = 1 for torch on the CPU, where bigger batches push ENet's activations out of the
+      caches, 8 on CUDA, and for OpenVINO its number of streams (frames in flight, one per core pair,
+      two at least with two cores).
     - ``clustering``: ``"fast"`` (vectorised mean shift) or ``"sklearn"`` (the reference).
     - ``bandwidth``: mean-shift bandwidth in embedding units (the original: 1.5).
     - ``max_cluster_points``: cap on lane pixels clustered per frame (a sample; the rest go to the
@@ -56,9 +63,10 @@ class InferenceConfig:
     enet_weights: Path | str = DEMO_ENET
     lanenet_weights: Path | str = DEMO_LANENET
     device: str = "auto"
+    runtime: str = "auto"
+    precision: str = "fp32"
     threads: int | None = None
     compile: bool = False
-    half: bool | None = None
     batch_size: int | None = None
     clustering: str = "fast"
     bandwidth: float = 1.5
@@ -71,6 +79,12 @@ class InferenceConfig:
         object.__setattr__(self, "lanenet_weights", Path(self.lanenet_weights))
         if self.device not in DEVICES:
             raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}.")
+        if self.runtime not in RUNTIMES:
+            raise ConfigError(f"runtime must be one of {', '.join(RUNTIMES)}, got {self.runtime!r}.")
+        if self.precision not in PRECISIONS:
+            raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}.")
+        if self.compile and self.runtime == "openvino":
+            raise ConfigError("compile is torch.compile, for the torch runtime; openvino compiles anyway.")
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"threads must be at least 1 (or None for all cores), got {self.threads}.")
         if self.batch_size is not None and self.batch_size < 1:

@@ -1,36 +1,40 @@
-"""Where the networks run: device choice, precision and CPU threads, decided once and explicitly."""
+"""Where and how the networks run: device, runtime, precision, CPU threads and frames in flight,
+decided once and explicitly (``Placement.resolve``).
+
+Deciding needs no torch on a machine without an NVIDIA device: torch is imported only to ask it about
+CUDA, or to set its threads when it is the runtime.
+"""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-
-import torch
+from pathlib import Path
 
 from inference.config import InferenceConfig
 from inference.errors import ConfigError
 
 
-def resolve_device(name: str) -> torch.device:
+def cuda_available() -> bool:
+    """Whether torch sees a CUDA GPU; answered without importing torch where no NVIDIA device exists."""
+    if not any(Path("/dev").glob("nvidia*")) and not os.environ.get("CUDA_VISIBLE_DEVICES"):
+        return False
+    import torch
+
+    return bool(torch.cuda.is_available())
+
+
+def resolve_device(name: str) -> str:
     """``"cpu"``, ``"cuda"`` (an error if CUDA is absent) or ``"auto"`` (CUDA when available)."""
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
+        return "cuda" if cuda_available() else "cpu"
+    if name == "cuda" and not cuda_available():
         raise ConfigError(
             "device 'cuda' was asked for, but this torch build or machine has no usable CUDA GPU."
         )
     if name not in ("cpu", "cuda"):
         raise ConfigError(f"unknown device {name!r}; use 'cpu', 'cuda' or 'auto'.")
-    return torch.device(name)
-
-
-def resolve_half(half: bool | None, device: torch.device) -> bool:
-    """Half precision: default on for CUDA and off for CPU, where it is slow and not offered."""
-    if half is None:
-        return device.type == "cuda"
-    if half and device.type != "cuda":
-        raise ConfigError("half precision is only offered on CUDA; leave half unset or False on the CPU.")
-    return half
+    return name
 
 
 def available_cores() -> int:
@@ -47,34 +51,51 @@ def set_threads(threads: int | None) -> int:
     More threads than cores only makes OpenMP threads wait on each other, so the default is the
     affinity count; on a shared machine pass fewer.
     """
+    import torch
+
     count = available_cores() if threads is None else threads
     if torch.get_num_threads() != count:
         torch.set_num_threads(count)
     return count
 
 
+def openvino_streams(threads: int) -> int:
+    """Frames OpenVINO keeps in flight per network: one stream per core pair, two at least from two
+    cores (measured on 2 cores: 2 streams of 1 thread each run 15-20 % more frames than 1 of 2)."""
+    return 1 if threads < 2 else max(2, min(8, threads // 2))
+
+
 @dataclass(frozen=True, slots=True)
 class Placement:
-    """Where and how a job's networks run, decided once from its ``InferenceConfig``: device, precision,
-    CPU threads (set for the process) and frames per forward pass."""
+    """Where and how a job's networks run (see the module docstring).
 
-    device: torch.device
-    half: bool
+    ``device`` is "cpu" or "cuda"; ``runtime`` "openvino" or "torch"; ``precision`` "fp32", "bf16" or
+    "fp16"; ``threads`` the CPU threads the networks use; ``batch_size`` the frames per submission.
+    """
+
+    device: str
+    runtime: str
+    precision: str
     threads: int
     batch_size: int
 
     @property
-    def dtype(self) -> torch.dtype:
-        return torch.float16 if self.half else torch.float32
+    def exact(self) -> bool:
+        """fp32: the mode whose stored masks equal the original implementations'."""
+        return self.precision == "fp32"
 
     @classmethod
     def resolve(cls, config: InferenceConfig) -> Placement:
-        """``batch_size`` None means 1 on the CPU (fastest per frame there: ENet's activations stay in
-        the caches) and 8 on CUDA."""
         device = resolve_device(config.device)
-        return cls(
-            device=device,
-            half=resolve_half(config.half, device),
-            threads=set_threads(config.threads),
-            batch_size=config.batch_size or (8 if device.type == "cuda" else 1),
-        )
+        runtime = config.runtime
+        if runtime == "auto":
+            runtime = "torch" if device == "cuda" or config.compile else "openvino"
+        if runtime == "openvino" and device == "cuda":
+            raise ConfigError("the openvino runtime runs on the CPU here; use --runtime torch with cuda.")
+        if config.precision == "fp16" and device != "cuda":
+            raise ConfigError("fp16: half precision is only offered on CUDA; on the CPU use fp32 or bf16.")
+        threads = set_threads(config.threads) if runtime == "torch" else config.threads or available_cores()
+        batch = config.batch_size
+        if batch is None:
+            batch = openvino_streams(threads) if runtime == "openvino" else 8 if device == "cuda" else 1
+        return cls(device, runtime, config.precision, threads, batch)

@@ -10,7 +10,6 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-import torch
 
 from inference.config import InferenceConfig
 from inference.meanshift import cluster_lane_pixels
@@ -28,11 +27,11 @@ class LaneClusters(NamedTuple):
 class LaneClustering:
     """``clustering(embedding, binary)``: the lane instances of one frame (see the module docstring)."""
 
-    def __init__(self, config: InferenceConfig, horizon_rows: int, device: torch.device) -> None:
+    def __init__(self, config: InferenceConfig, horizon_rows: int, device: str) -> None:
         self.config = config
         self.horizon_rows = horizon_rows
-        # on a GPU run, cluster there too; on the CPU the mean shift's own default applies
-        self._device = {"device": device} if device.type == "cuda" else {}
+        # on a GPU run, cluster there too; on the CPU the mean shift runs in numpy
+        self._device = {"device": device} if device == "cuda" else {}
 
     def __call__(self, embedding: np.ndarray, binary: np.ndarray) -> LaneClusters:
         """An empty lane mask gives zero lines and an all-zero instance map."""

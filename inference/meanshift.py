@@ -1,24 +1,23 @@
-"""Mean shift for LaneNet's pixel embeddings: a vectorised torch version and sklearn's as reference.
+"""Mean shift for LaneNet's pixel embeddings: a vectorised version and sklearn's as reference.
 
 The fast version mirrors ``sklearn.cluster.MeanShift(bandwidth, bin_seeding=True)`` step by step
 (bin seeds on a grid of step ``bandwidth``, flat kernel, stop at a shift <= 1e-3 x bandwidth or after
 ``max_iter``, near-duplicate modes removed in intensity order, every point to its nearest mode) but
 moves all seeds at once with matrix products and drops converged seeds from the active set. The
-same code runs on CPU and CUDA. Internally points are columns, (D, N), so that every reduction runs
-along contiguous memory. ``cluster_lane_pixels`` turns a lane mask and an embedding into an instance
+same code runs on the CPU in numpy (one BLAS thread: no torch needed) and on CUDA in torch, through
+``_ArrayOps``. Internally points are columns, (D, N), so that every reduction runs along contiguous
+memory. ``cluster_lane_pixels`` turns a lane mask and an embedding into an instance
 map, with an optional cap on the points clustered so that a pathological frame stays bounded.
 """
 
 from __future__ import annotations
 
-import threading
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import torch
+from threadpoolctl import ThreadpoolController
 
 from inference.errors import InferenceError
 
@@ -53,52 +52,93 @@ class ClusterResult:
         return int(self.centers.shape[0])
 
 
-# --- threads --------------------------------------------------------------------------------------
-
-_threads_lock = threading.Lock()
-_threads_state = {"depth": 0, "saved": 1}
+# --- where the products run ------------------------------------------------------------------------
 
 
-@contextmanager
-def _one_cpu_thread(device: torch.device) -> Iterator[None]:
-    """Run the block with one torch intra-op thread on CPU, then restore the caller's count.
+_BLAS: list[ThreadpoolController] = []
 
-    A frame's clustering is ~1 ms of small products: extra threads gain nothing (measured), and on a
-    busy 2-core machine every parallel region waits for a descheduled OpenMP thread, 10-100x slower.
-    Nesting- and thread-safe: the count is restored when the last concurrent caller leaves.
-    """
-    if device.type != "cpu":
-        yield
-        return
-    with _threads_lock:
-        if _threads_state["depth"] == 0:
-            _threads_state["saved"] = torch.get_num_threads()
-            if _threads_state["saved"] != 1:
-                torch.set_num_threads(1)
-        _threads_state["depth"] += 1
-    try:
-        yield
-    finally:
-        with _threads_lock:
-            _threads_state["depth"] -= 1
-            if _threads_state["depth"] == 0 and _threads_state["saved"] != 1:
-                torch.set_num_threads(_threads_state["saved"])
+
+def _one_blas_thread() -> Any:
+    """A context with one BLAS thread (the controller that finds the BLAS libraries is made once)."""
+    if not _BLAS:
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
+
+
+class _ArrayOps:
+    """Numpy on the CPU. A frame's clustering is ~1 ms of small products: extra BLAS threads gain
+    nothing, and on a busy 2-core machine every parallel region waits for a descheduled thread, 10-100x
+    slower, so the calls run with one BLAS thread (``_one_blas_thread``)."""
+
+    def to_device(self, a: np.ndarray) -> Any:
+        return a
+
+    def to_host(self, a: Any) -> np.ndarray:
+        return a
+
+    def cat(self, parts: list[Any], axis: int) -> Any:
+        return np.concatenate(parts, axis)
+
+    def contiguous(self, a: Any) -> Any:
+        return np.ascontiguousarray(a)
+
+    def as_float(self, mask: Any) -> Any:
+        return mask.astype(np.float64)
+
+    def sums(self, columns: np.ndarray) -> Any:
+        """``[x; 1]`` for the sums: float64, so that a column's sums do not depend on how many
+        columns one product has (BLAS blocks float32 sums differently by shape)."""
+        return np.concatenate([columns, np.ones((1, columns.shape[1]), np.float32)], 0).astype(np.float64)
+
+
+class _TorchOps(_ArrayOps):
+    """The same products in torch on a CUDA device."""
+
+    def __init__(self, device: Any) -> None:
+        import torch
+
+        self.torch, self.device = torch, device
+
+    def to_device(self, a: np.ndarray) -> Any:
+        return self.torch.from_numpy(np.ascontiguousarray(a)).to(self.device)
+
+    def to_host(self, a: Any) -> np.ndarray:
+        return a.cpu().numpy()
+
+    def cat(self, parts: list[Any], axis: int) -> Any:
+        return self.torch.cat(parts, axis)
+
+    def contiguous(self, a: Any) -> Any:
+        return a.contiguous()
+
+    def as_float(self, mask: Any) -> Any:
+        return mask.to(self.torch.float32)
+
+    def sums(self, columns: np.ndarray) -> Any:
+        return self.to_device(np.concatenate([columns, np.ones((1, columns.shape[1]), np.float32)], 0))
 
 
 # --- checks -----------------------------------------------------------------------------------------
 
 
-def _resolve_device(device: str | torch.device | None) -> torch.device:
-    """``None`` means CPU: the points live on the host and the problem is milliseconds there."""
+def _ops_for(device: Any) -> _ArrayOps:
+    """``None`` (or "cpu") means numpy on the host: the problem is milliseconds there; a CUDA device
+    (a name or a ``torch.device``) runs the products in torch."""
+    name = "cpu" if device is None else str(device)
+    if name == "cpu":
+        return _ArrayOps()
+    kind = name.split(":")[0]
+    if kind not in ("cpu", "cuda") or not kind:
+        raise MeanShiftError(f"{device!r} is not a torch device (use 'cpu' or 'cuda').")
+    import torch
+
     try:
-        dev = torch.device("cpu") if device is None else torch.device(device)
+        dev = torch.device(name)
     except (RuntimeError, TypeError):
         raise MeanShiftError(f"{device!r} is not a torch device (use 'cpu' or 'cuda').") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
+    if not torch.cuda.is_available():
         raise MeanShiftError(f"clustering on {dev} was asked for, but CUDA is not available here.")
-    if dev.type not in ("cpu", "cuda"):
-        raise MeanShiftError(f"clustering runs on 'cpu' or 'cuda', not on {dev.type!r}.")
-    return dev
+    return _TorchOps(dev)
 
 
 def _check_bandwidth(bandwidth: float) -> float:
@@ -159,26 +199,24 @@ def _bin_seeds(columns: np.ndarray, bandwidth: float) -> np.ndarray:
 
 
 def _climb(
-    xt: torch.Tensor, seeds: np.ndarray, bandwidth: float, max_iter: int
+    ops: _ArrayOps, columns: np.ndarray, seeds: np.ndarray, bandwidth: float, max_iter: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Move every seed (column of ``seeds``) to its mode with a flat kernel: modes (D, M), intensities (M,).
 
     Intensity is the number of points within ``bandwidth`` of the last position, as in sklearn; it is
     0 for a seed that found no point (sklearn drops those). A seed stops when its shift is at most
     1e-3 x bandwidth or after ``max_iter + 1`` updates (sklearn's count). Per step and block of seeds
-    there are two matrix products on the points' device: ``[-2x, |x|^2, 1] @ [s; 1; |s|^2 - h^2]`` is
-    ``|x - s|^2 - h^2``, turned in place into a 0/1 mask, and ``[x; 1] @ mask`` gives the sums and
-    counts of the points within. The few seeds' bookkeeping is done on the host in numpy (cheaper
-    than a dozen tiny device ops). Distances use data centred on the mean (less float32 cancellation).
+    there are two matrix products where ``ops`` runs them: ``[-2x, |x|^2, 1] @ [s; 1; |s|^2 - h^2]``
+    is ``|x - s|^2 - h^2``, turned into a 0/1 mask, and ``[x; 1] @ mask`` gives the sums and counts of
+    the points within. The few seeds' bookkeeping is done on the host in numpy (cheaper than a dozen
+    tiny device ops). Distances use data centred on the mean (less float32 cancellation).
     """
-    dim, n = xt.shape
-    dtype, dev = xt.dtype, xt.device
-    centre_t = xt.mean(1, keepdim=True)
-    xc = xt - centre_t
-    ones = torch.ones(1, n, dtype=dtype, device=dev)
-    dist_lhs = torch.cat([-2.0 * xc, (xc * xc).sum(0, keepdim=True), ones], 0).T.contiguous()  # (N, D+2)
-    sum_lhs = torch.cat([xt, ones], 0)  # (D+1, N)
-    centre = centre_t.cpu().numpy()
+    dim, n = columns.shape
+    centre = columns.mean(1, keepdims=True)
+    xc = ops.to_device(columns - centre)
+    ones = ops.to_device(np.ones((1, n), np.float32))
+    dist_lhs = ops.contiguous(ops.cat([-2.0 * xc, (xc * xc).sum(0)[None, :], ones], 0).T)  # (N, D+2)
+    sum_lhs = ops.sums(columns)  # (D+1, N)
     bw2 = np.float32(bandwidth * bandwidth)
     stop = 1e-3 * bandwidth
     modes = seeds.copy()
@@ -186,7 +224,6 @@ def _climb(
     ids = np.arange(seeds.shape[1])  # seeds still moving ...
     cur = seeds.copy()  # ... and where they are (D, A)
     block = min(seeds.shape[1], max(1, _BLOCK_ELEMENTS // n))
-    scratch = torch.empty(n * block, dtype=dtype, device=dev)
     iteration = 0
     while ids.size > 0:
         centred = cur - centre
@@ -194,11 +231,10 @@ def _climb(
         rhs = np.concatenate([centred, np.ones_like(norms), norms])  # (D+2, A)
         parts = []
         for start in range(0, ids.size, block):
-            part = torch.from_numpy(np.ascontiguousarray(rhs[:, start : start + block])).to(dev)
-            a = part.shape[1]
-            mask = torch.mm(dist_lhs, part, out=scratch[: n * a].view(n, a)).le_(0.0)  # |x-s|^2 <= h^2
-            parts.append(torch.mm(sum_lhs, mask))  # sums of x, then the count
-        moved = (parts[0] if len(parts) == 1 else torch.cat(parts, 1)).cpu().numpy()
+            part = ops.to_device(np.ascontiguousarray(rhs[:, start : start + block]))
+            mask = ops.as_float(dist_lhs @ part <= 0.0)  # |x-s|^2 <= h^2
+            parts.append(sum_lhs @ mask)  # sums of x, then the count
+        moved = ops.to_host(parts[0] if len(parts) == 1 else ops.cat(parts, 1)).astype(np.float32)
         count = moved[dim]
         new = moved[:dim] / np.maximum(count, 1.0)
         empty = count == 0
@@ -241,32 +277,32 @@ def _merge_modes(modes: np.ndarray, intensity: np.ndarray, bandwidth: float) -> 
     return np.ascontiguousarray(ordered[unique], dtype=np.float32)
 
 
-def _nearest(xt: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
-    """Index of the nearest centre (K, D) for every point (column of ``xt``), in blocks of points.
+def _nearest(ops: _ArrayOps, columns: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre (K, D) for every point (column of ``columns``), in blocks of points.
 
     ``|c|^2 - 2 c.x`` orders the centres like the squared distance does: one product per block.
     """
-    c_sq = (centers * centers).sum(1, keepdim=True)
+    c = ops.to_device(centers)
+    c_sq = (c * c).sum(1)[:, None]
     block = max(1, _BLOCK_ELEMENTS // max(1, centers.shape[0]))
     parts = [
-        torch.addmm(c_sq, centers, xt[:, s : s + block], alpha=-2.0).min(0).indices
-        for s in range(0, xt.shape[1], block)
+        ops.to_host((c_sq - 2.0 * (c @ ops.to_device(columns[:, s : s + block]))).argmin(0))
+        for s in range(0, columns.shape[1], block)
     ]
-    return torch.cat(parts)
+    return np.concatenate(parts).astype(np.int64, copy=False)
 
 
 def _fast_mean_shift(
-    columns: np.ndarray, bandwidth: float, bin_seeding: bool, max_iter: int, device: torch.device
-) -> tuple[torch.Tensor, np.ndarray]:
-    """Mean shift of float32 columns (D, N), N > 0: the points on ``device`` and the centres (K, D)."""
+    ops: _ArrayOps, columns: np.ndarray, bandwidth: float, bin_seeding: bool, max_iter: int
+) -> np.ndarray:
+    """Mean shift of float32 columns (D, N), N > 0: the centres (K, D)."""
     if columns.shape[1] >= _MAX_POINTS:
         raise MeanShiftError(
             f"{columns.shape[1]} points are too many for float32 counts; cluster a sample (max_points)."
         )
-    xt = torch.from_numpy(columns).to(device)
     seeds = _bin_seeds(columns, bandwidth) if bin_seeding else columns
-    modes, intensity = _climb(xt, seeds, bandwidth, max_iter)
-    return xt, _merge_modes(np.ascontiguousarray(modes.T), intensity, bandwidth)
+    modes, intensity = _climb(ops, columns, seeds, bandwidth, max_iter)
+    return _merge_modes(np.ascontiguousarray(modes.T), intensity, bandwidth)
 
 
 # --- public ----------------------------------------------------------------------------------------
@@ -278,14 +314,14 @@ def mean_shift(
     *,
     bin_seeding: bool = True,
     max_iter: int = 300,
-    device: str | torch.device | None = None,
+    device: Any = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Flat-kernel mean shift of (N, D) points, vectorised over seeds; sklearn's clusters, much faster.
 
     Returns ``labels`` (N,) int64 and ``centers`` (K, D) float32, cluster 0 the mode with the most
     points around it (sklearn's order). Without ``bin_seeding`` every point is a seed. Runs in float32
-    on ``device`` (CPU when ``None``; there with one torch thread for the call, see ``_one_cpu_thread``).
-    Zero points give zero clusters.
+    on ``device`` (the CPU when ``None``, with one BLAS thread; see ``_ArrayOps``). Zero points give
+    zero clusters.
     """
     bandwidth = _check_bandwidth(bandwidth)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 0:
@@ -293,11 +329,10 @@ def mean_shift(
     columns = _points_as_columns(points)
     if columns.shape[1] == 0:
         return np.zeros(0, dtype=np.int64), np.zeros((0, columns.shape[0]), dtype=np.float32)
-    dev = _resolve_device(device)
-    with torch.inference_mode(), _one_cpu_thread(dev):
-        xt, centers = _fast_mean_shift(columns, bandwidth, bin_seeding, int(max_iter), dev)
-        labels = _nearest(xt, torch.from_numpy(centers).to(dev))
-        return labels.cpu().numpy(), centers
+    ops = _ops_for(device)
+    with _one_blas_thread():
+        centers = _fast_mean_shift(ops, columns, bandwidth, bin_seeding, int(max_iter))
+        return _nearest(ops, columns, centers), centers
 
 
 def sklearn_mean_shift(points: np.ndarray, bandwidth: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
@@ -348,7 +383,7 @@ def cluster_lane_pixels(
     method: str = "fast",
     max_points: int | None = None,
     seed: int = 0,
-    device: str | torch.device | None = None,
+    device: Any = None,
 ) -> ClusterResult:
     """Cluster the embeddings of the lane pixels into lane instances (one per line).
 
@@ -380,12 +415,10 @@ def cluster_lane_pixels(
         picked = np.sort(np.random.default_rng(seed).choice(n, size=max_points, replace=False))
         sample = np.ascontiguousarray(columns[:, picked])
     if method == "fast":
-        dev = _resolve_device(device)
-        with torch.inference_mode(), _one_cpu_thread(dev):
-            xt, centers = _fast_mean_shift(sample, bandwidth, True, 300, dev)
-            if capped:
-                xt = torch.from_numpy(columns).to(dev)
-            labels = _nearest(xt, torch.from_numpy(centers).to(dev)).cpu().numpy()
+        ops = _ops_for(device)
+        with _one_blas_thread():
+            centers = _fast_mean_shift(ops, sample, bandwidth, True, 300)
+            labels = _nearest(ops, columns, centers)
     else:
         labels, centers = sklearn_mean_shift(sample.T, bandwidth)
         if capped:

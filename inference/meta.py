@@ -1,18 +1,18 @@
-"""What a checkpoint says about its model, next to the weights: architecture, layout, classes, pre-processing.
+"""What a checkpoint says about its model, next to the weights: architecture, layout, classes,
+pre-processing; and where the weights came from (``ModelInfo``). No torch here.
 
 With this, running a model never depends on remembering how it was trained (torchvision's ``Weights``
-idea): ``build_model(meta)`` gives the right module and ``meta.preprocessing`` the right input.
+idea): ``inference.models.build_model(meta)`` gives the right module and ``meta.preprocessing`` the
+right input.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
-from torch import nn
-
-from inference.enet import ENet
 from inference.errors import CheckpointError
-from inference.lanenet import LaneNet
 from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
 
@@ -50,6 +50,28 @@ class ModelMeta:
     def arch_name(self) -> str:
         return ARCHS.get(self.arch, self.arch)
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain types (a model cache keeps it next to the built model)."""
+        return {
+            "arch": self.arch,
+            "variant": self.variant.to_dict(),
+            "class_names": list(self.class_names),
+            **self.preprocessing.to_dict(),
+            "embedding_dim": self.embedding_dim,
+            "source_format": self.source_format,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ModelMeta:
+        return cls(
+            str(data["arch"]),
+            ENetVariant.from_dict(data["variant"]),
+            tuple(data["class_names"]),
+            Preprocessing.from_dict(data),
+            int(data["embedding_dim"]),
+            str(data["source_format"]),
+        )
+
     def class_index(self, name: str) -> int:
         """The argmax index of class ``name`` (e.g. ENet's "road"); ``CheckpointError`` when it has none."""
         try:
@@ -61,10 +83,38 @@ class ModelMeta:
             ) from None
 
 
-def build_model(meta: ModelMeta) -> nn.Module:
-    """An untrained module of the architecture, layout and output sizes ``meta`` describes, in eval mode."""
-    if meta.arch == "enet":
-        return ENet(meta.num_classes, meta.variant).eval()
-    if meta.arch == "lanenet":
-        return LaneNet(meta.embedding_dim, meta.num_classes, meta.variant).eval()
-    raise ValueError(f"unknown architecture {meta.arch!r}")
+# torch's legacy (non-zip) serialisation starts with a pickled magic number.
+_TORCH_LEGACY_MAGIC = (0x1950A86A20F9469CFC6C).to_bytes(10, "little")
+
+
+def file_format(head: bytes, suffix: str = "") -> str:
+    """ "torch-zip", "torch-legacy", "onnx" (by ``suffix``) or "unknown", from a file's first bytes."""
+    if head.startswith(b"PK\x03\x04"):
+        return "torch-zip"
+    if head[:1] == b"\x80" and _TORCH_LEGACY_MAGIC in head[:16]:
+        return "torch-legacy"
+    if suffix.lower() == ".onnx":
+        return "onnx"
+    return "unknown"
+
+
+@dataclass(frozen=True, slots=True)
+class ModelInfo:
+    """A network's metadata and the identity of the checkpoint file it was read from."""
+
+    meta: ModelMeta
+    path: Path
+    sha256: str
+    size_bytes: int
+    #: How the file is serialised ("torch-zip", "torch-legacy"); ``meta.source_format`` names its layout.
+    file_format: str
+
+    def describe(self) -> dict[str, object]:
+        """The checkpoint as run.json records it."""
+        return {
+            "path": str(self.path.resolve()),
+            "size_bytes": self.size_bytes,
+            "sha256": self.sha256,
+            "format": self.file_format,
+            "named_format": self.meta.source_format,
+        }

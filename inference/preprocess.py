@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import torch
 
 from inference.errors import CheckpointError, ImageError
+
+if TYPE_CHECKING:  # torch is needed by the torch runtime only (``normalise``)
+    import torch
 
 COLOR_ORDERS = ("rgb", "bgr")
 
@@ -118,13 +121,16 @@ def normalise(
     batch: np.ndarray | torch.Tensor,
     spec: Preprocessing,
     device: torch.device | str = "cpu",
-    dtype: torch.dtype = torch.float32,
+    dtype: torch.dtype | None = None,
 ) -> torch.Tensor:
-    """(N, H, W, 3) BGR uint8 at the network size -> normalised (N, 3, H, W) tensor on ``device``.
+    """(N, H, W, 3) BGR uint8 at the network size -> normalised (N, 3, H, W) tensor on ``device``
+    (float32 unless ``dtype`` says otherwise).
 
     The uint8 batch is moved first (4x less to copy to a GPU); channel order and normalisation are
     then one fused multiply-add over the batch.
     """
+    import torch
+
     pixels = torch.as_tensor(batch).to(device)
     if spec.color_order == "rgb":
         pixels = pixels.flip(-1)
@@ -133,14 +139,14 @@ def normalise(
     mean = torch.tensor(spec.mean, dtype=torch.float32, device=pixels.device).view(1, 3, 1, 1)
     out = torch.empty(pixels.shape, dtype=torch.float32, device=pixels.device)
     torch.addcmul(-mean / std, pixels, spec.scale / std, out=out)
-    return out if dtype == torch.float32 else out.to(dtype)
+    return out if dtype in (None, torch.float32) else out.to(dtype)
 
 
 def preprocess(
     images: Sequence[np.ndarray],
     spec: Preprocessing,
     device: torch.device | str = "cpu",
-    dtype: torch.dtype = torch.float32,
+    dtype: torch.dtype | None = None,
 ) -> torch.Tensor:
     """BGR uint8 images of any sizes -> one normalised (N, 3, H, W) batch as ``spec`` says."""
     return normalise(resize_batch(images, spec.input_size), spec, device, dtype)

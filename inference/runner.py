@@ -1,8 +1,11 @@
 """The batched runner: frames in; per frame ENet classes + road, LaneNet lane mask, embedding, lane instances.
 
-Both networks are loaded once (``InferenceConfig`` says which files, device, precision, threads and
-whether to ``torch.compile``), each as a ``Predictor``. Per batch: each network's forward pass, then the
-lane pixels below the horizon are clustered per frame with mean shift (``inference.lanes``).
+Both networks are opened once (``InferenceConfig`` says which files, device, runtime, precision and
+threads), each as a ``Network``, and warmed up. ``submit(frames)`` starts both forward passes of a
+batch and returns at once; its ``result()`` waits for them and clusters each frame's lane pixels
+below the horizon with mean shift (``inference.lanes``). The batch job submits the next batch before
+it collects the previous one, so that on the OpenVINO runtime the networks run while the CPU does the
+previous batch's clustering, post-processing and fusion. ``run``/``run_frames`` do both at once.
 """
 
 from __future__ import annotations
@@ -12,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from inference.checkpoints import LoadedModel, load_model
 from inference.config import DEFAULT_HORIZON_FRACTION, InferenceConfig
 from inference.errors import ConfigError, ImageError
 from inference.hardware import Placement
-from inference.lanes import LaneClustering, LaneClusters
-from inference.predictor import Predictor
+from inference.lanes import LaneClustering
+from inference.meta import ModelInfo
+from inference.network import Network, Pending, open_network
 from inference.preprocess import check_image
 from ingest.frame import Frame
 
@@ -77,6 +80,34 @@ class FrameOutputs:
     error: str = ""
 
 
+class PendingFrames:
+    """A batch of frames whose forward passes were started by ``NetworkRunner.submit``."""
+
+    def __init__(self, runner: NetworkRunner, frames: Sequence[Frame]) -> None:
+        self.runner, self.frames = runner, list(frames)
+        self.records: list[FrameOutputs | None] = []
+        self.good: list[int] = []
+        for frame in frames:
+            if not frame.ok:
+                self.records.append(FrameOutputs(frame, None, frame.status, frame.error))
+                continue
+            try:
+                check_image(frame.image, frame.index)
+            except ImageError as exc:
+                self.records.append(FrameOutputs(frame, None, "bad_image", str(exc)))
+                continue
+            self.good.append(len(self.records))
+            self.records.append(None)
+        self.images = [self.frames[i].image for i in self.good]
+        self.pending = runner.start(self.images)  # type: ignore[arg-type]
+
+    def result(self) -> list[FrameOutputs]:
+        """One record per frame: its outputs, or the error it keeps or got."""
+        for i, out in zip(self.good, self.runner.finish(self.images, self.pending), strict=True):
+            self.records[i] = FrameOutputs(self.frames[i], out)
+        return self.records  # type: ignore[return-value]
+
+
 class NetworkRunner:
     """Runs ENet and LaneNet on batches of BGR frames; construct once per job (loading, compiling).
 
@@ -91,45 +122,55 @@ class NetworkRunner:
         if not 0.0 <= horizon_fraction < 1.0:
             raise ConfigError(f"horizon_fraction must be in [0, 1), got {horizon_fraction}.")
         self.placement = Placement.resolve(config)
-        self.enet: LoadedModel = load_model(config.enet_weights, arch="enet")
-        self.lanenet: LoadedModel = load_model(config.lanenet_weights, arch="lanenet")
+        self.segmenter: Network = open_network(config.enet_weights, "enet", self.placement, config.compile)
+        self.lane_detector: Network = open_network(
+            config.lanenet_weights, "lanenet", self.placement, config.compile
+        )
         self.road_class = self.enet.meta.class_index("road")
-        self.segmenter = Predictor(self.enet, self.placement, config.compile)
-        self.lane_detector = Predictor(self.lanenet, self.placement, config.compile)
         self.horizon_rows = round(horizon_fraction * self.lanenet.meta.preprocessing.input_size[1])
         self.cluster_lanes = LaneClustering(config, self.horizon_rows, self.placement.device)
 
     @property
-    def models(self) -> dict[str, LoadedModel]:
-        """The two loaded checkpoints by network name."""
+    def enet(self) -> ModelInfo:
+        return self.segmenter.info
+
+    @property
+    def lanenet(self) -> ModelInfo:
+        return self.lane_detector.info
+
+    @property
+    def models(self) -> dict[str, ModelInfo]:
+        """The two networks' checkpoints by name."""
         return {"enet": self.enet, "lanenet": self.lanenet}
 
     @property
     def device(self) -> str:
         """"cpu" or "cuda", for reports."""
-        return str(self.placement.device)
+        return self.placement.device
 
     @property
     def batch_size(self) -> int:
         return self.placement.batch_size
 
-    def run(self, images: Sequence[np.ndarray]) -> list[NetworkOutputs]:
-        """Outputs for each BGR uint8 image (any size; resized to each network's input, never cropped).
-
-        Raises ``ImageError`` (naming the image) if one is not an HxWx3 uint8 array; ``run_frames``
-        turns such a frame into a record instead.
-        """
+    def start(self, images: Sequence[np.ndarray]) -> list[tuple[Pending, Pending]]:
+        """Start both networks on BGR uint8 images, a batch at a time (``finish`` collects them)."""
         for i, image in enumerate(images):
             check_image(image, i)
+        batches = [images[s : s + self.batch_size] for s in range(0, len(images), self.batch_size)]
+        return [(self.segmenter.submit(b), self.lane_detector.submit(b)) for b in batches]
+
+    def finish(
+        self, images: Sequence[np.ndarray], started: list[tuple[Pending, Pending]]
+    ) -> list[NetworkOutputs]:
+        """Wait for ``start``'s forward passes and cluster each frame's lane pixels."""
         outputs: list[NetworkOutputs] = []
         keep = np.float16 if self.config.embedding_dtype == "float16" else np.float32
-        for start in range(0, len(images), self.batch_size):
-            batch = images[start : start + self.batch_size]
-            enet = self.segmenter.forward(batch)
-            lanes = self.lane_detector.forward(batch)
+        for n, (enet_pending, lanes_pending) in enumerate(started):
+            enet, lanes = enet_pending.result(), lanes_pending.result()
             (trainids,), (binary, embedding) = enet.arrays, lanes.arrays
+            batch = images[n * self.batch_size : (n + 1) * self.batch_size]
             for i, image in enumerate(batch):
-                clusters: LaneClusters = self.cluster_lanes(embedding[i], binary[i])
+                clusters = self.cluster_lanes(embedding[i], binary[i])
                 outputs.append(
                     NetworkOutputs(
                         enet_trainids=trainids[i],
@@ -148,22 +189,22 @@ class NetworkRunner:
                 )
         return outputs
 
+    def run(self, images: Sequence[np.ndarray]) -> list[NetworkOutputs]:
+        """Outputs for each BGR uint8 image (any size; resized to each network's input, never cropped).
+
+        Raises ``ImageError`` (naming the image) if one is not an HxWx3 uint8 array; ``run_frames``
+        turns such a frame into a record instead.
+        """
+        outputs: list[NetworkOutputs] = []
+        for s in range(0, len(images), self.batch_size):
+            batch = images[s : s + self.batch_size]
+            outputs.extend(self.finish(batch, self.start(batch)))
+        return outputs
+
+    def submit(self, frames: Sequence[Frame]) -> PendingFrames:
+        """Start the networks on a batch of ingest frames (see the module docstring)."""
+        return PendingFrames(self, frames)
+
     def run_frames(self, frames: Sequence[Frame]) -> list[FrameOutputs]:
         """``run`` over ingest frames, one record each: bad frames keep or get their error, never a crash."""
-        good: list[int] = []
-        records: list[FrameOutputs | None] = []
-        for frame in frames:
-            if not frame.ok:
-                records.append(FrameOutputs(frame, None, frame.status, frame.error))
-                continue
-            try:
-                check_image(frame.image, frame.index)
-            except ImageError as exc:
-                records.append(FrameOutputs(frame, None, "bad_image", str(exc)))
-                continue
-            good.append(len(records))
-            records.append(None)
-        results = self.run([frames[i].image for i in good])  # type: ignore[misc]
-        for i, result in zip(good, results, strict=True):
-            records[i] = FrameOutputs(frames[i], result)
-        return records  # type: ignore[return-value]
+        return self.submit(frames).result()

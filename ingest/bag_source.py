@@ -20,7 +20,7 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from ingest import status
 from ingest.bag_index import mcap_timelines, sqlite_timelines
-from ingest.decode import decode_compressed, decode_raw
+from ingest.decode import decode_compressed, decode_raw, passthrough_jpeg
 from ingest.errors import FrameError, IngestError
 from ingest.ros1_recovery import RecoveredBag, RecoveryError
 from ingest.source import Decoded, RawMessage, Source, TopicInfo
@@ -55,7 +55,7 @@ def decode_message(msg: Any, msgtype: str, max_pixels: int) -> Decoded:
         except FrameError as err:
             err.stamp_ns, err.encoding = stamp, msg.format
             raise
-        return Decoded(stamp, msg.format, image.shape[1], image.shape[0], image)
+        return Decoded(stamp, msg.format, image.shape[1], image.shape[0], image, passthrough_jpeg(msg.data))
     try:
         image = decode_raw(
             msg.encoding, msg.width, msg.height, msg.step, msg.is_bigendian, msg.data, max_pixels=max_pixels

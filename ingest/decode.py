@@ -179,6 +179,31 @@ def _within_limit(image: np.ndarray, max_pixels: int) -> np.ndarray:
     return to_bgr8(image)
 
 
+def _has_exif(data: bytes) -> bool:
+    """Whether a JPEG carries an Exif segment (APP1) before its image data."""
+    i, n = 2, len(data)
+    while i + 4 <= n and data[i] == 0xFF:
+        marker = data[i + 1]
+        if marker == 0xDA:  # start of scan: headers are over
+            return False
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        if marker == 0xE1 and data[i + 4 : i + 8] == b"Exif":
+            return True
+        i += 2 + length
+    return False
+
+
+def passthrough_jpeg(data: Any) -> bytes | None:
+    """A JPEG payload's bytes when they can stand for the decoded frame as they are (the annotated MCAP
+    shows them rather than a second, lossier encoding); ``None`` for anything else, and for a JPEG with
+    Exif, whose orientation a viewer may apply while we decode the stored pixels as they are."""
+    buf = as_bytes_view(data)
+    if sniff_compressed(buf) != "jpeg":
+        return None
+    raw = buf.tobytes()
+    return None if _has_exif(raw) else raw
+
+
 def decode_image(msg: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
     """A deserialized ``sensor_msgs/Image`` or ``CompressedImage`` (ROS1 or ROS2) as BGR uint8."""
     if hasattr(msg, "format"):

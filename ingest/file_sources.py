@@ -13,7 +13,7 @@ import numpy as np
 
 from ingest import status
 from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC
-from ingest.decode import decode_image_file, to_bgr8
+from ingest.decode import decode_image_file, passthrough_jpeg, to_bgr8
 from ingest.errors import FrameError, IngestError
 from ingest.source import Decoded, RawMessage, Source, TopicInfo
 
@@ -79,7 +79,8 @@ class ImageFilesSource(Source):
             ) from None
         if encoding == "image":
             encoding = file.suffix.lstrip(".").lower()
-        return Decoded(raw.log_time_ns, encoding, image.shape[1], image.shape[0], image)
+        height, width = image.shape[:2]
+        return Decoded(raw.log_time_ns, encoding, width, height, image, passthrough_jpeg(data))
 
 
 def _fourcc(cap: cv2.VideoCapture) -> str:

@@ -58,9 +58,12 @@ FRAME_INFO_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(FrameInfo))
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Frame(FrameInfo):
-    """A ``FrameInfo`` with its pixels: ``image`` is BGR uint8, ``None`` exactly when ``status != "ok"``."""
+    """A ``FrameInfo`` with its pixels: ``image`` is BGR uint8, ``None`` exactly when ``status != "ok"``;
+    ``jpeg`` the message's own JPEG bytes when they show exactly ``image`` (passed through to outputs
+    rather than encoded again)."""
 
     image: np.ndarray | None = None
+    jpeg: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -40,7 +40,7 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
         )
     return Frame(
         source=source.path, topic=raw.topic, index=index, stamp_ns=d.stamp_ns, log_time_ns=raw.log_time_ns,
-        encoding=d.encoding, width=d.width, height=d.height, image=d.image,
+        encoding=d.encoding, width=d.width, height=d.height, image=d.image, jpeg=d.jpeg,
     )
 
 

@@ -38,13 +38,15 @@ class RawMessage(NamedTuple):
 
 
 class Decoded(NamedTuple):
-    """A decoded message: its header stamp, original encoding and size, and BGR uint8 pixels."""
+    """A decoded message: its header stamp, original encoding and size, and BGR uint8 pixels; ``jpeg``
+    the message's own JPEG bytes when they show exactly these pixels (``ingest.decode.passthrough_jpeg``)."""
 
     stamp_ns: int
     encoding: str
     width: int
     height: int
     image: np.ndarray
+    jpeg: bytes | None = None
 
 
 class Source(ABC):

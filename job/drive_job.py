@@ -31,10 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from fusion import RoadAlgorithm, paper_algorithms
-from inference import InferenceError, NetworkRunner
+from inference.errors import InferenceError
+from inference.runner import NetworkRunner
 from ingest import AccountingError, Drive, Frame, IngestError, WorkUnit, open_drive
 from job.config import JobConfig
-from job.frames import records_of_batch
+from job.frames import BatchPipeline
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
 from job.merge import Part, merge_annotated, merge_frames
@@ -53,6 +54,7 @@ from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.outputs import DriveOutputs
+from reports.records import FrameRecord
 from reports.report import build_report
 from reports.run_json import build_run_info, read_run_json, write_run_json
 
@@ -169,14 +171,12 @@ class DriveJob:
             parts_dir(self.out_dir), self.config.reports, frames_name=frames_name, mcap_name=mcap_name
         )
         batches = self.drive.batches(unit, self.runner.batch_size)
+        pipeline = BatchPipeline(self.runner, self.algorithms, self.config.fusion)
         try:
             with contextlib.closing(batches):  # stops the decode thread on any way out
                 for batch, wait_ms in _timed_batches(batches):
-                    for record in records_of_batch(
-                        batch, self.runner, self.algorithms, self.config.fusion, wait_ms
-                    ):
-                        outputs.write(record)
-                    self.progress.update(len(batch))
+                    self._write(outputs, pipeline.push(batch, wait_ms))
+                self._write(outputs, pipeline.drain())
             outputs.close()
         except BaseException:
             outputs.discard()
@@ -197,6 +197,11 @@ class DriveJob:
             mcap_bytes=mcap_path.stat().st_size,
             warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
         )
+
+    def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord]) -> None:
+        for record in records:
+            outputs.write(record)
+        self.progress.update(len(records))
 
     def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
         """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""

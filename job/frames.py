@@ -1,9 +1,9 @@
 """From decoded frames to ``FrameRecord``s: the networks, then the algorithms and their fusion.
 
-Shared by the batch job (``records_of_batch``: frames through the networks and fusion) and the fusion
-re-run (``fused_record``: stored masks through fusion again). Every frame becomes exactly one record:
-a frame that failed earlier keeps its error, a batch the networks fail on becomes ``inference_error``
-rows, and masks fusion refuses become a ``fusion_error`` row.
+Shared by the batch job (``BatchPipeline``: frames through the networks and fusion, the networks one
+batch ahead) and the fusion re-run (``fused_record``: stored masks through fusion again). Every frame
+becomes exactly one record: a frame that failed earlier keeps its error, a batch the networks fail on
+becomes ``inference_error`` rows, and masks fusion refuses become a ``fusion_error`` row.
 """
 
 from __future__ import annotations
@@ -16,14 +16,16 @@ import numpy as np
 from fusion import ENET, LANENET, FusedFrame, RoadAlgorithm, fuse_frame
 from fusion.config import FusionConfig
 from fusion.errors import FusionError
-from inference import NetworkRunner
 from inference.errors import InferenceError
+from inference.runner import FrameOutputs, NetworkRunner, PendingFrames
 from ingest import Frame
 from postproc.errors import PostprocError
 from reports.records import FrameRecord
 
 FUSION_ERROR = "fusion_error"
 INFERENCE_ERROR = "inference_error"
+#: What a failing forward pass raises: our errors, and torch's or OpenVINO's own.
+NETWORK_ERRORS = (InferenceError, RuntimeError, ValueError)
 #: Fusion statistics the record stores as they are (its map statistics it derives from the map).
 _FROM_STATS = (
     "enet_regions", "lanenet_lines", "lanenet_lanes", "region_source", "region_area", "region_solidity",
@@ -74,20 +76,21 @@ def fused_record(
     )
 
 
-def records_of_batch(
-    batch: Sequence[Frame],
-    runner: NetworkRunner,
+def failed_batch(batch: Sequence[Frame], exc: BaseException) -> list[FrameRecord]:
+    """The records of a batch the networks failed on: its good frames become ``inference_error`` rows."""
+    error = f"the networks failed on this batch: {exc}"
+    records = [FrameRecord.of(f) for f in batch]
+    return [r.failed(INFERENCE_ERROR, error) if r.ok else r for r in records]
+
+
+def records_of_results(
+    results: Sequence[FrameOutputs],
     algorithms: Sequence[RoadAlgorithm],
     config: FusionConfig,
     wait_ms: float,
 ) -> list[FrameRecord]:
-    """One record per frame of ``batch``, in order; ``wait_ms`` is each frame's wait for decoding."""
-    try:
-        results = runner.run_frames(batch)
-    except (InferenceError, RuntimeError, ValueError) as exc:
-        error = f"the networks failed on this batch: {exc}"
-        records = [FrameRecord.of(f) for f in batch]
-        return [r.failed(INFERENCE_ERROR, error) if r.ok else r for r in records]
+    """One record per frame of a batch the networks ran on, in order; ``wait_ms`` is each frame's wait
+    for decoding."""
     records = []
     for result in results:
         frame, outputs = result.frame, result.outputs
@@ -104,3 +107,35 @@ def records_of_batch(
         else:
             records.append(FrameRecord.of(frame))
     return records
+
+
+class BatchPipeline:
+    """Frames through the networks and fusion, one batch in flight ahead: ``push(batch)`` starts the
+    networks on it and returns the records of the batch before, whose clustering and fusion ran
+    meanwhile; ``drain()`` returns the last. A batch the networks fail on becomes error rows."""
+
+    def __init__(self, runner: NetworkRunner, algorithms: Sequence[RoadAlgorithm], config: FusionConfig):
+        self.runner, self.algorithms, self.config = runner, algorithms, config
+        self._pending: tuple[list[Frame], PendingFrames | BaseException, float] | None = None
+
+    def push(self, batch: Sequence[Frame], wait_ms: float) -> list[FrameRecord]:
+        started: PendingFrames | BaseException
+        try:
+            started = self.runner.submit(batch)
+        except NETWORK_ERRORS as exc:
+            started = exc
+        done, self._pending = self.drain(), (list(batch), started, wait_ms)
+        return done
+
+    def drain(self) -> list[FrameRecord]:
+        if self._pending is None:
+            return []
+        batch, started, wait_ms = self._pending
+        self._pending = None
+        if isinstance(started, BaseException):
+            return failed_batch(batch, started)
+        try:
+            results = started.result()
+        except NETWORK_ERRORS as exc:
+            return failed_batch(batch, exc)
+        return records_of_results(results, self.algorithms, self.config, wait_ms)

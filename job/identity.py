@@ -19,9 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import torch
-
-from inference import NetworkRunner
+from inference.runner import NetworkRunner
 from job.config import JobConfig
 from reports.run_json import json_safe
 
@@ -39,6 +37,8 @@ LIBRARIES: tuple[str, ...] = (
     "pyarrow",
     "scikit-learn",
     "onnxruntime",
+    "openvino",
+    "threadpoolctl",
     "matplotlib",
 )
 #: Settings that never change an output row or message: how progress is shown, decode-ahead depth,
@@ -110,15 +110,20 @@ def project_version() -> str | None:
 
 
 def describe_device(runner: NetworkRunner) -> dict[str, Any]:
-    """Where the networks ran: the device, its precision, torch's CPU threads and, for CUDA, the GPU."""
+    """Where the networks ran: the device, the runtime and precision, the CPU threads, the frames in
+    flight and, for CUDA, the GPU."""
     place = runner.placement
     info: dict[str, Any] = {
-        "name": runner.device,
-        "half": place.half,
-        "torch_threads": torch.get_num_threads(),
+        "name": place.device,
+        "runtime": place.runtime,
+        "precision": place.precision,
+        "threads": place.threads,
+        "batch_size": place.batch_size,
         "cpu_count": os.cpu_count(),
     }
-    if place.device.type == "cuda":
+    if place.device == "cuda":
+        import torch
+
         info["gpu"] = torch.cuda.get_device_name(place.device)
     return info
 
@@ -149,12 +154,7 @@ class JobIdentity:
             "inputs": self.inputs,
             "settings": output_settings(config),
             "checkpoints": {name: c["sha256"] for name, c in self.checkpoints.items()},
-            "device": {
-                "name": self.device["name"],
-                "half": self.device["half"],
-                "gpu": self.device.get("gpu"),
-                "threads": self.device["torch_threads"],
-            },
+            "device": {k: self.device.get(k) for k in ("name", "runtime", "precision", "gpu", "threads")},
             "libraries": {PROJECT: project_version(), **libraries},
         }
 

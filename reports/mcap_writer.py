@@ -6,8 +6,7 @@ and TypeScript MCAP readers seek in it. Channels are created the first time a to
 Parquet, the file is written under a ``.partial`` name, flushed to the disk and renamed on ``close()``.
 ``write_message`` adds one already-encoded message (the merge of a job's parts copies them so).
 
-Which messages a record yields: ``T/stats`` always (a failed frame too, with its error); ``T/image`` and
-``T/annotations`` when the record has an image; ``T/confidence`` when it has a confidence map.
+Which messages a record yields is ``reports.encoding.frame_messages``'s to say.
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 from collections import Counter
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO
 
@@ -24,23 +24,10 @@ from mcap import writer as mcap_writer_module
 from mcap.writer import CompressionType, Writer
 
 from reports.config import ReportsConfig
+from reports.encoding import ANNOTATIONS, IMAGE, STATS, Message, frame_messages
 from reports.errors import ReportsError
-from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
 from reports.layout import PARTIAL_SUFFIX
-from reports.mcap_messages import (
-    ANNOTATIONS_SUFFIX,
-    CONFIDENCE_SUFFIX,
-    IMAGE_SUFFIX,
-    STATS_JSON_SCHEMA,
-    STATS_SCHEMA_NAME,
-    STATS_SUFFIX,
-    compressed_image,
-    frame_id_for,
-    image_annotations,
-    message_sequence,
-    message_time_ns,
-    stats_json,
-)
+from reports.mcap_messages import STATS_JSON_SCHEMA, STATS_SCHEMA_NAME
 from reports.partial_file import PartialFile
 from reports.protobuf_schemas import file_descriptor_set
 from reports.records import FrameRecord
@@ -48,7 +35,6 @@ from reports.records import FrameRecord
 LIBRARY = f"atlascar-roadconf (reports.mcap_writer), {mcap_writer_module.LIBRARY_IDENTIFIER}"
 _COMPRESSION = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
-IMAGE, ANNOTATIONS, STATS = "image", "annotations", "stats"
 #: The kind of message each schema of the file carries (how ``write_message`` is told which it adds).
 SCHEMA_KINDS: dict[str, str] = {
     CompressedImage.DESCRIPTOR.full_name: IMAGE,
@@ -130,31 +116,14 @@ class McapAnnotatedWriter(PartialFile):
         lo, hi = self.time_range or (log_time, log_time)
         self.time_range = (min(lo, log_time), max(hi, log_time))
 
-    def _add(self, topic: str, kind: str, ns: int, seq: int, data: bytes) -> None:
-        self.write_message(topic, kind, ns, ns, seq, data)
-
     def write(self, record: FrameRecord) -> None:
-        """Add the frame's messages (see the module docstring for which)."""
-        if self._stream is None:
-            raise ReportsError(f"{self.path} is already closed")
-        ns = message_time_ns(record.stamp_ns, record.log_time_ns)
-        seq = message_sequence(record.index)
-        frame_id = frame_id_for(record.topic)
-        topic = record.topic
-        if record.image is not None:
-            jpeg = encode_jpeg(record.image, self.config.jpeg_quality)
-            msg = compressed_image(ns, frame_id, jpeg, "jpeg")
-            self._add(topic + IMAGE_SUFFIX, IMAGE, ns, seq, msg.SerializeToString())
-        if record.confidence is not None:
-            u8 = confidence_to_u8(record.confidence)
-            picture = colorize_confidence(u8, self.config.confidence_colormap)
-            png = encode_png(picture, self.config.png_compression)
-            data = compressed_image(ns, frame_id, png, "png").SerializeToString()
-            self._add(topic + CONFIDENCE_SUFFIX, IMAGE, ns, seq, data)
-        if record.image is not None:
-            data = image_annotations(record, ns).SerializeToString()
-            self._add(topic + ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, seq, data)
-        self._add(topic + STATS_SUFFIX, STATS, ns, seq, stats_json(record))
+        """Add the frame's messages (``reports.encoding.frame_messages`` says which)."""
+        self.write_messages(frame_messages(record, self.config))
+
+    def write_messages(self, messages: Iterable[Message]) -> None:
+        """Add already-encoded messages, in order."""
+        for m in messages:
+            self.write_message(m.topic, m.kind, m.log_time, m.publish_time, m.sequence, m.data)
 
     def _is_open(self) -> bool:
         return self._stream is not None

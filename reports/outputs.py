@@ -16,6 +16,7 @@ from pathlib import Path
 from types import TracebackType
 
 from reports.config import ReportsConfig
+from reports.encoding import EncodedFrame, encode_frame
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET
 from reports.mcap_writer import McapAnnotatedWriter
@@ -60,9 +61,10 @@ class DriveOutputs:
             self._thread = threading.Thread(target=self._run, name="roadconf-writer", daemon=True)
             self._thread.start()
 
-    def _write_now(self, record: FrameRecord) -> None:
-        self._parquet.write(record)
-        self._mcap.write(record)
+    def _write_now(self, item: FrameRecord | EncodedFrame) -> None:
+        encoded = item if isinstance(item, EncodedFrame) else encode_frame(item, self.config)
+        self._parquet.write_row(encoded.row)
+        self._mcap.write_messages(encoded.messages)
 
     def _run(self) -> None:
         assert self._queue is not None
@@ -84,17 +86,20 @@ class DriveOutputs:
         message = str(exc) if isinstance(exc, ReportsError) else f"writing the outputs failed: {exc}"
         raise ReportsError(message) from exc
 
-    def write(self, record: FrameRecord) -> None:
-        """Queue (or write) one frame's row and MCAP messages."""
+    def write(self, item: FrameRecord | EncodedFrame) -> None:
+        """Queue (or write) one frame's row and MCAP messages: a record, encoded on the writer thread, or
+        one encoded already (``reports.encoding.encode_frame``, e.g. in a worker process)."""
         self._raise_pending()
         if self._closed:
             raise ReportsError(f"the outputs in {self.out_dir} are already closed")
-        self.status_counts[record.status] += 1
-        self.cluster_capped += bool(record.ok and record.cluster_capped)
+        self.status_counts[item.status] += 1
+        self.cluster_capped += item.cluster_capped if isinstance(item, EncodedFrame) else bool(
+            item.ok and item.cluster_capped
+        )
         if self._queue is None:
-            self._write_now(record)
+            self._write_now(item)
         else:
-            self._queue.put(record)
+            self._queue.put(item)
 
     def _drain(self) -> None:
         if self._thread is not None and self._queue is not None:

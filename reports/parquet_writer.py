@@ -16,12 +16,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from reports.config import ReportsConfig
+from reports.encoding import frame_row
 from reports.errors import ReportsError
 from reports.layout import PARTIAL_SUFFIX
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
-from reports.row import png_row, scalar_row
 
 _DICTIONARY_COLUMNS = ["source", "topic", "encoding", "status", "region_source"]
 
@@ -51,7 +51,7 @@ class ParquetFramesWriter(PartialFile):
 
     def write(self, record: FrameRecord) -> None:
         """Add one frame's row; a row group is written every ``row_group_rows`` rows."""
-        self.write_row({**scalar_row(record), **png_row(record, self.config.png_compression)})
+        self.write_row(frame_row(record, self.config))
 
     def write_row(self, row: dict[str, Any]) -> None:
         """Add one already-encoded row (all columns of ``FRAMES_SCHEMA``)."""

@@ -60,6 +60,8 @@ class FrameRecord(FrameInfo):
     timings_ms: Mapping[str, float] = field(default_factory=dict)
     #: The input frame, BGR uint8 H×W×3, for the MCAP's ``T/image``; None for failed frames.
     image: np.ndarray | None = None
+    #: The input frame's own JPEG bytes, when it came as one: ``T/image`` carries them as they are.
+    jpeg: bytes | None = None
     #: ENet road outlines, each a (K, 2) float array of (x, y) in input pixels.
     road_outlines: tuple[np.ndarray, ...] = ()
     #: Lane lines left to right, each a (K, 2) point strip in input pixels.
@@ -94,13 +96,15 @@ class FrameRecord(FrameInfo):
 
     @classmethod
     def of(cls, info: FrameInfo, **results: Any) -> FrameRecord:
-        """A record of the message ``info`` (an ingest ``Frame``: its image is kept) with ``results``."""
-        return cls(**info.info_fields(), **{"image": getattr(info, "image", None), **results})
+        """A record of the message ``info`` (an ingest ``Frame``: its image and JPEG are kept) with
+        ``results``."""
+        pixels = {"image": getattr(info, "image", None), "jpeg": getattr(info, "jpeg", None)}
+        return cls(**info.info_fields(), **{**pixels, **results})
 
     def failed(self, status: str, error: str) -> FrameRecord:
         """The same frame recorded as failed at a later stage: results dropped, image and timings kept."""
         info = replace(self.info, status=status, error=error)
-        return FrameRecord.of(info, image=self.image, timings_ms=self.timings_ms)
+        return FrameRecord.of(info, image=self.image, jpeg=self.jpeg, timings_ms=self.timings_ms)
 
 
 def _points(value: Any, name: str, rec: FrameRecord) -> np.ndarray:

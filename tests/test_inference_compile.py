@@ -9,8 +9,8 @@ import torch
 
 from inference.config import InferenceConfig
 from inference.enet import enet
-from inference.predictor import SegmentationHead
 from inference.runner import NetworkRunner
+from inference.torch_runtime import SegmentationHead
 
 
 def test_enet_predictor_traces_as_one_graph() -> None:

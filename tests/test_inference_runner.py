@@ -127,7 +127,7 @@ def test_a_lanenet_file_given_as_enet_is_refused(shared) -> None:
     ("kwargs", "message"),
     [
         ({"device": "tpu"}, "device must be one of"),
-        ({"half": True}, "half precision is only offered on CUDA"),
+        ({"precision": "fp16"}, "half precision is only offered on CUDA"),
         ({"batch_size": 0}, "batch_size"),
         ({"clustering": "dbscan"}, "clustering must be one of"),
     ],
@@ -151,14 +151,17 @@ def test_cuda_asked_for_but_absent(shared) -> None:
 def test_threads_are_set(shared) -> None:
     before = torch.get_num_threads()
     try:
-        NetworkRunner(_config(shared, threads=1))
+        NetworkRunner(_config(shared, threads=1, runtime="torch"))
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+    runner = NetworkRunner(_config(shared, threads=1, runtime="openvino"))
+    for network in (runner.segmenter, runner.lane_detector):
+        assert network.compiled.get_property("INFERENCE_NUM_THREADS") == 1
 
 
 def test_class_map_is_the_argmax_with_first_maximum_on_ties() -> None:
-    from inference.predictor import class_map
+    from inference.torch_runtime import class_map
 
     logits = torch.randint(0, 3, (2, 19, 16, 32)).float()  # many ties
     np.testing.assert_array_equal(class_map(logits).numpy(), logits.argmax(dim=1).numpy())

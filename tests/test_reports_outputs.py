@@ -41,15 +41,15 @@ def test_background_and_inline_writing_give_the_same_outputs(tmp_path, drive):
 
 def test_an_error_on_the_writer_thread_surfaces_as_one_sentence(tmp_path, drive, monkeypatch):
     calls = {"n": 0}
-    real_write = McapAnnotatedWriter.write
+    real_write = McapAnnotatedWriter.write_messages
 
-    def disk_fills_up(self, record):  # the third frame hits a full disk
+    def disk_fills_up(self, messages):  # the third frame hits a full disk
         calls["n"] += 1
         if calls["n"] == 3:
             raise ReportsError(f"cannot write {self.partial_path}: {errno.errorcode[errno.ENOSPC]}")
-        real_write(self, record)
+        real_write(self, messages)
 
-    monkeypatch.setattr(McapAnnotatedWriter, "write", disk_fills_up)
+    monkeypatch.setattr(McapAnnotatedWriter, "write_messages", disk_fills_up)
     outputs = DriveOutputs(tmp_path, background=True)
     with pytest.raises(ReportsError, match="ENOSPC"):
         for rec in drive:

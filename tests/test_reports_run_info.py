@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from inference import CheckpointError, InferenceConfig, NetworkRunner, load_model
-from inference.checkpoints import file_format
+from inference import CheckpointError, InferenceConfig
+from inference.checkpoints import load_model
+from inference.meta import file_format
+from inference.runner import NetworkRunner
 from job.identity import describe_device, describe_input, library_versions
 from reports.config import ReportsConfig
 from reports.errors import OutputReadError
@@ -100,7 +102,8 @@ def test_run_info_is_complete_and_written_atomically(tmp_path, shared):
     assert info["started"] == "2024-05-01T22:00:00+00:00"
     assert info["settings"]["reports"]["mcap_compression"] == "lz4"
     assert info["checkpoints"]["lanenet"]["sha256"].startswith("2e11babc")
-    assert info["device"]["name"] == "cpu" and info["device"]["torch_threads"] >= 1
+    assert info["device"]["name"] == "cpu" and info["device"]["threads"] >= 1
+    assert info["device"]["runtime"] == "openvino" and info["device"]["precision"] == "fp32"
     assert info["libraries"]["pyarrow"] and info["libraries"]["mcap"] and info["libraries"]["python"]
     assert info["command"] == ["run_batch.py", "drive.bag"]
     path = write_run_json(tmp_path / "out" / "run.json", info)

@@ -19,7 +19,8 @@ SEEDS = (0, 1, 2)
 
 @pytest.fixture(scope="module")
 def seen(shared):
-    from inference import InferenceConfig, NetworkRunner
+    from inference import InferenceConfig
+    from inference.runner import NetworkRunner
 
     runner = NetworkRunner(
         InferenceConfig(

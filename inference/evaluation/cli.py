@@ -134,9 +134,9 @@ def run_cityscapes(args: argparse.Namespace) -> int:
         raise EvaluationError(
             f"no image of {args.root} could be evaluated (the first error: {result.errors[0][1]})"
         )
-    title = f"Cityscapes {args.split}: ENet {model.loaded.path.name} on {model.device}"
+    title = f"Cityscapes {args.split}: ENet {model.info.path.name} on {model.device}"
     print(cityscapes_table(result, title))
-    _write_json(args.json, {**result.to_dict(), "weights": str(model.loaded.path), "split": args.split})
+    _write_json(args.json, {**result.to_dict(), "weights": str(model.info.path), "split": args.split})
     return 0
 
 
@@ -174,7 +174,7 @@ def run_tusimple(args: argparse.Namespace) -> int:
         predictions = predict_labels(
             labels, args.root, model, config, image_field=args.image_field, progress=_progress(args, "frames")
         )
-        source = f"LaneNet {model.loaded.path.name} on {model.device}, batch {model.batch_size}"
+        source = f"LaneNet {model.info.path.name} on {model.device}, batch {model.batch_size}"
     if args.save_predictions is not None:
         write_predictions(args.save_predictions, predictions)
     result = score_predictions(predictions, labels, config)

@@ -2,7 +2,7 @@
 
 The batch job's ``NetworkRunner`` always runs both networks; a benchmark needs one, and on a CPU
 the other would double the time. These are built of the runner's own pieces (``Placement``,
-``Predictor``, ``LaneClustering``), so their outputs are the runner's (a test checks it). Each lane
+``open_network``, ``LaneClustering``), so their outputs are the runner's (a test checks it). Each lane
 output carries its time per frame in ms: the batch's pre-processing and forward time shared by its
 frames, plus that frame's own clustering.
 """
@@ -14,13 +14,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from inference.checkpoints import LoadedModel, load_model
 from inference.config import DEFAULT_HORIZON_FRACTION, InferenceConfig
 from inference.evaluation.cityscapes_labels import N_CLASSES
 from inference.evaluation.errors import EvaluationError
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
-from inference.predictor import Predictor
+from inference.meta import ModelInfo
+from inference.network import open_network
 from inference.preprocess import check_image
 
 
@@ -46,9 +46,9 @@ class LaneModel:
     ) -> None:
         self.config = config = config or InferenceConfig()
         self.place = Placement.resolve(config)
-        self.loaded: LoadedModel = load_model(config.lanenet_weights, arch="lanenet")
-        self.predictor = Predictor(self.loaded, self.place)
-        self.spec = self.loaded.meta.preprocessing
+        self.network = open_network(config.lanenet_weights, "lanenet", self.place, config.compile)
+        self.info: ModelInfo = self.network.info
+        self.spec = self.info.meta.preprocessing
         self.horizon_rows = round(horizon_fraction * self.spec.input_size[1])
         self.cluster = LaneClustering(config, self.horizon_rows, self.place.device)
 
@@ -61,16 +61,14 @@ class LaneModel:
         return self.place.batch_size
 
     def warm_up(self) -> None:
-        """One forward pass on a blank batch, so that the first frame's run time is not the one-off
-        set-up of the CPU/GPU kernels (seconds on a CPU), which the benchmark would count."""
-        width, height = self.spec.input_size
-        self.predictor.forward([np.zeros((height, width, 3), np.uint8)] * self.batch_size)
+        """One more blank pass (the network was warmed up when opened)."""
+        self.network.warm_up()
 
     def predict(self, images: Sequence[np.ndarray]) -> list[LaneOutput]:
         """Lane instances of each BGR uint8 image (``ImageError`` for one that is not HxWx3 uint8)."""
         outputs: list[LaneOutput] = []
         for batch in _batches(images, self.batch_size):
-            result = self.predictor.forward(batch)
+            result = self.network.forward(batch)
             binary, embedding = result.arrays
             shared_ms = result.preprocess_ms + result.forward_ms
             for i in range(len(batch)):
@@ -85,14 +83,14 @@ class SegmentationModel:
     def __init__(self, config: InferenceConfig | None = None) -> None:
         self.config = config = config or InferenceConfig()
         self.place = Placement.resolve(config)
-        self.loaded: LoadedModel = load_model(config.enet_weights, arch="enet")
-        if self.loaded.meta.num_classes != N_CLASSES:
+        self.network = open_network(config.enet_weights, "enet", self.place, config.compile)
+        self.info: ModelInfo = self.network.info
+        if self.info.meta.num_classes != N_CLASSES:
             raise EvaluationError(
-                f"checkpoint {self.loaded.path.name} predicts {self.loaded.meta.num_classes} classes; "
+                f"checkpoint {self.info.path.name} predicts {self.info.meta.num_classes} classes; "
                 f"the Cityscapes benchmark needs the {N_CLASSES} train ids."
             )
-        self.spec = self.loaded.meta.preprocessing
-        self.predictor = Predictor(self.loaded, self.place)
+        self.spec = self.info.meta.preprocessing
 
     @property
     def device(self) -> str:
@@ -106,5 +104,5 @@ class SegmentationModel:
         """(H, W) uint8 train ids of each BGR uint8 image, at ENet's input size."""
         outputs: list[np.ndarray] = []
         for batch in _batches(images, self.batch_size):
-            outputs.extend(self.predictor.forward(batch).arrays[0])
+            outputs.extend(self.network.forward(batch).arrays[0])
         return outputs

@@ -233,7 +233,7 @@ def train(config: TrainConfig, source: Source | None = None, *, stop_at: int | N
     Raises ``TrainError`` (one sentence) for a bad data set, setting or state, and
     ``inference.errors.ConfigError`` for a device that is not there.
     """
-    device = resolve_device(config.device)
+    device = torch.device(resolve_device(config.device))
     set_threads(config.threads)
     source = source if source is not None else open_source(config)
     end = config.steps if stop_at is None else max(0, min(stop_at, config.steps))

@@ -17,7 +17,8 @@ from torch import nn
 
 from inference.checkpoints import load_model
 from inference.errors import InferenceError
-from inference.meta import CITYSCAPES_CLASSES, LANE_CLASSES, ModelMeta, build_model
+from inference.meta import CITYSCAPES_CLASSES, LANE_CLASSES, ModelMeta
+from inference.models import build_model
 from inference.preprocess import ENET_CITYSCAPES_PREPROCESSING, LANENET_TUSIMPLE_PREPROCESSING
 from inference.train import losses
 from inference.train.config import TrainConfig

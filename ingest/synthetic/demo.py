@@ -3,22 +3,14 @@ given no input, so a fresh checkout shows the whole job before any real drive or
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+from ingest.cache import cache_dir
 from ingest.synthetic.bag import write_drive
 
 DEMO_SEED = 7
 DEMO_FRAMES = 45  # 3 s at the Flea3's 15 fps
 DEMO_SIZE = (1280, 720)
-
-
-def cache_dir() -> Path:
-    """Where generated drives are kept: ``$ROADCONF_CACHE``, else ``$XDG_CACHE_HOME/roadconf``."""
-    env = os.environ.get("ROADCONF_CACHE")
-    if env:
-        return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "roadconf"
 
 
 def demo_drive(directory: Path | None = None) -> Path:

@@ -1,26 +1,28 @@
-"""One network on a batch of frames, the one way a model runs here (the batch job and the benchmarks).
+"""The torch runtime: the reference (eager), ``torch.compile``d, and the CUDA path.
 
-A ``Predictor`` holds a loaded checkpoint placed on its device: per batch it resizes each BGR frame to
-the network's input (never cropping), normalises the batch as the checkpoint says, runs one forward
-pass under ``torch.inference_mode`` and returns the argmax maps (and LaneNet's embedding) as numpy
-arrays, with the time spent per frame. A compiled predictor pads a short batch to its fixed size
-rather than recompile.
+The network's raw outputs go through a head that takes the argmax on the device (ENet's train ids;
+LaneNet's lane mask and its embedding). Precision: float32; bfloat16 weights and activations
+(``bf16``, CPU or CUDA); float16 (``fp16``, CUDA). A compiled network pads a short batch to its fixed
+size rather than recompile.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from inference.checkpoints import LoadedModel
+from inference.checkpoints import load_model
 from inference.errors import ConfigError
 from inference.hardware import Placement
-from inference.preprocess import Preprocessing, normalise, resize_batch
+from inference.network import BatchOutputs, Done, Network, Pending
+from inference.preprocess import normalise
+
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 def class_map(logits: torch.Tensor) -> torch.Tensor:
@@ -59,57 +61,47 @@ class LaneHead(nn.Module):
 HEADS: dict[str, Callable[[nn.Module], nn.Module]] = {"enet": SegmentationHead, "lanenet": LaneHead}
 
 
-@dataclass(frozen=True, slots=True)
-class BatchOutputs:
-    """One batch through one network: its outputs (numpy, one row per frame) and ms per frame."""
+class TorchNetwork(Network):
+    """A checkpoint in torch on ``placement``'s device, eager or ``torch.compile``d (see the module)."""
 
-    arrays: tuple[np.ndarray, ...]
-    preprocess_ms: float
-    forward_ms: float
-
-
-class Predictor:
-    """A loaded checkpoint on ``placement``'s device, eager or ``torch.compile``d (see the module)."""
-
-    def __init__(self, loaded: LoadedModel, placement: Placement, compile: bool = False) -> None:
-        self.loaded = loaded
+    def __init__(self, path: Path, arch: str, placement: Placement, compile: bool = False) -> None:
+        loaded = load_model(path, arch=arch)
+        self.info = loaded.info
         self.placement = placement
         self.compiled = compile
-        module = HEADS[loaded.meta.arch](loaded.model).to(placement.device, placement.dtype).eval()
+        self.device = torch.device(placement.device)
+        self.dtype = DTYPES[placement.precision]
+        module = HEADS[arch](loaded.model).to(self.device, self.dtype).eval()
         self.module: Callable[..., object] = torch.compile(module, dynamic=False) if compile else module
-        if compile:
-            self._warm_up()
 
-    @property
-    def spec(self) -> Preprocessing:
-        return self.loaded.meta.preprocessing
-
-    def _warm_up(self) -> None:
-        """Compile the graph now, on a blank full batch, so a job pays it once and up front."""
+    def warm_up(self) -> None:
+        """Also compiles the graph, when compiled: a job pays it once and up front."""
         try:
-            self.forward([np.zeros((8, 8, 3), dtype=np.uint8)] * self.placement.batch_size)
+            super().warm_up()
         except Exception as exc:  # inductor reports a missing compiler etc. as many exception types
+            if not self.compiled:
+                raise
             first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
             raise ConfigError(f"torch.compile failed ({first}); run with compile=False.") from None
 
     def _sync(self) -> None:
-        if self.placement.device.type == "cuda":
-            torch.cuda.synchronize(self.placement.device)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
 
-    def forward(self, images: Sequence[np.ndarray]) -> BatchOutputs:
-        """The network's outputs for at most ``placement.batch_size`` BGR uint8 images."""
-        n = len(images)
+    def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
+        n = pixels.shape[0]
         t0 = time.perf_counter()
-        pixels = resize_batch(images, self.spec.input_size)
-        pad = self.placement.batch_size - n if self.compiled else 0
+        pad = self.batch_size - n if self.compiled else 0
         if pad > 0:  # a compiled graph is specialised to the batch size: pad rather than recompile
             pixels = np.concatenate([pixels, np.zeros((pad, *pixels.shape[1:]), np.uint8)])
         with torch.inference_mode():
-            x = normalise(pixels, self.spec, self.placement.device, self.placement.dtype)
+            x = normalise(pixels, self.spec, self.device, self.dtype)
             self._sync()
             t1 = time.perf_counter()
             out = self.module(x)
             outputs = out if isinstance(out, tuple) else (out,)
-            arrays = tuple(o[:n].cpu().numpy() for o in outputs)  # type: ignore[union-attr]
+            arrays = tuple(o[:n].float().cpu().numpy() if o.is_floating_point() else o[:n].cpu().numpy()
+                           for o in outputs)  # type: ignore[union-attr]  # fmt: skip
             t2 = time.perf_counter()
-        return BatchOutputs(arrays, 1000.0 * (t1 - t0) / n, 1000.0 * (t2 - t1) / n)
+        pre = preprocess_ms + 1000.0 * (t1 - t0) / n
+        return Done(BatchOutputs(arrays, pre, 1000.0 * (t2 - t1) / n))

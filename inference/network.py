@@ -1,0 +1,97 @@
+"""One network on batches of frames, whatever runs it: the one way a model runs here (the batch job,
+the evaluation and the benchmarks).
+
+``open_network(path, arch, placement)`` gives a ``Network`` of the placement's runtime (OpenVINO or
+torch, ``inference.openvino_runtime`` / ``inference.torch_runtime``). Per batch it resizes each BGR
+frame to the network's input (``cv2.resize``, never cropping), hands the uint8 pixels to the runtime
+(``submit``: the forward pass starts, and may run while the caller does other work) and gives the
+argmax maps, and LaneNet's embedding, as numpy arrays with the time spent per frame (``result``).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from inference.hardware import Placement
+from inference.meta import ModelInfo
+from inference.preprocess import Preprocessing, resize_batch
+
+
+@dataclass(frozen=True, slots=True)
+class BatchOutputs:
+    """One batch through one network: its outputs (numpy, one row per frame) and ms per frame."""
+
+    arrays: tuple[np.ndarray, ...]
+    preprocess_ms: float
+    forward_ms: float
+
+
+class Pending(Protocol):
+    """A batch submitted to a network; ``result()`` waits for it."""
+
+    def result(self) -> BatchOutputs: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Done:
+    """A batch whose outputs are there already (a synchronous runtime)."""
+
+    outputs: BatchOutputs
+
+    def result(self) -> BatchOutputs:
+        return self.outputs
+
+
+class Network(ABC):
+    """A network placed on its runtime (see the module docstring); ``info`` says what it is."""
+
+    info: ModelInfo
+    placement: Placement
+
+    @property
+    def spec(self) -> Preprocessing:
+        return self.info.meta.preprocessing
+
+    @property
+    def batch_size(self) -> int:
+        return self.placement.batch_size
+
+    def submit(self, images: Sequence[np.ndarray]) -> Pending:
+        """Start the forward pass of at most ``batch_size`` BGR uint8 images."""
+        t0 = time.perf_counter()
+        pixels = resize_batch(images, self.spec.input_size)
+        return self._submit(pixels, 1000.0 * (time.perf_counter() - t0) / max(len(images), 1))
+
+    def forward(self, images: Sequence[np.ndarray]) -> BatchOutputs:
+        return self.submit(images).result()
+
+    def warm_up(self) -> None:
+        """One pass on a blank full batch, so that the one-off set-up of the kernels is paid at
+        start-up, not by the first frame (whose times would then be no frame's)."""
+        width, height = self.spec.input_size
+        self.forward([np.zeros((height, width, 3), np.uint8)] * self.batch_size)
+
+    @abstractmethod
+    def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
+        """Start the forward pass of (N, H, W, 3) uint8 BGR pixels at the network's input size."""
+
+
+def open_network(path: Path | str, arch: str, placement: Placement, compile: bool = False) -> Network:
+    """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime, warmed up."""
+    if placement.runtime == "openvino":
+        from inference.openvino_runtime import OpenVINONetwork
+
+        network: Network = OpenVINONetwork(Path(path), arch, placement)
+    else:
+        from inference.torch_runtime import TorchNetwork
+
+        network = TorchNetwork(Path(path), arch, placement, compile)
+    network.warm_up()
+    return network

@@ -1,0 +1,82 @@
+"""The OpenVINO runtime: the CPU runtime of the batch job.
+
+Each network is a compiled model with ``placement.batch_size`` streams (frames in flight, each its own
+inference request); ``submit`` starts one request per frame and returns at once, so the caller's
+other work (the previous batch's clustering and fusion) runs while the networks do. Precision:
+``fp32`` (exact) or ``bf16`` (the CPU's AMX / AVX-512 BF16 units). Pre-processing (colour order,
+normalisation) is part of the model (``inference.model_cache``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import openvino as ov
+
+from inference.errors import ConfigError, InferenceError
+from inference.hardware import Placement, openvino_streams
+from inference.model_cache import openvino_model
+from inference.network import BatchOutputs, Network, Pending
+
+PRECISION_HINTS = {"fp32": "f32", "bf16": "bf16"}
+
+
+class OpenVINONetwork(Network):
+    """A checkpoint's cached OpenVINO model compiled for the CPU (see the module docstring)."""
+
+    def __init__(self, path: Path, arch: str, placement: Placement) -> None:
+        if placement.precision not in PRECISION_HINTS:
+            raise ConfigError(f"the openvino runtime runs fp32 or bf16, not {placement.precision}.")
+        cached = openvino_model(path, arch)
+        self.info = cached.info
+        self.placement = placement
+        streams = openvino_streams(placement.threads)
+        core = ov.Core()
+        core.set_property({"CACHE_DIR": str(cached.compiled_dir)})
+        config = {
+            "INFERENCE_PRECISION_HINT": PRECISION_HINTS[placement.precision],
+            "INFERENCE_NUM_THREADS": placement.threads,
+            "NUM_STREAMS": streams,
+            "PERFORMANCE_HINT": "THROUGHPUT" if streams > 1 else "LATENCY",
+        }
+        try:
+            self.compiled = core.compile_model(str(cached.xml), "CPU", config)
+        except RuntimeError as exc:
+            why = str(exc).splitlines()[0]
+            raise InferenceError(f"OpenVINO could not compile {path.name}: {why}") from None
+        # two batches' worth: the next batch is submitted before the previous one is collected
+        self._free = [self.compiled.create_infer_request() for _ in range(2 * placement.batch_size)]
+
+    def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
+        n = pixels.shape[0]
+        while len(self._free) < n:  # more in flight than two batches: one more request
+            self._free.append(self.compiled.create_infer_request())
+        requests = [self._free.pop() for _ in range(n)]
+        for request, frame in zip(requests, pixels, strict=True):
+            request.start_async({0: frame[None]})
+        return _Requests(self, requests, pixels, preprocess_ms)
+
+
+class _Requests:
+    """One submitted batch: its requests, and the pixels they read (kept alive until they finish)."""
+
+    def __init__(self, network: OpenVINONetwork, requests: list, pixels: np.ndarray, preprocess_ms: float):
+        self.network, self.requests, self.pixels = network, requests, pixels
+        self.preprocess_ms = preprocess_ms
+
+    def result(self) -> BatchOutputs:
+        try:
+            for request in self.requests:
+                request.wait()
+            n_out = len(self.network.compiled.outputs)
+            arrays = tuple(
+                np.concatenate([r.get_output_tensor(i).data.copy() for r in self.requests])
+                for i in range(n_out)
+            )
+            forward_ms = float(np.mean([r.latency for r in self.requests]))
+        except RuntimeError as exc:
+            raise InferenceError(f"OpenVINO failed on this batch: {str(exc).splitlines()[0]}") from None
+        finally:
+            self.network._free.extend(self.requests)
+        return BatchOutputs(arrays, self.preprocess_ms, forward_ms)
