@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="torch.compile both networks (torch runtime): a slower start, faster frames on long drives")
     add("--batch-size", type=int, metavar="N",
         help="frames per submission to the networks (default: OpenVINO's streams on the CPU, 8 on CUDA)")
+    add("--cpu-workers", type=int, metavar="N",
+        help="worker processes for post-processing, fusion and encoding (default: none with the networks "
+        "on the CPU, which keep every core busy; one per core but one, at most 8, with them on CUDA)")
     add("--clustering", default="fast", choices=["fast", "sklearn"],
         help="lane mean shift: our vectorised one or scikit-learn's reference (default: fast)")
     add("--fusion-rule", default="solidity", choices=["solidity", "uniform"],
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     from inference.config import InferenceConfig
     from ingest.config import IngestConfig
     from job import JobConfig, JobError, JobStopped, rerun_fusion, run_job
+    from job.clock import process_start
     from postproc.config import PostprocConfig
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
@@ -129,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             fusion=FusionConfig(rule=args.fusion_rule),
             progress="quiet" if args.quiet else "auto",
             unit_frames=args.unit_frames,
+            cpu_workers=args.cpu_workers,
         )
     except ValueError as exc:
         parser.error(str(exc))
@@ -139,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.rerun_fusion is not None:
             result = rerun_fusion(args.rerun_fusion, config)
         else:
-            result = run_job(config, resume=args.resume)
+            result = run_job(config, resume=args.resume, started_at=process_start())
     except JobStopped as exc:
         print(f"run_batch.py: error: {exc}", file=sys.stderr)
         return EXIT_STOPPED
@@ -162,6 +167,10 @@ def main(argv: list[str] | None = None) -> int:
         again = f", {reused} of {result.units} units of work from before" if reused and not done else ""
         print(f"{done}{result.total} frames ({counts or 'none'}) in {result.wall_s:.1f} s{again} "
               f"-> {result.out_dir}")  # fmt: skip
+        t = result.timing
+        if t.get("steady_frames_per_s"):
+            print(f"start-up {t['startup_s']:.1f} s, steady {t['steady_frames_per_s']:.2f} frames/s, "
+                  f"whole job {t['frames_per_s']:.2f} frames/s")  # fmt: skip
     if result.total and not result.ok:
         print(f"run_batch.py: error: all {result.total} frames failed; see {result.out_dir}/run.json",
               file=sys.stderr)  # fmt: skip

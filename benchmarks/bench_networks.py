@@ -15,29 +15,30 @@ The machine is shared: the load average before and after is printed; don't run i
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import inference.blocks as blocks  # noqa: E402
+from benchmarks.reference_models import (  # noqa: E402
+    ReferenceLanes,
+    ReferenceSegmentation,
+    native_pooling,
+    weights_as_stored,
+)
 from inference.checkpoints import load_model  # noqa: E402
 from inference.config import InferenceConfig, shared_models_dir  # noqa: E402
-from inference.formats import EXTERNAL_FORMATS, match_state_dict  # noqa: E402
 from inference.meanshift import cluster_lane_pixels  # noqa: E402
-from inference.models import build_model  # noqa: E402
 from inference.preprocess import preprocess  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from inference.torch_runtime import LaneHead, SegmentationHead  # noqa: E402
@@ -63,43 +64,6 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
         fn()
         times.append(1000 * (time.perf_counter() - t0))
     return first, statistics.median(times)
-
-
-@contextlib.contextmanager
-def native_pooling() -> Iterator[None]:
-    """Swap the blocks' pooling for PyTorch's MaxPool2d(return_indices) + MaxUnpool2d."""
-    saved = blocks.max_pool2x2_with_indices, blocks.max_unpool2x2
-    blocks.max_pool2x2_with_indices = lambda x: F.max_pool2d(x, 2, stride=2, return_indices=True)
-    blocks.max_unpool2x2 = lambda y, i: F.max_unpool2d(y, i, 2, stride=2)
-    try:
-        yield
-    finally:
-        blocks.max_pool2x2_with_indices, blocks.max_unpool2x2 = saved
-
-
-class ReferenceSegmentation(torch.nn.Module):
-    def __init__(self, net: torch.nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x).argmax(dim=1)
-
-
-class ReferenceLanes(ReferenceSegmentation):
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # type: ignore[override]
-        binary, embedding = self.net(x)
-        return binary.argmax(dim=1), embedding
-
-
-def weights_as_stored(path: Path) -> torch.nn.Module:
-    """The model with the file's weights untouched (no subnormal zeroing), as the original loads them."""
-    loaded = load_model(path)
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    fmt = next(f for f in EXTERNAL_FORMATS if f.name == loaded.meta.source_format)
-    model = build_model(loaded.meta)
-    model.load_state_dict(match_state_dict(state, model, fmt.rename_for(model), path.name))
-    return model.eval()
 
 
 def bench_network(name: str, path: Path, images: list[np.ndarray], args: argparse.Namespace) -> list[dict]:

@@ -73,10 +73,15 @@ class Network(ABC):
         return self.submit(images).result()
 
     def warm_up(self) -> None:
-        """One pass on a blank full batch, so that the one-off set-up of the kernels is paid at
-        start-up, not by the first frame (whose times would then be no frame's)."""
+        """One pass on a blank full batch, so that the one-off set-up of the kernels is paid now. The
+        batch job does not: its first real batch pays it, and is flagged ``warm_up`` in the outputs
+        (a blank pass would cost that batch's time again)."""
         width, height = self.spec.input_size
         self.forward([np.zeros((height, width, 3), np.uint8)] * self.batch_size)
+
+    def close(self) -> None:  # noqa: B027 - a synchronous runtime has nothing in flight
+        """Wait for whatever is still in flight (a batch submitted and never collected), so that the
+        runtime is never torn down under a running request."""
 
     @abstractmethod
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
@@ -84,7 +89,8 @@ class Network(ABC):
 
 
 def open_network(path: Path | str, arch: str, placement: Placement, compile: bool = False) -> Network:
-    """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime, warmed up."""
+    """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime; a compiled torch
+    network is compiled now (warmed up), so that a failing compiler is one sentence up front."""
     if placement.runtime == "openvino":
         from inference.openvino_runtime import OpenVINONetwork
 
@@ -93,5 +99,6 @@ def open_network(path: Path | str, arch: str, placement: Placement, compile: boo
         from inference.torch_runtime import TorchNetwork
 
         network = TorchNetwork(Path(path), arch, placement, compile)
-    network.warm_up()
+        if compile:
+            network.warm_up()
     return network

@@ -9,6 +9,7 @@ normalisation) is part of the model (``inference.model_cache``).
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -47,15 +48,27 @@ class OpenVINONetwork(Network):
             raise InferenceError(f"OpenVINO could not compile {path.name}: {why}") from None
         # two batches' worth: the next batch is submitted before the previous one is collected
         self._free = [self.compiled.create_infer_request() for _ in range(2 * placement.batch_size)]
+        self._in_flight: list = []
 
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
         n = pixels.shape[0]
         while len(self._free) < n:  # more in flight than two batches: one more request
             self._free.append(self.compiled.create_infer_request())
         requests = [self._free.pop() for _ in range(n)]
+        self._in_flight.extend(requests)
         for request, frame in zip(requests, pixels, strict=True):
             request.start_async({0: frame[None]})
         return _Requests(self, requests, pixels, preprocess_ms)
+
+    def _release(self, requests: list) -> None:
+        self._in_flight = [r for r in self._in_flight if all(r is not q for q in requests)]
+        self._free.extend(requests)
+
+    def close(self) -> None:
+        for request in self._in_flight:
+            with contextlib.suppress(RuntimeError):  # a failed request is not running: all we need
+                request.wait()
+        self._release(list(self._in_flight))
 
 
 class _Requests:
@@ -78,5 +91,5 @@ class _Requests:
         except RuntimeError as exc:
             raise InferenceError(f"OpenVINO failed on this batch: {str(exc).splitlines()[0]}") from None
         finally:
-            self.network._free.extend(self.requests)
+            self.network._release(self.requests)
         return BatchOutputs(arrays, self.preprocess_ms, forward_ms)

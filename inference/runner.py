@@ -189,6 +189,11 @@ class NetworkRunner:
                 )
         return outputs
 
+    def close(self) -> None:
+        """Wait for any forward pass still in flight (see ``Network.close``)."""
+        self.segmenter.close()
+        self.lane_detector.close()
+
     def run(self, images: Sequence[np.ndarray]) -> list[NetworkOutputs]:
         """Outputs for each BGR uint8 image (any size; resized to each network's input, never cropped).
 

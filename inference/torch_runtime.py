@@ -72,7 +72,11 @@ class TorchNetwork(Network):
         self.device = torch.device(placement.device)
         self.dtype = DTYPES[placement.precision]
         module = HEADS[arch](loaded.model).to(self.device, self.dtype).eval()
-        self.module: Callable[..., object] = torch.compile(module, dynamic=False) if compile else module
+        # on CUDA the compiled graphs are replayed as CUDA graphs: the launch overhead of small kernels goes
+        mode = "reduce-overhead" if self.device.type == "cuda" else None
+        self.module: Callable[..., object] = (
+            torch.compile(module, dynamic=False, mode=mode) if compile else module
+        )
 
     def warm_up(self) -> None:
         """Also compiles the graph, when compiled: a job pays it once and up front."""

@@ -31,6 +31,10 @@ class JobConfig:
     finished unit is kept on disk as it lands, so a killed job resumed with ``--resume`` redoes at
     most one unit; smaller units lose less to a crash and cost a few more small files meanwhile.
     64 frames are 5-30 s of work on a CPU, and a few megabytes of parts.
+
+    ``cpu_workers``: worker processes for the CPU stages after the networks (post-processing, fusion,
+    encoding; ``job.finishing``); ``None`` = none with the networks on the CPU (they keep every core
+    busy), one per core but one (at most 8) with them on CUDA.
     """
 
     inputs: tuple[Path, ...]
@@ -43,10 +47,13 @@ class JobConfig:
     progress: ProgressMode = "auto"
     log_every_s: float = 30.0
     unit_frames: int = 64
+    cpu_workers: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
             raise JobConfigError(f"unit_frames must be at least 1, got {self.unit_frames}")
+        if self.cpu_workers is not None and self.cpu_workers < 0:
+            raise JobConfigError(f"cpu_workers must be 0 or more, got {self.cpu_workers}")
 
     def settings(self) -> dict[str, Any]:
         """Every setting as plain data, for ``run.json``."""
@@ -56,4 +63,5 @@ class JobConfig:
             "postproc": asdict(self.postproc),
             "fusion": asdict(self.fusion),
             "reports": asdict(self.reports),
+            "job": {"unit_frames": self.unit_frames, "cpu_workers": self.cpu_workers},
         }

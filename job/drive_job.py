@@ -32,15 +32,18 @@ from typing import Any
 
 from fusion import RoadAlgorithm, paper_algorithms
 from inference.errors import InferenceError
+from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import AccountingError, Drive, Frame, IngestError, WorkUnit, open_drive
 from job.config import JobConfig
+from job.finishing import Finishing
 from job.frames import BatchPipeline
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
 from job.merge import Part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
+from job.timing import job_timing, parse_time
 from job.workdir import (
     check_new_out_dir,
     open_job,
@@ -55,7 +58,7 @@ from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.outputs import DriveOutputs
 from reports.records import FrameRecord
-from reports.report import build_report
+from reports.report import build_report, prepare_plotting
 from reports.run_json import build_run_info, read_run_json, write_run_json
 
 
@@ -68,23 +71,6 @@ def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame]
         except StopIteration:
             return
         yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
-
-
-def _parse_time(text: str | None, default: datetime) -> datetime:
-    try:
-        return datetime.fromisoformat(text) if text else default
-    except ValueError:
-        return default
-
-
-def _active_s(sessions: Sequence[dict[str, Any]]) -> float:
-    """Seconds the job ran, over its sessions (a killed session counts to its last landed unit)."""
-    total = 0.0
-    for s in sessions:
-        start = _parse_time(s.get("started"), datetime.now(UTC))
-        end = _parse_time(s.get("ended") or s.get("updated"), start)
-        total += max((end - start).total_seconds(), 0.0)
-    return total
 
 
 def _counts(manifest: JobManifest) -> dict[str, int]:
@@ -107,7 +93,16 @@ class DriveJob:
     units: list[WorkUnit]
     manifest: JobManifest
     progress: Progress
-    started: float
+    #: When the job's clock started (epoch s): the process's start for the command line.
+    started_at: float
+
+    def __post_init__(self) -> None:
+        self.pipeline = BatchPipeline(self.runner)
+        workers = self.config.cpu_workers
+        if workers is None:  # on the CPU the networks keep every core busy: finish frames in process
+            workers = 0 if self.runner.device == "cpu" else min(max(available_cores() - 1, 0), 8)
+        self.finishing = Finishing(self.algorithms, self.config.fusion, self.config.reports, workers)
+        self._warmed_up = False
 
     @property
     def out_dir(self) -> Path:
@@ -135,12 +130,13 @@ class DriveJob:
                 f"resuming the job in {self.out_dir}: {reused} of {len(self.units)} units of work "
                 f"({manifest.rows()} frames) are done already"
             )
-        manifest.begin_session()
+        manifest.begin_session(self.started_at)
         try:
             manifest.save(self.out_dir)
             for number in self.todo():
-                manifest.done[number] = self.run_unit(number)
-                manifest.sessions[-1]["updated"] = datetime.now(UTC).isoformat()
+                t0 = time.perf_counter()
+                done = manifest.done[number] = self.run_unit(number)
+                manifest.unit_landed(done.rows, time.perf_counter() - t0)
                 manifest.save(self.out_dir)
             files = self.finish(open_warnings)
         except KeyboardInterrupt:
@@ -153,8 +149,14 @@ class DriveJob:
             error = self._stopped(exc)
             self._save_quietly(f"stopped: {error}")
             raise error from exc
-        wall = time.perf_counter() - self.started
-        return JobResult(self.out_dir, _counts(manifest), wall, files, len(self.units), reused)
+        finally:
+            self.finishing.close()
+            self.runner.close()  # a batch a failure left in flight
+        timing = job_timing(manifest.sessions, manifest.rows())
+        return JobResult(
+            self.out_dir, _counts(manifest), time.time() - self.started_at, files, len(self.units), reused,
+            timing=timing,
+        )  # fmt: skip
 
     def todo(self) -> list[int]:
         """The numbers of the units not done yet, in order."""
@@ -171,12 +173,12 @@ class DriveJob:
             parts_dir(self.out_dir), self.config.reports, frames_name=frames_name, mcap_name=mcap_name
         )
         batches = self.drive.batches(unit, self.runner.batch_size)
-        pipeline = BatchPipeline(self.runner, self.algorithms, self.config.fusion)
+        pipeline = self.pipeline
         try:
             with contextlib.closing(batches):  # stops the decode thread on any way out
                 for batch, wait_ms in _timed_batches(batches):
                     self._write(outputs, pipeline.push(batch, wait_ms))
-                self._write(outputs, pipeline.drain())
+                self._write(outputs, pipeline.drain(), wait=True)
             outputs.close()
         except BaseException:
             outputs.discard()
@@ -198,10 +200,19 @@ class DriveJob:
             warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
         )
 
-    def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord]) -> None:
+    def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
+        """Hand the records to the CPU stages and write what they finished."""
         for record in records:
-            outputs.write(record)
-        self.progress.update(len(records))
+            self.finishing.submit(record)
+        written = 0
+        for item in self.finishing.ready(wait):
+            outputs.write(item)
+            written += 1
+        if written and not self._warmed_up:
+            self._warmed_up = True
+            self.manifest.warmed_up(self.runner.batch_size)
+            prepare_plotting()  # while the networks run: the report is drawn sooner at the end
+        self.progress.update(written)
 
     def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
         """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""
@@ -216,10 +227,11 @@ class DriveJob:
                 f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
                 "recorded other counts; this is a bug, please report it"
             )
-        manifest.end_session("complete")
         files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         try:
             files["report"] = build_report(out_dir, self.config.reports)
+            manifest.end_session("complete")  # the report's time counted too
+            write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         except BaseException:
             files["run"].unlink(missing_ok=True)  # only a finished job has a run.json
             raise
@@ -235,7 +247,8 @@ class DriveJob:
         for p in parts:
             counts.update(p.unit.status_counts)
         now = datetime.now(UTC)
-        active = _active_s(self.manifest.sessions)
+        timing = job_timing(self.manifest.sessions, sum(counts.values()), now)
+        whole = timing["whole_s"]
         ok, total = counts.get("ok", 0), sum(counts.values())
         warnings = [*open_warnings, *(w for p in parts for w in p.unit.warnings)]
         return build_run_info(
@@ -245,7 +258,7 @@ class DriveJob:
             checkpoints=self.identity.checkpoints,
             libraries=self.identity.libraries,
             device=self.identity.device,
-            started=_parse_time(self.manifest.first_started, now),
+            started=parse_time(self.manifest.first_started, now),
             finished=now,
             status_counts=counts,
             extra={
@@ -253,9 +266,9 @@ class DriveJob:
                 "cluster_capped": sum(p.unit.cluster_capped for p in parts),
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
                 "sessions": self.manifest.sessions,
-                "active_s": round(active, 3),
-                "frames_per_s": round(ok / active, 3) if active > 0 else None,
-                "frames_considered_per_s": round(total / active, 3) if active > 0 else None,
+                "timing": timing,
+                "frames_per_s": round(ok / whole, 3) if whole > 0 else None,
+                "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,
             },
         )
 
@@ -308,14 +321,17 @@ class DriveJob:
         except ReportsError as exc:
             raise JobError(f"the job in {out_dir} is marked complete but {exc}; choose a new --out") from exc
         n = self.manifest.units_total
-        wall = time.perf_counter() - self.started
+        wall = time.time() - self.started_at
         return JobResult(out_dir, _counts(self.manifest), wall, files, n, n, already_complete=True)
 
 
-def run_job(config: JobConfig, *, resume: bool = False) -> JobResult:
+def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None = None) -> JobResult:
     """Run the whole job (or continue it, with ``resume``); raises ``JobError`` with one sentence when it
-    cannot run, and ``JobStopped`` when it stopped part way and can be resumed."""
-    started = time.perf_counter()
+    cannot run, and ``JobStopped`` when it stopped part way and can be resumed.
+
+    ``started_at`` (epoch s, default now) is when the job's clock starts: the command line passes its
+    process's start, so that run.json's whole-job figures include start-up."""
+    started_at = time.time() if started_at is None else started_at
     out_dir = Path(config.out_dir)
     try:
         drive = open_drive(list(config.inputs), config.ingest)
@@ -343,7 +359,7 @@ def run_job(config: JobConfig, *, resume: bool = False) -> JobResult:
         progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
         job = DriveJob(
             config, drive, runner, paper_algorithms(config.postproc), identity, units, manifest, progress,
-            started,
+            started_at,
         )  # fmt: skip
         try:
             return job.run(notes)

@@ -9,9 +9,8 @@ becomes ``inference_error`` rows, and masks fusion refuses become a ``fusion_err
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
-
-import numpy as np
 
 from fusion import ENET, LANENET, FusedFrame, RoadAlgorithm, fuse_frame
 from fusion.config import FusionConfig
@@ -20,6 +19,8 @@ from inference.errors import InferenceError
 from inference.runner import FrameOutputs, NetworkRunner, PendingFrames
 from ingest import Frame
 from postproc.errors import PostprocError
+from reports.config import ReportsConfig
+from reports.encoding import EncodedFrame, encode_frame
 from reports.records import FrameRecord
 
 FUSION_ERROR = "fusion_error"
@@ -48,75 +49,77 @@ def fused_fields(fused: FusedFrame, width: int, height: int) -> dict[str, Any]:
 
 
 def fused_record(
-    base: FrameRecord,
-    enet_road: np.ndarray,
-    lanenet_binary: np.ndarray,
-    lanenet_instances: np.ndarray,
-    cluster_capped: bool,
-    algorithms: Sequence[RoadAlgorithm],
-    config: FusionConfig,
+    record: FrameRecord, algorithms: Sequence[RoadAlgorithm], config: FusionConfig
 ) -> FrameRecord:
-    """``base`` (identity, image, earlier timings) with the masks and fusion's results added; a frame
-    whose masks fusion refuses becomes a ``fusion_error`` row."""
-    inputs: dict[str, Any] = {"enet_road": enet_road, "lanenet_instances": lanenet_instances}
-    if base.image is not None:
-        inputs["image"] = base.image
+    """``record`` (identity, image, the networks' masks, earlier timings) with fusion's results added; a
+    frame whose masks fusion refuses becomes a ``fusion_error`` row. A record without masks (a frame
+    that failed earlier) is returned as it is."""
+    if not record.ok or record.enet_road is None or record.lanenet_instances is None:
+        return record
+    inputs: dict[str, Any] = {"enet_road": record.enet_road, "lanenet_instances": record.lanenet_instances}
+    if record.image is not None:
+        inputs["image"] = record.image
     try:
         fused = fuse_frame(inputs, algorithms, config)
     except (FusionError, PostprocError) as exc:
-        return base.failed(FUSION_ERROR, str(exc))
-    return FrameRecord.of(
-        base,
-        enet_road=enet_road,
-        lanenet_binary=lanenet_binary,
-        lanenet_instances=lanenet_instances,
-        cluster_capped=cluster_capped,
-        timings_ms={**base.timings_ms, **fused.timings_ms},
-        **fused_fields(fused, base.width, base.height),
-    )
+        return record.failed(FUSION_ERROR, str(exc))
+    timings = {**record.timings_ms, **fused.timings_ms}
+    return replace(record, timings_ms=timings, **fused_fields(fused, record.width, record.height))
 
 
-def failed_batch(batch: Sequence[Frame], exc: BaseException) -> list[FrameRecord]:
+def finish_frame(
+    record: FrameRecord, algorithms: Sequence[RoadAlgorithm], fusion: FusionConfig, reports: ReportsConfig
+) -> EncodedFrame:
+    """A frame from the networks' masks to its encoded row and messages: fusion, then encoding (the CPU
+    stages after the networks, in one call for a worker process)."""
+    return encode_frame(fused_record(record, algorithms, fusion), reports)
+
+
+def failed_batch(batch: Sequence[Frame], exc: BaseException, warm_up: bool) -> list[FrameRecord]:
     """The records of a batch the networks failed on: its good frames become ``inference_error`` rows."""
     error = f"the networks failed on this batch: {exc}"
-    records = [FrameRecord.of(f) for f in batch]
+    records = [FrameRecord.of(f, warm_up=warm_up) for f in batch]
     return [r.failed(INFERENCE_ERROR, error) if r.ok else r for r in records]
 
 
 def records_of_results(
-    results: Sequence[FrameOutputs],
-    algorithms: Sequence[RoadAlgorithm],
-    config: FusionConfig,
-    wait_ms: float,
+    results: Sequence[FrameOutputs], wait_ms: float, warm_up: bool = False
 ) -> list[FrameRecord]:
-    """One record per frame of a batch the networks ran on, in order; ``wait_ms`` is each frame's wait
-    for decoding."""
+    """One record per frame of a batch the networks ran on, in order, with the networks' masks (fusion
+    comes next: ``fused_record``); ``wait_ms`` is each frame's wait for decoding, ``warm_up`` whether
+    the batch was the session's first."""
     records = []
     for result in results:
         frame, outputs = result.frame, result.outputs
         if outputs is not None:
-            base = FrameRecord.of(frame, timings_ms={"decode": wait_ms, **outputs.timings_ms})
             records.append(
-                fused_record(
-                    base, outputs.enet_road, outputs.lanenet_binary, outputs.lanenet_instances,
-                    outputs.cluster_capped, algorithms, config,
+                FrameRecord.of(
+                    frame,
+                    timings_ms={"decode": wait_ms, **outputs.timings_ms},
+                    warm_up=warm_up,
+                    enet_road=outputs.enet_road,
+                    lanenet_binary=outputs.lanenet_binary,
+                    lanenet_instances=outputs.lanenet_instances,
+                    cluster_capped=outputs.cluster_capped,
                 )
             )
         elif frame.ok:
-            records.append(FrameRecord.of(frame).failed(result.status, result.error))
+            records.append(FrameRecord.of(frame, warm_up=warm_up).failed(result.status, result.error))
         else:
-            records.append(FrameRecord.of(frame))
+            records.append(FrameRecord.of(frame, warm_up=warm_up))
     return records
 
 
 class BatchPipeline:
-    """Frames through the networks and fusion, one batch in flight ahead: ``push(batch)`` starts the
-    networks on it and returns the records of the batch before, whose clustering and fusion ran
-    meanwhile; ``drain()`` returns the last. A batch the networks fail on becomes error rows."""
+    """Frames through the networks, one batch in flight ahead: ``push(batch)`` starts the networks on it
+    and returns the records (with masks) of the batch before, whose clustering ran meanwhile;
+    ``drain()`` returns the last. A batch the networks fail on becomes error rows. The first batch
+    pushed is the warm-up batch (its records say so)."""
 
-    def __init__(self, runner: NetworkRunner, algorithms: Sequence[RoadAlgorithm], config: FusionConfig):
-        self.runner, self.algorithms, self.config = runner, algorithms, config
-        self._pending: tuple[list[Frame], PendingFrames | BaseException, float] | None = None
+    def __init__(self, runner: NetworkRunner):
+        self.runner = runner
+        self._pending: tuple[list[Frame], PendingFrames | BaseException, float, bool] | None = None
+        self._warm_up = True
 
     def push(self, batch: Sequence[Frame], wait_ms: float) -> list[FrameRecord]:
         started: PendingFrames | BaseException
@@ -124,18 +127,19 @@ class BatchPipeline:
             started = self.runner.submit(batch)
         except NETWORK_ERRORS as exc:
             started = exc
-        done, self._pending = self.drain(), (list(batch), started, wait_ms)
+        done, self._pending = self.drain(), (list(batch), started, wait_ms, self._warm_up)
+        self._warm_up = False
         return done
 
     def drain(self) -> list[FrameRecord]:
         if self._pending is None:
             return []
-        batch, started, wait_ms = self._pending
+        batch, started, wait_ms, warm_up = self._pending
         self._pending = None
         if isinstance(started, BaseException):
-            return failed_batch(batch, started)
+            return failed_batch(batch, started, warm_up)
         try:
             results = started.result()
         except NETWORK_ERRORS as exc:
-            return failed_batch(batch, exc)
-        return records_of_results(results, self.algorithms, self.config, wait_ms)
+            return failed_batch(batch, exc, warm_up)
+        return records_of_results(results, wait_ms, warm_up)

@@ -57,6 +57,7 @@ NOT_IN_FINGERPRINT: frozenset[str] = frozenset(
         "reports.thumb_width",
         "reports.overlay_alpha",
         "reports.plot_dpi",
+        "job.cpu_workers",
     }
 )
 
@@ -133,7 +134,6 @@ def output_settings(config: JobConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for stage, values in json_safe(config.settings()).items():
         out[stage] = {k: v for k, v in values.items() if f"{stage}.{k}" not in NOT_IN_FINGERPRINT}
-    out["job"] = {"unit_frames": config.unit_frames}
     return out
 
 

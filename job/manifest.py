@@ -7,8 +7,10 @@ complete under ``DIR/.parts`` (they are renamed into place before the unit is li
     {"format": "roadconf.progress/1",
      "fingerprint": {...see job.identity...},
      "units_total": n, "complete": false,
-     "sessions": [{"started": ISO-8601, "ended": ISO-8601 | null, "outcome": "..." | null,
-                   "units_at_start": k}, ...],
+     "sessions": [{"started": ISO-8601 (the process's start), "ended": ISO-8601 | null,
+                   "outcome": "..." | null, "units_at_start": k, "startup_s" (until the first
+                   unit began), "warmup_s" and "warmup_frames" (its first batch through the
+                   networks), "processing_s" (the units' time), "frames", "updated"}, ...],
      "units": [{"number", "source", "topic", "start", "stop", "rows", "status_counts",
                 "cluster_capped", "messages", "time_range": [lo, hi] | null,
                 "parquet_bytes", "mcap_bytes", "warnings": [...]}, ...]}
@@ -93,10 +95,37 @@ class JobManifest:
     sessions: list[dict[str, Any]] = field(default_factory=list)
     complete: bool = False
 
-    def begin_session(self) -> None:
+    def begin_session(self, started_at: float | None = None) -> None:
+        """A new session of the job, started at ``started_at`` (epoch s; default now): its start-up is the
+        time from then to now, when its first unit begins."""
+        now = datetime.now(UTC)
+        started = now if started_at is None else datetime.fromtimestamp(started_at, UTC)
         self.sessions.append(
-            {"started": now_iso(), "ended": None, "outcome": None, "units_at_start": len(self.done)}
+            {
+                "started": started.isoformat(),
+                "ended": None,
+                "outcome": None,
+                "units_at_start": len(self.done),
+                "startup_s": round(max((now - started).total_seconds(), 0.0), 3),
+                "processing_s": 0.0,
+                "frames": 0,
+            }
         )
+
+    def warmed_up(self, frames: int) -> None:
+        """The session's first batch is through the networks: start-up ends here (the runtime's one-off
+        set-up was paid by these ``frames``)."""
+        session = self.sessions[-1]
+        since_start = (datetime.now(UTC) - datetime.fromisoformat(session["started"])).total_seconds()
+        session["warmup_frames"] = frames
+        session["warmup_s"] = round(max(since_start - session.get("startup_s", 0.0), 0.0), 3)
+
+    def unit_landed(self, rows: int, seconds: float) -> None:
+        """Count a unit's frames and processing time in the current session."""
+        session = self.sessions[-1]
+        session["frames"] = session.get("frames", 0) + rows
+        session["processing_s"] = round(session.get("processing_s", 0.0) + seconds, 3)
+        session["updated"] = now_iso()
 
     def end_session(self, outcome: str) -> None:
         if self.sessions:

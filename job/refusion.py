@@ -43,18 +43,15 @@ def fused_again(
     stored: StoredMasks, image: np.ndarray | None, algorithms: list[RoadAlgorithm], config: JobConfig
 ) -> FrameRecord:
     """The row again, with post-processing and fusion re-run on its stored masks."""
-    base = FrameRecord.of(stored.info, image=image)
     if not stored.ok:
-        return base
-    return fused_record(
-        base,
-        stored.enet_road,
-        stored.lanenet_binary,
-        stored.lanenet_instances,
-        bool(stored.cluster_capped),
-        algorithms,
-        config.fusion,
-    )
+        return FrameRecord.of(stored.info, image=image)
+    masks = {
+        "enet_road": stored.enet_road,
+        "lanenet_binary": stored.lanenet_binary,
+        "lanenet_instances": stored.lanenet_instances,
+        "cluster_capped": bool(stored.cluster_capped),
+    }
+    return fused_record(FrameRecord.of(stored.info, image=image, **masks), algorithms, config.fusion)
 
 
 def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 
 class JobError(Exception):
@@ -28,6 +29,8 @@ class JobResult:
     units_reused: int = 0
     #: ``resume`` found the job finished already and left it as it was.
     already_complete: bool = False
+    #: ``job.timing.job_timing``'s figures (start-up, steady and whole-job frames/s).
+    timing: dict[str, Any] = field(default_factory=dict)
 
     @property
     def total(self) -> int:

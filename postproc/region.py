@@ -29,12 +29,19 @@ class Region:
         return int(np.count_nonzero(self.mask))
 
 
+#: How far (pixels of the mask) a drawn outline may stray from the region's contour: a region's
+#: outline is for drawing, and a ragged road edge of thousands of points costs more to draw and
+#: store than it shows.
+OUTLINE_TOLERANCE_PX = 1.0
+
+
 def outline_of(mask: np.ndarray) -> np.ndarray:
-    """The longest external contour of ``mask`` as (K, 2) float32 (x, y); (0, 2) for an empty mask."""
+    """The longest external contour of ``mask``, simplified to within ``OUTLINE_TOLERANCE_PX``, as
+    (K, 2) float32 (x, y); (0, 2) for an empty mask."""
     contours, _ = cv2.findContours(mask.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return np.zeros((0, 2), np.float32)
-    longest = max(contours, key=len)
+    longest = cv2.approxPolyDP(max(contours, key=len), OUTLINE_TOLERANCE_PX, closed=True)
     return longest.reshape(-1, 2).astype(np.float32)
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from reports.config import ReportsConfig
-from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
+from reports.image_codec import colormapped_png, confidence_to_u8, encode_jpeg, encode_png
 from reports.mcap_messages import (
     ANNOTATIONS_SUFFIX,
     CONFIDENCE_SUFFIX,
@@ -59,24 +59,27 @@ class EncodedFrame:
         return bool(self.row["status"] == "ok" and self.row["cluster_capped"])
 
 
-def frame_messages(record: FrameRecord, config: ReportsConfig) -> tuple[Message, ...]:
+def frame_messages(
+    record: FrameRecord, config: ReportsConfig, confidence_png: bytes | None = None
+) -> tuple[Message, ...]:
     """``T/stats`` always (a failed frame too, with its error); ``T/image`` and ``T/annotations`` when
-    the record has an image; ``T/confidence`` when it has a confidence map."""
+    the record has a picture (its JPEG or its pixels); ``T/confidence`` when it has a confidence map
+    (``confidence_png``: the row's grey PNG of it, if encoded already)."""
     ns = message_time_ns(record.stamp_ns, record.log_time_ns)
     seq = message_sequence(record.index)
     frame_id = frame_id_for(record.topic)
     topic = record.topic
     out = []
-    if record.image is not None:
+    if record.jpeg is not None or record.image is not None:
         jpeg = record.jpeg if record.jpeg is not None else encode_jpeg(record.image, config.jpeg_quality)
         data = compressed_image(ns, frame_id, jpeg, "jpeg").SerializeToString()
         out.append(Message(topic + IMAGE_SUFFIX, IMAGE, ns, ns, seq, data))
     if record.confidence is not None:
-        picture = colorize_confidence(confidence_to_u8(record.confidence), config.confidence_colormap)
-        png = encode_png(picture, config.png_compression)
+        grey = confidence_png or encode_png(confidence_to_u8(record.confidence), config.png_compression)
+        png = colormapped_png(grey, config.confidence_colormap)
         data = compressed_image(ns, frame_id, png, "png").SerializeToString()
         out.append(Message(topic + CONFIDENCE_SUFFIX, IMAGE, ns, ns, seq, data))
-    if record.image is not None:
+    if record.jpeg is not None or record.image is not None:
         data = image_annotations(record, ns).SerializeToString()
         out.append(Message(topic + ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, ns, seq, data))
     out.append(Message(topic + STATS_SUFFIX, STATS, ns, ns, seq, stats_json(record)))
@@ -90,4 +93,5 @@ def frame_row(record: FrameRecord, config: ReportsConfig) -> dict[str, Any]:
 
 def encode_frame(record: FrameRecord, config: ReportsConfig) -> EncodedFrame:
     """The record's row and messages (see the module docstring)."""
-    return EncodedFrame(frame_row(record, config), frame_messages(record, config))
+    row = frame_row(record, config)
+    return EncodedFrame(row, frame_messages(record, config, row["confidence_png"]))

@@ -95,18 +95,21 @@ window.addEventListener("load", function () {
 
 
 def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
-    fps = (run or {}).get("frames_per_s")
-    wall = (run or {}).get("wall_s")
-    device = ((run or {}).get("device") or {}).get("name")
+    run = run or {}
+    timing = run.get("timing") or {}
+    device = run.get("device") or {}
+    mode = " · ".join(str(device[k]) for k in ("name", "runtime", "precision") if device.get(k))
     cards = [
         ("frames read", _num(summary.frames_read), ""),
         ("processed", _num(summary.frames_ok), ""),
         ("failed", _num(summary.frames_failed), "bad" if summary.frames_failed else ""),
         ("with a confidence map", esc(_pct(summary.share_with_map)), ""),
         ("LaneNet over lane limit", esc(_pct(summary.share_over_lane_limit)), ""),
-        ("frames / s", _num(fps, "{:.2f}"), ""),
-        ("wall time", _num(wall, "{:.1f} s"), ""),
-        ("device", esc(device or "–"), ""),
+        ("steady frames / s", _num(timing.get("steady_frames_per_s"), "{:.2f}"), ""),
+        ("whole job frames / s", _num(run.get("frames_per_s"), "{:.2f}"), ""),
+        ("start-up", _num(timing.get("startup_s"), "{:.1f} s"), ""),
+        ("wall time", _num(run.get("wall_s"), "{:.1f} s"), ""),
+        ("device · runtime · precision", esc(mode or "–"), ""),
     ]
     cells = "".join(
         f'<div class="card {cls}"><div class="v">{v}</div><div class="k">{esc(k)}</div></div>'
@@ -162,7 +165,20 @@ def _timing(summary: DriveSummary, plot: Picture) -> str:
         if rows
         else "<p>No timings were recorded.</p>"
     )
-    return f'<section id="timing"><h2>Processing time per stage</h2>{table}{_img(plot)}</section>'
+    note = (
+        "<p>Per frame, the warm-up batch (each session's first through the networks, which pays the "
+        f"runtime's one-off set-up) left out{_warmup(summary)}. On the OpenVINO runtime the two "
+        "networks and two frames run at once: their times are each frame's latency, overlapping, not "
+        "shares of the wall time (run.json's timing has the frames per second).</p>"
+    )
+    return f'<section id="timing"><h2>Processing time per stage</h2>{note}{table}{_img(plot)}</section>'
+
+
+def _warmup(summary: DriveSummary) -> str:
+    if not summary.warmup_times:
+        return ""
+    parts = ", ".join(f"{t.stage} {t.median_ms:.0f} ms" for t in summary.warmup_times)
+    return f" ({summary.warmup_frames} frame(s): {parts})"
 
 
 def _samples(samples: Sequence[Picture], note: str) -> str:

@@ -7,6 +7,7 @@ overlaps with the networks.
 from __future__ import annotations
 
 import functools
+import zlib
 
 import cv2
 import numpy as np
@@ -63,6 +64,29 @@ def _colormap_lut(colormap: str) -> np.ndarray:
     lut[0] = 0
     lut.flags.writeable = False
     return lut.reshape(1, 256, 3)
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return len(data).to_bytes(4, "big") + kind + data + zlib.crc32(kind + data).to_bytes(4, "big")
+
+
+def colormapped_png(grey_png: bytes, colormap: str = "turbo") -> bytes:
+    """An 8-bit grey PNG shown in a colour map, as an indexed-colour PNG: the same compressed pixels with
+    the colour map as its palette (value 0 black), so a map already encoded is never encoded twice.
+
+    PNG filters work on bytes whatever the colour type, so the grey image's data stays valid as is."""
+    if not grey_png.startswith(_PNG_SIGNATURE) or grey_png[12:16] != b"IHDR":
+        raise ReportsError("colormapped_png needs a PNG whose first chunk is its header")
+    ihdr = bytearray(grey_png[16:29])
+    if ihdr[8] != 8 or ihdr[9] != 0:
+        raise ReportsError("colormapped_png needs an 8-bit greyscale PNG")
+    ihdr[9] = 3  # indexed colour
+    palette = _colormap_lut(colormap).reshape(256, 3)[:, ::-1].tobytes()  # BGR -> RGB
+    rest = grey_png[8 + 12 + 13 :]
+    return _PNG_SIGNATURE + _chunk(b"IHDR", bytes(ihdr)) + _chunk(b"PLTE", palette) + rest
 
 
 def colorize_confidence(confidence_u8: np.ndarray, colormap: str = "turbo") -> np.ndarray:

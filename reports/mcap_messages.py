@@ -223,6 +223,7 @@ STATS_JSON_SCHEMA: dict[str, Any] = {
         "has_map": _nullable("boolean"),
         "over_lane_limit": _nullable("boolean"),
         "cluster_capped": _nullable("boolean"),
+        "warm_up": {"type": "boolean"},
         **{f"t_{stage}_ms": _nullable("number") for stage in STAGES},
     },
     "required": ["source", "topic", "frame_index", "stamp", "status"],

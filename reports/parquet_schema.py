@@ -23,7 +23,8 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `has_map` | bool | some pixel of the map is above 0 |
 | `over_lane_limit` | bool | LaneNet found more lanes than post-processing allows |
 | `cluster_capped` | bool | the lane pixels exceeded the mean-shift point cap: a seeded sample was clustered and the rest assigned to the nearest mode |
-| `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion |
+| `warm_up` | bool | the frame was in its session's first batch through the networks, whose times include the runtime's one-off set-up (the report's stage times leave it out) |
+| `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion; on OpenVINO, where two frames and both networks run at once, `t_enet_ms`/`t_lanenet_ms` are each frame's latency (overlapping, not shares of the wall time) |
 
 Rows whose `status` is not `ok` have nulls in every result column (masks, counts, region lists,
 confidence statistics and flags); their timings are kept where a stage ran. A stage that did not run
@@ -37,7 +38,7 @@ import pyarrow as pa
 
 from reports.records import STAGES
 
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -48,6 +49,9 @@ PNG_COLUMNS: dict[str, str] = {
 }
 
 TIMING_COLUMNS: tuple[str, ...] = tuple(f"t_{stage}_ms" for stage in STAGES)
+#: The columns that say how a run went rather than what a frame holds: its times, and whether it was
+#: in a session's warm-up batch. Two runs of one job (a resumed one, say) differ there only.
+RUN_COLUMNS: tuple[str, ...] = (*TIMING_COLUMNS, "warm_up")
 
 FRAMES_SCHEMA: pa.Schema = pa.schema(
     [
@@ -74,6 +78,7 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
         pa.field("has_map", pa.bool_()),
         pa.field("over_lane_limit", pa.bool_()),
         pa.field("cluster_capped", pa.bool_()),
+        pa.field("warm_up", pa.bool_(), nullable=False),
         *(pa.field(name, pa.float64()) for name in TIMING_COLUMNS),
     ],
     metadata={"roadconf.schema_version": SCHEMA_VERSION},

@@ -30,6 +30,14 @@ def _png(fig: Figure, dpi: int) -> bytes:
     return buf.getvalue()
 
 
+def warm_up() -> None:
+    """Draw and encode a tiny figure: loads the fonts and the renderer, once per process."""
+    fig, ax = plt.subplots(figsize=(1, 1))
+    ax.set_title("0", fontsize=10)
+    ax.text(0.5, 0.5, "0", fontsize=8)
+    _png(fig, 20)
+
+
 def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
     """ENet regions and LaneNet regions (lanes) per frame over the drive, one panel per topic (Fig. 13)."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()

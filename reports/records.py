@@ -56,6 +56,9 @@ class FrameRecord(FrameInfo):
     #: The lane pixels exceeded the mean-shift point cap: a sample was clustered, the rest
     #: assigned to the nearest mode.
     cluster_capped: bool = False
+    #: The frame went through the networks in its session's first batch: its times include the
+    #: runtime's one-off set-up.
+    warm_up: bool = False
     #: Milliseconds per stage, keys from ``STAGES``; a stage not run is simply absent.
     timings_ms: Mapping[str, float] = field(default_factory=dict)
     #: The input frame, BGR uint8 H×W×3, for the MCAP's ``T/image``; None for failed frames.
@@ -104,7 +107,8 @@ class FrameRecord(FrameInfo):
     def failed(self, status: str, error: str) -> FrameRecord:
         """The same frame recorded as failed at a later stage: results dropped, image and timings kept."""
         info = replace(self.info, status=status, error=error)
-        return FrameRecord.of(info, image=self.image, jpeg=self.jpeg, timings_ms=self.timings_ms)
+        kept = {"image": self.image, "jpeg": self.jpeg, "warm_up": self.warm_up}
+        return FrameRecord.of(info, timings_ms=self.timings_ms, **kept)
 
 
 def _points(value: Any, name: str, rec: FrameRecord) -> np.ndarray:

@@ -9,7 +9,9 @@ what is missing and shows the rest.
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
+from types import ModuleType
 
 from reports.config import ReportsConfig
 from reports.durable import write_bytes_durably
@@ -17,15 +19,39 @@ from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import read_scalars
-from reports.plots import lanes_histogram, regions_per_frame, stage_times
 from reports.report_data import choose_samples, summarise
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
+
+_warming: list[threading.Thread] = []
+
+
+def _warm_up_plots() -> None:
+    from reports import plots
+
+    plots.warm_up()
+
+
+def prepare_plotting() -> None:
+    """Import and warm up the plotting (matplotlib, its fonts) on a background thread, once: a job
+    that waits on its networks does it for free, and its report is then ready sooner."""
+    if not _warming:
+        _warming.append(threading.Thread(target=_warm_up_plots, name="report-warm-up", daemon=True))
+        _warming[0].start()
+
+
+def _plots() -> ModuleType:
+    for thread in _warming:
+        thread.join()
+    from reports import plots  # matplotlib is imported only to draw
+
+    return plots
 
 
 def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
     """Build ``out_dir/report.html`` (+ plots beside it) and return its path."""
     config = config or ReportsConfig()
+    plots = _plots()
     out = Path(out_dir)
     table = read_scalars(out / FRAMES_PARQUET)
     summary = summarise(table)
@@ -35,15 +61,15 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     dpi = config.plot_dpi
     regions = Picture(
         "report_regions.png",
-        regions_per_frame(summary, dpi),
+        plots.regions_per_frame(summary, dpi),
         "image/png",
         "ENet and LaneNet regions per frame",
     )
     lanes = Picture(
-        "report_lanes.png", lanes_histogram(summary, dpi), "image/png", "histogram of lanes per frame"
+        "report_lanes.png", plots.lanes_histogram(summary, dpi), "image/png", "histogram of lanes per frame"
     )
     timing = Picture(
-        "report_timing.png", stage_times(summary.stage_times, dpi), "image/png", "time per stage"
+        "report_timing.png", plots.stage_times(summary.stage_times, dpi), "image/png", "time per stage"
     )
 
     samples: list[Picture] = []

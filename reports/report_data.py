@@ -53,7 +53,10 @@ class DriveSummary:
     share_over_lane_limit: float | None
     lane_counts: dict[str, int]
     lane_shares: dict[str, float]
+    #: Per stage over the steady frames; ``warmup_times`` over the warm-up batches' frames.
     stage_times: tuple[StageTime, ...]
+    warmup_times: tuple[StageTime, ...]
+    warmup_frames: int
     series: tuple[TopicSeries, ...]
     topics: tuple[str, ...]
     sources: tuple[str, ...]
@@ -73,6 +76,26 @@ def _col(table: pa.Table, name: str) -> np.ndarray:
 
 def lane_class(lanes: int) -> str:
     return str(lanes) if lanes <= 3 else ">3"
+
+
+def _stage_times(table: pa.Table, rows: np.ndarray) -> tuple[StageTime, ...]:
+    """Each stage's times over the ``rows`` chosen (a bool mask), where it ran."""
+    times = []
+    for stage in STAGES:
+        values = _col(table, f"t_{stage}_ms")[rows]
+        values = values[np.isfinite(values)]
+        if values.size:
+            times.append(
+                StageTime(
+                    stage=stage,
+                    frames=int(values.size),
+                    mean_ms=float(values.mean()),
+                    median_ms=float(np.median(values)),
+                    p95_ms=float(np.percentile(values, 95)),
+                    total_s=float(values.sum() / 1000.0),
+                )
+            )
+    return tuple(times)
 
 
 def summarise(table: pa.Table) -> DriveSummary:
@@ -95,21 +118,7 @@ def summarise(table: pa.Table) -> DriveSummary:
         lane_counts[lane_class(int(value))] += 1
     lane_shares = {k: (v / n_ok if n_ok else 0.0) for k, v in lane_counts.items()}
 
-    stage_times = []
-    for stage in STAGES:
-        values = _col(table, f"t_{stage}_ms")
-        values = values[np.isfinite(values)]
-        if values.size:
-            stage_times.append(
-                StageTime(
-                    stage=stage,
-                    frames=int(values.size),
-                    mean_ms=float(values.mean()),
-                    median_ms=float(np.median(values)),
-                    p95_ms=float(np.percentile(values, 95)),
-                    total_s=float(values.sum() / 1000.0),
-                )
-            )
+    warm = _col(table, "warm_up") > 0
 
     topics_col = _col(table, "topic")
     topics = tuple(dict.fromkeys(topics_col.tolist()))
@@ -127,7 +136,9 @@ def summarise(table: pa.Table) -> DriveSummary:
         share_over_lane_limit=float(np.nansum(over) / n_ok) if n_ok else None,
         lane_counts=lane_counts,
         lane_shares=lane_shares,
-        stage_times=tuple(stage_times),
+        stage_times=_stage_times(table, ~warm),
+        warmup_times=_stage_times(table, warm),
+        warmup_frames=int(warm.sum()),
         series=series,
         topics=topics,
         sources=tuple(dict.fromkeys(_col(table, "source").tolist())),

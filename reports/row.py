@@ -48,6 +48,7 @@ def scalar_row(rec: FrameRecord) -> dict[str, Any]:
         "has_map": rec.has_map if ok else None,
         "over_lane_limit": bool(rec.over_lane_limit) if ok else None,
         "cluster_capped": bool(rec.cluster_capped) if ok else None,
+        "warm_up": bool(rec.warm_up),
     }
     for stage in STAGES:
         value = rec.timings_ms.get(stage)

@@ -82,9 +82,9 @@ def render_overlay(messages: FrameMessages, alpha: float = 0.45) -> np.ndarray |
         if conf.ndim == 2:
             conf = cv2.cvtColor(conf, cv2.COLOR_GRAY2BGR)
         conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
-        where = conf.any(axis=2)
+        where = cv2.cvtColor(conf, cv2.COLOR_BGR2GRAY) > 0  # colour-mapped confidence: 0 is black
         blended = cv2.addWeighted(out, 1.0 - alpha, conf, alpha, 0.0)
-        out[where] = blended[where]
+        cv2.copyTo(blended, where.view(np.uint8), out)
     if messages.annotations is not None:
         for ann in messages.annotations.points:
             pts = np.array([[p.x, p.y] for p in ann.points], dtype=np.float64)

@@ -3,9 +3,9 @@
 ``small_checkpoints`` saves the shared ENet and LaneNet weights in our ``roadconf/v1`` format with a
 small input size (both are fully convolutional), so a test drive of thousands of frames runs in
 seconds with the real weights. ``job_outputs`` reads a finished job's ``frames.parquet`` and
-``annotated.mcap`` into plain values that two jobs can be compared on: everything but the wall-clock
-timings (the ``t_*_ms`` columns and the same numbers inside ``T/stats``), which differ from run to run
-by nature.
+``annotated.mcap`` into plain values that two jobs can be compared on: everything but how the run
+went (``RUN_COLUMNS``: the wall-clock ``t_*_ms`` timings and the ``warm_up`` flag, in the Parquet and
+inside ``T/stats``), which differ from run to run by nature.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import torch
 from mcap.reader import make_reader
 
 from inference.checkpoints import load_model, save_checkpoint
-from reports.parquet_schema import TIMING_COLUMNS
+from reports.parquet_schema import RUN_COLUMNS, TIMING_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -82,7 +82,7 @@ class JobOutputs:
 
 def _stats_without_timings(data: bytes) -> dict[str, Any]:
     values = json.loads(data)
-    return {k: v for k, v in values.items() if not (k.startswith("t_") and k.endswith("_ms"))}
+    return {k: v for k, v in values.items() if k not in RUN_COLUMNS}
 
 
 def job_outputs(out_dir: Path) -> JobOutputs:
@@ -91,7 +91,7 @@ def job_outputs(out_dir: Path) -> JobOutputs:
     table = frames.read()
     timings = table.select(list(TIMING_COLUMNS)).to_pylist()
     present = [tuple(row[c] is not None for c in TIMING_COLUMNS) for row in timings]
-    rows = table.drop_columns(list(TIMING_COLUMNS)).to_pylist()
+    rows = table.drop_columns(list(RUN_COLUMNS)).to_pylist()
     groups = [frames.metadata.row_group(i).num_rows for i in range(frames.metadata.num_row_groups)]
     messages = []
     with open(out_dir / "annotated.mcap", "rb") as f:

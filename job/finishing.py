@@ -1,0 +1,81 @@
+"""The CPU stages after the networks (post-processing, fusion, PNG/JPEG encoding), in this process or in
+worker processes.
+
+``cpu_workers = 0`` (the default with the networks on the CPU, which keep every core busy): fusion on
+the job's thread, encoding on the outputs' writer thread. ``cpu_workers = N``: both in a pool of N
+worker processes (``concurrent.futures``, spawned, one OpenCV and one BLAS thread each, so the cores
+are not oversubscribed), the network process only sending records and appending the encoded rows and
+messages: what a GPU host needs, whose network leaves a few milliseconds of wall time per frame for
+everything else. Frames come out in the order they went in.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections import deque
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import replace
+
+from fusion import RoadAlgorithm
+from fusion.config import FusionConfig
+from job.frames import finish_frame, fused_record
+from reports.config import ReportsConfig
+from reports.encoding import EncodedFrame
+from reports.records import FrameRecord
+
+Finished = FrameRecord | EncodedFrame
+
+
+def _one_thread_each() -> None:
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)
+    threadpool_limits(1)
+
+
+class Finishing:
+    """``submit(record)``, then ``ready()``: the finished frames, in order, as they are done."""
+
+    def __init__(
+        self,
+        algorithms: Sequence[RoadAlgorithm],
+        fusion: FusionConfig,
+        reports: ReportsConfig,
+        workers: int = 0,
+    ) -> None:
+        self.algorithms, self.fusion, self.reports = list(algorithms), fusion, reports
+        self.workers = workers
+        self._need_pixels = any("image" in a.needs for a in self.algorithms)
+        self._done: deque[Finished] = deque()
+        self._futures: deque[Future[EncodedFrame]] = deque()
+        self._pool = (
+            ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), initializer=_one_thread_each)
+            if workers
+            else None
+        )
+
+    def submit(self, record: FrameRecord) -> None:
+        if self._pool is None:
+            self._done.append(fused_record(record, self.algorithms, self.fusion))
+            return
+        if record.jpeg is not None and not self._need_pixels:
+            record = replace(record, image=None)  # its JPEG stands for it: 30x less to send
+        work = (finish_frame, record, self.algorithms, self.fusion, self.reports)
+        self._futures.append(self._pool.submit(*work))
+
+    def ready(self, wait: bool = False) -> Iterator[Finished]:
+        """The frames finished so far, in order (all of them with ``wait``); a bounded number stays in
+        flight, so that memory does not grow with a slow writer."""
+        while self._done:
+            yield self._done.popleft()
+        while self._futures and (wait or self._futures[0].done() or len(self._futures) > 4 * self.workers):
+            yield self._futures.popleft().result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            for future in self._futures:
+                future.cancel()
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
