@@ -14,8 +14,9 @@ landed are kept (after a check), the one in flight is redone, and since an unint
 through the same parts and the same merge, the outputs are the same.
 
 ``run_job`` opens what a job needs (the drive, the networks, its identity and output directory) into
-one ``DriveJob``, whose methods are the job's steps in order: ``run`` → ``run_unit`` (each unit) →
-``finish`` (merge, run.json, report).
+one ``DriveJob``, whose methods are the job's steps in order: ``run`` → each unit through its
+``UnitProcessor`` (``job.units``) and ``land``ed → ``finish`` (merge, run.json, report). A fleet
+(``job.fleet``) uses the same ``DriveJob`` for each drive, its units run by workers elsewhere.
 """
 
 from __future__ import annotations
@@ -24,53 +25,34 @@ import contextlib
 import shutil
 import time
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from fusion import RoadAlgorithm, paper_algorithms
 from inference.errors import InferenceError
-from inference.hardware import available_cores
-from inference.runner import NetworkRunner
-from ingest import AccountingError, Drive, Frame, IngestError, WorkUnit, open_drive
+from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from job.config import JobConfig
-from job.finishing import Finishing
-from job.frames import BatchPipeline
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
 from job.merge import Part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
 from job.timing import job_timing, parse_time
+from job.units import UnitProcessor, open_runner
 from job.workdir import (
     check_new_out_dir,
     open_job,
-    part_names,
     part_paths,
-    parts_dir,
     remove_parts,
     starts_fresh,
 )
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
-from reports.outputs import DriveOutputs
-from reports.records import FrameRecord
 from reports.report import build_report, prepare_plotting
 from reports.run_json import build_run_info, read_run_json, write_run_json
-
-
-def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame], float]]:
-    """Batches with the milliseconds per frame the consumer waited for each (decode not overlapped)."""
-    while True:
-        start = time.perf_counter()
-        try:
-            batch = next(batches)
-        except StopIteration:
-            return
-        yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
 
 
 def _counts(manifest: JobManifest) -> dict[str, int]:
@@ -82,27 +64,19 @@ def _counts(manifest: JobManifest) -> dict[str, int]:
 
 @dataclass
 class DriveJob:
-    """What one drive's job shares between its steps: settings, drive, networks, the algorithms taking
-    part, its identity, the output directory and its manifest, and the progress shown."""
+    """What one drive's job shares between its steps: settings, the open drive and its units, its
+    identity, the output directory and its manifest, and the progress shown. ``processor`` turns units
+    into parts in this process; a fleet's drive has none (its units run on workers and ``land`` here)."""
 
     config: JobConfig
     drive: Drive
-    runner: NetworkRunner
-    algorithms: list[RoadAlgorithm]
     identity: JobIdentity
     units: list[WorkUnit]
     manifest: JobManifest
     progress: Progress
     #: When the job's clock started (epoch s): the process's start for the command line.
     started_at: float
-
-    def __post_init__(self) -> None:
-        self.pipeline = BatchPipeline(self.runner)
-        workers = self.config.cpu_workers
-        if workers is None:  # on the CPU the networks keep every core busy: finish frames in process
-            workers = 0 if self.runner.device == "cpu" else min(max(available_cores() - 1, 0), 8)
-        self.finishing = Finishing(self.algorithms, self.config.fusion, self.config.reports, workers)
-        self._warmed_up = False
+    processor: UnitProcessor | None = None
 
     @property
     def out_dir(self) -> Path:
@@ -131,13 +105,11 @@ class DriveJob:
                 f"({manifest.rows()} frames) are done already"
             )
         manifest.begin_session(self.started_at)
+        assert self.processor is not None
         try:
             manifest.save(self.out_dir)
             for number in self.todo():
-                t0 = time.perf_counter()
-                done = manifest.done[number] = self.run_unit(number)
-                manifest.unit_landed(done.rows, time.perf_counter() - t0)
-                manifest.save(self.out_dir)
+                self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
             files = self.finish(open_warnings)
         except KeyboardInterrupt:
             self._save_quietly("interrupted")
@@ -150,8 +122,7 @@ class DriveJob:
             self._save_quietly(f"stopped: {error}")
             raise error from exc
         finally:
-            self.finishing.close()
-            self.runner.close()  # a batch a failure left in flight
+            self.processor.close()
         timing = job_timing(manifest.sessions, manifest.rows())
         return JobResult(
             self.out_dir, _counts(manifest), time.time() - self.started_at, files, len(self.units), reused,
@@ -162,57 +133,16 @@ class DriveJob:
         """The numbers of the units not done yet, in order."""
         return [n for n in range(len(self.units)) if n not in self.manifest.done]
 
-    def run_unit(self, number: int) -> UnitDone:
-        """Process one unit into its two part files (renamed into place when complete) and describe it.
+    def land(self, done: UnitDone) -> None:
+        """A unit's parts are in place: list it in ``progress.json`` (saved before returning)."""
+        self.manifest.done[done.number] = done
+        self.manifest.unit_landed(done.rows, done.seconds)
+        self.manifest.save(self.out_dir)
 
-        On any failure the unit's unfinished files are deleted and the error raised."""
-        unit = self.units[number]
-        frames_name, mcap_name = part_names(number)
-        warnings_before = list(self.drive.warnings)
-        outputs = DriveOutputs(
-            parts_dir(self.out_dir), self.config.reports, frames_name=frames_name, mcap_name=mcap_name
-        )
-        batches = self.drive.batches(unit, self.runner.batch_size)
-        pipeline = self.pipeline
-        try:
-            with contextlib.closing(batches):  # stops the decode thread on any way out
-                for batch, wait_ms in _timed_batches(batches):
-                    self._write(outputs, pipeline.push(batch, wait_ms))
-                self._write(outputs, pipeline.drain(), wait=True)
-            outputs.close()
-        except BaseException:
-            outputs.discard()
-            raise
-        frames_path, mcap_path = part_paths(self.out_dir, number)
-        return UnitDone(
-            number=number,
-            source=unit.source,
-            topic=unit.topic,
-            start=unit.start,
-            stop=unit.stop,
-            rows=sum(outputs.status_counts.values()),
-            status_counts=dict(outputs.status_counts),
-            cluster_capped=outputs.cluster_capped,
-            messages=outputs.message_count,
-            time_range=outputs.time_range,
-            parquet_bytes=frames_path.stat().st_size,
-            mcap_bytes=mcap_path.stat().st_size,
-            warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
-        )
-
-    def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
-        """Hand the records to the CPU stages and write what they finished."""
-        for record in records:
-            self.finishing.submit(record)
-        written = 0
-        for item in self.finishing.ready(wait):
-            outputs.write(item)
-            written += 1
-        if written and not self._warmed_up:
-            self._warmed_up = True
-            self.manifest.warmed_up(self.runner.batch_size)
-            prepare_plotting()  # while the networks run: the report is drawn sooner at the end
-        self.progress.update(written)
+    def warmed_up(self, frames: int) -> None:
+        """The session's first batch is through the networks (``UnitProcessor``'s call)."""
+        self.manifest.warmed_up(frames)
+        prepare_plotting()  # while the networks run: the report is drawn sooner at the end
 
     def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
         """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""
@@ -343,12 +273,12 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
         else:
             check_new_out_dir(out_dir)
         try:
-            runner = NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
+            runner = open_runner(config)
         except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
             raise JobError(str(exc)) from exc
         units = drive.units(config.unit_frames)
         try:
-            identity = identify_job(config, runner)
+            identity = identify_job(config, runner.models, runner.placement)
         except OSError as exc:
             raise JobError(f"cannot read the inputs to identify the job: {exc.strerror or exc}") from exc
         try:
@@ -357,10 +287,9 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
             raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
         todo = [n for n in range(len(units)) if n not in manifest.done]
         progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
-        job = DriveJob(
-            config, drive, runner, paper_algorithms(config.postproc), identity, units, manifest, progress,
-            started_at,
-        )  # fmt: skip
+        job = DriveJob(config, drive, identity, units, manifest, progress, started_at)
+        callbacks = {"on_frames": progress.update, "on_warmed_up": job.warmed_up}
+        job.processor = UnitProcessor(config, drive, runner, **callbacks)
         try:
             return job.run(notes)
         finally:

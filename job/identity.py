@@ -19,7 +19,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from inference.runner import NetworkRunner
+from inference.hardware import Placement
+from inference.meta import ModelInfo
 from job.config import JobConfig
 from reports.run_json import json_safe
 
@@ -110,10 +111,9 @@ def project_version() -> str | None:
         return None
 
 
-def describe_device(runner: NetworkRunner) -> dict[str, Any]:
-    """Where the networks ran: the device, the runtime and precision, the CPU threads, the frames in
+def describe_device(place: Placement) -> dict[str, Any]:
+    """Where the networks run: the device, the runtime and precision, the CPU threads, the frames in
     flight and, for CUDA, the GPU."""
-    place = runner.placement
     info: dict[str, Any] = {
         "name": place.device,
         "runtime": place.runtime,
@@ -159,13 +159,15 @@ class JobIdentity:
         }
 
 
-def identify_job(config: JobConfig, runner: NetworkRunner) -> JobIdentity:
-    """Describe ``config``'s inputs on disk and the runner's checkpoints and device (``OSError`` when an
-    input cannot be listed)."""
+def identify_job(
+    config: JobConfig, models: Mapping[str, ModelInfo], placement: Placement
+) -> JobIdentity:
+    """Describe ``config``'s inputs on disk and the networks' checkpoints and placement (``OSError`` when
+    an input cannot be listed)."""
     return JobIdentity(
         inputs=[describe_input(p) for p in config.inputs],
-        checkpoints={name: model.describe() for name, model in runner.models.items()},
-        device=describe_device(runner),
+        checkpoints={name: model.describe() for name, model in models.items()},
+        device=describe_device(placement),
         libraries=library_versions(),
     )
 

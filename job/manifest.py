@@ -13,7 +13,7 @@ complete under ``DIR/.parts`` (they are renamed into place before the unit is li
                    networks), "processing_s" (the units' time), "frames", "updated"}, ...],
      "units": [{"number", "source", "topic", "start", "stop", "rows", "status_counts",
                 "cluster_capped", "messages", "time_range": [lo, hi] | null,
-                "parquet_bytes", "mcap_bytes", "warnings": [...]}, ...]}
+                "parquet_bytes", "mcap_bytes", "warnings": [...], "seconds"}, ...]}
 
 A session that has no ``ended`` was killed. ``complete`` is set once the merged outputs, ``run.json``
 and the report are written, just before the parts are removed.
@@ -54,6 +54,8 @@ class UnitDone:
     parquet_bytes: int
     mcap_bytes: int
     warnings: tuple[str, ...] = ()
+    #: Wall-clock seconds the unit took where it ran.
+    seconds: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
@@ -78,6 +80,7 @@ class UnitDone:
             parquet_bytes=int(data["parquet_bytes"]),
             mcap_bytes=int(data["mcap_bytes"]),
             warnings=tuple(str(w) for w in data.get("warnings", ())),
+            seconds=float(data.get("seconds", 0.0)),
         )
 
 

@@ -25,16 +25,17 @@ from pathlib import Path
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
 from job import JobConfig
-from job.drive_job import DriveJob, run_job
+from job.drive_job import run_job
+from job.units import UnitProcessor
 
 bag, out, enet, lanenet = map(Path, sys.argv[1:5])
 peaks = []
-run_unit = DriveJob.run_unit
+run_unit = UnitProcessor.run_unit
 def measured(*args, **kwargs):
     done = run_unit(*args, **kwargs)
     peaks.append((done.number, done.rows, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
     return done
-DriveJob.run_unit = measured
+UnitProcessor.run_unit = measured
 config = JobConfig(
     inputs=(bag,),
     out_dir=out,

@@ -91,7 +91,7 @@ def test_run_info_is_complete_and_written_atomically(tmp_path, shared):
         settings={"reports": ReportsConfig(), "batch_size": 4, "every": 1},
         checkpoints={"lanenet": runner.lanenet.describe()},
         libraries=library_versions(),
-        device=describe_device(runner),
+        device=describe_device(runner.placement),
         started=start,
         finished=start + timedelta(seconds=40),
         status_counts=count_by_status(["ok"] * 18 + ["decode_error"] * 2),

@@ -1,0 +1,121 @@
+"""One unit of work of an open drive through the networks and the CPU stages into its two part files.
+
+A ``UnitProcessor`` holds what turning units into parts needs, whatever process it runs in (the job's
+own, or a fleet's worker): the drive, the networks, the algorithms taking part, the batch pipeline
+(the networks a batch ahead) and the CPU stages (``job.finishing``). ``run_unit`` writes the unit's
+parts under their ``.partial`` names, renames them into place when complete, and describes the unit
+(``UnitDone``); on any failure its unfinished files are deleted and the error raised.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+from fusion import RoadAlgorithm, paper_algorithms
+from inference.hardware import available_cores
+from inference.runner import NetworkRunner
+from ingest import Drive, Frame, WorkUnit
+from job.config import JobConfig
+from job.finishing import Finishing
+from job.frames import BatchPipeline
+from job.manifest import UnitDone
+from job.workdir import part_names, part_paths, parts_dir
+from reports.outputs import DriveOutputs
+from reports.records import FrameRecord
+
+
+def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame], float]]:
+    """Batches with the milliseconds per frame the consumer waited for each (decode not overlapped)."""
+    while True:
+        start = time.perf_counter()
+        try:
+            batch = next(batches)
+        except StopIteration:
+            return
+        yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
+
+
+def open_runner(config: JobConfig) -> NetworkRunner:
+    """The networks of a job (raises ``InferenceError`` with one sentence)."""
+    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
+
+
+class UnitProcessor:
+    """Units of one drive into part files (see the module docstring); ``close`` when done."""
+
+    def __init__(
+        self,
+        config: JobConfig,
+        drive: Drive,
+        runner: NetworkRunner,
+        algorithms: Sequence[RoadAlgorithm] | None = None,
+        on_frames: Callable[[int], None] | None = None,
+        on_warmed_up: Callable[[int], None] | None = None,
+    ) -> None:
+        self.config, self.drive, self.runner = config, drive, runner
+        self.algorithms = list(paper_algorithms(config.postproc) if algorithms is None else algorithms)
+        self.pipeline = BatchPipeline(runner)
+        workers = config.cpu_workers
+        if workers is None:  # on the CPU the networks keep every core busy: finish frames in process
+            workers = 0 if runner.device == "cpu" else min(max(available_cores() - 1, 0), 8)
+        self.finishing = Finishing(self.algorithms, config.fusion, config.reports, workers)
+        self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
+        self._warmed_up = False
+
+    def run_unit(self, number: int, unit: WorkUnit, out_dir: Path) -> UnitDone:
+        """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``."""
+        t0 = time.perf_counter()
+        frames_name, mcap_name = part_names(number)
+        warnings_before = list(self.drive.warnings)
+        names = {"frames_name": frames_name, "mcap_name": mcap_name}
+        outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, **names)
+        batches = self.drive.batches(unit, self.runner.batch_size)
+        try:
+            with contextlib.closing(batches):  # stops the decode thread on any way out
+                for batch, wait_ms in _timed_batches(batches):
+                    self._write(outputs, self.pipeline.push(batch, wait_ms))
+                self._write(outputs, self.pipeline.drain(), wait=True)
+            outputs.close()
+        except BaseException:
+            outputs.discard()
+            raise
+        frames_path, mcap_path = part_paths(out_dir, number)
+        return UnitDone(
+            number=number,
+            source=unit.source,
+            topic=unit.topic,
+            start=unit.start,
+            stop=unit.stop,
+            rows=sum(outputs.status_counts.values()),
+            status_counts=dict(outputs.status_counts),
+            cluster_capped=outputs.cluster_capped,
+            messages=outputs.message_count,
+            time_range=outputs.time_range,
+            parquet_bytes=frames_path.stat().st_size,
+            mcap_bytes=mcap_path.stat().st_size,
+            warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
+            seconds=round(time.perf_counter() - t0, 3),
+        )
+
+    def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
+        """Hand the records to the CPU stages and write what they finished."""
+        for record in records:
+            self.finishing.submit(record)
+        written = 0
+        for item in self.finishing.ready(wait):
+            outputs.write(item)
+            written += 1
+        if written and not self._warmed_up:
+            self._warmed_up = True
+            if self._on_warmed_up is not None:
+                self._on_warmed_up(self.runner.batch_size)
+        if self._on_frames is not None:
+            self._on_frames(written)
+
+    def close(self) -> None:
+        """Stop the CPU stages' workers and wait for any batch a failure left in flight."""
+        self.finishing.close()
+        self.runner.close()
