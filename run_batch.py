@@ -15,6 +15,7 @@ from pathlib import Path
 from ingest.cli import add_ingest_arguments, config_from_args
 
 EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+EXIT_SOME_DRIVES_FAILED = 5
 
 DESCRIPTION = """\
 Run ENet (Cityscapes road class) and LaneNet (TuSimple lane lines) on every camera frame of a recorded
@@ -28,7 +29,8 @@ as an uninterrupted run's.
 
 exit status: 0 every frame was processed or recorded with its error; 1 every frame failed;
 2 bad arguments; 3 the job could not run (the message says why); 4 the job stopped part way (a full
-disk, an input gone): what is done is kept, rerun with --resume; 130 interrupted (resumable too)."""
+disk, an input gone): what is done is kept, rerun with --resume; 5 (--fleet) some drives failed,
+the others completed (drives.parquet says why); 130 interrupted (resumable too)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--resume", action="store_true",
         help="continue the job in DIR after a crash, a kill or a full disk (same INPUT and settings; "
         "a new or empty DIR starts the job; a finished one is left as it is)")
+    add("--drive-name", metavar="NAME", dest="drive",
+        help="the drive's name in every row of frames.parquet (default: its first input's name)")
     add("--unit-frames", type=int, default=64, metavar="N",
         help="frames per unit of work, the most a crash can cost (default: 64)")
     add("--enet-weights", type=Path, metavar="PTH",
@@ -80,6 +84,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="re-run post-processing and fusion from FROM_DIR's stored masks, without the networks "
         "(no INPUT; the fusion settings above apply)")
     add("--refuse", type=Path, metavar="FROM_DIR", dest="refuse_alias", help=argparse.SUPPRESS)
+    add("--fleet", type=Path, metavar="DRIVES",
+        help="process a fleet of drives on a Dask cluster: DRIVES is a folder of drives (each bag, ROS2 "
+        "bag folder, .mcap, video or folder of split bags or images is one) or a .toml/.json manifest; "
+        "each drive's outputs go to DIR/<drive>/, with DIR/drives.parquet, fleet.json and fleet.html")
+    add("--workers", type=int, metavar="N",
+        help="--fleet: worker processes of the local Dask cluster (default: as many as fill the cores "
+        "with --threads each)")
+    add("--scheduler", metavar="ADDRESS",
+        help="--fleet: join this Dask cluster (tcp://HOST:8786 or a scheduler file) instead of a local one")
     add("--quiet", action="store_true", help="print nothing but errors")
     return p  # fmt: skip
 
@@ -98,6 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         args.rerun_fusion = args.rerun_fusion or args.refuse_alias
     if args.rerun_fusion is not None and args.paths:
         parser.error("--rerun-fusion reads FROM_DIR's outputs; give no INPUT with it")
+    if args.fleet is not None and (args.paths or args.rerun_fusion is not None):
+        parser.error("--fleet reads its drives from DRIVES; give no INPUT or --rerun-fusion with it")
+    if args.fleet is None and (args.workers is not None or args.scheduler is not None):
+        parser.error("--workers and --scheduler are --fleet's")
     # Imported after parsing, so that --help and usage errors are instant.
     from fusion.config import FusionConfig
     from inference.config import InferenceConfig
@@ -107,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     from postproc.config import PostprocConfig
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
-    if args.rerun_fusion is None and not args.paths:
+    if args.rerun_fusion is None and args.fleet is None and not args.paths:
         from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
 
         if not args.quiet:
@@ -134,11 +151,14 @@ def main(argv: list[str] | None = None) -> int:
             progress="quiet" if args.quiet else "auto",
             unit_frames=args.unit_frames,
             cpu_workers=args.cpu_workers,
+            drive=args.drive,
         )
     except ValueError as exc:
         parser.error(str(exc))
     if args.rerun_fusion is not None and args.resume:
         parser.error("--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch")
+    if args.fleet is not None:
+        return _fleet(args, config)
     previous = signal.signal(signal.SIGTERM, _terminated)  # systemd, timeout, kill: stop as on Ctrl-C
     try:
         if args.rerun_fusion is not None:
@@ -176,6 +196,38 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)  # fmt: skip
         return EXIT_ALL_FAILED
     return EXIT_OK
+
+
+def _fleet(args: argparse.Namespace, job: object) -> int:
+    """``--fleet``: run it, say how each drive ended, and exit with the fleet's status."""
+    from job import JobError
+    from job.clock import process_start
+    from job.fleet import FleetConfig, run_fleet
+
+    config = FleetConfig(drives=args.fleet, out_dir=args.out, job=job, workers=args.workers,  # type: ignore[arg-type]
+                         threads_per_worker=args.threads, scheduler=args.scheduler)  # fmt: skip
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        result = run_fleet(config, resume=args.resume, started_at=process_start())
+    except JobError as exc:
+        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    except KeyboardInterrupt:
+        print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume to "
+              "continue", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    frames = sum(r["frames_total"] or 0 for r in result.rows)
+    if not args.quiet:
+        cluster = result.cluster
+        complete = len(result.rows) - len(result.failed)
+        where = f"{cluster['workers']} worker(s) x {cluster['threads_per_worker']} thread(s)"
+        print(f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
+              f"on {where} -> {result.out_dir}")  # fmt: skip
+    for row in result.failed:
+        print(f"run_batch.py: error: drive {row['drive']} failed: {row['error']}", file=sys.stderr)
+    return EXIT_SOME_DRIVES_FAILED if result.failed else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -88,6 +88,18 @@ class Network(ABC):
         """Start the forward pass of (N, H, W, 3) uint8 BGR pixels at the network's input size."""
 
 
+def describe_network(path: Path | str, arch: str, placement: Placement) -> ModelInfo:
+    """What ``open_network`` would open, without opening it (a fleet's client): for OpenVINO from the
+    model cache (building the entry if it is not there yet), for torch from the checkpoint itself."""
+    if placement.runtime == "openvino":
+        from inference.model_cache import openvino_model
+
+        return openvino_model(Path(path), arch).info
+    from inference.checkpoints import load_model
+
+    return load_model(path, arch=arch).info
+
+
 def open_network(path: Path | str, arch: str, placement: Placement, compile: bool = False) -> Network:
     """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime; a compiled torch
     network is compiled now (warmed up), so that a failing compiler is one sentence up front."""

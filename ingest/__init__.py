@@ -17,7 +17,7 @@ from ingest import status
 from ingest.accounting import AccountingError
 from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig
 from ingest.decode import decode_compressed, decode_image, decode_image_file, decode_raw
-from ingest.drive import Drive, open_drive
+from ingest.drive import Drive, drive_name, open_drive
 from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
 from ingest.errors import FrameError, IngestConfigError, IngestError
 from ingest.frame import FRAME_INFO_FIELDS, Frame, FrameInfo, WorkUnit
@@ -41,6 +41,7 @@ __all__ = [
     "decode_image",
     "decode_image_file",
     "decode_raw",
+    "drive_name",
     "open_drive",
     "status",
 ]

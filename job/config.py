@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
+from ingest import drive_name
 from ingest.config import IngestConfig
 from postproc.config import PostprocConfig
 from reports.config import ReportsConfig
@@ -32,6 +33,9 @@ class JobConfig:
     most one unit; smaller units lose less to a crash and cost a few more small files meanwhile.
     64 frames are 5-30 s of work on a CPU, and a few megabytes of parts.
 
+    ``drive``: the drive's name, in every row of its ``frames.parquet`` (``None`` = its first input's
+    name, ``ingest.drive_name``); a fleet names each of its drives.
+
     ``cpu_workers``: worker processes for the CPU stages after the networks (post-processing, fusion,
     encoding; ``job.finishing``); ``None`` = none with the networks on the CPU (they keep every core
     busy), one per core but one (at most 8) with them on CUDA.
@@ -48,12 +52,17 @@ class JobConfig:
     log_every_s: float = 30.0
     unit_frames: int = 64
     cpu_workers: int | None = None
+    drive: str | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
             raise JobConfigError(f"unit_frames must be at least 1, got {self.unit_frames}")
         if self.cpu_workers is not None and self.cpu_workers < 0:
             raise JobConfigError(f"cpu_workers must be 0 or more, got {self.cpu_workers}")
+
+    @property
+    def drive_name(self) -> str:
+        return self.drive or drive_name(self.inputs)
 
     def settings(self) -> dict[str, Any]:
         """Every setting as plain data, for ``run.json``."""
@@ -63,5 +72,9 @@ class JobConfig:
             "postproc": asdict(self.postproc),
             "fusion": asdict(self.fusion),
             "reports": asdict(self.reports),
-            "job": {"unit_frames": self.unit_frames, "cpu_workers": self.cpu_workers},
+            "job": {
+                "unit_frames": self.unit_frames,
+                "cpu_workers": self.cpu_workers,
+                "drive": self.drive_name,
+            },
         }

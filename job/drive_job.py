@@ -25,13 +25,15 @@ import contextlib
 import shutil
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from inference.errors import InferenceError
+from inference.hardware import Placement
+from inference.meta import ModelInfo
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
@@ -147,6 +149,7 @@ class DriveJob:
     def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
         """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""
         out_dir, manifest = self.out_dir, self.manifest
+        t0 = time.perf_counter()
         parts = [Part(manifest.done[n], *part_paths(out_dir, n)) for n in range(manifest.units_total)]
         self._check_room(parts)
         files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
@@ -160,6 +163,7 @@ class DriveJob:
         files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         try:
             files["report"] = build_report(out_dir, self.config.reports)
+            manifest.sessions[-1]["finish_s"] = round(time.perf_counter() - t0, 3)
             manifest.end_session("complete")  # the report's time counted too
             write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         except BaseException:
@@ -255,6 +259,32 @@ class DriveJob:
         return JobResult(out_dir, _counts(self.manifest), wall, files, n, n, already_complete=True)
 
 
+def prepare_drive_job(
+    config: JobConfig,
+    drive: Drive,
+    models: Mapping[str, ModelInfo],
+    placement: Placement,
+    *,
+    resume: bool,
+    started_at: float,
+) -> tuple[DriveJob, list[str]]:
+    """The ``DriveJob`` of an open drive, its output directory opened (a new one, or the job in it to
+    resume, checked against its fingerprint), and what the user should be told about it."""
+    out_dir = Path(config.out_dir)
+    units = drive.units(config.unit_frames)
+    try:
+        identity = identify_job(config, models, placement)
+    except OSError as exc:
+        raise JobError(f"cannot read the inputs to identify the job: {exc.strerror or exc}") from exc
+    try:
+        manifest, notes = open_job(out_dir, identity.fingerprint(config), units, resume)
+    except OSError as exc:  # clearing what a killed job left: permissions changed since?
+        raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
+    todo = [n for n in range(len(units)) if n not in manifest.done]
+    progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
+    return DriveJob(config, drive, identity, units, manifest, progress, started_at), notes
+
+
 def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None = None) -> JobResult:
     """Run the whole job (or continue it, with ``resume``); raises ``JobError`` with one sentence when it
     cannot run, and ``JobStopped`` when it stopped part way and can be resumed.
@@ -276,21 +306,12 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
             runner = open_runner(config)
         except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
             raise JobError(str(exc)) from exc
-        units = drive.units(config.unit_frames)
-        try:
-            identity = identify_job(config, runner.models, runner.placement)
-        except OSError as exc:
-            raise JobError(f"cannot read the inputs to identify the job: {exc.strerror or exc}") from exc
-        try:
-            manifest, notes = open_job(out_dir, identity.fingerprint(config), units, resume)
-        except OSError as exc:  # clearing what a killed job left: permissions changed since?
-            raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
-        todo = [n for n in range(len(units)) if n not in manifest.done]
-        progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
-        job = DriveJob(config, drive, identity, units, manifest, progress, started_at)
-        callbacks = {"on_frames": progress.update, "on_warmed_up": job.warmed_up}
+        job, notes = prepare_drive_job(
+            config, drive, runner.models, runner.placement, resume=resume, started_at=started_at
+        )
+        callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
         job.processor = UnitProcessor(config, drive, runner, **callbacks)
         try:
             return job.run(notes)
         finally:
-            progress.close()
+            job.progress.close()

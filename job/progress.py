@@ -18,6 +18,8 @@ class Progress:
             mode = "bar" if self.stream.isatty() else "log"
         self.mode, self.total, self.every_s = mode, total, every_s
         self.done = 0
+        #: What else to say with the count (a fleet's drives done), kept on the bar and in log lines.
+        self.note = ""
         self._start = self._last = time.monotonic()
         self._bar = (
             tqdm(total=total, unit="frame", file=self.stream, dynamic_ncols=True, smoothing=0.1)
@@ -35,13 +37,19 @@ class Progress:
                 self._last = now
                 self.log(self.line())
 
+    def set_note(self, note: str) -> None:
+        self.note = note
+        if self._bar is not None:
+            self._bar.set_postfix_str(note)
+
     def line(self) -> str:
-        """``done/total frames, rate, time left`` as one line."""
+        """``done/total frames, rate, time left`` (and the note) as one line."""
         elapsed = max(time.monotonic() - self._start, 1e-9)
         rate = self.done / elapsed
         left = (self.total - self.done) / rate if rate > 0 and self.total >= self.done else float("nan")
         left_text = "?" if left != left else f"{left:.0f} s"
-        return f"{self.done}/{self.total} frames, {rate:.2f} frames/s, {left_text} left"
+        note = f", {self.note}" if self.note else ""
+        return f"{self.done}/{self.total} frames, {rate:.2f} frames/s, {left_text} left{note}"
 
     def log(self, message: str) -> None:
         """A line for the user (suppressed when quiet)."""

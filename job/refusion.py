@@ -61,7 +61,9 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     t0 = time.perf_counter()
     from_dir, out_dir = Path(from_dir), Path(config.out_dir)
     try:
-        total = open_frames(from_dir / FRAMES_PARQUET).metadata.num_rows
+        table = open_frames(from_dir / FRAMES_PARQUET)
+        total = table.metadata.num_rows
+        stored_drive = table.read_row_group(0, columns=["drive"]).column(0)[0].as_py() if total else ""
         old_run = read_run_json(from_dir / RUN_JSON) if (from_dir / RUN_JSON).exists() else {}
     except OutputReadError as exc:
         raise JobError(f"cannot re-run fusion from {from_dir}: {exc}") from exc
@@ -73,7 +75,7 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
     try:
-        with DriveOutputs(out_dir, config.reports) as outputs:
+        with DriveOutputs(out_dir, config.reports, drive=config.drive or stored_drive) as outputs:
             for chunk in _chunks(iter_masks(from_dir / FRAMES_PARQUET)):
                 images = [None] * len(chunk)
                 if mcap.exists():

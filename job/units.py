@@ -70,7 +70,7 @@ class UnitProcessor:
         t0 = time.perf_counter()
         frames_name, mcap_name = part_names(number)
         warnings_before = list(self.drive.warnings)
-        names = {"frames_name": frames_name, "mcap_name": mcap_name}
+        names = {"frames_name": frames_name, "mcap_name": mcap_name, "drive": self.config.drive_name}
         outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, **names)
         batches = self.drive.batches(unit, self.runner.batch_size)
         try:

@@ -12,3 +12,8 @@ RUN_JSON = "run.json"
 REPORT_HTML = "report.html"
 #: Suffix of a file being written, renamed away once it is complete (``reports.partial_file``).
 PARTIAL_SUFFIX = ".partial"
+
+#: A fleet's folder: one row per drive (``reports.fleet_outputs``), the fleet's run, its page.
+DRIVES_PARQUET = "drives.parquet"
+FLEET_JSON = "fleet.json"
+FLEET_HTML = "fleet.html"

@@ -38,6 +38,7 @@ class DriveOutputs:
         queue_size: int = 16,
         frames_name: str = FRAMES_PARQUET,
         mcap_name: str = ANNOTATED_MCAP,
+        drive: str = "",
     ) -> None:
         self.config = config or ReportsConfig()
         self.out_dir = Path(out_dir)
@@ -45,7 +46,7 @@ class DriveOutputs:
         self.status_counts: Counter[str] = Counter()
         #: Records whose lane pixels were over the mean-shift cap (sampled, see ``cluster_capped``).
         self.cluster_capped = 0
-        self._parquet = ParquetFramesWriter(self.out_dir / frames_name, self.config)
+        self._parquet = ParquetFramesWriter(self.out_dir / frames_name, self.config, drive)
         try:
             self._mcap = McapAnnotatedWriter(self.out_dir / mcap_name, self.config)
         except BaseException:

@@ -3,6 +3,7 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 
 | column | type | meaning |
 |---|---|---|
+| `drive` | string | the drive's name (a fleet's drive, or the job's `--drive-name`, by default its first input's name): one query over a fleet's tables tells the drives apart |
 | `source`, `topic` | string | input path and topic |
 | `frame_index` | int64 | 0-based index within (source, topic) |
 | `stamp_ns`, `log_time_ns` | int64 | header stamp, bag record time |
@@ -38,7 +39,7 @@ import pyarrow as pa
 
 from reports.records import STAGES
 
-SCHEMA_VERSION = "2"
+SCHEMA_VERSION = "2"  # 2: the drive and warm_up columns
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -55,6 +56,7 @@ RUN_COLUMNS: tuple[str, ...] = (*TIMING_COLUMNS, "warm_up")
 
 FRAMES_SCHEMA: pa.Schema = pa.schema(
     [
+        pa.field("drive", pa.string(), nullable=False),
         pa.field("source", pa.string(), nullable=False),
         pa.field("topic", pa.string(), nullable=False),
         pa.field("frame_index", pa.int64(), nullable=False),

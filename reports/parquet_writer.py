@@ -23,17 +23,19 @@ from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
 
-_DICTIONARY_COLUMNS = ["source", "topic", "encoding", "status", "region_source"]
+_DICTIONARY_COLUMNS = ["drive", "source", "topic", "encoding", "status", "region_source"]
 
 
 class ParquetFramesWriter(PartialFile):
-    """``with ParquetFramesWriter(out / "frames.parquet") as w: w.write(record)``."""
+    """``with ParquetFramesWriter(out / "frames.parquet", drive="campus") as w: w.write(record)``."""
 
-    def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
+    def __init__(self, path: Path | str, config: ReportsConfig | None = None, drive: str = "") -> None:
         self.config = config or ReportsConfig()
         self.path = Path(path)
         self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self.rows_written = 0
+        #: The ``drive`` column of every row written with ``write``/``write_row``.
+        self.drive = drive
         self._columns: dict[str, list[Any]] = {name: [] for name in FRAMES_SCHEMA.names}
         codec = self.config.parquet_compression
         compression = {name: ("none" if name in PNG_COLUMNS else codec) for name in FRAMES_SCHEMA.names}
@@ -58,7 +60,7 @@ class ParquetFramesWriter(PartialFile):
         if self._writer is None:
             raise ReportsError(f"{self.path} is already closed")
         for name, values in self._columns.items():
-            values.append(row[name])
+            values.append(self.drive if name == "drive" else row[name])
         if len(self._columns["source"]) >= self.config.row_group_rows:
             self.flush()
 

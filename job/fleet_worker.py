@@ -1,0 +1,79 @@
+"""What a fleet's worker process runs: one unit of work of one drive, into the drive's part files.
+
+A task carries only the drive's ``JobConfig`` (paths and settings), the unit and its number; the worker
+keeps, per process, the networks (keyed by the checkpoints' sha256 and the settings: loaded once,
+never sent through the scheduler) and the last drives it opened, with their ``UnitProcessor``. Both
+caches are bounded, so a worker's memory does not grow with the units it has done.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from ingest import Drive, WorkUnit, open_drive
+from job.config import JobConfig
+from job.manifest import UnitDone
+from job.units import UnitProcessor, open_runner
+
+#: Drives a worker keeps open (a fleet's units come drive after drive, a few at a time).
+OPEN_DRIVES = 2
+_runners: OrderedDict[tuple, Any] = OrderedDict()
+_drives: OrderedDict[tuple, tuple[Drive, UnitProcessor]] = OrderedDict()
+_hashes: dict[tuple, str] = {}
+
+
+def _sha256(path: Path) -> str:
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _hashes:
+        digest = hashlib.sha256()
+        with open(path, "rb") as f:
+            while chunk := f.read(1 << 20):
+                digest.update(chunk)
+        _hashes[key] = digest.hexdigest()
+    return _hashes[key]
+
+
+def _runner_key(config: JobConfig) -> tuple:
+    inference = config.inference
+    settings = {k: v for k, v in asdict(inference).items() if not k.endswith("_weights")}
+    return (
+        _sha256(Path(inference.enet_weights)),
+        _sha256(Path(inference.lanenet_weights)),
+        tuple(sorted(settings.items())),
+        config.postproc.horizon_fraction,
+    )
+
+
+def _runner(config: JobConfig) -> Any:
+    key = _runner_key(config)
+    if key not in _runners:
+        while _runners:  # one set of networks per worker: another fleet's settings replace them
+            _runners.popitem()[1].close()
+        _runners[key] = open_runner(config)
+    return _runners[key]
+
+
+def _processor(config: JobConfig) -> UnitProcessor:
+    runner = _runner(config)
+    key = (tuple(map(str, config.inputs)), config.ingest, config.drive_name, id(runner), config.out_dir)
+    if key in _drives:
+        _drives.move_to_end(key)
+        return _drives[key][1]
+    drive = open_drive(list(config.inputs), config.ingest)
+    _drives[key] = (drive, UnitProcessor(config, drive, runner))
+    while len(_drives) > OPEN_DRIVES:
+        old_drive, old_processor = _drives.popitem(last=False)[1]
+        old_processor.finishing.close()
+        old_drive.close()
+    return _drives[key][1]
+
+
+def run_unit_task(config: JobConfig, number: int, unit: WorkUnit) -> UnitDone:
+    """Process unit ``number`` (``unit``) of the drive ``config`` describes into its part files."""
+    processor = _processor(replace(config, progress="quiet"))
+    return processor.run_unit(number, unit, Path(config.out_dir))
