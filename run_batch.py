@@ -8,11 +8,8 @@ README.md for the outputs and their schema.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
-
-from ingest.cli import add_ingest_arguments, config_from_args
 
 EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 EXIT_SOME_DRIVES_FAILED = 5
@@ -34,6 +31,8 @@ the others completed (drives.parquet says why); 130 interrupted (resumable too).
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ingest.cli import add_ingest_arguments
+
     p = argparse.ArgumentParser(
         prog="run_batch.py",
         description=DESCRIPTION,
@@ -97,12 +96,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
-def _terminated(signum: int, frame: object) -> None:
-    """SIGTERM: unwind like Ctrl-C, so the job records where it stopped before it exits."""
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit status. SIGTERM (systemd, timeout, kill) acts as Ctrl-C from
+    the first moment, and either one, whenever it comes, ends with one sentence and status 130 (the
+    job's steps record where they stopped first; see ``job.stop``)."""
+    from job import stop
+
+    restore = stop.install()
+    try:
+        return _main(argv)
+    except BaseException as exc:
+        if not _interrupted(exc):
+            raise
+        print("run_batch.py: interrupted while starting; rerun the command (with --resume if a job had "
+              "begun in --out)", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
+    finally:
+        restore()
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether ``exc`` is, or was raised from, Ctrl-C or SIGTERM (an extension module being imported
+    when the signal came fails with an ``ImportError`` raised from it)."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.refuse_alias is not None:
@@ -118,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     # Imported after parsing, so that --help and usage errors are instant.
     from fusion.config import FusionConfig
     from inference.config import InferenceConfig
+    from ingest.cli import config_from_args
     from ingest.config import IngestConfig
     from job import JobConfig, JobError, JobStopped, rerun_fusion, run_job
     from job.clock import process_start
@@ -159,7 +185,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch")
     if args.fleet is not None:
         return _fleet(args, config)
-    previous = signal.signal(signal.SIGTERM, _terminated)  # systemd, timeout, kill: stop as on Ctrl-C
     try:
         if args.rerun_fusion is not None:
             result = rerun_fusion(args.rerun_fusion, config)
@@ -178,8 +203,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume "
                   "to continue", file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     counts = ", ".join(f"{n} {status}" for status, n in sorted(result.status_counts.items()))
     if not args.quiet:
         done = "was complete already: " if result.already_complete else ""
@@ -206,7 +229,6 @@ def _fleet(args: argparse.Namespace, job: object) -> int:
 
     config = FleetConfig(drives=args.fleet, out_dir=args.out, job=job, workers=args.workers,  # type: ignore[arg-type]
                          threads_per_worker=args.threads, scheduler=args.scheduler)  # fmt: skip
-    previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         result = run_fleet(config, resume=args.resume, started_at=process_start())
     except JobError as exc:
@@ -216,8 +238,6 @@ def _fleet(args: argparse.Namespace, job: object) -> int:
         print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume to "
               "continue", file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     frames = sum(r["frames_total"] or 0 for r in result.rows)
     if not args.quiet:
         cluster = result.cluster

@@ -32,6 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from tests.peak_memory import status_kb  # noqa: E402
+
 
 def _shared() -> Path:
     env = os.environ.get("ROADCONF_SHARED")
@@ -39,14 +41,6 @@ def _shared() -> Path:
     if not path.is_dir():
         sys.exit(f"error: {path} (real frames) is not there; set ROADCONF_SHARED")
     return path
-
-
-def _status_kb(field: str) -> int:
-    """A memory figure of this process from /proc (``VmRSS``, or ``VmHWM``: its peak since exec)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith(f"{field}:"):
-            return int(line.split()[1])
-    return 0
 
 
 def _child(mode: str, path: str) -> None:
@@ -62,7 +56,7 @@ def _child(mode: str, path: str) -> None:
         from rosbags.highlevel import AnyReader
         from rosbags.image import message_to_cvimage
         from rosbags.typesys import Stores, get_typestore
-    base = _status_kb("VmRSS")
+    base = status_kb("VmRSS")
     count = 0
     start = time.perf_counter()
     if mode == "reference":
@@ -79,7 +73,7 @@ def _child(mode: str, path: str) -> None:
                 for batch in drive.batches():
                     count += sum(frame.ok for frame in batch)
     seconds = time.perf_counter() - start
-    peak = _status_kb("VmHWM")  # not ru_maxrss: a child inherits its parent's
+    peak = status_kb("VmHWM")
     print(json.dumps({"frames": count, "seconds": seconds, "peak_kb": peak, "base_kb": base}))
 
 

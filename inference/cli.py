@@ -15,6 +15,7 @@ import sys
 from collections.abc import Sequence
 
 import cv2
+import numpy as np
 
 from inference.checkpoints import convert_checkpoint, load_model
 from inference.errors import InferenceError
@@ -73,7 +74,10 @@ def _export(args: argparse.Namespace) -> None:
     if args.check:
         images = []
         for name in args.check:
-            image = cv2.imread(name, cv2.IMREAD_COLOR)
+            try:  # read by Python, decoded from memory: OpenCV's own file functions crash on a path
+                image = cv2.imdecode(np.fromfile(name, np.uint8), cv2.IMREAD_COLOR)  # that is not UTF-8
+            except OSError:
+                image = None
             if image is None:
                 raise InferenceError(f"cannot read the image {name}.")
             images.append(image)

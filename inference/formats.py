@@ -258,6 +258,21 @@ def identity_rename(key: str) -> tuple[str, bool]:
     return key, False
 
 
+def _check_values(value: torch.Tensor, key: str, label: str) -> None:
+    """Refuse a tensor with NaN or infinite values, or a batch norm's negative running variance: loaded,
+    they give every frame the same meaningless output without any error."""
+    if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+        bad = int((~torch.isfinite(value)).sum())
+        raise CheckpointError(
+            f"{label}'s tensor {key!r} holds {bad} NaN or infinite value(s); refused: the weights are "
+            "damaged."
+        )
+    if key.endswith("running_var") and bool((value < 0).any()):
+        raise CheckpointError(
+            f"{label}'s tensor {key!r} holds a negative variance; refused: the weights are damaged."
+        )
+
+
 def match_state_dict(
     source: Mapping[str, object], model: nn.Module, rename: Rename, label: str
 ) -> dict[str, torch.Tensor]:
@@ -288,6 +303,7 @@ def match_state_dict(
             raise CheckpointError(
                 f"{label}'s tensor {source_key!r} has dtype {value.dtype}, expected {ref.dtype}."
             )
+        _check_values(value, source_key, label)
         mapped[key] = (value.transpose(0, 1) if transposed else value).to(ref.dtype).contiguous()
         used.add(source_key)
     unused = [key for key in source if key not in used]

@@ -117,4 +117,5 @@ class ModelInfo:
             "sha256": self.sha256,
             "format": self.file_format,
             "named_format": self.meta.source_format,
+            "input_size": list(self.meta.preprocessing.input_size),  # = its output masks' size
         }

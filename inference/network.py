@@ -81,7 +81,8 @@ class Network(ABC):
 
     def close(self) -> None:  # noqa: B027 - a synchronous runtime has nothing in flight
         """Wait for whatever is still in flight (a batch submitted and never collected), so that the
-        runtime is never torn down under a running request."""
+        runtime is never torn down under a running request, and release what the runtime holds; the
+        network is not used afterwards."""
 
     @abstractmethod
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:

@@ -5,11 +5,17 @@ inference request); ``submit`` starts one request per frame and returns at once,
 other work (the previous batch's clustering and fusion) runs while the networks do. Precision:
 ``fp32`` (exact) or ``bf16`` (the CPU's AMX / AVX-512 BF16 units). Pre-processing (colour order,
 normalisation) is part of the model (``inference.model_cache``).
+
+``close`` waits for the requests in flight and releases the compiled model; every network still open
+when the interpreter exits is closed first (``atexit``), so OpenVINO is never torn down by the
+interpreter's finalisation, in whatever order it frees objects, while its threads run.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +55,11 @@ class OpenVINONetwork(Network):
         # two batches' worth: the next batch is submitted before the previous one is collected
         self._free = [self.compiled.create_infer_request() for _ in range(2 * placement.batch_size)]
         self._in_flight: list = []
+        _open_networks.add(self)
 
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
+        if self.compiled is None:
+            raise InferenceError(f"the OpenVINO model of {self.info.path.name} is closed")
         n = pixels.shape[0]
         while len(self._free) < n:  # more in flight than two batches: one more request
             self._free.append(self.compiled.create_infer_request())
@@ -65,10 +74,22 @@ class OpenVINONetwork(Network):
         self._free.extend(requests)
 
     def close(self) -> None:
+        """Wait for the requests in flight, then release the requests and the compiled model."""
         for request in self._in_flight:
             with contextlib.suppress(RuntimeError):  # a failed request is not running: all we need
                 request.wait()
-        self._release(list(self._in_flight))
+        self._in_flight, self._free = [], []
+        self.compiled = None
+        _open_networks.discard(self)
+
+
+_open_networks: weakref.WeakSet[OpenVINONetwork] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_networks() -> None:
+    for network in list(_open_networks):
+        network.close()
 
 
 class _Requests:

@@ -7,6 +7,7 @@ and colour order + normalisation are one vectorised multiply-add on the whole ba
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -77,6 +78,14 @@ class Preprocessing:
             )
         if len(self.mean) != 3 or len(self.std) != 3 or any(s == 0 for s in self.std):
             raise CheckpointError("the checkpoint's normalisation needs 3 means and 3 non-zero stds.")
+        values = {"scale": (self.scale,), "mean": self.mean, "std": self.std}
+        for name, numbers in values.items():
+            if not all(math.isfinite(v) for v in numbers):
+                raise CheckpointError(
+                    f"the checkpoint's normalisation {name} {list(numbers)} is not finite; refused."
+                )
+        if self.scale <= 0:
+            raise CheckpointError(f"the checkpoint's normalisation scale {self.scale} is not positive.")
 
 
 #: ImageNet statistics on RGB in [0, 1], as the Cityscapes ENet was trained.

@@ -190,7 +190,7 @@ class NetworkRunner:
         return outputs
 
     def close(self) -> None:
-        """Wait for any forward pass still in flight (see ``Network.close``)."""
+        """Wait for any forward pass still in flight and release the networks (see ``Network.close``)."""
         self.segmenter.close()
         self.lane_detector.close()
 

@@ -135,6 +135,8 @@ class RosbagsSource(BagSource):
             [(c.topic, c.msgtype, c.msgdef.format, c.msgdef.data, c.msgcount) for c in reader.connections],
         )
         self.start_ns = reader.start_time if reader.message_count else 0
+        folder = Path(path)
+        self.watch(sorted(f for f in folder.iterdir() if f.is_file()) if folder.is_dir() else [folder])
 
     @contextmanager
     def _borrow(self) -> Iterator[Any]:
@@ -216,6 +218,7 @@ class RecoveredRos1Source(BagSource):
     def __init__(self, path: str, reason: str) -> None:
         super().__init__()
         self.kind = "ros1_recovered"
+        self.watch([path])
         try:
             self.bag = RecoveredBag(Path(path))
         except (RecoveryError, OSError) as err:

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ingest.errors import IngestConfigError
 
 DEFAULT_MAX_PIXELS = 7680 * 4320
 """8K UHD: no car camera records more, so a bigger image is a corrupt header rather than a frame."""
+
+MAX_WINDOW_S = 1e9
+"""Largest ``start_s``/``end_s`` (31 years): any drive is shorter, and its nanoseconds fit an int64."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,12 +57,14 @@ class IngestConfig:
             raise IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}")
         if self.max_pixels < 1:
             raise IngestConfigError(f"max_pixels must be >= 1, got {self.max_pixels}")
-        if self.folder_fps <= 0:
-            raise IngestConfigError(f"folder_fps must be > 0, got {self.folder_fps}")
+        if not (math.isfinite(self.folder_fps) and self.folder_fps > 0):
+            raise IngestConfigError(f"folder_fps must be a number > 0, got {self.folder_fps}")
         for name in ("start_s", "end_s"):
             value = getattr(self, name)
-            if value is not None and value < 0:
-                raise IngestConfigError(f"{name} must be >= 0 seconds, got {value}")
+            if value is not None and not 0 <= value <= MAX_WINDOW_S:  # NaN fails this too
+                raise IngestConfigError(
+                    f"{name} must be a number of seconds from 0 to {MAX_WINDOW_S:g}, got {value}"
+                )
         if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
             raise IngestConfigError(f"end_s ({self.end_s}) must be after start_s ({self.start_s})")
 

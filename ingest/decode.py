@@ -17,11 +17,9 @@ from ingest import status
 from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
 from ingest.errors import FrameError
-from ingest.image_header import declared_size
+from ingest.image_header import KINDS, declared_size, image_kind
 
-_JPEG_SOI = b"\xff\xd8"
 _JPEG_EOI = b"\xff\xd9"
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def as_bytes_view(data: Any) -> np.ndarray:
@@ -108,12 +106,8 @@ def to_bgr8(image: np.ndarray) -> np.ndarray:
 
 def sniff_compressed(buf: np.ndarray) -> str | None:
     """``"jpeg"``, ``"png"`` or ``None`` from the first bytes of a payload."""
-    head = buf[:8].tobytes()
-    if head.startswith(_JPEG_SOI):
-        return "jpeg"
-    if head == _PNG_SIGNATURE:
-        return "png"
-    return None
+    kind = image_kind(buf[:16].tobytes())
+    return kind if kind in COMPRESSED_FORMATS else None
 
 
 def _is_complete(kind: str, buf: np.ndarray) -> bool:
@@ -122,6 +116,27 @@ def _is_complete(kind: str, buf: np.ndarray) -> bool:
     if kind == "jpeg":
         return _JPEG_EOI in tail
     return b"IEND" in tail
+
+
+def _decode_declared(kind: str, buf: np.ndarray, max_pixels: int) -> np.ndarray:
+    """Decode a payload of ``kind`` only once its header has declared a size within ``max_pixels``:
+    a payload that declares none is refused, never decoded to find out."""
+    size = declared_size(kind, buf)
+    if size is None:
+        what = f"{kind.upper()} data of {buf.size} bytes"
+        raise FrameError(status.DECODE_ERROR, f"{what} has no readable header with its size")
+    width, height = size
+    if width * height > max_pixels:  # refused before the decoder allocates it
+        raise FrameError(
+            status.BAD_SIZE,
+            f"{kind.upper()} image of {width}x{height} is over the limit of {max_pixels} pixels",
+            width=width,
+            height=height,
+        )
+    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise FrameError(status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes could not be decoded")
+    return _within_limit(image, max_pixels)
 
 
 def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
@@ -151,19 +166,7 @@ def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_P
         raise FrameError(
             status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes is cut short (no end marker)"
         )
-    size = declared_size(kind, buf)
-    if size is not None and size[0] * size[1] > max_pixels:  # refused before OpenCV allocates it
-        width, height = size
-        raise FrameError(
-            status.BAD_SIZE,
-            f"{kind.upper()} image of {width}x{height} is over the limit of {max_pixels} pixels",
-            width=width,
-            height=height,
-        )
-    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise FrameError(status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes could not be decoded")
-    return _within_limit(image, max_pixels)
+    return _decode_declared(kind, buf, max_pixels)
 
 
 def _within_limit(image: np.ndarray, max_pixels: int) -> np.ndarray:
@@ -214,12 +217,16 @@ def decode_image(msg: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarra
 
 
 def decode_image_file(data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> tuple[np.ndarray, str]:
-    """The bytes of an image file (JPEG, PNG, or anything OpenCV reads) as BGR uint8 and its format."""
+    """The bytes of an image file as BGR uint8 and its format: ``"jpeg"`` or ``"png"`` (decoded as a
+    compressed message is), or ``"image"`` for WebP, TIFF, BMP and PNM (the caller names it by the
+    file's suffix); any other kind is refused, since only these have their size read first."""
     buf = as_bytes_view(data)
-    kind = sniff_compressed(buf)
-    if kind is not None:
+    kind = image_kind(buf[:16].tobytes())
+    if kind in COMPRESSED_FORMATS:
         return decode_compressed(kind, buf, max_pixels=max_pixels), kind
-    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-    if image is None:
-        raise FrameError(status.DECODE_ERROR, f"{buf.size} bytes are not an image OpenCV can decode")
-    return _within_limit(image, max_pixels), "image"
+    if kind is None:
+        readable = ", ".join(k.upper() for k in KINDS)
+        raise FrameError(
+            status.DECODE_ERROR, f"{buf.size} bytes are not an image of a kind we read ({readable})"
+        )
+    return _decode_declared(kind, buf, max_pixels), "image"

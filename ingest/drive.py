@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -228,6 +229,16 @@ def _names(sources: Sequence[Source]) -> str:
     return f"the {len(sources)} inputs {sources[0].path} ... {sources[-1].path}"
 
 
+def _identity(path: Path) -> object:
+    """What tells two inputs apart: the file itself (device and inode, so a symlink, a hard link or
+    another spelling of a path is the same input), or the resolved path of one that does not exist."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return os.path.realpath(path)
+    return (st.st_dev, st.st_ino)
+
+
 def drive_name(paths: Sequence[str | Path]) -> str:
     """A drive's name from its inputs: the first one's name without its extension (``campus.bag`` is
     ``campus``, a ROS2 bag or image folder its folder's name)."""
@@ -242,14 +253,16 @@ def open_drive(paths: Sequence[str | Path] | str | Path, config: IngestConfig | 
     config = config or IngestConfig()
     if not paths:
         raise IngestError("No input given: pass at least one bag, MCAP file, image folder or video.")
-    seen: set[str] = set()
+    seen: dict[object, str] = {}
     sources: list[Source] = []
     try:
         for path in paths:
             name = str(path)
-            if name in seen:
-                raise IngestError(f"{name} is given twice.", name)
-            seen.add(name)
+            key = _identity(Path(path))
+            if key in seen:
+                again = "" if seen[key] == name else f" (as {seen[key]}, by another path)"
+                raise IngestError(f"{name} is given twice{again}; give each input once.", name)
+            seen[key] = name
             sources.append(open_source(Path(path), config))
         return Drive(sources, config)
     except BaseException:

@@ -17,6 +17,12 @@ class IngestError(Exception):
         self.path = path
 
 
+class InputChangedError(IngestError):
+    """An input changed under the reader (gone, replaced, cut short): what it fails to read then is not
+    a property of the recording, so it stops the job (resumable once the input is back) rather than
+    becoming rows."""
+
+
 class IngestConfigError(IngestError, ValueError):
     """An ingest setting that makes no sense (negative stride, window ending before it starts, ...)."""
 

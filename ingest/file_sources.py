@@ -4,6 +4,7 @@ go through the same path as bags. Their clock is relative: a folder's frame ``i`
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -15,7 +16,7 @@ from ingest import status
 from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC
 from ingest.decode import decode_image_file, passthrough_jpeg, to_bgr8
 from ingest.errors import FrameError, IngestError
-from ingest.source import Decoded, RawMessage, Source, TopicInfo
+from ingest.source import Decoded, RawMessage, Source, TopicInfo, file_state, what_changed
 
 IMAGE_SUFFIXES = frozenset(
     {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm", ".pnm"}
@@ -48,6 +49,14 @@ class ImageFilesSource(Source):
         self.topics = {FOLDER_TOPIC: TopicInfo("image_file", len(self.files))}
         self.other_topics = {}
         self._period_ns = 1e9 / fps
+        self._states = [file_state(f) for f in self.files]  # an image file read later must be this one
+
+    def changed(self, raw: RawMessage | None = None) -> str | None:
+        if self.kind == "folder" and not os.path.isdir(self.path):
+            return f"the folder {self.path} is gone"
+        if raw is None:
+            return None
+        return what_changed(self.files[raw.payload], self._states[raw.payload], growing_ok=False)
 
     def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
         times = np.round(np.arange(len(self.files)) * self._period_ns).astype(np.int64)
@@ -59,10 +68,10 @@ class ImageFilesSource(Source):
         times = self.timeline(FOLDER_TOPIC)
         lo, hi = np.searchsorted(times, [start_ns, stop_ns], side="left")
         for i in range(int(lo), int(hi)):
-            yield RawMessage(FOLDER_TOPIC, int(times[i]), "image_file", self.files[i])
+            yield RawMessage(FOLDER_TOPIC, int(times[i]), "image_file", i)
 
     def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
-        file: Path = raw.payload
+        file = self.files[raw.payload]
         try:
             data = file.read_bytes()
         except OSError as err:
@@ -103,6 +112,26 @@ class VideoSource(Source):
     def __init__(self, path: str) -> None:
         super().__init__()
         self.path = path
+        self.watch([path])
+        self._fd: int | None = None
+        self._opened_as = path
+        if not _is_utf8(path):  # OpenCV crashes on such a name: it opens the file we hold open instead
+            try:
+                self._fd = os.open(path, os.O_RDONLY)
+            except OSError as err:
+                raise IngestError(f"{path} cannot be read ({err.strerror}).", path) from None
+            self._opened_as = f"/proc/self/fd/{self._fd}"
+        try:
+            count, fps = self._count()
+        except BaseException:
+            self.close()
+            raise
+        self.fps = fps if fps and np.isfinite(fps) and fps > 0 else 30.0
+        self.topics = {VIDEO_TOPIC: TopicInfo("video_frame", count)}
+        self.other_topics = {}
+
+    def _count(self) -> tuple[int, float]:
+        """The frames the video has and its frame rate; sets its encoding."""
         cap = self._open()
         try:
             fps = cap.get(cv2.CAP_PROP_FPS)
@@ -115,13 +144,11 @@ class VideoSource(Source):
         finally:
             cap.release()
         if count == 0:
-            raise IngestError(f"{path} is a video without frames.", path)
-        self.fps = fps if fps and np.isfinite(fps) and fps > 0 else 30.0
-        self.topics = {VIDEO_TOPIC: TopicInfo("video_frame", count)}
-        self.other_topics = {}
+            raise IngestError(f"{self.path} is a video without frames.", self.path)
+        return count, fps
 
     def _open(self) -> cv2.VideoCapture:
-        cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG)
+        cap = cv2.VideoCapture(self._opened_as, cv2.CAP_FFMPEG)
         if not cap.isOpened():
             cap.release()
             raise IngestError(f"{self.path} cannot be opened as a video.", self.path)
@@ -164,3 +191,16 @@ class VideoSource(Source):
                 stamp_ns=raw.log_time_ns,
             )
         return Decoded(raw.log_time_ns, self.encoding, width, height, to_bgr8(frame))
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def _is_utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True

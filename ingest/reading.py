@@ -4,6 +4,10 @@ Every message of a selected index becomes exactly one ``Frame``: decoded, or a r
 If the container fails part way (a corrupt chunk), reading resumes after the message it failed on,
 skipping 1, 2, 4, ... messages on failures in a row; what it steps over comes out as ``read_error``
 records, so a frame count taken from the index is always met.
+
+A failure on an input that changed since it was opened (gone, replaced, cut short: ``Source.changed``)
+is not the recording's: it raises ``InputChangedError``, which stops the job where it is, resumable once
+the input is back, rather than writing rows for frames the recording does have.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from contextlib import closing
 import numpy as np
 
 from ingest import status
-from ingest.errors import FrameError
+from ingest.errors import FrameError, IngestError, InputChangedError
 from ingest.frame import Frame
 from ingest.selection import count_selected, first_selected, selected
 from ingest.source import RawMessage, Source
@@ -29,19 +33,45 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
         d = source.decode(raw, max_pixels)
     except FrameError as err:
         return Frame(
-            source=source.path, topic=raw.topic, index=index, stamp_ns=err.stamp_ns,
-            log_time_ns=raw.log_time_ns, encoding=err.encoding, width=err.width, height=err.height,
-            status=err.status, error=str(err),
+            source=source.path,
+            topic=raw.topic,
+            index=index,
+            stamp_ns=err.stamp_ns,
+            log_time_ns=raw.log_time_ns,
+            encoding=err.encoding,
+            width=err.width,
+            height=err.height,
+            status=err.status,
+            error=str(err),
         )
     except Exception as err:  # whatever else a malformed message trips over is its own record too
         return Frame(
-            source=source.path, topic=raw.topic, index=index, log_time_ns=raw.log_time_ns,
-            status=status.DECODE_ERROR, error=f"{type(err).__name__}: {err}",
+            source=source.path,
+            topic=raw.topic,
+            index=index,
+            log_time_ns=raw.log_time_ns,
+            status=status.DECODE_ERROR,
+            error=f"{type(err).__name__}: {err}",
         )
     return Frame(
-        source=source.path, topic=raw.topic, index=index, stamp_ns=d.stamp_ns, log_time_ns=raw.log_time_ns,
-        encoding=d.encoding, width=d.width, height=d.height, image=d.image, jpeg=d.jpeg,
+        source=source.path,
+        topic=raw.topic,
+        index=index,
+        stamp_ns=d.stamp_ns,
+        log_time_ns=raw.log_time_ns,
+        encoding=d.encoding,
+        width=d.width,
+        height=d.height,
+        image=d.image,
+        jpeg=d.jpeg,
     )
+
+
+def check_unchanged(source: Source, raw: RawMessage | None = None) -> None:
+    """Raise ``InputChangedError`` when ``source``'s input changed since it was opened."""
+    why = source.changed(raw)
+    if why is not None:
+        raise InputChangedError(f"{source.path} changed while the job read it: {why}", source.path)
 
 
 class _Reading:
@@ -78,8 +108,12 @@ class _Reading:
         self.lost += len(missing)
         for log_time, topic, index in sorted(missing):
             yield Frame(
-                source=self.source.path, topic=topic, index=index, log_time_ns=log_time,
-                status=status.READ_ERROR, error=f"message {index} of {topic} could not be read: {why}",
+                source=self.source.path,
+                topic=topic,
+                index=index,
+                log_time_ns=log_time,
+                status=status.READ_ERROR,
+                error=f"message {index} of {topic} could not be read: {why}",
             )
 
 
@@ -103,9 +137,15 @@ def read_frames(
                     skip = 1
                     lo, hi = active[raw.topic]
                     if lo <= index < hi and index % every == 0:
-                        yield make_frame(source, raw, index, max_pixels)
+                        frame = make_frame(source, raw, index, max_pixels)
+                        if not frame.ok:
+                            check_unchanged(source, raw)
+                        yield frame
             break
+        except IngestError:
+            raise
         except Exception as err:  # the container broke: step over the message it broke on
+            check_unchanged(source)
             why = f"{type(err).__name__}: {err}"
             first_failure = first_failure or why
             upcoming = state.upcoming(skip)
@@ -116,6 +156,7 @@ def read_frames(
             skip *= 2
             yield from state.skip_to(start, why)
     if state.upcoming(1):  # given up, or the data ended before messages the index lists
+        check_unchanged(source)
         yield from state.skip_to(
             state.stop_ns, first_failure or "the index lists it but the data ends before it"
         )

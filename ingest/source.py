@@ -8,9 +8,11 @@ messages skipped by a stride cost no decoding.
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -27,8 +29,8 @@ class TopicInfo:
 class RawMessage(NamedTuple):
     """One message as read from its container, not yet decoded.
 
-    ``payload`` is source specific (serialized bytes, a file path, a video capture positioned on the
-    frame) and only valid until the next message is requested.
+    ``payload`` is source specific (serialized bytes, an image's index in its folder, a video capture
+    positioned on the frame) and only valid until the next message is requested.
     """
 
     topic: str
@@ -47,6 +49,40 @@ class Decoded(NamedTuple):
     height: int
     image: np.ndarray
     jpeg: bytes | None = None
+
+
+class FileState(NamedTuple):
+    """What tells a file apart from what it was: its inode, size and modification time."""
+
+    inode: int
+    size: int
+    mtime_ns: int
+
+
+def file_state(path: Path | str) -> FileState | None:
+    """The file's state now, ``None`` when it is gone (or cannot be looked at)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return FileState(st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def what_changed(path: Path | str, then: FileState | None, *, growing_ok: bool = True) -> str | None:
+    """How the file at ``path`` differs from ``then``, in words, or ``None``. A file that only grew
+    (a bag still being recorded) has not changed what was indexed, unless ``growing_ok`` is false."""
+    now = file_state(path)
+    if then is None or now == then:
+        return None
+    if now is None:
+        return f"{path} is gone"
+    if now.inode != then.inode:
+        return f"{path} was replaced by another file"
+    if now.size < then.size:
+        return f"{path} shrank from {then.size} to {now.size} bytes"
+    if now.size > then.size:
+        return None if growing_ok else f"{path} grew from {then.size} to {now.size} bytes"
+    return f"{path} was rewritten (its modification time changed)"
 
 
 class Source(ABC):
@@ -71,6 +107,21 @@ class Source(ABC):
     def __init__(self) -> None:
         self.warnings = []
         self._timelines: dict[str, np.ndarray] = {}
+        self._watched: dict[str, FileState | None] = {}
+
+    def watch(self, paths: Iterable[Path | str]) -> None:
+        """Remember the state of the files this source reads, for ``changed``."""
+        self._watched.update((str(p), file_state(p)) for p in paths)
+
+    def changed(self, raw: RawMessage | None = None) -> str | None:
+        """How the input differs from when it was opened (gone, replaced, cut short), or ``None``. A
+        read that fails on a changed input is the input changing under the job, not a bad message.
+        ``raw`` is the message that failed, when one did (a folder checks that image's file)."""
+        for path, then in self._watched.items():
+            why = what_changed(path, then)
+            if why is not None:
+                return why
+        return None
 
     def timeline(self, topic: str) -> np.ndarray:
         """Sorted int64 record times of every message of ``topic`` (cached)."""

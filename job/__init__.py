@@ -9,21 +9,30 @@ report) and the re-run of fusion from a finished job's outputs.
 directory (``job.workdir``, ``job.manifest``), turns each unit of work's frames into records
 (``job.frames``) written as part files, merges them (``job.merge``) and writes ``run.json`` and the
 report. ``JobError`` says in one sentence why a job could not run, ``JobStopped`` why it stopped part
-way (resumable).
+way (resumable). The names below are imported when first used, so that importing a light module of
+the package (``job.stop``, ``job.clock``) costs nothing.
 """
 
-from job.config import JobConfig, JobConfigError, ProgressMode
-from job.drive_job import run_job
-from job.refusion import rerun_fusion
-from job.result import JobError, JobResult, JobStopped
+from __future__ import annotations
 
-__all__ = [
-    "JobConfig",
-    "JobConfigError",
-    "JobError",
-    "JobResult",
-    "JobStopped",
-    "ProgressMode",
-    "rerun_fusion",
-    "run_job",
-]
+import importlib
+from typing import Any
+
+_WHERE = {
+    "JobConfig": "job.config",
+    "JobConfigError": "job.config",
+    "ProgressMode": "job.config",
+    "run_job": "job.drive_job",
+    "rerun_fusion": "job.refusion",
+    "JobError": "job.result",
+    "JobResult": "job.result",
+    "JobStopped": "job.result",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'job' has no attribute {name!r}")
+    return getattr(importlib.import_module(_WHERE[name]), name)

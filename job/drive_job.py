@@ -35,6 +35,7 @@ from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
+from job import stop
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
@@ -45,6 +46,7 @@ from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, open_runner
 from job.workdir import (
     check_new_out_dir,
+    land_unit,
     open_job,
     part_paths,
     remove_parts,
@@ -55,13 +57,6 @@ from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.report import build_report, prepare_plotting
 from reports.run_json import build_run_info, read_run_json, write_run_json
-
-
-def _counts(manifest: JobManifest) -> dict[str, int]:
-    counts: Counter[str] = Counter()
-    for unit in manifest.done.values():
-        counts.update(unit.status_counts)
-    return dict(counts)
 
 
 @dataclass
@@ -85,7 +80,7 @@ class DriveJob:
         return Path(self.config.out_dir)
 
     def _kept(self) -> str:
-        return f"{len(self.manifest.done)} of {self.manifest.units_total} units of work are saved"
+        return f"{self.manifest.landed} of {self.manifest.units_total} units of work are saved"
 
     # -- the steps ----------------------------------------------------------------------------------------
 
@@ -100,7 +95,7 @@ class DriveJob:
         open_warnings = list(self.drive.warnings)
         for warning in open_warnings:
             progress.log(f"warning: {warning}")
-        reused = len(manifest.done)
+        reused = manifest.landed
         if reused:
             progress.log(
                 f"resuming the job in {self.out_dir}: {reused} of {len(self.units)} units of work "
@@ -111,6 +106,7 @@ class DriveJob:
         try:
             manifest.save(self.out_dir)
             for number in self.todo():
+                stop.check()
                 self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
             files = self.finish(open_warnings)
         except KeyboardInterrupt:
@@ -127,8 +123,8 @@ class DriveJob:
             self.processor.close()
         timing = job_timing(manifest.sessions, manifest.rows())
         return JobResult(
-            self.out_dir, _counts(manifest), time.time() - self.started_at, files, len(self.units), reused,
-            timing=timing,
+            self.out_dir, manifest.status_counts(), time.time() - self.started_at, files, len(self.units),
+            reused, timing=timing,
         )  # fmt: skip
 
     def todo(self) -> list[int]:
@@ -136,10 +132,9 @@ class DriveJob:
         return [n for n in range(len(self.units)) if n not in self.manifest.done]
 
     def land(self, done: UnitDone) -> None:
-        """A unit's parts are in place: list it in ``progress.json`` (saved before returning)."""
-        self.manifest.done[done.number] = done
-        self.manifest.unit_landed(done.rows, done.seconds)
-        self.manifest.save(self.out_dir)
+        """A unit's parts are in place: its record beside them, and it is listed in ``progress.json``
+        (both saved before returning)."""
+        land_unit(self.out_dir, self.manifest, done)
 
     def warmed_up(self, frames: int) -> None:
         """The session's first batch is through the networks (``UnitProcessor``'s call)."""
@@ -256,7 +251,7 @@ class DriveJob:
             raise JobError(f"the job in {out_dir} is marked complete but {exc}; choose a new --out") from exc
         n = self.manifest.units_total
         wall = time.time() - self.started_at
-        return JobResult(out_dir, _counts(self.manifest), wall, files, n, n, already_complete=True)
+        return JobResult(out_dir, self.manifest.status_counts(), wall, files, n, n, already_complete=True)
 
 
 def prepare_drive_job(
@@ -280,7 +275,7 @@ def prepare_drive_job(
         manifest, notes = open_job(out_dir, identity.fingerprint(config), units, resume)
     except OSError as exc:  # clearing what a killed job left: permissions changed since?
         raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
-    todo = [n for n in range(len(units)) if n not in manifest.done]
+    todo = [] if manifest.complete else [n for n in range(len(units)) if n not in manifest.done]
     progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
     return DriveJob(config, drive, identity, units, manifest, progress, started_at), notes
 

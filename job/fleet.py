@@ -28,6 +28,7 @@ from inference.hardware import Placement, available_cores
 from inference.meta import ModelInfo
 from inference.network import describe_network
 from ingest import IngestError, open_drive
+from job import stop
 from job.config import JobConfig
 from job.drive_job import DriveJob, prepare_drive_job
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
@@ -238,6 +239,7 @@ class _Fleet:
                 self.finish(name)
         landing = as_completed(list(futures))
         for future in landing:
+            stop.check()
             name, number = futures[future]
             if name not in self.jobs:
                 continue  # its drive stopped
@@ -279,7 +281,7 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
     started_at = time.time() if started_at is None else started_at
     out_dir = Path(config.out_dir)
     try:
-        drives, skipped = find_drives(config.drives)
+        drives, skipped = find_drives(config.drives, leave_out=out_dir)
     except FleetDrivesError as exc:
         raise FleetError(str(exc)) from None
     if resume:

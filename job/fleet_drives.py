@@ -17,6 +17,7 @@ A drive's name becomes its output folder, so it may hold letters, digits, ``.``,
 from __future__ import annotations
 
 import json
+import os
 import re
 import tomllib
 from dataclasses import dataclass
@@ -45,10 +46,11 @@ def safe_name(name: str) -> str:
     return cleaned
 
 
-def _from_folder(folder: Path) -> tuple[list[FleetDrive], list[str]]:
+def _from_folder(folder: Path, leave_out: Path | None) -> tuple[list[FleetDrive], list[str]]:
     drives, skipped = [], []
+    skip = None if leave_out is None else os.path.realpath(leave_out)
     for entry in sorted(folder.iterdir(), key=lambda p: p.name):
-        if entry.name.startswith("."):
+        if entry.name.startswith(".") or os.path.realpath(entry) == skip:
             continue
         if entry.is_dir():
             bags = sorted(entry.glob("*.bag"))
@@ -81,11 +83,14 @@ def _from_manifest(path: Path) -> list[FleetDrive]:
     return drives
 
 
-def find_drives(source: Path | str) -> tuple[list[FleetDrive], list[str]]:
-    """The drives of a folder or a manifest, and what was skipped (see the module docstring)."""
+def find_drives(
+    source: Path | str, leave_out: Path | str | None = None
+) -> tuple[list[FleetDrive], list[str]]:
+    """The drives of a folder or a manifest, and what was skipped (see the module docstring); the
+    fleet's own output folder ``leave_out``, when it is inside ``source``, is not a drive."""
     source = Path(source)
     if source.is_dir():
-        drives, skipped = _from_folder(source)
+        drives, skipped = _from_folder(source, None if leave_out is None else Path(leave_out))
     elif source.is_file():
         drives, skipped = _from_manifest(source), []
     else:

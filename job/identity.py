@@ -63,21 +63,29 @@ NOT_IN_FINGERPRINT: frozenset[str] = frozenset(
 )
 
 
-def _files(path: Path) -> Iterator[Path]:
-    if path.is_dir():
-        yield from sorted(p for p in path.rglob("*") if p.is_file())
-    elif path.exists():
-        yield path
+def _files(path: Path, leave_out: Path | None) -> Iterator[Path]:
+    """The files of an input, in a fixed order; none under ``leave_out`` (the job's own ``--out``)."""
+    if not path.is_dir():
+        if path.exists():
+            yield path
+        return
+    skip = None if leave_out is None else os.path.realpath(leave_out)
+    found = []
+    for folder, dirs, files in os.walk(path):
+        dirs[:] = [d for d in dirs if os.path.realpath(os.path.join(folder, d)) != skip]
+        found.extend(Path(folder, f) for f in files)
+    yield from sorted(f for f in found if f.is_file())
 
 
-def describe_input(path: Path | str) -> dict[str, Any]:
+def describe_input(path: Path | str, leave_out: Path | str | None = None) -> dict[str, Any]:
     """An input as it is on disk: resolved path, kind (file, directory, missing), file count, total size
     and a digest of the listing (each file's relative name, size and modification time), which changes
-    when any file does."""
+    when any file does. A folder inside it at ``leave_out`` is not part of it: an ``--out`` inside an
+    input folder holds the job's own outputs, which change while it runs."""
     p = Path(path)
     listing = hashlib.sha256()
     count = size = 0
-    for f in _files(p):
+    for f in _files(p, None if leave_out is None else Path(leave_out)):
         st = f.stat()
         name = f.relative_to(p).as_posix() if p.is_dir() else f.name
         listing.update(f"{name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode("utf-8", "surrogateescape"))
@@ -165,7 +173,7 @@ def identify_job(
     """Describe ``config``'s inputs on disk and the networks' checkpoints and placement (``OSError`` when
     an input cannot be listed)."""
     return JobIdentity(
-        inputs=[describe_input(p) for p in config.inputs],
+        inputs=[describe_input(p, leave_out=config.out_dir) for p in config.inputs],
         checkpoints={name: model.describe() for name, model in models.items()},
         device=describe_device(placement),
         libraries=library_versions(),

@@ -2,18 +2,20 @@
 
 Rewritten atomically (temporary file, fsync, rename) after each unit lands, so after a kill it holds
 either the units before that one or the units including it, and each unit it lists has its part files
-complete under ``DIR/.parts`` (they are renamed into place before the unit is listed). Layout::
+complete under ``DIR/.parts`` (they are renamed into place before the unit is listed), with the
+unit's record beside them (``UnitDone``, one JSON file per unit, ``job.workdir.unit_record_path``).
+It stays small however long the drive: the units landed are listed as ranges and their figures as
+totals; the records go with the parts when the job completes. Layout::
 
-    {"format": "roadconf.progress/1",
+    {"format": "roadconf.progress/2",
      "fingerprint": {...see job.identity...},
      "units_total": n, "complete": false,
+     "done": [[first, end], ...],   # the unit numbers landed, as half-open ranges
+     "totals": {"rows", "messages", "cluster_capped", "status_counts": {...}},
      "sessions": [{"started": ISO-8601 (the process's start), "ended": ISO-8601 | null,
                    "outcome": "..." | null, "units_at_start": k, "startup_s" (until the first
                    unit began), "warmup_s" and "warmup_frames" (its first batch through the
-                   networks), "processing_s" (the units' time), "frames", "updated"}, ...],
-     "units": [{"number", "source", "topic", "start", "stop", "rows", "status_counts",
-                "cluster_capped", "messages", "time_range": [lo, hi] | null,
-                "parquet_bytes", "mcap_bytes", "warnings": [...], "seconds"}, ...]}
+                   networks), "processing_s" (the units' time), "frames", "updated"}, ...]}
 
 A session that has no ``ended`` was killed. ``complete`` is set once the merged outputs, ``run.json``
 and the report are written, just before the parts are removed.
@@ -22,6 +24,8 @@ and the report are written, just before the parts are removed.
 from __future__ import annotations
 
 import json
+from collections import Counter
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,7 +34,7 @@ from typing import Any
 from reports.durable import write_bytes_durably
 
 PROGRESS_JSON = "progress.json"
-FORMAT = "roadconf.progress/1"
+FORMAT = "roadconf.progress/2"
 
 
 class ManifestError(Exception):
@@ -83,6 +87,41 @@ class UnitDone:
             seconds=float(data.get("seconds", 0.0)),
         )
 
+    def save(self, path: Path | str) -> Path:
+        """Write this record durably to ``path`` (beside the unit's part files)."""
+        text = json.dumps(self.to_json(), allow_nan=False) + "\n"
+        return write_bytes_durably(path, text.encode("utf-8"))
+
+    @classmethod
+    def load(cls, path: Path | str) -> UnitDone:
+        """Read a record; raises ``ManifestError`` (words for a sentence) when it cannot."""
+        try:
+            return cls.from_json(json.loads(Path(path).read_text(encoding="utf-8")))
+        except FileNotFoundError:
+            raise ManifestError(f"its record {Path(path).name} is missing") from None
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise ManifestError(f"its record {Path(path).name} is damaged ({exc})") from None
+
+
+def _ranges(numbers: Iterable[int]) -> list[list[int]]:
+    """Sorted numbers as half-open ``[first, end]`` ranges of consecutive ones."""
+    ranges: list[list[int]] = []
+    for n in sorted(numbers):
+        if ranges and ranges[-1][1] == n:
+            ranges[-1][1] = n + 1
+        else:
+            ranges.append([n, n + 1])
+    return ranges
+
+
+def _totals(units: Iterable[UnitDone]) -> dict[str, Any]:
+    counts: Counter[str] = Counter()
+    rows = messages = capped = 0
+    for unit in units:
+        counts.update(unit.status_counts)
+        rows, messages, capped = rows + unit.rows, messages + unit.messages, capped + unit.cluster_capped
+    return {"rows": rows, "messages": messages, "cluster_capped": capped, "status_counts": dict(counts)}
+
 
 def now_iso() -> str:
     return datetime.now(UTC).isoformat()
@@ -90,13 +129,20 @@ def now_iso() -> str:
 
 @dataclass
 class JobManifest:
-    """The state of a job in ``DIR``: its fingerprint, its sessions and the units that landed."""
+    """The state of a job in ``DIR``: its fingerprint, its sessions and the units that landed.
+
+    ``done`` holds the records of the units landed in a job not complete yet; a complete job loaded
+    from its ``progress.json`` has none (its records went with the parts) but its ``totals``. A job
+    loaded to resume lists its landed units in ``listed`` until their records are read back
+    (``job.workdir.open_job``)."""
 
     fingerprint: dict[str, Any]
     units_total: int
     done: dict[int, UnitDone] = field(default_factory=dict)
     sessions: list[dict[str, Any]] = field(default_factory=list)
     complete: bool = False
+    totals: dict[str, Any] = field(default_factory=dict)
+    listed: list[int] = field(default_factory=list)
 
     def begin_session(self, started_at: float | None = None) -> None:
         """A new session of the job, started at ``started_at`` (epoch s; default now): its start-up is the
@@ -108,7 +154,7 @@ class JobManifest:
                 "started": started.isoformat(),
                 "ended": None,
                 "outcome": None,
-                "units_at_start": len(self.done),
+                "units_at_start": self.landed,
                 "startup_s": round(max((now - started).total_seconds(), 0.0), 3),
                 "processing_s": 0.0,
                 "frames": 0,
@@ -123,11 +169,13 @@ class JobManifest:
         session["warmup_frames"] = frames
         session["warmup_s"] = round(max(since_start - session.get("startup_s", 0.0), 0.0), 3)
 
-    def unit_landed(self, rows: int, seconds: float) -> None:
-        """Count a unit's frames and processing time in the current session."""
+    def unit_landed(self, done: UnitDone) -> None:
+        """List a unit whose parts and record are in place, and count its frames and processing time in
+        the current session."""
+        self.done[done.number] = done
         session = self.sessions[-1]
-        session["frames"] = session.get("frames", 0) + rows
-        session["processing_s"] = round(session.get("processing_s", 0.0) + seconds, 3)
+        session["frames"] = session.get("frames", 0) + done.rows
+        session["processing_s"] = round(session.get("processing_s", 0.0) + done.seconds, 3)
         session["updated"] = now_iso()
 
     def end_session(self, outcome: str) -> None:
@@ -138,17 +186,31 @@ class JobManifest:
     def first_started(self) -> str | None:
         return self.sessions[0]["started"] if self.sessions else None
 
+    @property
+    def landed(self) -> int:
+        """How many units have landed."""
+        return self.units_total if self.complete and not self.done else len(self.done)
+
+    def current_totals(self) -> dict[str, Any]:
+        """Rows, messages, mean-shift caps and rows by status of the units landed."""
+        return self.totals if self.complete and not self.done else _totals(self.done.values())
+
     def rows(self) -> int:
-        return sum(u.rows for u in self.done.values())
+        return int(self.current_totals()["rows"])
+
+    def status_counts(self) -> dict[str, int]:
+        return dict(self.current_totals()["status_counts"])
 
     def to_json(self) -> dict[str, Any]:
+        numbers = range(self.units_total) if self.complete else self.done
         return {
             "format": FORMAT,
             "fingerprint": self.fingerprint,
             "units_total": self.units_total,
             "complete": self.complete,
+            "done": _ranges(numbers),
+            "totals": self.current_totals(),
             "sessions": self.sessions,
-            "units": [self.done[n].to_json() for n in sorted(self.done)],
         }
 
     def save(self, out_dir: Path | str) -> Path:
@@ -158,7 +220,8 @@ class JobManifest:
 
     @classmethod
     def load(cls, out_dir: Path | str) -> JobManifest:
-        """Read ``DIR/progress.json``; raises ``ManifestError`` (one sentence) when it cannot."""
+        """Read ``DIR/progress.json`` (the landed units in ``listed``, their records not read yet);
+        raises ``ManifestError`` (one sentence) when it cannot."""
         path = Path(out_dir) / PROGRESS_JSON
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
@@ -169,13 +232,16 @@ class JobManifest:
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ManifestError(f"{path} is not a progress file of this program (format {FORMAT})")
         try:
-            done = [UnitDone.from_json(u) for u in data["units"]]
+            listed = [n for first, end in data["done"] for n in range(int(first), int(end))]
+            totals = dict(data["totals"])
+            totals["status_counts"] = {str(k): int(v) for k, v in totals["status_counts"].items()}
             return cls(
                 fingerprint=dict(data["fingerprint"]),
                 units_total=int(data["units_total"]),
-                done={u.number: u for u in done},
                 sessions=list(data.get("sessions", [])),
                 complete=bool(data.get("complete", False)),
+                totals=totals,
+                listed=listed,
             )
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise ManifestError(f"{path} is damaged ({type(exc).__name__}: {exc})") from None

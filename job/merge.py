@@ -5,7 +5,7 @@ construction: the same parts, merged in an order that depends on their content a
 
 - Rows: inputs in the drive's order; within an input, the topics' rows merged by record time (ties by
   topic name, then frame index): the record order of the bag. At most one part per topic is read at a
-  time, and rows go out in row groups of ``row_group_rows``.
+  time, and rows go out in row groups of ``table_row_group_rows``.
 - Messages: all parts merged by log time (ties by unit number, then by the part's own log-time order),
   so the file is in log-time order, as Foxglove likes it. A part is opened only once the merge reaches
   its first message time, so the parts open at once are those that overlap in time (about one per
@@ -17,7 +17,6 @@ from __future__ import annotations
 import heapq
 from collections import deque
 from collections.abc import Iterator, Sequence
-from contextlib import ExitStack
 from dataclasses import dataclass
 from itertools import groupby
 from pathlib import Path
@@ -89,7 +88,7 @@ def merge_frames(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> in
         pending: list[tuple[pa.Table, int]] = []
         for item in merged_rows(parts):
             pending.append(item)
-            if len(pending) == config.row_group_rows:
+            if len(pending) == config.table_row_group_rows:
                 writer.write_table(_gather(pending))
                 pending.clear()
         if pending:
@@ -106,60 +105,70 @@ def merge_frames(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> in
 
 
 class _PartMessages:
-    """One part's messages in log-time order, read lazily."""
+    """One part's messages in log-time order, read lazily; its file is closed once they are all read
+    (a drive of 100,000 frames has more parts than a process may hold files open)."""
 
-    def __init__(self, part: Part, stack: ExitStack) -> None:
+    def __init__(self, part: Part) -> None:
         self.part = part
-        f = stack.enter_context(open(part.mcap, "rb"))  # noqa: SIM115 (closed with the stack)
-        self._messages = make_reader(f, validate_crcs=True).iter_messages(log_time_order=True)
+        self._file = open(part.mcap, "rb")  # noqa: SIM115 (closed when read, or by the merge on failure)
+        self._messages = make_reader(self._file, validate_crcs=True).iter_messages(log_time_order=True)
         self.count = 0
 
     def next(self) -> tuple[Any, Any, Any] | None:
         try:
             item = next(self._messages, None)
         except Exception as exc:  # the mcap reader reports damage as several exception types
+            self.close()
             raise ReportsError(f"cannot read the part {self.part.mcap}: {exc}") from exc
+        if item is None:
+            self.close()
         self.count += item is not None
         return item
+
+    def close(self) -> None:
+        self._messages = iter(())
+        self._file.close()
 
 
 def merge_annotated(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> int:
     """Write ``dest`` (``annotated.mcap``) from the parts' messages in log-time order; returns how many."""
     writer = McapAnnotatedWriter(dest, config)
+    current: dict[int, tuple[_PartMessages, Any]] = {}  # the parts open, by unit number
     try:
-        with ExitStack() as stack:
-            waiting = deque(
-                sorted(
-                    (p for p in parts if p.unit.messages and p.unit.time_range is not None),
-                    key=lambda p: (p.unit.time_range[0], p.unit.number),  # type: ignore[index]
-                )
+        waiting = deque(
+            sorted(
+                (p for p in parts if p.unit.messages and p.unit.time_range is not None),
+                key=lambda p: (p.unit.time_range[0], p.unit.number),  # type: ignore[index]
             )
-            heap: list[tuple[int, int, int]] = []
-            current: dict[int, tuple[_PartMessages, Any]] = {}
+        )
+        heap: list[tuple[int, int, int]] = []
 
-            def advance(stream: _PartMessages) -> None:
-                item = stream.next()
-                if item is not None:
-                    number = stream.part.unit.number
-                    current[number] = (stream, item)
-                    heapq.heappush(heap, (item[2].log_time, number, stream.count))
+        def advance(stream: _PartMessages) -> None:
+            item = stream.next()
+            if item is not None:
+                number = stream.part.unit.number
+                current[number] = (stream, item)
+                heapq.heappush(heap, (item[2].log_time, number, stream.count))
 
-            while heap or waiting:
-                while waiting and (not heap or waiting[0].unit.time_range[0] <= heap[0][0]):  # type: ignore[index]
-                    advance(_PartMessages(waiting.popleft(), stack))
-                if not heap:
-                    continue
-                _, number, _ = heapq.heappop(heap)
-                stream, (schema, channel, message) = current.pop(number)
-                kind = SCHEMA_KINDS.get(schema.name if schema is not None else "")
-                if kind is None:
-                    raise ReportsError(f"the part {stream.part.mcap} has a message of unknown schema")
-                m = message
-                writer.write_message(channel.topic, kind, m.log_time, m.publish_time, m.sequence, m.data)
-                advance(stream)
+        while heap or waiting:
+            while waiting and (not heap or waiting[0].unit.time_range[0] <= heap[0][0]):  # type: ignore[index]
+                advance(_PartMessages(waiting.popleft()))
+            if not heap:
+                continue
+            _, number, _ = heapq.heappop(heap)
+            stream, (schema, channel, message) = current.pop(number)
+            kind = SCHEMA_KINDS.get(schema.name if schema is not None else "")
+            if kind is None:
+                stream.close()
+                raise ReportsError(f"the part {stream.part.mcap} has a message of unknown schema")
+            m = message
+            writer.write_message(channel.topic, kind, m.log_time, m.publish_time, m.sequence, m.data)
+            advance(stream)
         count = writer.messages_written
         writer.close()
     except BaseException:
+        for stream, _ in current.values():
+            stream.close()
         _abandon(writer)
         raise
     return count

@@ -2,7 +2,9 @@
 
 The stored ENet road masks and LaneNet instance maps of ``FROM_DIR/frames.parquet`` go through
 post-processing and fusion again under new settings (another rule, lane limit, output size...); the input
-frames for the new MCAP come from ``FROM_DIR/annotated.mcap``. Failed rows are carried over as they were.
+frames for the new MCAP come from ``FROM_DIR/annotated.mcap``. Failed rows are carried over as they were;
+a row whose stored masks are damaged or of the wrong size (``reports.parquet_reader``) becomes a failed
+row saying so.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Iterator
+from dataclasses import replace
 from datetime import UTC, datetime
 from itertools import islice
 from pathlib import Path
@@ -37,6 +40,16 @@ _CHUNK = 64
 def _chunks(rows: Iterator[StoredMasks]) -> Iterator[list[StoredMasks]]:
     while chunk := list(islice(rows, _CHUNK)):
         yield chunk
+
+
+def _network_sizes(run: dict) -> dict[str, tuple[int, int]]:
+    """The networks' output sizes that the stored masks must have, as the job's run.json records them."""
+    sizes = {}
+    for network, described in (run.get("checkpoints") or {}).items():
+        size = described.get("input_size") if isinstance(described, dict) else None
+        if isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size):
+            sizes[network] = (size[0], size[1])
+    return sizes
 
 
 def fused_again(
@@ -75,8 +88,10 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
     try:
-        with DriveOutputs(out_dir, config.reports, drive=config.drive or stored_drive) as outputs:
-            for chunk in _chunks(iter_masks(from_dir / FRAMES_PARQUET)):
+        written = replace(config.reports, row_group_rows=config.reports.table_row_group_rows)  # a whole table
+        with DriveOutputs(out_dir, written, drive=config.drive or stored_drive) as outputs:
+            rows = iter_masks(from_dir / FRAMES_PARQUET, network_sizes=_network_sizes(old_run))
+            for chunk in _chunks(rows):
                 images = [None] * len(chunk)
                 if mcap.exists():
                     images = [m.image for m in read_frame_messages(mcap, chunk)]

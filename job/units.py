@@ -18,6 +18,7 @@ from fusion import RoadAlgorithm, paper_algorithms
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
+from job import stop
 from job.config import JobConfig
 from job.finishing import Finishing
 from job.frames import BatchPipeline
@@ -101,7 +102,9 @@ class UnitProcessor:
         )
 
     def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
-        """Hand the records to the CPU stages and write what they finished."""
+        """Hand the records to the CPU stages and write what they finished (a batch at a time: where a
+        stop request that a signal could not deliver is honoured, ``job.stop``)."""
+        stop.check()
         for record in records:
             self.finishing.submit(record)
         written = 0

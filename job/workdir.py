@@ -2,7 +2,8 @@
 and opening the job it holds for ``--resume`` (its manifest checked against this run's fingerprint and
 its parts).
 
-Part files: one ``.parquet`` and one ``.mcap`` per unit of work, in ``DIR/.parts``. A part's name comes
+Part files: one ``.parquet`` and one ``.mcap`` per unit of work, in ``DIR/.parts``, with the unit's
+record (``.json``) beside them. A part's name comes
 from its unit's number only (``00012.parquet``), never from a topic or source name, so no input can
 make the job write outside ``DIR``. A part listed in ``progress.json`` is checked before it is
 trusted: both files exist with the sizes recorded, the Parquet footer gives the row count and the MCAP
@@ -45,6 +46,18 @@ def part_paths(out_dir: Path | str, number: int) -> tuple[Path, Path]:
     return folder / frames, folder / mcap
 
 
+def unit_record_path(out_dir: Path | str, number: int) -> Path:
+    """Where unit ``number``'s record (``UnitDone``) lies, beside its parts."""
+    return parts_dir(out_dir) / f"{number:05d}.json"
+
+
+def land_unit(out_dir: Path | str, manifest: JobManifest, done: UnitDone) -> None:
+    """A unit's parts are in place: write its record beside them, then list it in ``progress.json``."""
+    done.save(unit_record_path(out_dir, done.number))
+    manifest.unit_landed(done)
+    manifest.save(out_dir)
+
+
 def part_problem(out_dir: Path | str, unit: UnitDone) -> str | None:
     """Why unit ``unit``'s part files cannot be trusted, or ``None`` when they check out."""
     frames, mcap = part_paths(out_dir, unit.number)
@@ -76,7 +89,7 @@ def remove_strays(out_dir: Path | str, keep: set[int]) -> list[str]:
     folder = parts_dir(out_dir)
     if not folder.is_dir():
         return []
-    wanted = {name for n in keep for name in part_names(n)}
+    wanted = {name for n in keep for name in (*part_names(n), unit_record_path(out_dir, n).name)}
     removed = []
     for path in sorted(folder.iterdir()):
         if path.name not in wanted and path.is_file():
@@ -191,16 +204,23 @@ def open_job(
     if manifest.complete:
         return manifest, []
     notes = []
-    for number, done in sorted(manifest.done.items()):
+    for number in manifest.listed:
+        try:
+            done = UnitDone.load(unit_record_path(out_dir, number))
+        except ManifestError as exc:
+            notes.append(f"warning: unit of work {number} is done again: {exc}")
+            continue
         unit = units[number] if number < len(units) else None
         same = unit is not None and (unit.source, unit.topic, unit.start, unit.stop) == (
             done.source, done.topic, done.start, done.stop,
         )  # fmt: skip
-        problem = None if same else "it is not the unit this drive has under that number"
+        problem = None if same and done.number == number else "it is not the unit this drive has there"
         problem = problem or part_problem(out_dir, done)
         if problem:
             notes.append(f"warning: unit of work {number} is done again: {problem}")
-            del manifest.done[number]
+            continue
+        manifest.done[number] = done
+    manifest.listed = []
     remove_strays(out_dir, keep=set(manifest.done))
     for name in (FRAMES_PARQUET, ANNOTATED_MCAP):  # a merge that was cut short
         (out_dir / f"{name}{PARTIAL_SUFFIX}").unlink(missing_ok=True)

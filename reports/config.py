@@ -18,6 +18,11 @@ class ReportsConfig:
 
     #: Rows buffered before a Parquet row group is written: bounds memory on a long drive.
     row_group_rows: int = 64
+    #: Rows per row group of a finished frames.parquet (the job's merge, a fusion re-run): few enough
+    #: groups that a long drive's footer stays small (98 for 100,000 frames, rather than 1,563 of 64
+    #: rows, which cost the writer 100 MB and every reader its parse), few enough rows that one group's
+    #: masks fit in memory (20-40 MB at full size).
+    table_row_group_rows: int = 1024
     #: zlib level of the mask PNGs (0-9). 1 is ~3x faster than the default 3 and barely larger for masks.
     png_compression: int = 1
     #: Codec of the non-PNG Parquet columns; PNG columns are stored uncompressed (they already are).
@@ -41,8 +46,9 @@ class ReportsConfig:
     plot_dpi: int = 100
 
     def __post_init__(self) -> None:
-        if self.row_group_rows < 1:
-            raise ReportsError(f"row_group_rows must be at least 1, got {self.row_group_rows}")
+        for name in ("row_group_rows", "table_row_group_rows"):
+            if getattr(self, name) < 1:
+                raise ReportsError(f"{name} must be at least 1, got {getattr(self, name)}")
         if not 0 <= self.png_compression <= 9:
             raise ReportsError(f"png_compression must be 0..9, got {self.png_compression}")
         if not 1 <= self.jpeg_quality <= 100:

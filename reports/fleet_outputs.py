@@ -26,16 +26,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from reports.durable import write_bytes_durably
 from reports.html_page import CSS, esc
 from reports.layout import FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
-from reports.parquet_reader import read_scalars
+from reports.parquet_reader import scalar_batches
 from reports.report_data import LANE_CLASSES, summarise
+from reports.text import display_values
 
 COMPLETE, FAILED = "complete", "failed"
 
@@ -63,10 +62,7 @@ def drive_row(
     name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path
 ) -> dict[str, Any]:
     """The row of a drive whose job completed in ``folder``, from its ``frames.parquet``."""
-    table = read_scalars(folder / FRAMES_PARQUET)
-    summary = summarise(table)
-    ok = table.filter(pc.equal(table.column("status"), "ok"))
-    means = ok.column("confidence_mean").to_numpy(zero_copy_only=False)
+    summary = summarise(scalar_batches(folder / FRAMES_PARQUET))
     return {
         "drive": name,
         "inputs": list(inputs),
@@ -77,7 +73,7 @@ def drive_row(
         "frames_ok": summary.frames_ok,
         "share_with_map": summary.share_with_map,
         "lanes_histogram": [summary.lane_counts[k] for k in LANE_CLASSES],
-        "confidence_mean": float(np.mean(means)) if means.size else None,
+        "confidence_mean": summary.confidence_mean,
         "units": units,
         "wall_s": round(wall_s, 3),
         "frames_per_s": round(summary.frames_read / wall_s, 3) if wall_s > 0 else None,
@@ -95,7 +91,8 @@ def failed_row(name: str, inputs: Sequence[str], error: str, *, units: int | Non
 def write_drives(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """``drives.parquet``, written durably."""
     buffer = io.BytesIO()
-    pq.write_table(pa.Table.from_pylist(list(rows), schema=DRIVES_SCHEMA), buffer, compression="zstd")
+    table = pa.Table.from_pylist(display_values(list(rows)), schema=DRIVES_SCHEMA)
+    pq.write_table(table, buffer, compression="zstd")
     return write_bytes_durably(path, buffer.getvalue())
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from reports.report_data import LANE_CLASSES, DriveSummary
+from reports.text import display_text
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,8 +30,9 @@ class Picture:
 
 
 def esc(value: Any) -> str:
-    """HTML-escaped text of any value (quotes included, so it is safe in attributes too)."""
-    return html.escape("" if value is None else str(value), quote=True)
+    """HTML-escaped text of any value (quotes included, so it is safe in attributes too), as valid
+    Unicode (``reports.text``)."""
+    return html.escape(display_text("" if value is None else str(value)), quote=True)
 
 
 def data_uri(picture: Picture) -> str:

@@ -165,8 +165,8 @@ def stats_json(rec: FrameRecord) -> bytes:
                 strict=True,
             )
         ]
-    for name in ("region_source", "region_area", "region_solidity", "region_weight"):
-        del row[name]
+    for name in ("region_source", "region_area", "region_solidity", "region_weight", "source_bytes"):
+        del row[name]  # the regions as a list below; a path's bytes stay the Parquet's
     out = {k: _finite(v) for k, v in row.items()}
     out["stamp"] = _sec_nsec(max(rec.stamp_ns, 0))
     out["log_time"] = _sec_nsec(max(rec.log_time_ns, 0))

@@ -1,12 +1,15 @@
 """Reads ``frames.parquet`` back: scalar columns as a table, and the stored masks decoded to arrays.
 
 ``iter_masks`` is what "re-run fusion from the Parquet" builds on: it streams rows one row group at a
-time, so a long drive never sits in memory.
+time, so a long drive never sits in memory. A Parquet file may come from anywhere, so its masks are
+untrusted: each PNG's declared size is read from its header before it is decoded, and the masks of a
+row must have the networks' sizes (given, or those of the first good row); a row whose masks fail
+comes out as a failed row saying why (``decode_error``, ``bad_size``), never decoded beyond the limit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,11 +17,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ingest import status
+from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.frame import FrameInfo
+from ingest.image_header import png_size
 from reports.errors import OutputReadError
 from reports.image_codec import decode_image
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS, SCHEMA_VERSION
-from reports.row import INFO_COLUMNS, info_from_row
+from reports.row import IDENTITY_COLUMNS, info_from_row
 
 
 @dataclass(frozen=True, slots=True, eq=False, kw_only=True)
@@ -61,21 +67,63 @@ def open_frames(path: Path | str) -> pq.ParquetFile:
 
 
 def read_scalars(path: Path | str, columns: Sequence[str] = SCALAR_COLUMNS) -> pa.Table:
-    """The chosen non-image columns of every row (the report's input); PNG bytes are never read."""
-    unknown = [c for c in columns if c not in FRAMES_SCHEMA.names]
-    if unknown:
-        raise OutputReadError(f"frames.parquet has no column {unknown[0]!r}")
+    """The chosen non-image columns of every row; PNG bytes are never read. (The report reads them a
+    batch at a time instead, ``scalar_batches``.)"""
+    _check_columns(columns)
     return open_frames(path).read(columns=list(columns))
 
 
-def iter_masks(path: Path | str, batch_rows: int = 64) -> Iterator[StoredMasks]:
-    """Every row's identity and decoded masks, in file order, one batch of rows in memory at a time."""
+def scalar_batches(
+    path: Path | str, columns: Sequence[str] = SCALAR_COLUMNS, batch_rows: int = 1024
+) -> Iterator[pa.RecordBatch]:
+    """The chosen non-image columns, ``batch_rows`` rows at a time, in file order: what the report and
+    a fleet's table read, in memory that does not grow with the drive."""
+    _check_columns(columns)
+    yield from open_frames(path).iter_batches(batch_size=batch_rows, columns=list(columns))
+
+
+def _check_columns(columns: Sequence[str]) -> None:
+    unknown = [c for c in columns if c not in FRAMES_SCHEMA.names]
+    if unknown:
+        raise OutputReadError(f"frames.parquet has no column {unknown[0]!r}")
+
+
+#: The networks whose output size each stored mask has.
+MASK_NETWORK: dict[str, str] = {
+    "enet_road": "enet",
+    "lanenet_binary": "lanenet",
+    "lanenet_instances": "lanenet",
+}
+
+
+class _BadMasks(Exception):
+    def __init__(self, kind: str, why: str) -> None:
+        super().__init__(why)
+        self.kind = kind
+
+
+def iter_masks(
+    path: Path | str,
+    batch_rows: int = 64,
+    network_sizes: Mapping[str, tuple[int, int]] | None = None,
+) -> Iterator[StoredMasks]:
+    """Every row's identity and decoded masks, in file order, one batch of rows in memory at a time.
+
+    ``network_sizes`` (width, height by network, ``"enet"`` and ``"lanenet"``: a run.json's checkpoints
+    say) is what the masks must measure; without it, the first good row's sizes are."""
     pf = open_frames(path)
-    columns = [*INFO_COLUMNS.values(), "cluster_capped", *PNG_COLUMNS]
+    columns = [*IDENTITY_COLUMNS, "cluster_capped", *PNG_COLUMNS]
+    sizes: dict[str, tuple[int, int]] = {k: (int(w), int(h)) for k, (w, h) in (network_sizes or {}).items()}
     for batch in pf.iter_batches(batch_size=batch_rows, columns=columns):
         for row in batch.to_pylist():
             info = info_from_row(row)
-            masks = {field: _decode(row[col], f"{col} of {info.key}") for col, field in PNG_COLUMNS.items()}
+            try:
+                masks = {field: _decode(row[col], col) for col, field in PNG_COLUMNS.items()}
+                _check_sizes(masks, sizes)
+            except _BadMasks as bad:
+                fields = {**info.info_fields(), "status": bad.kind, "error": f"the stored {bad}"}
+                yield StoredMasks(**fields)
+                continue
             enet, binary = masks["enet_road"], masks["lanenet_binary"]
             yield StoredMasks(
                 **info.info_fields(),
@@ -87,10 +135,33 @@ def iter_masks(path: Path | str, batch_rows: int = 64) -> Iterator[StoredMasks]:
             )
 
 
-def _decode(data: bytes | None, what: str) -> np.ndarray | None:
+def _decode(data: bytes | None, column: str) -> np.ndarray | None:
     if data is None:
         return None
-    arr = decode_image(data, what)
+    size = png_size(data)
+    if size is None:
+        raise _BadMasks(status.DECODE_ERROR, f"{column} is not a PNG ({len(data)} bytes)")
+    if size[0] * size[1] > DEFAULT_MAX_PIXELS:
+        raise _BadMasks(status.BAD_SIZE, f"{column} declares {size[0]}x{size[1]} pixels, more than any frame")
+    try:
+        arr = decode_image(data, column)
+    except OutputReadError as exc:
+        raise _BadMasks(status.DECODE_ERROR, str(exc).removeprefix("the stored ")) from None
     if arr.ndim != 2 or arr.dtype != np.uint8:
-        raise OutputReadError(f"{what} is not a single-channel 8-bit PNG")
+        raise _BadMasks(status.DECODE_ERROR, f"{column} is not a single-channel 8-bit PNG")
     return arr
+
+
+def _check_sizes(masks: Mapping[str, np.ndarray | None], sizes: dict[str, tuple[int, int]]) -> None:
+    """Each network's masks at its output size; the first good row sets the sizes not given."""
+    for field, network in MASK_NETWORK.items():
+        mask = masks[field]
+        if mask is None:
+            continue
+        got = (mask.shape[1], mask.shape[0])
+        want = sizes.setdefault(network, got)
+        if got != want:
+            raise _BadMasks(
+                status.BAD_SIZE,
+                f"{field} mask is {got[0]}x{got[1]}, not the {want[0]}x{want[1]} of {network}'s output",
+            )

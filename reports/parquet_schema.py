@@ -4,7 +4,8 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | column | type | meaning |
 |---|---|---|
 | `drive` | string | the drive's name (a fleet's drive, or the job's `--drive-name`, by default its first input's name): one query over a fleet's tables tells the drives apart |
-| `source`, `topic` | string | input path and topic |
+| `source`, `topic` | string | input path and topic, as valid Unicode: a byte of a path that is not UTF-8 (Linux paths are bytes) is written `\xNN` |
+| `source_bytes` | binary | the source path's exact bytes when it is not UTF-8, null otherwise (`os.fsdecode` gives Python's path back) |
 | `frame_index` | int64 | 0-based index within (source, topic) |
 | `stamp_ns`, `log_time_ns` | int64 | header stamp, bag record time |
 | `width`, `height` | int32 | input image size |
@@ -39,7 +40,7 @@ import pyarrow as pa
 
 from reports.records import STAGES
 
-SCHEMA_VERSION = "2"  # 2: the drive and warm_up columns
+SCHEMA_VERSION = "3"  # 2: the drive and warm_up columns; 3: source_bytes
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -58,6 +59,7 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
     [
         pa.field("drive", pa.string(), nullable=False),
         pa.field("source", pa.string(), nullable=False),
+        pa.field("source_bytes", pa.binary()),
         pa.field("topic", pa.string(), nullable=False),
         pa.field("frame_index", pa.int64(), nullable=False),
         pa.field("stamp_ns", pa.int64(), nullable=False),

@@ -22,6 +22,7 @@ from reports.layout import PARTIAL_SUFFIX
 from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
+from reports.text import display_text
 
 _DICTIONARY_COLUMNS = ["drive", "source", "topic", "encoding", "status", "region_source"]
 
@@ -35,7 +36,7 @@ class ParquetFramesWriter(PartialFile):
         self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self.rows_written = 0
         #: The ``drive`` column of every row written with ``write``/``write_row``.
-        self.drive = drive
+        self.drive = display_text(drive)
         self._columns: dict[str, list[Any]] = {name: [] for name in FRAMES_SCHEMA.names}
         codec = self.config.parquet_compression
         compression = {name: ("none" if name in PNG_COLUMNS else codec) for name in FRAMES_SCHEMA.names}

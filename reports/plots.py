@@ -13,10 +13,11 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from reports.report_data import LANE_CLASSES, DriveSummary, StageTime
+from reports.report_data import LANE_CLASSES, DriveSummary, StageTime, TopicSeries
 
 ENET_COLOR = "#2a9d3f"
 LANENET_COLOR = "#d1495b"
@@ -39,7 +40,9 @@ def warm_up() -> None:
 
 
 def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
-    """ENet regions and LaneNet regions (lanes) per frame over the drive, one panel per topic (Fig. 13)."""
+    """ENet regions and LaneNet regions (lanes) per frame over the drive, one panel per topic (Fig. 13):
+    every frame while a topic has few, else the band between the fewest and the most of each bin of
+    frames (``reports.streaming_stats.Envelope``), so a long drive is drawn in the same time and memory."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()
     n = max(len(series), 1)
     fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False, layout="constrained")
@@ -47,25 +50,14 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
         axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
     top = 1.0
     for s in series:
-        for values in (s.enet_regions, s.lanenet_lanes):
+        for values in (s.enet_high, s.lanes_high):
             if np.isfinite(values).any():
                 top = max(top, float(np.nanmax(values)))
     for ax, s in zip(axes[:, 0], series, strict=False):
-        x = np.arange(len(s.enet_regions))
-        marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
-        for values, color, label in (
-            (s.enet_regions, ENET_COLOR, "ENet regions"),
-            (s.lanenet_lanes, LANENET_COLOR, "LaneNet regions (lanes)"),
-        ):
-            ax.step(x, values, where="mid", color=color, lw=1.4, label=label, marker=marker, ms=3.5)
-        ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
-        if len(x) <= 12:
-            ax.set_xticks(x)
+        if s.bin_frames == 1:
+            _frame_steps(ax, s)
         else:
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        failed = ~np.isfinite(s.enet_regions)
-        if failed.any():
-            ax.plot(x[failed], np.zeros(int(failed.sum())), "x", color="0.35", ms=5, label="failed frame")
+            _envelopes(ax, s)
         ax.set_title(s.topic, loc="left", fontsize=10, parse_math=False)
         ax.set_ylim(-0.3, top + 0.8)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
@@ -74,6 +66,41 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
         ax.legend(loc="upper right", fontsize=8, ncols=3)
     axes[-1, 0].set_xlabel("frame number")
     return _png(fig, dpi)
+
+
+def _frame_steps(ax: Axes, s: TopicSeries) -> None:
+    """Every frame's counts as steps, failed frames marked."""
+    x = np.arange(len(s.enet_high))
+    marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
+    for values, color, label in (
+        (s.enet_high, ENET_COLOR, "ENet regions"),
+        (s.lanes_high, LANENET_COLOR, "LaneNet regions (lanes)"),
+    ):
+        ax.step(x, values, where="mid", color=color, lw=1.4, label=label, marker=marker, ms=3.5)
+    ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
+    if len(x) <= 12:
+        ax.set_xticks(x)
+    else:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    failed = ~np.isfinite(s.enet_high)
+    if failed.any():
+        ax.plot(x[failed], np.zeros(int(failed.sum())), "x", color="0.35", ms=5, label="failed frame")
+
+
+def _envelopes(ax: Axes, s: TopicSeries) -> None:
+    """Each bin's fewest to most counts as a band, bins with failed frames marked."""
+    edges = np.append(s.starts, s.frames)
+    for low, high, color, label in (
+        (s.enet_low, s.enet_high, ENET_COLOR, "ENet regions"),
+        (s.lanes_low, s.lanes_high, LANENET_COLOR, "LaneNet regions (lanes)"),
+    ):
+        ax.stairs(high, edges, baseline=low, fill=True, color=color, alpha=0.35, lw=0)
+        ax.stairs(high, edges, color=color, lw=0.8, label=f"{label}: fewest to most of {s.bin_frames} frames")
+    failed = s.failed > 0
+    if failed.any():
+        ax.plot(s.starts[failed], np.zeros(int(failed.sum())), "|", color="0.35", ms=6, label="failed frames")
+    ax.set_xlim(0, max(s.frames, 1))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:

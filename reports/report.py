@@ -18,7 +18,7 @@ from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
-from reports.parquet_reader import read_scalars
+from reports.parquet_reader import scalar_batches
 from reports.report_data import choose_samples, summarise
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
@@ -34,9 +34,11 @@ def _warm_up_plots() -> None:
 
 def prepare_plotting() -> None:
     """Import and warm up the plotting (matplotlib, its fonts) on a background thread, once: a job
-    that waits on its networks does it for free, and its report is then ready sooner."""
+    that waits on its networks does it for free, and its report is then ready sooner. Not a daemon:
+    a process that ends early (a job stopped, interrupted) waits for it rather than exiting while the
+    thread is inside matplotlib's C++ code, which aborts the process."""
     if not _warming:
-        _warming.append(threading.Thread(target=_warm_up_plots, name="report-warm-up", daemon=True))
+        _warming.append(threading.Thread(target=_warm_up_plots, name="report-warm-up", daemon=False))
         _warming[0].start()
 
 
@@ -53,8 +55,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     config = config or ReportsConfig()
     plots = _plots()
     out = Path(out_dir)
-    table = read_scalars(out / FRAMES_PARQUET)
-    summary = summarise(table)
+    frames = out / FRAMES_PARQUET
+    summary = summarise(scalar_batches(frames))
     run_path = out / RUN_JSON
     run = read_run_json(run_path) if run_path.exists() else None
 
@@ -75,7 +77,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     samples: list[Picture] = []
     note = ""
     mcap_path = out / ANNOTATED_MCAP
-    choices = choose_samples(table, config.sample_frames, config.worst_frames)
+    choices = choose_samples(lambda columns: scalar_batches(frames, columns), config.sample_frames,
+                             config.worst_frames)  # fmt: skip
     if not mcap_path.exists():
         note = f"{ANNOTATED_MCAP} was not found, so no sample frames are shown."
     elif not choices:

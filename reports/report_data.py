@@ -1,7 +1,10 @@
-"""The numbers of the drive report, computed from ``frames.parquet``'s scalar columns alone (pure)."""
+"""The numbers of the drive report, computed from ``frames.parquet``'s scalar columns alone (pure),
+one batch of rows at a time: a drive of 100,000 frames is summarised in the memory of a short one."""
 
 from __future__ import annotations
 
+import heapq
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -10,10 +13,13 @@ import pyarrow as pa
 
 from ingest.frame import FrameInfo
 from reports.records import STAGES
-from reports.row import INFO_COLUMNS, info_from_row
+from reports.row import IDENTITY_COLUMNS, info_from_row
+from reports.streaming_stats import Envelope, Times
 
 #: The lane-count classes of the histogram (the paper's Fig. 14).
 LANE_CLASSES: tuple[str, ...] = ("0", "1", "2", "3", ">3")
+#: Points of a per-frame plot: a longer series is drawn as the min/max envelope of bins of frames.
+MAX_SERIES_POINTS = 2000
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,11 +41,29 @@ class StageTime:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class TopicSeries:
-    """One topic's per-frame counts over the drive, NaN where the frame failed."""
+    """One topic's per-frame counts over the drive, as bins of ``bin_frames`` frames (one frame each on a
+    drive short enough, ``streaming_stats.Envelope``): each bin's lowest and highest count, NaN where
+    every frame of the bin failed, and how many of its frames failed."""
 
     topic: str
-    enet_regions: np.ndarray
-    lanenet_lanes: np.ndarray
+    frames: int
+    bin_frames: int
+    starts: np.ndarray
+    enet_low: np.ndarray
+    enet_high: np.ndarray
+    lanes_low: np.ndarray
+    lanes_high: np.ndarray
+    failed: np.ndarray
+
+    @property
+    def enet_regions(self) -> np.ndarray:
+        """ENet regions per bin: per frame (NaN where it failed) while a bin is a frame, else the most."""
+        return self.enet_high
+
+    @property
+    def lanenet_lanes(self) -> np.ndarray:
+        """LaneNet lanes per bin, as ``enet_regions``."""
+        return self.lanes_high
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -60,15 +84,17 @@ class DriveSummary:
     series: tuple[TopicSeries, ...]
     topics: tuple[str, ...]
     sources: tuple[str, ...]
+    #: Mean over the processed frames of their mean confidence (None when none was processed).
+    confidence_mean: float | None = None
 
     @property
     def frames_failed(self) -> int:
         return self.frames_read - self.frames_ok
 
 
-def _col(table: pa.Table, name: str) -> np.ndarray:
+def _col(batch: pa.RecordBatch | pa.Table, name: str) -> np.ndarray:
     """A column as a float numpy array (null -> NaN) or object array for strings."""
-    column = table.column(name)
+    column = batch.column(name)
     if pa.types.is_string(column.type) or pa.types.is_large_string(column.type):
         return np.asarray(column.to_pylist(), dtype=object)
     return np.asarray(column.to_numpy(zero_copy_only=False), dtype=np.float64)
@@ -78,71 +104,102 @@ def lane_class(lanes: int) -> str:
     return str(lanes) if lanes <= 3 else ">3"
 
 
-def _stage_times(table: pa.Table, rows: np.ndarray) -> tuple[StageTime, ...]:
-    """Each stage's times over the ``rows`` chosen (a bool mask), where it ran."""
-    times = []
-    for stage in STAGES:
-        values = _col(table, f"t_{stage}_ms")[rows]
-        values = values[np.isfinite(values)]
-        if values.size:
-            times.append(
-                StageTime(
-                    stage=stage,
-                    frames=int(values.size),
-                    mean_ms=float(values.mean()),
-                    median_ms=float(np.median(values)),
-                    p95_ms=float(np.percentile(values, 95)),
-                    total_s=float(values.sum() / 1000.0),
-                )
+def _stage_times(times: dict[str, Times]) -> tuple[StageTime, ...]:
+    return tuple(
+        StageTime(
+            stage=stage, frames=t.count, mean_ms=t.mean_ms, median_ms=t.percentile(50),
+            p95_ms=t.percentile(95), total_s=t.total_ms / 1000.0,
+        )
+        for stage, t in times.items()
+        if t.count
+    )  # fmt: skip
+
+
+class _Summing:
+    """``summarise``'s running totals, fed one batch of rows at a time."""
+
+    def __init__(self, max_points: int) -> None:
+        self.max_points = max_points
+        self.rows = self.ok = self.warm = self.with_map = self.over = 0
+        self.confidence_sum = 0.0
+        self.failures: dict[str, list] = {}  # status: [count, first error]
+        self.lane_counts = dict.fromkeys(LANE_CLASSES, 0)
+        self.steady = {stage: Times() for stage in STAGES}
+        self.warmup = {stage: Times() for stage in STAGES}
+        self.topics: dict[str, tuple[Envelope, Envelope]] = {}
+        self.sources: dict[str, None] = {}
+
+    def add(self, batch: pa.RecordBatch) -> None:
+        status = _col(batch, "status")
+        ok = status == "ok"
+        self.rows += batch.num_rows
+        self.ok += int(ok.sum())
+        for kind, error in zip(status[~ok], _col(batch, "error")[~ok], strict=True):
+            entry = self.failures.setdefault(str(kind), [0, ""])
+            entry[0] += 1
+            entry[1] = entry[1] or str(error or "")
+        self.with_map += int(np.nansum(_col(batch, "has_map")[ok]))
+        self.over += int(np.nansum(_col(batch, "over_lane_limit")[ok]))
+        means = _col(batch, "confidence_mean")[ok]
+        self.confidence_sum += float(np.nansum(means))
+        lanes = _col(batch, "lanenet_lanes")[ok]
+        for value in lanes[np.isfinite(lanes)].astype(int):
+            self.lane_counts[lane_class(int(value))] += 1
+        warm = _col(batch, "warm_up") > 0
+        self.warm += int(warm.sum())
+        for stage in STAGES:
+            values = _col(batch, f"t_{stage}_ms")
+            self.steady[stage].extend(values[~warm])
+            self.warmup[stage].extend(values[warm])
+        topics = _col(batch, "topic")
+        enet = np.where(ok, _col(batch, "enet_regions"), np.nan)
+        lanenet = np.where(ok, _col(batch, "lanenet_lanes"), np.nan)
+        for topic in dict.fromkeys(topics.tolist()):
+            mine = topics == topic
+            if topic not in self.topics:
+                self.topics[topic] = (Envelope(self.max_points), Envelope(self.max_points))
+            self.topics[topic][0].extend(enet[mine])
+            self.topics[topic][1].extend(lanenet[mine])
+        self.sources.update(dict.fromkeys(_col(batch, "source").tolist()))
+
+    def summary(self) -> DriveSummary:
+        n_ok = self.ok
+        failures = sorted(self.failures.items(), key=lambda kv: (-kv[1][0], kv[0]))
+        series = tuple(
+            TopicSeries(
+                topic=t, frames=e.frames, bin_frames=e.bin_frames, starts=e.starts, enet_low=e.low,
+                enet_high=e.high, lanes_low=lane.low, lanes_high=lane.high, failed=e.missing,
             )
-    return tuple(times)
+            for t, (e, lane) in self.topics.items()
+        )  # fmt: skip
+        return DriveSummary(
+            frames_read=self.rows,
+            frames_ok=n_ok,
+            failures=tuple(Failure(kind, count, example) for kind, (count, example) in failures),
+            share_with_map=self.with_map / n_ok if n_ok else None,
+            share_over_lane_limit=self.over / n_ok if n_ok else None,
+            lane_counts=dict(self.lane_counts),
+            lane_shares={k: (v / n_ok if n_ok else 0.0) for k, v in self.lane_counts.items()},
+            stage_times=_stage_times(self.steady),
+            warmup_times=_stage_times(self.warmup),
+            warmup_frames=self.warm,
+            series=series,
+            topics=tuple(self.topics),
+            sources=tuple(self.sources),
+            confidence_mean=self.confidence_sum / n_ok if n_ok else None,
+        )
 
 
-def summarise(table: pa.Table) -> DriveSummary:
-    """Counts, shares, timings and per-topic series of a ``frames.parquet`` scalar table."""
-    status = _col(table, "status")
-    ok = status == "ok"
-    n_ok = int(ok.sum())
-    errors = _col(table, "error")
-    failures: list[Failure] = []
-    kinds, counts = np.unique(status[~ok].astype(str), return_counts=True) if (~ok).any() else ((), ())
-    for kind, count in sorted(zip(kinds, counts, strict=True), key=lambda kc: (-kc[1], kc[0])):
-        example = next((e for s, e in zip(status, errors, strict=True) if s == kind and e), "")
-        failures.append(Failure(str(kind), int(count), str(example)))
-
-    has_map = _col(table, "has_map")[ok]
-    over = _col(table, "over_lane_limit")[ok]
-    lanes = _col(table, "lanenet_lanes")[ok]
-    lane_counts = dict.fromkeys(LANE_CLASSES, 0)
-    for value in lanes[np.isfinite(lanes)].astype(int):
-        lane_counts[lane_class(int(value))] += 1
-    lane_shares = {k: (v / n_ok if n_ok else 0.0) for k, v in lane_counts.items()}
-
-    warm = _col(table, "warm_up") > 0
-
-    topics_col = _col(table, "topic")
-    topics = tuple(dict.fromkeys(topics_col.tolist()))
-    enet = np.where(ok, _col(table, "enet_regions"), np.nan)
-    lanenet = np.where(ok, _col(table, "lanenet_lanes"), np.nan)
-    series = tuple(
-        TopicSeries(topic=t, enet_regions=enet[topics_col == t], lanenet_lanes=lanenet[topics_col == t])
-        for t in topics
-    )
-    return DriveSummary(
-        frames_read=int(table.num_rows),
-        frames_ok=n_ok,
-        failures=tuple(failures),
-        share_with_map=float(np.nansum(has_map) / n_ok) if n_ok else None,
-        share_over_lane_limit=float(np.nansum(over) / n_ok) if n_ok else None,
-        lane_counts=lane_counts,
-        lane_shares=lane_shares,
-        stage_times=_stage_times(table, ~warm),
-        warmup_times=_stage_times(table, warm),
-        warmup_frames=int(warm.sum()),
-        series=series,
-        topics=topics,
-        sources=tuple(dict.fromkeys(_col(table, "source").tolist())),
-    )
+def summarise(
+    rows: pa.Table | Iterable[pa.RecordBatch], max_points: int = MAX_SERIES_POINTS
+) -> DriveSummary:
+    """Counts, shares, timings and per-topic series of ``frames.parquet``'s scalar columns: a table, or
+    its batches of rows one at a time (``reports.parquet_reader.scalar_batches``), in memory that does
+    not grow with the drive."""
+    summing = _Summing(max_points)
+    for batch in rows.to_batches() if isinstance(rows, pa.Table) else rows:
+        summing.add(batch)
+    return summing.summary()
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,41 +221,78 @@ def _caption(row: dict[str, Any]) -> str:
     )
 
 
-def _spread(candidates: list[int], k: int) -> list[int]:
-    """Up to ``k`` of ``candidates`` spread evenly over the list (first and last included)."""
-    if k <= 0 or not candidates:
+def _spread(count: int, k: int) -> list[int]:
+    """Up to ``k`` positions of ``count`` candidates, spread evenly over them (first and last included)."""
+    if k <= 0 or count <= 0:
         return []
-    if len(candidates) <= k:
-        return list(candidates)
-    picks = np.linspace(0, len(candidates) - 1, k).round().astype(int)
-    return [candidates[i] for i in dict.fromkeys(picks.tolist())]
+    if count <= k:
+        return list(range(count))
+    return list(dict.fromkeys(np.linspace(0, count - 1, k).round().astype(int).tolist()))
 
 
-def choose_samples(table: pa.Table, total: int, worst: int) -> list[SampleChoice]:
+_CHOICE_COLUMNS = ("status", "has_map", "over_lane_limit", "lanenet_lanes")
+_CAPTION_COLUMNS = ("lanenet_lanes", "lanenet_lines", "enet_regions", "confidence_mean", "has_map")
+
+
+def choose_samples(
+    rows: pa.Table | Callable[[Sequence[str]], Iterable[pa.RecordBatch]], total: int, worst: int
+) -> list[SampleChoice]:
     """The worst frames (over the lane limit first, then without a map), then typical ones spread over the
-    drive, ``total`` in all; only processed frames, since failed ones have no overlays."""
-    names = [
-        *INFO_COLUMNS.values(), "has_map", "over_lane_limit", "lanenet_lanes", "lanenet_lines",
-        "enet_regions", "confidence_mean",
-    ]  # fmt: skip
-    rows = table.select(names).to_pylist()
-    ok_rows = [i for i, r in enumerate(rows) if r["status"] == "ok"]
-    over = [i for i in ok_rows if rows[i]["over_lane_limit"]]
-    over.sort(key=lambda i: -(rows[i]["lanenet_lanes"] or 0))
-    over_set = set(over)
-    no_map = [i for i in ok_rows if not rows[i]["has_map"] and i not in over_set]
+    drive, ``total`` in all; only processed frames, since failed ones have no overlays.
+
+    ``rows`` is a table of the scalar columns, or what gives the batches of rows of the columns named
+    (``reports.parquet_reader.scalar_batches``): two passes over them, the first counting, the second
+    picking, so that the memory used does not grow with the drive."""
+    if isinstance(rows, pa.Table):
+        table = rows
+        rows = lambda columns: table.select(list(columns)).to_batches()  # noqa: E731
+    # pass 1: the processed frames, those without a map, and those over the lane limit (most lanes first)
+    n_ok = n_no_map = 0
+    over: list[tuple[int, int]] = []  # (-lanes, row) of the ``worst`` frames most over the limit
+    n_over_all = 0
+    start = 0
+    for batch in rows(_CHOICE_COLUMNS):
+        ok = _col(batch, "status") == "ok"
+        has_map = _col(batch, "has_map") > 0
+        is_over = (_col(batch, "over_lane_limit") > 0) & ok
+        lanes = np.nan_to_num(_col(batch, "lanenet_lanes"))
+        n_ok += int(ok.sum())
+        n_no_map += int((ok & ~has_map & ~is_over).sum())
+        n_over_all += int(is_over.sum())
+        over = heapq.nsmallest(
+            worst, [*over, *((-int(lanes[i]), start + int(i)) for i in np.flatnonzero(is_over))]
+        )
+        start += batch.num_rows
     # Half the worst slots (rounded up) for frames over the lane limit, the rest for frames without a
     # map; a group with too few frames leaves its slots to the other.
-    n_over = min(len(over), max(worst - len(no_map), (worst + 1) // 2))
-    chosen: dict[int, str] = dict.fromkeys(over[:n_over], "over lane limit")
-    for i in _spread(no_map, worst - n_over):
-        chosen[i] = "no map"
-    typical = [i for i in ok_rows if i not in chosen]
-    for i in _spread(typical, total - len(chosen)):
-        chosen[i] = "typical"
+    n_over = min(n_over_all, max(worst - n_no_map, (worst + 1) // 2))
+    chosen: dict[int, str] = {row: "over lane limit" for _, row in over[:n_over]}
+    no_map_picks = set(_spread(n_no_map, worst - n_over))
+    n_typical = n_ok - n_over - len(no_map_picks)
+    typical_picks = set(_spread(n_typical, total - n_over - len(no_map_picks)))
+    # pass 2: the frames at the positions picked, and their rows
+    picked: dict[int, dict[str, Any]] = {}
+    start = no_map_seen = typical_seen = 0
+    for batch in rows((*IDENTITY_COLUMNS, *_CAPTION_COLUMNS, "over_lane_limit")):
+        status, has_map = _col(batch, "status"), _col(batch, "has_map") > 0
+        is_over = _col(batch, "over_lane_limit") > 0
+        for i in np.flatnonzero(status == "ok"):
+            row = start + int(i)
+            if row not in chosen:
+                if not has_map[i] and not is_over[i]:
+                    no_map_seen += 1
+                    if no_map_seen - 1 in no_map_picks:
+                        chosen[row] = "no map"
+                if row not in chosen:
+                    typical_seen += 1
+                    if typical_seen - 1 in typical_picks:
+                        chosen[row] = "typical"
+            if row in chosen:
+                picked[row] = batch.slice(int(i), 1).to_pylist()[0]
+        start += batch.num_rows
     rank = {"over lane limit": 0, "no map": 1, "typical": 2}
     worst_first = sorted(chosen, key=lambda i: (rank[chosen[i]], i))
     return [
-        SampleChoice(row=i, frame=info_from_row(rows[i]), reason=chosen[i], caption=_caption(rows[i]))
+        SampleChoice(row=i, frame=info_from_row(picked[i]), reason=chosen[i], caption=_caption(picked[i]))
         for i in worst_first
     ]

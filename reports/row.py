@@ -7,6 +7,7 @@ Shared by the Parquet writer (all columns), its reader, the report and the MCAP 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,20 +16,31 @@ import numpy as np
 from ingest.frame import FRAME_INFO_FIELDS, FrameInfo
 from reports.image_codec import confidence_to_u8, encode_png, mask_to_u8
 from reports.records import STAGES, FrameRecord
+from reports.text import display_text, raw_bytes
 
 #: The column of each ``FrameInfo`` field: the same name, but ``index`` is ``frame_index`` in a table.
 INFO_COLUMNS: dict[str, str] = {n: "frame_index" if n == "index" else n for n in FRAME_INFO_FIELDS}
+#: The columns ``info_from_row`` reads: the ``FrameInfo`` ones and the source's exact bytes.
+IDENTITY_COLUMNS: tuple[str, ...] = (*INFO_COLUMNS.values(), "source_bytes")
 
 
 def info_row(info: FrameInfo) -> dict[str, Any]:
-    """A frame's identity and status as columns (numpy scalars as plain Python values)."""
+    """A frame's identity and status as columns (numpy scalars as plain Python values), its texts as
+    valid Unicode and its source's exact bytes in ``source_bytes`` when they are not UTF-8."""
     values = {column: getattr(info, name) for name, column in INFO_COLUMNS.items()}
-    return {k: v.item() if isinstance(v, np.generic) else v for k, v in values.items()}
+    row = {k: v.item() if isinstance(v, np.generic) else v for k, v in values.items()}
+    row = {k: display_text(v) if isinstance(v, str) else v for k, v in row.items()}
+    row["source_bytes"] = raw_bytes(info.source)
+    return row
 
 
 def info_from_row(row: Mapping[str, Any]) -> FrameInfo:
-    """The ``FrameInfo`` of a row read back (a dict holding at least the identity columns)."""
-    return FrameInfo(**{name: row[column] for name, column in INFO_COLUMNS.items()})
+    """The ``FrameInfo`` of a row read back (a dict holding at least the identity columns); a source
+    given as bytes (``source_bytes``) comes back as the path it was."""
+    info = {name: row[column] for name, column in INFO_COLUMNS.items()}
+    if row.get("source_bytes") is not None:
+        info["source"] = os.fsdecode(row["source_bytes"])
+    return FrameInfo(**info)
 
 
 def scalar_row(rec: FrameRecord) -> dict[str, Any]:

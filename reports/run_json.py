@@ -34,6 +34,7 @@ import numpy as np
 
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
+from reports.text import display_values
 
 RUN_SCHEMA_VERSION = "1"
 
@@ -117,7 +118,7 @@ def write_run_json(path: Path | str, info: Mapping[str, Any]) -> Path:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(json_safe(info), indent=2, allow_nan=False)
+        text = json.dumps(display_values(json_safe(info)), indent=2, allow_nan=False, ensure_ascii=False)
         return write_bytes_durably(path, (text + "\n").encode("utf-8"))
     except OSError as exc:
         raise ReportsError(f"cannot write {path}: {exc.strerror or exc}") from exc

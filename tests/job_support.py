@@ -61,6 +61,44 @@ def run_cli(*args: Any, timeout: float = 300) -> subprocess.CompletedProcess:
     )
 
 
+#: ``run_batch.main`` with the command line's arguments, after making call ``n`` of one function run an
+#: action first (a SIGKILL, an input renamed...): for moments too short to hit from outside.
+_ON_CALL = """
+import functools, importlib, os, signal, sys
+sys.path.insert(0, {root!r})
+owner = importlib.import_module({module!r})
+for part in {owners!r}:
+    owner = getattr(owner, part)
+original, calls = getattr(owner, {name!r}), [0]
+@functools.wraps(original)
+def hooked(*args, **kwargs):
+    calls[0] += 1
+    if calls[0] == {n}:
+        {action}
+    return original(*args, **kwargs)
+setattr(owner, {name!r}, hooked)
+import run_batch
+sys.exit(run_batch.main(sys.argv[1:]))
+"""
+
+
+def on_call_driver(target: str, n: int, action: str) -> str:
+    """Python source for ``python -c``: run_batch, with the one-line statement ``action`` run on call
+    ``n`` of ``target`` (``"package.module:Class.method"`` or ``"package.module:function"``)."""
+    module, path = target.split(":")
+    *owners, name = path.split(".")
+    return _ON_CALL.format(root=str(ROOT), module=module, owners=owners, name=name, n=n, action=action)
+
+
+def landed_units(out_dir: Path) -> int:
+    """How many units of work ``out_dir/progress.json`` lists as landed (0 before it exists)."""
+    try:
+        done = json.loads((out_dir / "progress.json").read_text())["done"]
+    except (OSError, ValueError, KeyError):
+        return 0
+    return sum(end - first for first, end in done)
+
+
 def one_sentence(stderr: str) -> str:
     """The single error line of a failed run (asserting there is exactly one, and no traceback)."""
     assert "Traceback" not in stderr, stderr

@@ -24,7 +24,8 @@ from job import JobConfig, run_job
 from job.fleet import FleetConfig, FleetError, run_fleet
 from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
 from tests.externals import run_chromium
-from tests.job_support import ROOT, assert_same_outputs, job_outputs, small_checkpoints
+from tests.job_support import ROOT, assert_same_outputs, job_outputs, landed_units, small_checkpoints
+from tests.peak_memory import peak_rss_kb
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 GOOD = ("campus", "harbour", "roundabout")
@@ -151,8 +152,7 @@ def test_the_client_killed_then_resumed_redoes_only_what_had_not_landed(fleet, t
         time.sleep(0.02)
     first.send_signal(signal.SIGKILL)
     first.wait(timeout=30)
-    landed = {d: len(json.loads((out / d / "progress.json").read_text())["units"]) for d in GOOD
-              if (out / d / "progress.json").exists()}  # fmt: skip
+    landed = {d: landed_units(out / d) for d in GOOD if (out / d / "progress.json").exists()}
     assert sum(landed.values()) >= 1
     second = _fleet_cli(drives, out, job, "--resume")
     _, err = second.communicate(timeout=300)
@@ -182,7 +182,6 @@ def test_a_scheduler_that_does_not_answer_is_one_sentence(fleet, tmp_path):
 
 
 def test_a_workers_memory_does_not_grow_with_the_units_it_has_done(fleet, shared, tmp_path):
-    import resource
 
     from distributed import Client, LocalCluster
 
@@ -200,7 +199,7 @@ def test_a_workers_memory_does_not_grow_with_the_units_it_has_done(fleet, shared
             config = FleetConfig(drives=tmp_path / name, out_dir=tmp_path / f"out_{name}", job=job,
                                  scheduler=cluster.scheduler_address, threads_per_worker=1)  # fmt: skip
             run_fleet(config)
-            (peak,) = client.run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss).values()
+            (peak,) = client.run(peak_rss_kb).values()
             peaks[name] = peak
     # 12 units, then 60 more on the same worker process: its peak stays (the allocator's slack aside)
     assert peaks["long"] - peaks["short"] < 24 * 1024, peaks

@@ -8,7 +8,6 @@ at each stage (a part, progress.json, the merge, the report) fail with ``ENOSPC`
 from __future__ import annotations
 
 import errno
-import json
 import os
 import subprocess
 from dataclasses import replace
@@ -20,7 +19,7 @@ import run_batch
 from inference.config import InferenceConfig
 from job import JobConfig, JobStopped, run_job
 from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
-from tests.job_support import assert_same_outputs, job_outputs, one_sentence, small_checkpoints
+from tests.job_support import assert_same_outputs, job_outputs, landed_units, one_sentence, small_checkpoints
 
 UNIT_FRAMES = 3
 
@@ -72,7 +71,7 @@ def test_a_small_file_system_fills_up_then_the_job_resumes(drive, tmp_path, caps
         line = one_sentence(capsys.readouterr().err)
         assert f"the disk holding {out} is full" in line and "rerun with --resume" in line
         assert not list(out.rglob("*.partial")) and not list(out.rglob("*.tmp"))  # the room is given back
-        landed = len(json.loads((out / "progress.json").read_text())["units"])
+        landed = landed_units(out)
         assert 0 < landed < 6  # it stopped mid-run, with what landed kept
         assert run_batch.main([*argv, "--resume"]) == run_batch.EXIT_STOPPED  # still no room: same sentence
         assert f"the disk holding {out} is full" in one_sentence(capsys.readouterr().err)
@@ -108,8 +107,8 @@ def _where(stage: str):
     return {
         # a unit's MCAP part, in the middle of its second unit (writer thread)
         "part": (reports.mcap_writer.McapAnnotatedWriter, "write_message", 30),
-        # progress.json after the third unit landed
-        "progress": (job.manifest, "write_bytes_durably", 4),
+        # progress.json after the third unit landed (at the start, then per unit its record and itself)
+        "progress": (job.manifest, "write_bytes_durably", 7),
         # the Parquet merge (it writes the rows as one row group)
         "merge": (reports.parquet_writer.ParquetFramesWriter, "write_table", 1),
         # the report's plots

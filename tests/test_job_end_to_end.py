@@ -232,8 +232,8 @@ def test_the_finished_job_is_marked_complete_and_leaves_no_parts(job):
     result, config = job
     progress = json.loads((config.out_dir / "progress.json").read_text())
     assert progress["complete"] is True
-    assert len(progress["units"]) == progress["units_total"] == result.units == 2  # one unit per topic
-    assert sum(u["rows"] for u in progress["units"]) == result.total
+    assert progress["done"] == [[0, progress["units_total"]]] and result.units == 2  # one unit per topic
+    assert progress["units_total"] == 2 and progress["totals"]["rows"] == result.total
     assert not (config.out_dir / ".parts").exists() and not list(config.out_dir.glob("*.partial"))
     info = json.loads((config.out_dir / "run.json").read_text())
     assert [s["outcome"] for s in info["sessions"]] == ["complete"]

@@ -37,31 +37,20 @@ from tests.bagmaker import (
     tusimple_clip,
     write_ros1_bag,
 )
-from tests.job_support import ROOT, assert_same_outputs, job_outputs, run_cli, small_checkpoints
+from tests.job_support import (
+    ROOT,
+    assert_same_outputs,
+    job_outputs,
+    landed_units,
+    on_call_driver,
+    run_cli,
+    small_checkpoints,
+)
 
 RAW, JPEG = "/front/image_raw", "/front/image/compressed"
 UNIT_FRAMES = 2
 LANENET = "lanenet_tusimple.pth"
 UNITS = 6  # 7 raw messages in 4 units, 3 JPEG ones in 2
-#: A driver that makes the job SIGKILL itself on the Nth call of ``module:owner.name``, then runs
-#: run_batch.main with the command line arguments.
-KILL_ON_CALL = """
-import functools, importlib, os, signal, sys
-sys.path.insert(0, {root!r})
-owner = importlib.import_module({module!r})
-for part in {owners!r}:
-    owner = getattr(owner, part)
-original, calls = getattr(owner, {name!r}), [0]
-@functools.wraps(original)
-def killing(*args, **kwargs):
-    calls[0] += 1
-    if calls[0] == {n}:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return original(*args, **kwargs)
-setattr(owner, {name!r}, killing)
-import run_batch
-sys.exit(run_batch.main(sys.argv[1:]))
-"""
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +92,7 @@ def reference(job_args, tmp_path_factory):
 
 
 def _units_done(out: Path) -> int:
-    try:
-        return len(json.loads((out / "progress.json").read_text())["units"])
-    except (OSError, ValueError, KeyError):
-        return 0
+    return landed_units(out)
 
 
 def _partials(out: Path) -> list[str]:
@@ -134,9 +120,7 @@ def _kill_when(proc: subprocess.Popen, ready: Callable[[], bool], delay_s: float
 
 def _killer(target: str, n: int) -> str:
     """A driver that dies on call ``n`` of ``target`` ("package.module:Class.method" or "...:function")."""
-    module, path = target.split(":")
-    *owners, name = path.split(".")
-    return KILL_ON_CALL.format(root=str(ROOT), module=module, owners=owners, name=name, n=n)
+    return on_call_driver(target, n, "os.kill(os.getpid(), signal.SIGKILL)")
 
 
 def _run_to_its_own_kill(args: list[str], driver: str) -> None:
@@ -206,8 +190,8 @@ def test_killed_saving_progress_during_the_merge_and_while_removing_the_parts(jo
     out = tmp_path / "out"
     args = job_args(out)
     # as progress.json is about to be replaced after the second unit, its new version written aside
-    # (renames: progress.json at the start, then per unit its two parts and progress.json)
-    _run_to_its_own_kill(args, _killer("reports.durable:replace_durably", 7))
+    # (renames: progress.json at the start, then per unit its two parts, its record and progress.json)
+    _run_to_its_own_kill(args, _killer("reports.durable:replace_durably", 9))
     assert _units_done(out) == 1 and list(out.glob(".progress.json.*.tmp"))
     assert len(list((out / ".parts").glob("*.mcap"))) == 2  # the second unit landed, but is not listed
 

@@ -67,6 +67,14 @@ def enet_run(shared: Path, tmp_path_factory: pytest.TempPathFactory) -> TrainRes
 
 
 @pytest.fixture(scope="module")
+def enet_run_40(shared: Path, tmp_path_factory: pytest.TempPathFactory) -> TrainResult:
+    """40 steps, for what the trained network finds: after 20, the road it finds swings with the last
+    bit of OpenCV's resampling (91 % of it with OpenCV 5.0, 26 % with 5.1 on the same seed); after 40
+    it is 91-95 % with OpenCV 4.14, 5.0 and 5.1 alike."""
+    return train(_enet_config(shared, tmp_path_factory.mktemp("enet40"), steps=40))
+
+
+@pytest.fixture(scope="module")
 def lanenet_run(shared: Path, tmp_path_factory: pytest.TempPathFactory) -> TrainResult:
     """20 steps on one TuSimple training frame (its label file cut to one line)."""
     source = TusimpleSource(shared / "frames" / "tusimple" / "train_examples", thickness_720=12.0)
@@ -89,8 +97,9 @@ def test_lanenet_losses_fall_on_a_tusimple_frame(lanenet_run: TrainResult) -> No
 
 
 def test_trained_checkpoints_load_and_run_in_the_runner(
-    enet_run: TrainResult, lanenet_run: TrainResult, shared: Path
+    enet_run_40: TrainResult, lanenet_run: TrainResult, shared: Path
 ) -> None:
+    enet_run = enet_run_40
     enet = load_model(enet_run.checkpoint, arch="enet")
     lane = load_model(lanenet_run.checkpoint, arch="lanenet")
     assert enet.meta.source_format == "roadconf/v1" and enet.meta.num_classes == 19
@@ -111,7 +120,7 @@ def test_trained_checkpoints_load_and_run_in_the_runner(
     (out,) = runner.run([image])
     assert out.enet_trainids.shape == (64, 128) and out.lanenet_binary.shape == (64, 128)
     assert out.lanenet_embedding.shape == (4, 64, 128)
-    # 20 steps on this very frame: most of its road is found
+    # 40 steps on this very frame: most of its road is found
     truth = CityscapesSource(shared / "frames" / "cityscapes", "val").load(0, (128, 64))[1] == 0
     assert (out.enet_road & truth).sum() > 0.5 * truth.sum()
 

@@ -245,6 +245,9 @@ def train(config: TrainConfig, source: Source | None = None, *, stop_at: int | N
             batch_size=None,
             sampler=range(run.step, max(run.step, end)),
             num_workers=config.workers,
+            # spawned, never forked: a fork of a process whose OpenVINO, OpenMP or Arrow threads run
+            # may crash or deadlock in the child (a forked worker took the test process down with it)
+            multiprocessing_context="spawn" if config.workers else None,
             generator=torch.Generator().manual_seed(config.seed),  # never the global generator
         )
         run.model.train()
