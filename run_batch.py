@@ -77,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="lane mean shift: our vectorised one or scikit-learn's reference (default: fast)")
     add("--fusion-rule", default="solidity", choices=["solidity", "uniform"],
         help="weight of a region: its solidity / N (the paper) or 1 / N (the older method)")
+    add("--lane-method", default="robust", choices=["robust", "paper"],
+        help="how lane lines become lanes: robust (a cluster holding two lines split, every line fitted "
+        "x(y), lanes that follow both curves and never cross, the ego lane marked; default) or paper "
+        "(the paper's exactly: lines by centroid, four-corner polygons)")
     add("--max-lanes", type=int, default=3, metavar="N",
         help="flag frames where LaneNet finds more lanes than the road can have (default: 3)")
     add("--rerun-fusion", type=Path, metavar="FROM_DIR",
@@ -172,7 +176,7 @@ def _main(argv: list[str] | None) -> int:
                 batch_size=args.batch_size,
                 clustering=args.clustering,
             ),
-            postproc=PostprocConfig(max_lanes=args.max_lanes),
+            postproc=PostprocConfig(max_lanes=args.max_lanes, lane_method=args.lane_method),
             fusion=FusionConfig(rule=args.fusion_rule),
             progress="quiet" if args.quiet else "auto",
             unit_frames=args.unit_frames,

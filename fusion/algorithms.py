@@ -17,8 +17,10 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
+from postproc.lane_fit import LineFit
 from postproc.pipeline import enet_regions, lanenet_lanes
 from postproc.region import Region
+from postproc.robust_lanes import fit_strip
 
 ENET = "enet"
 LANENET = "lanenet"
@@ -30,13 +32,17 @@ class Detection:
 
     ``regions``: its road regions in the order it ranks them; ``shape``: (H, W) of the resolution it
     worked at (of every region mask, outline and line); ``lines``: point strips (K, 2) of (x, y) it
-    drew the regions from (LaneNet's lane lines, left to right), for drawing; ``over_limit``: it found
-    more than is plausible (LaneNet: more lanes than the road can have).
+    drew the regions from (LaneNet's lane lines, left to right), for drawing; ``line_fits``: those
+    lines as curves x(y), where it fits them; ``ego``: the index of the region the vehicle is in, when
+    it knows; ``over_limit``: it found more than is plausible (LaneNet: more lanes than the road can
+    have).
     """
 
     regions: list[Region]
     shape: tuple[int, int]
     lines: list[np.ndarray] = field(default_factory=list)
+    line_fits: list[LineFit] = field(default_factory=list)
+    ego: int | None = None
     over_limit: bool = False
 
 
@@ -70,7 +76,9 @@ class EnetRoad:
 
 @dataclass(frozen=True, slots=True)
 class LanenetLanes:
-    """LaneNet's road representation: the lane polygons between its sorted lines, left to right."""
+    """LaneNet's road representation: the lane polygons between its sorted lines, left to right (the
+    lines drawn as their pixels' row means by the paper's method, as their fitted curves by the
+    robust one)."""
 
     config: PostprocConfig = DEFAULT_POSTPROC
     name: str = LANENET
@@ -79,10 +87,16 @@ class LanenetLanes:
     def detect(self, inputs: Mapping[str, Any]) -> Detection:
         lanes = lanenet_lanes(inputs["lanenet_instances"], self.config)
         regions = lanes.regions(self.name)
+        if self.config.lane_method == "paper":
+            strips = [line.row_strip() for line in lanes.lines]
+        else:
+            strips = [fit_strip(fit) for fit in lanes.fits]
         return Detection(
             regions,
             lanes.instances.shape[:2],
-            [line.row_strip() for line in lanes.lines],
+            strips,
+            line_fits=lanes.fits,
+            ego=lanes.ego,
             over_limit=len(regions) > self.config.max_lanes,
         )
 

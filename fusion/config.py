@@ -23,11 +23,17 @@ class FusionConfig:
       scale is then the same in every frame: when LaneNet finds no lane (the paper's roundabouts) the
       map rests on ENet alone and its maximum is s/2 <= 0.5, i.e. "one of two algorithms says road".
       With ``False``, N counts only algorithms that returned a region, and an ENet-only map reaches s.
+    - ``temporal_alpha = 0.5``: the temporal map's weight of the current frame,
+      C_T(t) = α·C_M(t) + (1 − α)·C_T(t−1) (``fusion.temporal``); 1 makes C_T = C_M.
+    - ``temporal_reset_periods = 3.0``: a gap in time of more than this many frame periods restarts
+      the temporal map.
     """
 
     rule: str = "solidity"
     output_size: tuple[int, int] = (512, 256)
     count_empty: bool = True
+    temporal_alpha: float = 0.5
+    temporal_reset_periods: float = 3.0
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -35,6 +41,12 @@ class FusionConfig:
         if len(self.output_size) != 2 or min(self.output_size) <= 0:
             raise FusionConfigError(
                 f"output_size must be a positive (width, height), got {self.output_size}."
+            )
+        if not 0.0 < self.temporal_alpha <= 1.0:
+            raise FusionConfigError(f"temporal_alpha must be in (0, 1], got {self.temporal_alpha}.")
+        if not self.temporal_reset_periods >= 1.0:  # also NaN
+            raise FusionConfigError(
+                f"temporal_reset_periods must be at least 1, got {self.temporal_reset_periods}."
             )
 
 

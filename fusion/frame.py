@@ -20,6 +20,7 @@ from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.errors import FusionInputError
 from fusion.stats import FrameStats
 from postproc.errors import PostprocError
+from postproc.lane_fit import LineFit
 
 #: Per algorithm, in the order they ran: a list of (K, 2) float32 (x, y) point arrays.
 Geometry = dict[str, list[np.ndarray]]
@@ -32,7 +33,9 @@ class FusedFrame:
     ``outlines``: each algorithm's region outlines, in the order of its regions; ``lines``: the lines
     each drew its regions from (LaneNet's lane lines, left to right). Both are in pixels of
     ``confidence``; ``geometry_at(width, height)`` gives them in the camera image's pixels, for drawing.
-    ``timings_ms`` holds the milliseconds spent in ``"postproc"`` (the algorithms) and ``"fusion"``.
+    ``line_fits``: LaneNet's lines as fitted curves, in pixels of ``confidence`` too
+    (``fits_at`` gives them in the camera image's). ``timings_ms`` holds the milliseconds spent in
+    ``"postproc"`` (the algorithms) and ``"fusion"``.
     """
 
     confidence: np.ndarray
@@ -40,6 +43,7 @@ class FusedFrame:
     outlines: Geometry
     lines: Geometry
     timings_ms: dict[str, float]
+    line_fits: list[LineFit]
 
     def geometry_at(self, width: int, height: int) -> tuple[Geometry, Geometry]:
         """``outlines`` and ``lines`` in pixels of a ``width``×``height`` image."""
@@ -49,6 +53,11 @@ class FusedFrame:
             return {name: [scale_points(p, shape, size) for p in group] for name, group in geometry.items()}
 
         return scaled(self.outlines), scaled(self.lines)
+
+    def fits_at(self, width: int, height: int) -> list[LineFit]:
+        """``line_fits`` in pixels of a ``width``×``height`` image."""
+        map_height, map_width = self.confidence.shape
+        return [fit.scaled(width / map_width, height / map_height) for fit in self.line_fits]
 
 
 def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
@@ -99,9 +108,14 @@ def fuse_frame(
         confidence_nonzero=float(positive / confidence.size),
         has_map=bool(positive),
         over_lane_limit=bool(lanenet and lanenet.over_limit),
+        ego_lane=lanenet.ego if lanenet else None,
     )
     timings = {
         "postproc": 1e3 * (postproc_done - start),
         "fusion": 1e3 * (time.perf_counter() - postproc_done),
     }
-    return FusedFrame(confidence, stats, outlines, lines, timings)
+    fits: list[LineFit] = []
+    if lanenet is not None:
+        height, width = lanenet.shape
+        fits = [f.scaled(size[0] / width, size[1] / height) for f in lanenet.line_fits]
+    return FusedFrame(confidence, stats, outlines, lines, timings, fits)

@@ -22,7 +22,8 @@ class FrameStats:
     ``regions`` lists ENet's regions first (largest first), then the lanes left to right, then any
     further algorithm's. ``n_representations`` is the N the weights were divided by. ``has_map`` says
     whether any pixel got confidence > 0 and ``confidence_nonzero`` is the fraction that did;
-    ``over_lane_limit`` flags more lanes than the drive can have.
+    ``over_lane_limit`` flags more lanes than the drive can have; ``ego_lane`` is the index among
+    LaneNet's lanes of the vehicle's own (None: none found).
     """
 
     enet_regions: int
@@ -35,6 +36,7 @@ class FrameStats:
     confidence_nonzero: float
     has_map: bool
     over_lane_limit: bool
+    ego_lane: int | None = None
 
     def as_row(self) -> dict[str, object]:
         """Flat columns for one Parquet row, named as in ``frames.parquet``; per-region values are lists.
@@ -53,4 +55,5 @@ class FrameStats:
             "confidence_nonzero": self.confidence_nonzero,
             "has_map": self.has_map,
             "over_lane_limit": self.over_lane_limit,
+            "ego_lane": self.ego_lane,
         }

@@ -31,6 +31,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+
 from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
@@ -39,9 +41,10 @@ from job import stop
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
-from job.merge import Part, merge_annotated, merge_frames
+from job.merge import Part, merge_annotated, merge_frames, temporal_part
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
+from job.temporal_pass import TemporalPass
 from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, open_runner
 from job.workdir import (
@@ -51,6 +54,7 @@ from job.workdir import (
     part_paths,
     remove_parts,
     starts_fresh,
+    temporal_part_path,
 )
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
@@ -148,9 +152,13 @@ class DriveJob:
         parts = [Part(manifest.done[n], *part_paths(out_dir, n)) for n in range(manifest.units_total)]
         self._check_room(parts)
         files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
-        rows = merge_frames(parts, files["frames"], self.config.reports)
-        messages = merge_annotated(parts, files["mcap"], self.config.reports)
-        if rows != manifest.rows() or messages != sum(p.unit.messages for p in parts):
+        config, temporal_path = self.config, temporal_part_path(out_dir)
+        temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
+        rows = merge_frames(parts, files["frames"], config.reports, temporal)
+        merged = [*parts, temporal_part(temporal, temporal_path, manifest.units_total)]
+        messages = merge_annotated(merged, files["mcap"], config.reports)
+        pa.default_memory_pool().release_unused()  # the merge's buffers back to the system, before the report
+        if rows != manifest.rows() or messages != sum(p.unit.messages for p in merged):
             raise JobError(
                 f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
                 "recorded other counts; this is a bug, please report it"

@@ -30,7 +30,7 @@ NETWORK_ERRORS = (InferenceError, RuntimeError, ValueError)
 #: Fusion statistics the record stores as they are (its map statistics it derives from the map).
 _FROM_STATS = (
     "enet_regions", "lanenet_lines", "lanenet_lanes", "region_source", "region_area", "region_solidity",
-    "region_weight", "over_lane_limit",
+    "region_weight", "over_lane_limit", "ego_lane",
 )  # fmt: skip
 
 
@@ -39,7 +39,10 @@ def fused_fields(fused: FusedFrame, width: int, height: int) -> dict[str, Any]:
     (in pixels of a ``width``×``height`` input image)."""
     outlines, lines = fused.geometry_at(width, height)
     row = fused.stats.as_row()
+    fits = fused.fits_at(width, height)
     return {
+        "line_fit": [fit.coefficients for fit in fits],
+        "line_rows": [(fit.top, fit.bottom) for fit in fits],
         "confidence": fused.confidence,
         **{name: row[name] for name in _FROM_STATS},
         "road_outlines": outlines.get(ENET, []),

@@ -27,6 +27,7 @@ import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
 from job.manifest import UnitDone
+from job.temporal_pass import TemporalPass
 from reports.config import ReportsConfig
 from reports.errors import ReportsError
 from reports.mcap_writer import SCHEMA_KINDS, McapAnnotatedWriter
@@ -81,24 +82,47 @@ def _gather(rows: list[tuple[pa.Table, int]]) -> pa.Table:
     return pa.concat_tables(pieces)
 
 
-def merge_frames(parts: Sequence[Part], dest: Path, config: ReportsConfig) -> int:
-    """Write ``dest`` (``frames.parquet``) from the parts' rows; returns the rows written."""
+def merge_frames(
+    parts: Sequence[Part], dest: Path, config: ReportsConfig, temporal: TemporalPass | None = None
+) -> int:
+    """Write ``dest`` (``frames.parquet``) from the parts' rows, through ``temporal`` (which is closed
+    with it) when given; returns the rows written."""
     writer = ParquetFramesWriter(dest, config)
+
+    def write(rows: list[tuple[pa.Table, int]]) -> None:
+        table = _gather(rows)
+        writer.write_table(table if temporal is None else temporal.apply(table))
+
     try:
         pending: list[tuple[pa.Table, int]] = []
         for item in merged_rows(parts):
             pending.append(item)
             if len(pending) == config.table_row_group_rows:
-                writer.write_table(_gather(pending))
+                write(pending)
                 pending.clear()
         if pending:
-            writer.write_table(_gather(pending))
+            write(pending)
         rows = writer.rows_written
         writer.close()
+        if temporal is not None:
+            temporal.close()
     except BaseException:
         _abandon(writer)
+        if temporal is not None:
+            temporal.abort()
         raise
     return rows
+
+
+def temporal_part(temporal: TemporalPass, path: Path, number: int) -> Part:
+    """The temporal pass's messages as one more part of the merge of messages, numbered ``number``
+    (after every unit's)."""
+    done = UnitDone(
+        number=number, source="", topic="", start=0, stop=0, rows=0, status_counts={}, cluster_capped=0,
+        messages=temporal.messages_written, time_range=temporal.time_range, parquet_bytes=0,
+        mcap_bytes=path.stat().st_size if path.exists() else 0,
+    )  # fmt: skip
+    return Part(done, path, path)
 
 
 # -- messages -------------------------------------------------------------------------------------------

@@ -22,9 +22,12 @@ import numpy as np
 from fusion import RoadAlgorithm, paper_algorithms
 from job.config import JobConfig
 from job.frames import fused_record
+from job.manifest import UnitDone
+from job.merge import Part, merge_annotated, merge_frames, temporal_part
 from job.progress import Progress
 from job.result import JobError, JobResult
-from job.workdir import prepare_out_dir
+from job.temporal_pass import TemporalPass
+from job.workdir import part_paths, prepare_out_dir, remove_parts, temporal_part_path
 from reports.errors import OutputReadError, ReportsError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
 from reports.outputs import DriveOutputs
@@ -67,6 +70,23 @@ def fused_again(
     return fused_record(FrameRecord.of(stored.info, image=image, **masks), algorithms, config.fusion)
 
 
+def _whole(time_range: tuple[int, int] | None) -> UnitDone:
+    """The re-fusion's rows and messages as one unit of work (its rows are in the drive's order)."""
+    return UnitDone(
+        number=0, source="", topic="", start=0, stop=0, rows=0, status_counts={}, cluster_capped=0,
+        messages=1 if time_range else 0, time_range=time_range, parquet_bytes=0, mcap_bytes=0,
+    )  # fmt: skip
+
+
+def _merge(out_dir: Path, config: JobConfig, part: Part) -> None:
+    """The outputs from the one part, through the temporal pass as a job's are."""
+    temporal_path = temporal_part_path(out_dir)
+    temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
+    merge_frames([part], out_dir / FRAMES_PARQUET, config.reports, temporal)
+    messages = [part, temporal_part(temporal, temporal_path, 1)]
+    merge_annotated(messages, out_dir / ANNOTATED_MCAP, config.reports)
+
+
 def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     """Write ``config.out_dir`` from ``from_dir``'s stored masks under ``config``'s post-processing and
     fusion settings; raises ``JobError`` with one sentence when it cannot."""
@@ -87,9 +107,17 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     algorithms = paper_algorithms(config.postproc)
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
+    frames_part, mcap_part = part_paths(out_dir, 0)  # one part, then the job's merge with the temporal pass
+    frames_part.parent.mkdir(exist_ok=True)
     try:
         written = replace(config.reports, row_group_rows=config.reports.table_row_group_rows)  # a whole table
-        with DriveOutputs(out_dir, written, drive=config.drive or stored_drive) as outputs:
+        with DriveOutputs(
+            frames_part.parent,
+            written,
+            frames_name=frames_part.name,
+            mcap_name=mcap_part.name,
+            drive=config.drive or stored_drive,
+        ) as outputs:
             rows = iter_masks(from_dir / FRAMES_PARQUET, network_sizes=_network_sizes(old_run))
             for chunk in _chunks(rows):
                 images = [None] * len(chunk)
@@ -100,10 +128,13 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
                     outputs.write(record)
                     counts[record.status] += 1
                 progress.update(len(chunk))
+            time_range = outputs.time_range
+        _merge(out_dir, config, Part(_whole(time_range), frames_part, mcap_part))
     except (OutputReadError, ReportsError) as exc:
         raise JobError(f"re-running fusion from {from_dir} failed: {exc}") from exc
     finally:
         progress.close()
+        remove_parts(out_dir)  # done with, or what a failure left
     info = build_run_info(
         inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}],
         topics=old_run.get("topics", []),

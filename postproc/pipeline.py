@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
+from postproc.lane_fit import LineFit, ego_lane, fit_line
 from postproc.lines import LaneLine, sort_lines
 from postproc.masks import (
     as_road_mask,
@@ -17,6 +18,7 @@ from postproc.masks import (
 )
 from postproc.polygons import LanePolygon, lane_polygons
 from postproc.region import Region, road_regions
+from postproc.robust_lanes import curved_polygons, robust_lines
 
 
 def clean_road(road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> np.ndarray:
@@ -48,11 +50,14 @@ def enet_regions(
 
 @dataclass(frozen=True, slots=True, eq=False)
 class LaneResult:
-    """LaneNet's output after post-processing: the cleaned map, its lines left to right and the lanes."""
+    """LaneNet's output after post-processing: the cleaned map, its lines left to right with their
+    fits, the lanes, and ``ego``, the index among the lanes of the vehicle's own (None: not found)."""
 
     instances: np.ndarray
     lines: list[LaneLine]
     polygons: list[LanePolygon]
+    fits: list[LineFit]
+    ego: int | None
 
     def regions(self, source: str = "lanenet") -> list[Region]:
         """LaneNet's road representation: its lane polygons, left to right."""
@@ -60,7 +65,16 @@ class LaneResult:
 
 
 def lanenet_lanes(instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> LaneResult:
-    """Clean LaneNet's instance map, sort its lines left to right and build the lane polygons."""
+    """Clean LaneNet's instance map, find its lines left to right and build the lane polygons, by
+    ``config.lane_method``: ``"paper"`` (centroid order, four-corner polygons, exactly the paper's)
+    or ``"robust"`` (``postproc.robust_lanes``). Both fit every line, for its columns and tracking."""
     cleaned = clean_instances(instances, config)
-    lines = sort_lines(cleaned)
-    return LaneResult(instances=cleaned, lines=lines, polygons=lane_polygons(lines, cleaned.shape))
+    if config.lane_method == "paper":
+        lines = sort_lines(cleaned)
+        fits = [fit_line(line.xs, line.ys, config.lane_fit_degree) for line in lines]
+        polygons = lane_polygons(lines, cleaned.shape)
+    else:
+        lines, fits = robust_lines(cleaned, config.lane_fit_degree)
+        polygons = curved_polygons(fits, cleaned.shape)
+    ego = ego_lane([(fits[p.left], fits[p.right]) for p in polygons], cleaned.shape)
+    return LaneResult(instances=cleaned, lines=lines, polygons=polygons, fits=fits, ego=ego)

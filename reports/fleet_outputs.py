@@ -33,7 +33,7 @@ from reports.durable import write_bytes_durably
 from reports.html_page import CSS, esc
 from reports.layout import FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
 from reports.parquet_reader import scalar_batches
-from reports.report_data import LANE_CLASSES, summarise
+from reports.report_data import LANE_CLASSES, SUMMARY_COLUMNS, summarise
 from reports.text import display_values
 
 COMPLETE, FAILED = "complete", "failed"
@@ -62,7 +62,7 @@ def drive_row(
     name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path
 ) -> dict[str, Any]:
     """The row of a drive whose job completed in ``folder``, from its ``frames.parquet``."""
-    summary = summarise(scalar_batches(folder / FRAMES_PARQUET))
+    summary = summarise(scalar_batches(folder / FRAMES_PARQUET, SUMMARY_COLUMNS))
     return {
         "drive": name,
         "inputs": list(inputs),

@@ -153,6 +153,19 @@ def _lanes(summary: DriveSummary, plot: Picture) -> str:
     )
 
 
+def _tracks(summary: DriveSummary, plot: Picture | None) -> str:
+    text = "<p>No lane line was tracked.</p>"
+    if summary.longest_track is not None:
+        seen, span = summary.longest_track
+        text = (
+            f"<p>{summary.tracks:,} lane tracks (a lane line keeping its id from frame to frame, per "
+            f"topic); the longest was seen in {seen:,} frames over {span:,}; half were seen in "
+            f"{summary.median_track_frames():,} frames or more.</p>"
+        )
+    image = _img(plot) if plot is not None else ""
+    return f'<section id="tracks"><h2>Lane tracks over the drive</h2>{text}{image}</section>'
+
+
 def _timing(summary: DriveSummary, plot: Picture) -> str:
     total = sum(t.total_s for t in summary.stage_times) or 1.0
     rows = "".join(
@@ -232,6 +245,7 @@ def render_page(
     timing_plot: Picture,
     samples: Sequence[Picture],
     samples_note: str = "",
+    tracks_plot: Picture | None = None,
 ) -> str:
     """The whole page as a string."""
     regions = (
@@ -245,6 +259,7 @@ def render_page(
         f"<header><h1>{esc(title)}</h1><p>ENet (road class) + LaneNet (lanes) road confidence: "
         "how each network did on this drive</p></header><main>"
         f"{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
+        f"{_tracks(summary, tracks_plot)}"
         f"{_timing(summary, timing_plot)}{_samples(samples, samples_note)}{_run(run)}"
         f"</main><script>{SCRIPT}</script></body></html>\n"
     )

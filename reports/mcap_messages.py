@@ -38,6 +38,9 @@ IMAGE_SUFFIX = "/image"
 CONFIDENCE_SUFFIX = "/confidence"
 ANNOTATIONS_SUFFIX = "/annotations"
 STATS_SUFFIX = "/stats"
+#: The temporal pass's topics (written once the drive's units have landed, see ``job.temporal_pass``).
+TEMPORAL_SUFFIX = "/confidence_temporal"
+TRACKS_SUFFIX = "/lane_tracks"
 STATS_SCHEMA_NAME = "roadconf.FrameStats"
 
 #: RGBA in [0, 1] of the overlays.
@@ -97,9 +100,10 @@ def counts_text(rec: FrameRecord) -> str:
     mean = rec.confidence_mean
     conf = "no map" if not rec.has_map else f"mean C {mean:.2f}"
     flags = " · over lane limit" if rec.over_lane_limit else ""
+    ego = "" if rec.ego_lane is None else f" (ego lane {rec.ego_lane})"
     return (
         f"frame {rec.index} · ENet {rec.enet_regions} region(s) · LaneNet {rec.lanenet_lines} line(s), "
-        f"{rec.lanenet_lanes} lane(s) · {conf}{flags}"
+        f"{rec.lanenet_lanes} lane(s){ego} · {conf}{flags}"
     )
 
 
@@ -123,7 +127,8 @@ def image_annotations(rec: FrameRecord, ns: int) -> ImageAnnotations:
         points(PointsAnnotation.LINE_LOOP, outline, _color(ROAD_COLOR), _color(ROAD_FILL))
     for i, polygon in enumerate(rec.lane_polygons):
         c = lane_color(i)
-        points(PointsAnnotation.LINE_LOOP, polygon, _color(c), _color(c, LANE_FILL_ALPHA))
+        alpha = min(1.0, 2 * LANE_FILL_ALPHA) if i == rec.ego_lane else LANE_FILL_ALPHA  # the ego lane stands out
+        points(PointsAnnotation.LINE_LOOP, polygon, _color(c), _color(c, alpha))
     for i, line in enumerate(rec.lane_lines):
         points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i)))
     font = max(14.0, (rec.height or 480) / 30.0)
@@ -137,6 +142,36 @@ def image_annotations(rec: FrameRecord, ns: int) -> ImageAnnotations:
             background_color=_color(TEXT_BACKGROUND),
         )
     )
+    return msg
+
+
+def track_annotations(
+    ns: int, width: int, strips: list[np.ndarray], track_ids: list[int]
+) -> ImageAnnotations:
+    """``T/lane_tracks``: each lane line (a (K, 2) strip in input pixels) coloured by its track id, the
+    id written at the line's lowest point."""
+    ts = timestamp(ns)
+    msg = ImageAnnotations()
+    font = max(14.0, width / 60.0)
+    for strip, track in zip(strips, track_ids, strict=True):
+        color = _color(lane_color(track))
+        ann = msg.points.add()
+        ann.timestamp.CopyFrom(ts)
+        ann.type = PointsAnnotation.LINE_STRIP
+        ann.points.extend(Point2(x=float(x), y=float(y)) for x, y in strip)
+        ann.outline_color.CopyFrom(color)
+        ann.thickness = max(3.0, width / 300.0)
+        x, y = strip[-1]
+        msg.texts.append(
+            TextAnnotation(
+                timestamp=ts,
+                position=Point2(x=float(x), y=float(y) - 4.0),
+                text=f"#{track}",
+                font_size=font,
+                text_color=color,
+                background_color=_color(TEXT_BACKGROUND),
+            )
+        )
     return msg
 
 
@@ -165,8 +200,10 @@ def stats_json(rec: FrameRecord) -> bytes:
                 strict=True,
             )
         ]
-    for name in ("region_source", "region_area", "region_solidity", "region_weight", "source_bytes"):
-        del row[name]  # the regions as a list below; a path's bytes stay the Parquet's
+    dropped = ("region_source", "region_area", "region_solidity", "region_weight", "source_bytes",
+               "lane_track_ids", "confidence_temporal_mean")  # fmt: skip
+    for name in dropped:  # the regions as a list below; a path's bytes stay the Parquet's, and the
+        del row[name]  # temporal pass's results are T/lane_tracks and T/confidence_temporal
     out = {k: _finite(v) for k, v in row.items()}
     out["stamp"] = _sec_nsec(max(rec.stamp_ns, 0))
     out["log_time"] = _sec_nsec(max(rec.log_time_ns, 0))
@@ -222,6 +259,9 @@ STATS_JSON_SCHEMA: dict[str, Any] = {
         "confidence_nonzero": _nullable("number"),
         "has_map": _nullable("boolean"),
         "over_lane_limit": _nullable("boolean"),
+        "ego_lane": _nullable("integer"),
+        "line_fit": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
+        "line_rows": {"type": ["array", "null"], "items": {"type": "array", "items": {"type": "number"}}},
         "cluster_capped": _nullable("boolean"),
         "warm_up": {"type": "boolean"},
         **{f"t_{stage}_ms": _nullable("number") for stage in STAGES},

@@ -15,6 +15,7 @@ import contextlib
 import json
 from collections import Counter
 from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 from typing import IO
 
@@ -41,6 +42,15 @@ SCHEMA_KINDS: dict[str, str] = {
     ImageAnnotations.DESCRIPTOR.full_name: ANNOTATIONS,
     STATS_SCHEMA_NAME: STATS,
 }
+
+
+#: Chunks of a file that is read back while a merge runs: one chunk of each open part is in memory then.
+PART_CHUNK_BYTES = 512 * 1024
+
+
+def part_config(config: ReportsConfig) -> ReportsConfig:
+    """``config`` for an MCAP written to be merged (smaller chunks: the merge holds one of each)."""
+    return replace(config, mcap_chunk_bytes=min(config.mcap_chunk_bytes, PART_CHUNK_BYTES))
 
 
 class McapAnnotatedWriter(PartialFile):

@@ -19,7 +19,7 @@ from reports.config import ReportsConfig
 from reports.encoding import frame_row
 from reports.errors import ReportsError
 from reports.layout import PARTIAL_SUFFIX
-from reports.parquet_schema import FRAMES_SCHEMA, PNG_COLUMNS, SCALAR_COLUMNS
+from reports.parquet_schema import FRAMES_SCHEMA, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
 from reports.text import display_text
@@ -39,7 +39,7 @@ class ParquetFramesWriter(PartialFile):
         self.drive = display_text(drive)
         self._columns: dict[str, list[Any]] = {name: [] for name in FRAMES_SCHEMA.names}
         codec = self.config.parquet_compression
-        compression = {name: ("none" if name in PNG_COLUMNS else codec) for name in FRAMES_SCHEMA.names}
+        compression = {name: (codec if name in SCALAR_COLUMNS else "none") for name in FRAMES_SCHEMA.names}
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer: pq.ParquetWriter | None = pq.ParquetWriter(

@@ -6,6 +6,7 @@ Topic names come from the input and are drawn with ``parse_math=False`` so a ``$
 from __future__ import annotations
 
 import io
+import itertools
 
 import matplotlib
 
@@ -119,6 +120,28 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
     ax.set_xlabel("lanes detected by LaneNet in the frame")
     ax.set_ylabel("share of processed frames (%)")
     ax.set_ylim(0, max([*shares, 1.0]) * 1.25)
+    ax.grid(axis="y", alpha=0.3)
+    return _png(fig, dpi)
+
+
+def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
+    """How long the drive's lane tracks lived: the number of tracks seen in 1, 2-3, 4-7 … frames."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+    lifetimes = summary.track_lifetimes
+    if not lifetimes:
+        ax.text(0.5, 0.5, "no lane tracks", ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return _png(fig, dpi)
+    longest = max(lifetimes)
+    edges = [int(e) for e in 2 ** np.arange(int(np.log2(longest)) + 2)]  # 1, 2, 4, ... > longest
+    frames = np.array(list(lifetimes), dtype=np.int64)
+    counts, _ = np.histogram(frames, bins=edges, weights=np.array(list(lifetimes.values())))
+    labels = [str(lo) if hi - lo == 1 else f"{lo}-{hi - 1}" for lo, hi in itertools.pairwise(edges)]
+    ax.bar(labels, counts, color=LANENET_COLOR)
+    ax.set_xlabel("frames a lane track was seen in")
+    ax.set_ylabel("lane tracks")
+    ax.set_title(f"{summary.tracks} tracks; median {summary.median_track_frames()} frames, longest {longest}",
+                 fontsize=10)  # fmt: skip
     ax.grid(axis="y", alpha=0.3)
     return _png(fig, dpi)
 

@@ -53,6 +53,12 @@ class FrameRecord(FrameInfo):
     region_weight: tuple[float, ...] = ()
     #: LaneNet found more lanes than the lane limit of post-processing (the frame is suspect).
     over_lane_limit: bool = False
+    #: The index among LaneNet's lanes of the vehicle's own (under the image's bottom centre), or None.
+    ego_lane: int | None = None
+    #: Per lane line, left to right: its fit x = c0 + c1·y + c2·y² in input pixels.
+    line_fit: tuple[tuple[float, ...], ...] = ()
+    #: Per lane line: the (top, bottom) rows it covers, in input pixels.
+    line_rows: tuple[tuple[float, float], ...] = ()
     #: The lane pixels exceeded the mean-shift point cap: a sample was clustered, the rest
     #: assigned to the nearest mode.
     cluster_capped: bool = False
@@ -75,6 +81,8 @@ class FrameRecord(FrameInfo):
     def __post_init__(self) -> None:
         for name in ("region_source", "region_area", "region_solidity", "region_weight"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name in ("line_fit", "line_rows"):
+            object.__setattr__(self, name, tuple(tuple(float(v) for v in c) for c in getattr(self, name)))
         for name in ("road_outlines", "lane_lines", "lane_polygons"):
             object.__setattr__(self, name, tuple(_points(p, name, self) for p in getattr(self, name)))
         object.__setattr__(self, "timings_ms", dict(self.timings_ms))
@@ -167,6 +175,10 @@ def _validate(rec: FrameRecord) -> None:
             f"{rec.key}: regions must be {rec.enet_regions} ENet ones then {rec.lanenet_lanes} lanes, "
             f"got {list(rec.region_source)}"
         )
+    if (rec.line_fit and len(rec.line_fit) != rec.lanenet_lines) or len(rec.line_rows) != len(rec.line_fit):
+        raise RecordError(f"{rec.key}: line_fit and line_rows need one entry per lane line each")
+    if rec.ego_lane is not None and not 0 <= rec.ego_lane < rec.lanenet_lanes:
+        raise RecordError(f"{rec.key}: ego_lane {rec.ego_lane} is not one of the {rec.lanenet_lanes} lanes")
     unknown = sorted(set(rec.timings_ms) - set(STAGES))
     if unknown:
         raise RecordError(f"{rec.key}: unknown timing stage {unknown[0]!r}; stages are {', '.join(STAGES)}")

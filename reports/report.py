@@ -2,9 +2,9 @@
 ``annotated.mcap`` alone, so the report can be rebuilt any time after (or without) the run.
 
 Writes beside ``report.html``: ``report_regions.png`` (Fig. 13), ``report_lanes.png`` (Fig. 14),
-``report_timing.png`` and ``report_sample_NN.jpg``; the page embeds them all as data URIs, so it is
-self-contained. ``frames.parquet`` is required; without ``run.json`` or ``annotated.mcap`` the page says
-what is missing and shows the rest.
+``report_tracks.png`` (how long lane tracks lived), ``report_timing.png`` and ``report_sample_NN.jpg``;
+the page embeds them all as data URIs, so it is self-contained. ``frames.parquet`` is required;
+without ``run.json`` or ``annotated.mcap`` the page says what is missing and shows the rest.
 """
 
 from __future__ import annotations
@@ -13,13 +13,15 @@ import threading
 from pathlib import Path
 from types import ModuleType
 
+import pyarrow as pa
+
 from reports.config import ReportsConfig
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import scalar_batches
-from reports.report_data import choose_samples, summarise
+from reports.report_data import SUMMARY_COLUMNS, choose_samples, summarise
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
 
@@ -56,7 +58,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     plots = _plots()
     out = Path(out_dir)
     frames = out / FRAMES_PARQUET
-    summary = summarise(scalar_batches(frames))
+    summary = summarise(scalar_batches(frames, SUMMARY_COLUMNS))
+    pa.default_memory_pool().release_unused()  # the rows read go back before the plots are drawn
     run_path = out / RUN_JSON
     run = read_run_json(run_path) if run_path.exists() else None
 
@@ -73,6 +76,10 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     timing = Picture(
         "report_timing.png", plots.stage_times(summary.stage_times, dpi), "image/png", "time per stage"
     )
+    tracks = None  # a drive with no lane track (or outputs from before tracks) gets the section's text only
+    if summary.track_lifetimes:
+        lifetimes = plots.track_lifetimes(summary, dpi)
+        tracks = Picture("report_tracks.png", lifetimes, "image/png", "lifetimes of the lane tracks")
 
     samples: list[Picture] = []
     note = ""
@@ -120,11 +127,12 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         timing_plot=timing,
         samples=samples,
         samples_note=note,
+        tracks_plot=tracks,
     )
     try:
         for old in out.glob("report_sample_*.jpg"):
             old.unlink()
-        for picture in (regions, lanes, timing, *samples):
+        for picture in (regions, lanes, timing, *([tracks] if tracks else []), *samples):
             write_bytes_durably(out / picture.filename, picture.data)
         html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))
     except OSError as exc:

@@ -4,8 +4,9 @@ one batch of rows at a time: a drive of 100,000 frames is summarised in the memo
 from __future__ import annotations
 
 import heapq
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -18,8 +19,10 @@ from reports.streaming_stats import Envelope, Times
 
 #: The lane-count classes of the histogram (the paper's Fig. 14).
 LANE_CLASSES: tuple[str, ...] = ("0", "1", "2", "3", ">3")
+#: Frames of its topic after which an unseen lane track has ended (the tracker drops one after a few).
+_TRACK_CLOSED = 16
 #: Points of a per-frame plot: a longer series is drawn as the min/max envelope of bins of frames.
-MAX_SERIES_POINTS = 2000
+MAX_SERIES_POINTS = 1000  # about a pixel a bin across the plot
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +89,23 @@ class DriveSummary:
     sources: tuple[str, ...]
     #: Mean over the processed frames of their mean confidence (None when none was processed).
     confidence_mean: float | None = None
+    #: Lane tracks (of any topic) by the number of frames they were seen in: {frames: tracks}.
+    track_lifetimes: dict[int, int] = field(default_factory=dict)
+    #: The longest-seen track's frames seen and its span (first sighting to last), or None.
+    longest_track: tuple[int, int] | None = None
+
+    @property
+    def tracks(self) -> int:
+        return sum(self.track_lifetimes.values())
+
+    def median_track_frames(self) -> int | None:
+        """The median of the tracks' frames seen (the lower middle one of an even count)."""
+        total, seen = self.tracks, 0
+        for frames in sorted(self.track_lifetimes):
+            seen += self.track_lifetimes[frames]
+            if 2 * seen >= total:
+                return frames
+        return None
 
     @property
     def frames_failed(self) -> int:
@@ -128,6 +148,12 @@ class _Summing:
         self.warmup = {stage: Times() for stage in STAGES}
         self.topics: dict[str, tuple[Envelope, Envelope]] = {}
         self.sources: dict[str, None] = {}
+        # Tracks still open, by (source, topic, id): [first, last, seen]; a track unseen for
+        # _TRACK_CLOSED frames of its topic has ended (the tracker never brings an id back) and folds
+        # into the counts, so that memory stays that of the tracks alive, not of the drive's.
+        self.open_tracks: dict[tuple[str, str, int], list[int]] = {}
+        self.lifetimes: Counter[int] = Counter()
+        self.longest: tuple[int, int] | None = None
 
     def add(self, batch: pa.RecordBatch) -> None:
         status = _col(batch, "status")
@@ -161,8 +187,36 @@ class _Summing:
             self.topics[topic][0].extend(enet[mine])
             self.topics[topic][1].extend(lanenet[mine])
         self.sources.update(dict.fromkeys(_col(batch, "source").tolist()))
+        if "lane_track_ids" in batch.schema.names:
+            self._add_tracks(batch, topics)
+
+    def _add_tracks(self, batch: pa.RecordBatch, topics: np.ndarray) -> None:
+        sources, indices = _col(batch, "source"), _col(batch, "frame_index")
+        latest: dict[tuple[str, str], int] = {}
+        for source, topic, index, ids in zip(
+            sources, topics, indices, batch.column("lane_track_ids").to_pylist(), strict=True
+        ):
+            latest[(source, topic)] = int(index)
+            for track in ids or ():
+                entry = self.open_tracks.setdefault((source, topic, track), [int(index), int(index), 0])
+                entry[1] = int(index)
+                entry[2] += 1
+        self._close_tracks(latest)
+
+    def _close_tracks(self, latest: dict[tuple[str, str], int] | None = None) -> None:
+        """Fold the tracks that have ended (all of them, with ``latest`` None) into the counts."""
+        for key in list(self.open_tracks):
+            now = None if latest is None else latest.get(key[:2])
+            first, last, seen = self.open_tracks[key]
+            if now is not None and now - last <= _TRACK_CLOSED:
+                continue
+            del self.open_tracks[key]
+            self.lifetimes[seen] += 1
+            if self.longest is None or seen > self.longest[0]:
+                self.longest = (seen, last - first + 1)
 
     def summary(self) -> DriveSummary:
+        self._close_tracks()
         n_ok = self.ok
         failures = sorted(self.failures.items(), key=lambda kv: (-kv[1][0], kv[0]))
         series = tuple(
@@ -187,7 +241,17 @@ class _Summing:
             topics=tuple(self.topics),
             sources=tuple(self.sources),
             confidence_mean=self.confidence_sum / n_ok if n_ok else None,
+            track_lifetimes=dict(sorted(self.lifetimes.items())),
+            longest_track=self.longest,
         )
+
+
+#: The columns ``summarise`` reads (not the region lists or line fits: a drive's worth of nested values
+#: costs memory to decode and says nothing the summary shows).
+SUMMARY_COLUMNS: tuple[str, ...] = (
+    "source", "topic", "frame_index", "status", "error", "has_map", "over_lane_limit", "confidence_mean",
+    "enet_regions", "lanenet_lanes", "warm_up", "lane_track_ids", *(f"t_{stage}_ms" for stage in STAGES),
+)  # fmt: skip
 
 
 def summarise(

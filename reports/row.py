@@ -59,6 +59,11 @@ def scalar_row(rec: FrameRecord) -> dict[str, Any]:
         "confidence_nonzero": rec.confidence_nonzero if ok else None,
         "has_map": rec.has_map if ok else None,
         "over_lane_limit": bool(rec.over_lane_limit) if ok else None,
+        "ego_lane": rec.ego_lane if ok else None,
+        "line_fit": [list(c) for c in rec.line_fit] if ok else None,
+        "line_rows": [list(r) for r in rec.line_rows] if ok else None,
+        "lane_track_ids": None,  # the temporal pass's, once the drive's units have landed
+        "confidence_temporal_mean": None,
         "cluster_capped": bool(rec.cluster_capped) if ok else None,
         "warm_up": bool(rec.warm_up),
     }
@@ -80,4 +85,5 @@ def png_row(rec: FrameRecord, compression: int = 1) -> dict[str, bytes | None]:
         "lanenet_binary_png": png(rec.lanenet_binary, mask_to_u8, bilevel=True),
         "lanenet_instances_png": png(rec.lanenet_instances, lambda m: m),
         "confidence_png": png(rec.confidence, confidence_to_u8),
+        "confidence_temporal_png": None,  # the temporal pass's
     }

@@ -26,6 +26,8 @@ from postproc import PostprocConfig, enet_regions, lanenet_lanes, road_mask
 
 TUSIMPLE = "clip_0601_1494452927854312215_20"
 AVEIRO = "aveiro_street"
+#: The paper's lane method, whose numbers on these frames the tests below hold it to.
+PAPER = PostprocConfig(lane_method="paper")
 
 
 def _inputs(road, instances) -> dict:
@@ -53,7 +55,7 @@ def test_real_frames_fuse_into_a_map_with_the_expected_counts(
     frames, frame, regions, lines, lanes, over_limit
 ):
     road, instances = frames[frame]
-    fused = fuse_frame(_inputs(road, instances))
+    fused = fuse_frame(_inputs(road, instances), paper_algorithms(PAPER))
     stats = fused.stats
     assert (stats.enet_regions, stats.lanenet_lines, stats.lanenet_lanes) == (regions, lines, lanes)
     assert stats.over_lane_limit is over_limit  # the paper's limit: more than 3 lanes is a false detection
@@ -113,7 +115,7 @@ def test_uniform_rule_gives_at_least_the_solidity_map(frames):
 
 def test_lane_limit_is_a_setting(frames):
     road, instances = frames[TUSIMPLE]
-    algorithms = paper_algorithms(PostprocConfig(max_lanes=4))
+    algorithms = paper_algorithms(PostprocConfig(max_lanes=4, lane_method="paper"))
     assert not fuse_frame(_inputs(road, instances), algorithms).stats.over_lane_limit
 
 
@@ -178,7 +180,10 @@ def test_refusion_from_stored_masks_gives_the_same_map(frames, tmp_path):
 
 
 def test_stats_row_goes_to_parquet(frames, tmp_path):
-    rows = [fuse_frame(_inputs(*frames[name])).stats.as_row() for name in (TUSIMPLE, AVEIRO)]
+    rows = [
+        fuse_frame(_inputs(*frames[name]), paper_algorithms(PAPER)).stats.as_row()
+        for name in (TUSIMPLE, AVEIRO)
+    ]
     path = tmp_path / "stats.parquet"
     pq.write_table(pa.Table.from_pylist(rows), path)
     table = pq.read_table(path).to_pylist()

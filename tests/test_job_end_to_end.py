@@ -21,6 +21,7 @@ from sklearn.metrics import adjusted_rand_score
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig
 from job import JobConfig, JobError, rerun_fusion, run_job
+from postproc.config import PostprocConfig
 from reports.parquet_reader import iter_masks
 from tests.bagmaker import ROS1_STORE, ImageStream, RawRecord, load_frame, serialize, write_ros1_bag
 from tests.externals import read_mcap_with_node, run_chromium
@@ -83,6 +84,7 @@ def job(shared, drive_bag, tmp_path_factory):
             lanenet_weights=models / "lanenet_tusimple.pth",
             device="cpu",
         ),
+        postproc=PostprocConfig(lane_method="paper"),  # the paper's lanes: its figures are checked below
         progress="quiet",
     )
     return run_job(config), config

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from postproc import lane_polygons, lanenet_lanes, sort_lines
+from postproc import PostprocConfig, lane_polygons, lanenet_lanes, sort_lines
 
 
 def _vertical_line(instances: np.ndarray, instance_id: int, x: int, top: int, bottom: int) -> None:
@@ -76,7 +76,7 @@ def test_n_lines_make_n_minus_1_adjacent_lanes():
     instances = np.zeros((256, 512), np.uint8)
     for instance_id, x in zip((4, 2, 3, 1), (400, 100, 300, 200), strict=True):
         _vertical_line(instances, instance_id, x=x, top=100, bottom=250)
-    lanes = lanenet_lanes(instances)
+    lanes = lanenet_lanes(instances, PostprocConfig(lane_method="paper"))
     assert [line.instance_id for line in lanes.lines] == [2, 1, 3, 4]
     assert len(lanes.polygons) == 3
     for polygon, (x_left, x_right) in zip(lanes.polygons, [(100, 200), (200, 300), (300, 400)], strict=True):

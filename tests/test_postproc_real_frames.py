@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from postproc import enet_regions, lanenet_lanes, road_mask
+from postproc import PostprocConfig, enet_regions, lanenet_lanes, road_mask
 
 TUSIMPLE = "clip_0601_1494452927854312215_20"
 AVEIRO = "aveiro_street"
@@ -27,7 +27,7 @@ def load_expected(shared: Path, frame: str) -> tuple[np.ndarray, np.ndarray]:
 def test_real_frames_give_the_expected_regions_lines_and_lanes(shared, frame, regions, lines, lanes):
     trainids, instances = load_expected(shared, frame)
     road = enet_regions(road_mask(trainids))
-    lane_result = lanenet_lanes(instances)
+    lane_result = lanenet_lanes(instances, PostprocConfig(lane_method="paper"))  # the paper's numbers
     assert len(road) == regions
     assert len(lane_result.lines) == lines
     assert len(lane_result.polygons) == lanes

@@ -22,7 +22,7 @@ from reports.run_json import build_run_info, count_by_status, write_run_json
 from tests.externals import run_chromium
 from tests.recordmaker import HOSTILE_TOPIC, clip_drive
 
-SECTIONS = ("summary", "failures", "regions", "lanes", "timing", "samples", "run")
+SECTIONS = ("summary", "failures", "regions", "lanes", "tracks", "timing", "samples", "run")
 
 
 class _Page(HTMLParser):

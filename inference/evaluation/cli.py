@@ -87,6 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     lanes.add_argument("--min-lane-pixels", type=_positive_int, default=defaults.min_lane_pixels)
     lanes.add_argument("--fit-degree", type=int, default=defaults.fit_degree, help="degree of x(y) (2)")
+    lanes.add_argument(
+        "--lane-method",
+        default=defaults.lane_method,
+        choices=("robust", "paper"),
+        help="robust: a cluster holding several lines is split into them first (the batch job's "
+        "default); paper: every cluster is one line",
+    )
     _common(lanes, 1)  # the run time TuSimple scores is per frame: no batching
     return parser
 
@@ -152,6 +159,7 @@ def run_tusimple(args: argparse.Namespace) -> int:
         max_lanes=args.max_lanes or None,
         min_lane_pixels=args.min_lane_pixels,
         fit_degree=args.fit_degree,
+        lane_method=args.lane_method,
     )
     labels = read_labels(args.labels)[: args.limit]
     if args.predictions is not None:

@@ -28,6 +28,9 @@ class EvaluationConfig:
       evaluation; ``None`` = all).
     - ``fit_degree``: degree of the polynomial x(y) fitted to each line's pixels (2); lowered for a
       line spanning too few rows to fit it.
+    - ``lane_method``: ``"robust"`` splits a cluster whose pixels form separate lines into them
+      (``inference.lane_split``), as the batch job's robust lanes do; ``"paper"`` takes every cluster
+      as one line.
     """
 
     cityscapes_split: str = "val"
@@ -37,6 +40,7 @@ class EvaluationConfig:
     min_lane_pixels: int = 15
     max_lanes: int | None = 4
     fit_degree: int = 2
+    lane_method: str = "robust"
 
     def __post_init__(self) -> None:
         if not self.cityscapes_split or "/" in self.cityscapes_split:
@@ -51,5 +55,7 @@ class EvaluationConfig:
             raise EvaluationError(f"min_lane_pixels must be at least 1, got {self.min_lane_pixels}.")
         if self.max_lanes is not None and self.max_lanes < 1:
             raise EvaluationError(f"max_lanes must be at least 1 (or None), got {self.max_lanes}.")
+        if self.lane_method not in ("robust", "paper"):
+            raise EvaluationError(f"lane_method must be robust or paper, got {self.lane_method!r}.")
         if not 0 <= self.fit_degree <= 5:
             raise EvaluationError(f"fit_degree must be between 0 and 5, got {self.fit_degree}.")

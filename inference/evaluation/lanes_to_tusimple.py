@@ -5,7 +5,8 @@ Each kept cluster's pixels are mapped from the instance map (e.g. 512x256) to th
 to them by least squares; it is sampled at every ``h_samples`` row inside the line's vertical extent
 (its top and bottom pixel rows, widened by half a map row) and -2 elsewhere or where x falls outside
 the frame. Clusters smaller than ``min_lane_pixels`` are dropped and at most ``max_lanes`` (the
-largest) are kept. Lanes come out left to right by mean x.
+largest) are kept. Lanes come out left to right by mean x. With ``lane_method="robust"`` a cluster
+holding several lines is first split into them.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from inference.evaluation.config import EvaluationConfig
 from inference.evaluation.errors import EvaluationError
+from inference.lane_split import split_lines
 
 #: TuSimple's x for "no lane at this row".
 NO_POINT = -2
@@ -103,6 +105,9 @@ def instances_to_lanes(
     """TuSimple lanes (x per ``h_samples`` row, -2 = none) of an instance map, for a frame of
     ``image_size`` (width, height); lanes without any point at these rows are left out."""
     config = config or EvaluationConfig()
+    inst = np.asarray(instances)
+    if config.lane_method == "robust" and inst.ndim == 2 and np.issubdtype(inst.dtype, np.integer):
+        instances = split_lines(inst)
     lines = lane_pixels(instances, image_size, config)
     row_height = image_size[1] / np.asarray(instances).shape[0]
     lines.sort(key=lambda line: float(line.xs.mean()))

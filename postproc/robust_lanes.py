@@ -1,0 +1,114 @@
+"""The robust lane method: lines split and fitted, ordered where they meet the bottom, and lane polygons
+that follow both curves.
+
+The paper's method (``lines``, ``polygons``) orders lines by their pixels' centroid and joins each
+pair by four corner points; on a curving road, or when one cluster holds two lines, those polygons
+cross and the vehicle's own lane may get none. Here a cluster holding several lines is split
+(``inference.lane_split``), each line gets a robust fit x(y) (``lane_fit``), lines are ordered by their
+x at the bottom row, and the lane between two adjacent lines covers, on every row both lines span and
+where the left one is left of the right one, the pixels from the left curve (included) to the right
+curve (excluded): adjacent lanes share a boundary and never a pixel, and no two lanes cross.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import numpy as np
+
+from inference.lane_split import split_lines
+from postproc.lane_fit import LineFit, fit_line
+from postproc.lines import LaneLine, sort_lines
+from postproc.polygons import LanePolygon
+from postproc.region import outline_of
+
+#: Points of each side of a lane's outline at most (the outline is for drawing).
+_OUTLINE_POINTS = 24
+
+
+def robust_lines(cleaned: np.ndarray, degree: int = 2) -> tuple[list[LaneLine], list[LineFit]]:
+    """The lines of a cleaned instance map, each cluster split into its lines, with their fits,
+    ordered left to right by their x at the map's bottom row."""
+    lines = sort_lines(split_lines(cleaned))
+    fits = [fit_line(line.xs, line.ys, degree) for line in lines]
+    bottom = cleaned.shape[0] - 1.0
+    order = sorted(range(len(lines)), key=lambda i: (float(fits[i].x_at(bottom)), lines[i].instance_id))
+    return [lines[i] for i in order], [fits[i] for i in order]
+
+
+def _longest_run(valid: np.ndarray) -> slice | None:
+    """The longest stretch of True in ``valid``, or None when it has fewer than two."""
+    padded = np.concatenate([[False], valid, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    starts, stops = edges[::2], edges[1::2]
+    if starts.size == 0:
+        return None
+    k = int(np.argmax(stops - starts))
+    return slice(int(starts[k]), int(stops[k])) if stops[k] - starts[k] >= 2 else None
+
+
+def _outline(rows: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    picks = np.unique(np.linspace(0, rows.size - 1, min(rows.size, _OUTLINE_POINTS)).round().astype(int))
+    down = np.stack([left[picks], rows[picks]], axis=1)
+    up = np.stack([right[picks], rows[picks]], axis=1)[::-1]
+    return np.concatenate([down, up]).astype(np.float32)
+
+
+def curved_polygons(fits: Sequence[LineFit], shape: tuple[int, int]) -> list[LanePolygon]:
+    """The lane between each pair of adjacent fitted lines (ordered left to right) over the rows they
+    share; a pair that shares fewer than two rows where left < right gets none.
+
+    Lines ordered at the bottom may still cross higher up (a far line's fit swinging across); the
+    lanes nearest the image's bottom centre then keep the pixels two would claim, so that no pixel
+    is in two lanes.
+    """
+    lanes = _lanes(fits, shape)
+    bottom, centre = shape[0] - 1.0, (shape[1] - 1) / 2
+    taken = np.zeros(shape, np.bool_)
+    kept: dict[int, LanePolygon] = {}
+    for polygon in sorted(lanes, key=lambda p: abs(_middle(fits, p.left, bottom) - centre)):
+        overlap = polygon.mask & taken
+        if overlap.any():
+            mask = polygon.mask & ~taken
+            if not mask.any():
+                continue
+            polygon = LanePolygon(left=polygon.left, vertices=outline_of(mask), mask=mask)
+        taken |= polygon.mask
+        kept[polygon.left] = polygon
+    return [kept[left] for left in sorted(kept)]
+
+
+def _middle(fits: Sequence[LineFit], left: int, row: float) -> float:
+    return float(fits[left].x_at(row) + fits[left + 1].x_at(row)) / 2
+
+
+def _lanes(fits: Sequence[LineFit], shape: tuple[int, int]) -> list[LanePolygon]:
+    height, width = shape
+    columns = np.arange(width, dtype=np.float64)[None, :]
+    polygons = []
+    for index, (left, right) in enumerate(itertools.pairwise(fits)):
+        top = max(int(np.ceil(left.top)), int(np.ceil(right.top)), 0)
+        bottom = min(int(np.floor(left.bottom)), int(np.floor(right.bottom)), height - 1)
+        if bottom - top < 1:
+            continue
+        rows = np.arange(top, bottom + 1)
+        xl, xr = left.x_at(rows), right.x_at(rows)
+        span = _longest_run(xr - xl >= 1.0)
+        if span is None:
+            continue
+        rows, xl, xr = rows[span], xl[span], xr[span]
+        mask = np.zeros(shape, np.bool_)
+        mask[rows] = (columns >= xl[:, None]) & (columns < xr[:, None])
+        if not mask.any():
+            continue
+        outline = _outline(rows.astype(np.float64), np.clip(xl, 0, width - 1), np.clip(xr, 0, width - 1))
+        polygons.append(LanePolygon(left=index, vertices=outline, mask=mask))
+    return polygons
+
+
+def fit_strip(fit: LineFit, step: float = 4.0) -> np.ndarray:
+    """The fitted curve over its rows as a (K, 2) float32 strip of (x, y), for drawing."""
+    rows = np.arange(fit.top, fit.bottom + step / 2, step)
+    rows = np.append(rows[rows < fit.bottom], fit.bottom)
+    return np.stack([fit.x_at(rows), rows], axis=1).astype(np.float32)

@@ -1,0 +1,143 @@
+"""Lane tracks and the temporal map: the pure functions, and the job's temporal pass (the same whatever the
+units of work, in the Parquet and in the MCAP, recomputed by the re-fusion)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from mcap.reader import make_reader
+
+from fusion.config import FusionConfig
+from fusion.errors import FusionConfigError
+from fusion.temporal import TemporalState, blend
+from postproc.config import PostprocConfig
+from postproc.errors import PostprocConfigError
+from postproc.lane_fit import LineFit
+from postproc.tracks import TrackState, track_lines
+from reports.parquet_schema import RUN_COLUMNS, TEMPORAL_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZE = (1280, 720)
+CONFIG = PostprocConfig()
+
+
+def _line(x_bottom: float, slope: float = -0.5) -> LineFit:
+    """A straight line x(y) through (x_bottom, 719) over the lower rows."""
+    return LineFit((x_bottom - slope * 719, slope), 300.0, 719.0)
+
+
+def _track(frames: list[list[LineFit]]) -> list[list[int]]:
+    state, out = TrackState(), []
+    for fits in frames:
+        ids, state = track_lines(state, fits, SIZE, CONFIG)
+        out.append(ids)
+    return out
+
+
+def test_lines_moving_slowly_keep_their_ids_and_a_new_line_gets_a_new_one() -> None:
+    frames = [[_line(300 + 5 * t), _line(700 + 5 * t)] for t in range(10)]
+    frames.append([_line(100), _line(350), _line(750)])  # a line appears on the left
+    ids = _track(frames)
+    assert all(frame == [0, 1] for frame in ids[:10])
+    assert ids[10] == [2, 0, 1]
+
+
+def test_a_track_survives_a_few_missed_frames_and_not_more() -> None:
+    left, right = _line(300), _line(700)
+    gap = [[left, right]] + [[left]] * CONFIG.track_max_missed + [[left, right]]
+    assert _track(gap)[-1] == [0, 1]
+    long_gap = [[left, right]] + [[left]] * (CONFIG.track_max_missed + 1) + [[left, right]]
+    assert _track(long_gap)[-1] == [0, 2]
+
+
+def test_a_jump_beyond_the_gate_is_a_new_track_and_two_lines_never_share_an_id() -> None:
+    jump = CONFIG.track_gate * SIZE[0] * 1.5
+    assert _track([[_line(500)], [_line(500 + jump)]])[-1] == [1]
+    ids = _track([[_line(500)], [_line(495), _line(505)]])[-1]
+    assert len(set(ids)) == 2 and 0 in ids
+
+
+def test_the_temporal_map_blends_and_restarts_at_a_gap() -> None:
+    alpha, period = 0.5, 50_000_000
+    ones, zeros = np.ones((4, 4), np.float32), np.zeros((4, 4), np.float32)
+    state = TemporalState()
+    c, state = blend(state, ones, 0, alpha, 3.0)
+    assert np.all(c == 1)  # the first frame is its own map
+    c, state = blend(state, zeros, period, alpha, 3.0)
+    assert np.allclose(c, 0.5)
+    c, state = blend(state, zeros, 2 * period, alpha, 3.0)
+    assert np.allclose(c, 0.25)
+    c, state = blend(state, ones, 2 * period + 4 * period, alpha, 3.0)  # 4 periods later: restart
+    assert np.all(c == 1)
+    c, _ = blend(state, np.ones((2, 2), np.float32), 7 * period, alpha, 3.0)  # another size: restart
+    assert c.shape == (2, 2)
+
+
+def test_settings_of_tracks_and_the_temporal_map_are_checked() -> None:
+    with pytest.raises(PostprocConfigError, match="track_gate"):
+        PostprocConfig(track_gate=0)
+    with pytest.raises(PostprocConfigError, match="lane_method"):
+        PostprocConfig(lane_method="magic")
+    with pytest.raises(FusionConfigError, match="temporal_alpha"):
+        FusionConfig(temporal_alpha=0)
+    with pytest.raises(FusionConfigError, match="temporal_reset_periods"):
+        FusionConfig(temporal_reset_periods=float("nan"))
+
+
+def _job(out: Path, *extra: str) -> None:
+    cmd = [sys.executable, str(ROOT / "run_batch.py"), "--out", str(out), "--quiet", *extra]
+    subprocess.run(cmd, check=True, cwd=ROOT, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def demo_jobs(tmp_path_factory) -> tuple[Path, Path]:
+    """The demo drive in units of 64 and of 4 frames."""
+    root = tmp_path_factory.mktemp("temporal")
+    _job(root / "u64")
+    _job(root / "u4", "--unit-frames", "4")
+    return root / "u64", root / "u4"
+
+
+def test_the_temporal_columns_do_not_depend_on_the_units_of_work(demo_jobs) -> None:
+    a, b = (pq.read_table(d / "frames.parquet") for d in demo_jobs)
+    columns = [c for c in a.column_names if c not in RUN_COLUMNS]
+    assert a.select(columns).equals(b.select(columns))
+    rows = a.select([*TEMPORAL_COLUMNS, "status", "lanenet_lines", "confidence_mean"]).to_pylist()
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert ok and all(len(r["lane_track_ids"]) == r["lanenet_lines"] for r in ok)
+    ids = [i for r in ok for i in r["lane_track_ids"]]
+    lived = Counter(ids)
+    assert max(lived.values()) >= 10  # a line kept its id over many frames
+    assert any(r["confidence_temporal_mean"] != pytest.approx(r["confidence_mean"]) for r in ok[1:])
+    assert ok[0]["confidence_temporal_mean"] == pytest.approx(ok[0]["confidence_mean"], abs=2e-3)
+
+
+def test_the_mcap_holds_the_temporal_map_and_the_tracks_in_log_time_order(demo_jobs) -> None:
+    counts: Counter[str] = Counter()
+    last = 0
+    with open(demo_jobs[1] / "annotated.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            counts[channel.topic.rsplit("/", 1)[1]] += 1
+            assert message.log_time >= last
+            last = message.log_time
+    ok = pq.read_table(demo_jobs[1] / "frames.parquet", columns=["status"]).column(0).to_pylist().count("ok")
+    assert counts["confidence_temporal"] == counts["lane_tracks"] == ok == counts["confidence"]
+
+
+def test_the_rerun_fusion_recomputes_lanes_tracks_and_the_temporal_map(demo_jobs, tmp_path) -> None:
+    _job(tmp_path / "paper", "--rerun-fusion", str(demo_jobs[0]), "--lane-method", "paper")
+    _job(tmp_path / "robust", "--rerun-fusion", str(demo_jobs[0]))
+    original = pq.read_table(demo_jobs[0] / "frames.parquet")
+    robust = pq.read_table(tmp_path / "robust" / "frames.parquet")
+    paper = pq.read_table(tmp_path / "paper" / "frames.parquet")
+    for name in ("lane_track_ids", "confidence_temporal_png", "ego_lane", "line_fit"):
+        assert robust.column(name).equals(original.column(name)), name
+    assert not paper.column("confidence_png").equals(original.column("confidence_png"))
+    assert not paper.column("confidence_temporal_png").equals(original.column("confidence_temporal_png"))
+    assert not (tmp_path / "robust" / ".parts").exists()
