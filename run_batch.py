@@ -8,11 +8,23 @@ README.md for the outputs and their schema.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
-EXIT_OK, EXIT_ALL_FAILED, EXIT_USAGE, EXIT_CANNOT_RUN, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
-EXIT_SOME_DRIVES_FAILED = 5
+# Nothing of the project is imported before ``main`` has installed the signal handlers (``job.stop``):
+# a Ctrl-C or SIGTERM during those imports must end as any other interruption does.
+PROG = "run_batch.py"
+
+
+def __getattr__(name: str) -> Any:
+    """The exit statuses (``EXIT_*``), which ``ingest.command`` declares for every command."""
+    if name.startswith("EXIT_"):
+        from ingest import command
+
+        return getattr(command, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 DESCRIPTION = """\
 Run ENet (Cityscapes road class) and LaneNet (TuSimple lane lines) on every camera frame of a recorded
@@ -24,21 +36,30 @@ A job killed at any moment (kill -9, a power cut, a full disk) is continued by r
 command again with --resume: the work already saved in DIR is kept, and the outputs come out the same
 as an uninterrupted run's.
 
+checkpoints: without --enet-weights / --lanenet-weights, $ROADCONF_ENET_WEIGHTS and
+$ROADCONF_LANENET_WEIGHTS name them (set them once, e.g. in ~/.profile); without those either, the
+demo checkpoints trained on synthetic roads are used, which mean nothing on a real drive: the job
+says so loudly.
+
+examples:
+  {prog} --out out/demo                                      the synthetic demo drive
+  {prog} drive.bag --out out/drive --enet-weights enet.pth --lanenet-weights lanenet.pth
+  {prog} drive.bag --topic /cam/image_raw --start 60 --end 120 --out out/minute
+  {prog} drive.bag --out out/drive --resume                  continue after a kill
+  {prog} --rerun-fusion out/drive --lane-method paper --out out/paper
+  {prog} --fleet drives/ --out out/fleet --workers 2
+
 exit status: 0 every frame was processed or recorded with its error; 1 every frame failed;
 2 bad arguments; 3 the job could not run (the message says why); 4 the job stopped part way (a full
 disk, an input gone): what is done is kept, rerun with --resume; 5 (--fleet) some drives failed,
 the others completed (drives.parquet says why); 130 interrupted (resumable too)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     from ingest.cli import add_ingest_arguments
+    from ingest.command import CommandParser
 
-    p = argparse.ArgumentParser(
-        prog="run_batch.py",
-        description=DESCRIPTION,
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = CommandParser(prog=prog, description=DESCRIPTION, epilog=EPILOG.format(prog=prog))
     add = p.add_argument
     add_ingest_arguments(p, paths_nargs="*")
     add("--out", required=True, type=Path, metavar="DIR",
@@ -51,12 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     add("--unit-frames", type=int, default=64, metavar="N",
         help="frames per unit of work, the most a crash can cost (default: 64)")
     add("--enet-weights", type=Path, metavar="PTH",
-        help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours "
-        "(default: the demo checkpoint trained on synthetic drives; for real drives pass the public "
-        "one, e.g. ../shared/models/enet_cityscapes.pth)")
+        help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours (default: "
+        "$ROADCONF_ENET_WEIGHTS, else the demo checkpoint trained on synthetic drives; for real drives "
+        "pass the public one, e.g. ../shared/models/enet_cityscapes.pth)")
     add("--lanenet-weights", type=Path, metavar="PTH",
-        help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours "
-        "(default: the demo checkpoint; e.g. ../shared/models/lanenet_tusimple.pth)")
+        help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours (default: $ROADCONF_LANENET_WEIGHTS, "
+        "else the demo checkpoint; e.g. ../shared/models/lanenet_tusimple.pth)")
     add("--device", default="cpu", choices=["cpu", "cuda", "auto"],
         help="where the networks run (default: cpu)")
     add("--runtime", default="auto", choices=["auto", "openvino", "torch"],
@@ -100,21 +121,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, style: Any = None) -> int:
     """The command line; returns the exit status. SIGTERM (systemd, timeout, kill) acts as Ctrl-C from
     the first moment, and either one, whenever it comes, ends with one sentence and status 130 (the
-    job's steps record where they stopped first; see ``job.stop``)."""
+    job's steps record where they stopped first; see ``job.stop``). ``style``: how it names itself
+    (``roadconf run`` gives its own)."""
     from job import stop
 
     restore = stop.install()
+    prog = PROG if style is None else style.prog
     try:
-        return _main(argv)
+        from ingest.command import CommandStyle
+
+        return _main(argv, style or CommandStyle(PROG, f"{PROG}: error: "))
     except BaseException as exc:
         if not _interrupted(exc):
             raise
-        print("run_batch.py: interrupted while starting; rerun the command (with --resume if a job had "
+        print(f"{prog}: interrupted while starting; rerun the command (with --resume if a job had "
               "begun in --out)", file=sys.stderr)  # fmt: skip
-        return EXIT_INTERRUPTED
+        return 128 + 2  # the shell's status of an interrupt (SIGINT): ingest.command may not be loaded yet
     finally:
         restore()
 
@@ -131,11 +156,20 @@ def _interrupted(exc: BaseException | None) -> bool:
     return False
 
 
-def _main(argv: list[str] | None) -> int:
-    parser = build_parser()
+def _main(argv: list[str] | None, style: Any) -> int:
+    from ingest.command import (
+        EXIT_ALL_FAILED,
+        EXIT_CANNOT_RUN,
+        EXIT_INTERRUPTED,
+        EXIT_OK,
+        EXIT_STOPPED,
+        with_flags,
+    )
+
+    parser = build_parser(style.prog)
     args = parser.parse_args(argv)
     if args.refuse_alias is not None:
-        print("run_batch.py: warning: --refuse is deprecated and will go in the next release; use "
+        print(f"{style.prog}: warning: --refuse is deprecated and will go in the next release; use "
               "--rerun-fusion FROM_DIR", file=sys.stderr)  # fmt: skip
         args.rerun_fusion = args.rerun_fusion or args.refuse_alias
     if args.rerun_fusion is not None and args.paths:
@@ -146,7 +180,7 @@ def _main(argv: list[str] | None) -> int:
         parser.error("--workers and --scheduler are --fleet's")
     # Imported after parsing, so that --help and usage errors are instant.
     from fusion.config import FusionConfig
-    from inference.config import InferenceConfig
+    from inference.config import WEIGHTS_ENV, InferenceConfig
     from ingest.cli import config_from_args
     from ingest.config import IngestConfig
     from job import JobConfig, JobError, JobStopped, rerun_fusion, run_job
@@ -154,12 +188,15 @@ def _main(argv: list[str] | None) -> int:
     from postproc.config import PostprocConfig
 
     weights = {"enet_weights": args.enet_weights, "lanenet_weights": args.lanenet_weights}
+    for field, variable in WEIGHTS_ENV.items():
+        if weights[field] is None and os.environ.get(variable):
+            weights[field] = Path(os.environ[variable])
     if args.rerun_fusion is None and args.fleet is None and not args.paths:
         from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
 
         if not args.quiet:
-            print(f"run_batch.py: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
-                  "generated once into the cache) with the checkpoints below", file=sys.stderr)  # fmt: skip
+            print(f"{style.prog}: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
+                  "generated once into the cache)", file=sys.stderr)  # fmt: skip
         args.paths = [str(demo_drive())]
     try:
         config = JobConfig(
@@ -184,49 +221,42 @@ def _main(argv: list[str] | None) -> int:
             drive=args.drive,
         )
     except ValueError as exc:
-        parser.error(str(exc))
+        parser.error(with_flags(str(exc)))
     if args.rerun_fusion is not None and args.resume:
         parser.error("--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch")
     if args.fleet is not None:
-        return _fleet(args, config)
+        return _fleet(args, config, style)
     try:
         if args.rerun_fusion is not None:
             result = rerun_fusion(args.rerun_fusion, config)
         else:
             result = run_job(config, resume=args.resume, started_at=process_start())
     except JobStopped as exc:
-        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        style.fail(exc)
         return EXIT_STOPPED
     except JobError as exc:
-        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        style.fail(exc)
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
         if args.rerun_fusion is not None:
-            print("run_batch.py: interrupted; the outputs are incomplete", file=sys.stderr)
+            print(f"{style.prog}: interrupted; the outputs are incomplete", file=sys.stderr)
         else:
-            print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume "
+            print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume "
                   "to continue", file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
-    counts = ", ".join(f"{n} {status}" for status, n in sorted(result.status_counts.items()))
     if not args.quiet:
-        done = "was complete already: " if result.already_complete else ""
-        reused = result.units_reused
-        again = f", {reused} of {result.units} units of work from before" if reused and not done else ""
-        print(f"{done}{result.total} frames ({counts or 'none'}) in {result.wall_s:.1f} s{again} "
-              f"-> {result.out_dir}")  # fmt: skip
-        t = result.timing
-        if t.get("steady_frames_per_s"):
-            print(f"start-up {t['startup_s']:.1f} s, steady {t['steady_frames_per_s']:.2f} frames/s, "
-                  f"whole job {t['frames_per_s']:.2f} frames/s")  # fmt: skip
+        from job.summary import summary_lines
+
+        print("\n".join(summary_lines(result)))
     if result.total and not result.ok:
-        print(f"run_batch.py: error: all {result.total} frames failed; see {result.out_dir}/run.json",
-              file=sys.stderr)  # fmt: skip
+        style.fail(f"all {result.total} frames failed; see {result.out_dir}/run.json")
         return EXIT_ALL_FAILED
     return EXIT_OK
 
 
-def _fleet(args: argparse.Namespace, job: object) -> int:
+def _fleet(args: argparse.Namespace, job: object, style: Any) -> int:
     """``--fleet``: run it, say how each drive ended, and exit with the fleet's status."""
+    from ingest.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, EXIT_OK, EXIT_SOME_DRIVES_FAILED
     from job import JobError
     from job.clock import process_start
     from job.fleet import FleetConfig, run_fleet
@@ -236,10 +266,10 @@ def _fleet(args: argparse.Namespace, job: object) -> int:
     try:
         result = run_fleet(config, resume=args.resume, started_at=process_start())
     except JobError as exc:
-        print(f"run_batch.py: error: {exc}", file=sys.stderr)
+        style.fail(exc)
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        print(f"run_batch.py: interrupted; what is done is kept in {args.out}: rerun with --resume to "
+        print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume to "
               "continue", file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     frames = sum(r["frames_total"] or 0 for r in result.rows)
@@ -250,7 +280,7 @@ def _fleet(args: argparse.Namespace, job: object) -> int:
         print(f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
               f"on {where} -> {result.out_dir}")  # fmt: skip
     for row in result.failed:
-        print(f"run_batch.py: error: drive {row['drive']} failed: {row['error']}", file=sys.stderr)
+        style.fail(f"drive {row['drive']} failed: {row['error']}")
     return EXIT_SOME_DRIVES_FAILED if result.failed else EXIT_OK
 
 

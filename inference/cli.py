@@ -11,7 +11,6 @@ A bad checkpoint or image prints one sentence and exits 2.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
 import cv2
@@ -20,6 +19,7 @@ import numpy as np
 from inference.checkpoints import convert_checkpoint, load_model
 from inference.errors import InferenceError
 from inference.onnx_export import check_onnx, export_onnx
+from ingest.command import CommandParser, CommandStyle
 
 EXIT_BAD_INPUT = 2
 
@@ -32,8 +32,16 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m inference", description=__doc__.splitlines()[0])
+LEGACY = CommandStyle("python -m inference", "python -m inference: error: ", bad_input=EXIT_BAD_INPUT)
+
+
+def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
+    parser = CommandParser(
+        prog=prog,
+        description=__doc__.splitlines()[0].replace("``python -m inference``: ", "").capitalize(),
+        epilog=f"examples:\n  {prog} info lanenet.pth\n"
+        f"  {prog} export-onnx enet.pth enet.onnx --size 1024x512",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="what a checkpoint holds")
     info.add_argument("checkpoint")
@@ -89,8 +97,8 @@ def _export(args: argparse.Namespace) -> None:
             raise InferenceError("the ONNX export does not reproduce PyTorch's outputs.")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
+    args = build_parser(style.prog).parse_args(argv)
     try:
         if args.command == "info":
             _info(args.checkpoint)
@@ -99,6 +107,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             _export(args)
     except InferenceError as exc:
-        print(f"python -m inference: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        style.fail(exc)
+        return style.bad_input
     return 0

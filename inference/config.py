@@ -30,6 +30,8 @@ DEMO_WEIGHTS_DIR = Path(__file__).resolve().parent / "demo_weights"
 """The project's own small demo checkpoints, trained on the synthetic generator (see its README)."""
 DEMO_ENET = DEMO_WEIGHTS_DIR / "enet_demo.pth"
 DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
+#: Environment variables that name the checkpoints once, for every job that gives none on its command line.
+WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROADCONF_LANENET_WEIGHTS"}
 
 
 @dataclass(frozen=True, slots=True)

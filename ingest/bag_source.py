@@ -23,6 +23,7 @@ from ingest.bag_index import mcap_timelines, sqlite_timelines
 from ingest.decode import decode_compressed, decode_raw, passthrough_jpeg
 from ingest.errors import FrameError, IngestError
 from ingest.ros1_recovery import RecoveredBag, RecoveryError
+from ingest.side_topics import SIDE_TYPES
 from ingest.source import Decoded, RawMessage, Source, TopicInfo
 from ingest.typestore import build_typestore
 
@@ -49,13 +50,15 @@ def stamp_ns(msg: Any) -> int:
 def decode_message(msg: Any, msgtype: str, max_pixels: int) -> Decoded:
     """A deserialized image message as a ``Decoded``; a ``FrameError`` keeps what the header told."""
     stamp = stamp_ns(msg)
+    frame_id = str(msg.header.frame_id)
     if msgtype == COMPRESSED_IMAGE:
         try:
             image = decode_compressed(msg.format, msg.data, max_pixels=max_pixels)
         except FrameError as err:
             err.stamp_ns, err.encoding = stamp, msg.format
             raise
-        return Decoded(stamp, msg.format, image.shape[1], image.shape[0], image, passthrough_jpeg(msg.data))
+        jpeg = passthrough_jpeg(msg.data)
+        return Decoded(stamp, msg.format, image.shape[1], image.shape[0], image, jpeg, frame_id)
     try:
         image = decode_raw(
             msg.encoding, msg.width, msg.height, msg.step, msg.is_bigendian, msg.data, max_pixels=max_pixels
@@ -63,7 +66,7 @@ def decode_message(msg: Any, msgtype: str, max_pixels: int) -> Decoded:
     except FrameError as err:
         err.stamp_ns, err.encoding, err.width, err.height = stamp, msg.encoding, msg.width, msg.height
         raise
-    return Decoded(stamp, msg.encoding, msg.width, msg.height, image)
+    return Decoded(stamp, msg.encoding, msg.width, msg.height, image, None, frame_id)
 
 
 def _topic_summary(topics: dict[str, str], limit: int = 8) -> str:
@@ -85,6 +88,7 @@ class BagSource(Source):
         counts: dict[str, int] = {}
         types: dict[str, str] = {}
         self.other_topics = {}
+        self.other_counts = {}
         definitions = []
         for topic, msgtype, fmt, text, count in connections:
             if msgtype in IMAGE_TYPES:
@@ -93,6 +97,9 @@ class BagSource(Source):
                 definitions.append((msgtype, fmt, text))
             else:
                 self.other_topics[topic] = msgtype
+                self.other_counts[topic] = self.other_counts.get(topic, 0) + count
+                if msgtype in SIDE_TYPES:  # read too: calibrations and GPS fixes (``ingest.side_topics``)
+                    definitions.append((msgtype, fmt, text))
         if not counts:
             raise IngestError(
                 f"{path} has no image topic (sensor_msgs/Image or CompressedImage); "
@@ -159,6 +166,19 @@ class RosbagsSource(BagSource):
     def _connections(self, reader: Any, topics: Sequence[str]) -> list[Connection]:
         wanted = set(topics)
         return [c for c in reader.connections if c.topic in wanted and c.msgtype in IMAGE_TYPES]
+
+    def read_side(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(record time, message) of a non-image topic whose type the typestore knows; a message that
+        does not deserialize is left out (these are extras: a bad one costs the outputs nothing)."""
+        if self.other_topics.get(topic) not in SIDE_TYPES:
+            return
+        with self._borrow() as reader:
+            connections = [c for c in reader.connections if c.topic == topic]
+            for conn, log_time, data in reader.messages(connections):
+                try:
+                    yield log_time, self.deserialize(data, conn.msgtype)
+                except Exception:
+                    continue
 
     def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
         with self._borrow() as reader:

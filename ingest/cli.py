@@ -13,10 +13,13 @@ import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import replace
+from datetime import UTC, datetime
 
+from ingest.command import EXIT_USAGE, CommandParser, CommandStyle, with_flags
 from ingest.config import IngestConfig
 from ingest.drive import open_drive
-from ingest.errors import IngestError
+from ingest.errors import IngestConfigError, IngestError
+from ingest.info import drive_lines
 
 EXIT_INPUT_ERROR = 2
 
@@ -35,30 +38,54 @@ def add_ingest_arguments(parser: argparse.ArgumentParser, paths_nargs: str = "+"
         + (" (run_batch.py with none: the synthetic demo drive)" if paths_nargs == "*" else ""),
     )
     parser.add_argument(
-        "--topics", nargs="+", metavar="TOPIC", help="image topics to read (default: every image topic)"
+        "--topic",
+        "--topics",
+        dest="topics",
+        action="append",
+        metavar="TOPIC",
+        help="an image topic to read; repeat it or give a comma list (default: every image topic)",
     )
     parser.add_argument("--start", type=float, metavar="S", help="seconds from the drive's start")
     parser.add_argument("--end", type=float, metavar="S", help="seconds from the drive's start")
     parser.add_argument("--every", type=int, default=1, metavar="N", help="keep every N-th frame of a topic")
+    parser.add_argument(
+        "--start-time",
+        type=_when,
+        metavar="TIME",
+        help="when the first frame of an image folder or video was taken (they carry no time): seconds "
+        "since 1970 or an ISO 8601 date and time, e.g. 2026-12-17T09:30:00+00:00 (default: the "
+        "modification time of its first file)",
+    )
+
+
+def _when(text: str) -> float:
+    """``--start-time``: seconds since 1970, or an ISO 8601 date and time (UTC unless it says)."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        when = datetime.fromisoformat(text)
+    except ValueError:
+        message = f"{text!r} is neither seconds since 1970 nor an ISO 8601 time"
+        raise argparse.ArgumentTypeError(message) from None
+    return (when if when.tzinfo else when.replace(tzinfo=UTC)).timestamp()
 
 
 def config_from_args(args: argparse.Namespace, base: IngestConfig | None = None) -> IngestConfig:
-    """An ``IngestConfig`` from parsed flags (``--topics a,b c`` works too); raises ``IngestConfigError``."""
+    """An ``IngestConfig`` from parsed flags (``--topic a,b --topic c``); raises ``IngestConfigError``."""
     topics = None
     if args.topics:
         topics = tuple(t for item in args.topics for t in item.split(",") if t)
     config = base or IngestConfig()
-    return replace(config, topics=topics, start_s=args.start, end_s=args.end, every=args.every)
+    start_time = getattr(args, "start_time", None)
+    return replace(config, topics=topics, start_s=args.start, end_s=args.end, every=args.every,
+                   start_time_s=start_time)  # fmt: skip
 
 
 def _summary(paths: Sequence[str], config: IngestConfig, decode: bool) -> int:
     with open_drive(paths, config) as drive:
-        for source in drive.sources:
-            print(f"{source} [{drive.source_kind(source)}]")
-            types = drive.message_types(source)
-            for topic, (lo, hi) in drive.ranges(source).items():
-                print(f"  {topic} ({types[topic]}): indices {lo}..{hi}")
-        print(f"{drive.count()} frames selected")
+        print("\n".join(drive_lines(drive)))
         if decode:
             tally: Counter[str] = Counter()
             for batch in drive.batches():
@@ -69,14 +96,28 @@ def _summary(paths: Sequence[str], config: IngestConfig, decode: bool) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ingest``; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m ingest", description=__doc__.splitlines()[0])
+LEGACY = CommandStyle("python -m ingest", "error: ", bad_input=EXIT_INPUT_ERROR)
+
+
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
+    """``python -m ingest`` (``roadconf info``); returns the exit status."""
+    parser = CommandParser(
+        prog=style.prog,
+        description="What a drive holds, as ros2 bag info shows it: per input its size, duration, start "
+        "and end, messages, and per topic its type, count, frequency and (images) encoding and size.",
+        epilog=f"examples:\n  {style.prog} drive.bag\n  {style.prog} split_0.bag split_1.bag "
+        f"--topic /camera/image_raw --start 10 --end 20\n  {style.prog} frames/ --decode",
+    )
     add_ingest_arguments(parser)
     parser.add_argument("--decode", action="store_true", help="decode every selected frame")
     args = parser.parse_args(argv)
     try:
-        return _summary(args.paths, config_from_args(args), args.decode)
+        config = config_from_args(args)
+    except IngestConfigError as err:  # a bad flag value: the flag named as typed
+        style.fail(with_flags(str(err)))
+        return EXIT_USAGE
+    try:
+        return _summary(args.paths, config, args.decode)
     except IngestError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_INPUT_ERROR
+        style.fail(err)
+        return style.bad_input

@@ -34,7 +34,11 @@ class IngestConfig:
             rather than exhausting memory on a corrupt header. Default: 8K UHD (7680 x 4320), more
             than any car camera records; a JPEG or PNG is checked against it from its header, before
             it is decoded.
-        folder_fps: frame rate assumed for image folders, which carry no time (stamps = index / fps).
+        folder_fps: frame rate assumed for image folders, which carry no time (stamps = the start time
+            + index / fps).
+        start_time_s: when the first frame of an image folder or a video was taken, in seconds since
+            the epoch (they carry no time); ``None`` = the modification time of its first file, so that
+            their frames land on the day they were recorded rather than in 1970.
         order_by_time: put ROS inputs in the order of their first message (split bags passed as a shell
             glob sort ``_10`` before ``_2``); folders and videos follow in the order given.
     """
@@ -46,6 +50,7 @@ class IngestConfig:
     prefetch_batches: int = 2
     max_pixels: int = DEFAULT_MAX_PIXELS
     folder_fps: float = 10.0
+    start_time_s: float | None = None
     order_by_time: bool = True
 
     def __post_init__(self) -> None:
@@ -57,6 +62,8 @@ class IngestConfig:
             raise IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}")
         if self.max_pixels < 1:
             raise IngestConfigError(f"max_pixels must be >= 1, got {self.max_pixels}")
+        if self.start_time_s is not None and not 0 <= self.start_time_s <= MAX_WINDOW_S * 10:
+            raise IngestConfigError(f"start_time_s must be seconds since 1970, got {self.start_time_s}")
         if not (math.isfinite(self.folder_fps) and self.folder_fps > 0):
             raise IngestConfigError(f"folder_fps must be a number > 0, got {self.folder_fps}")
         for name in ("start_s", "end_s"):

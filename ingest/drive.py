@@ -17,6 +17,7 @@ from ingest.frame import Frame, WorkUnit
 from ingest.prefetch import prefetch_batches
 from ingest.reading import read_frames
 from ingest.selection import count_selected, split, window
+from ingest.side_topics import Calibration, GpsFix, read_calibration, read_gps
 from ingest.source import Source
 
 
@@ -29,10 +30,22 @@ def open_source(path: Path, config: IngestConfig) -> Source:
     if kind in ("ros2", "mcap"):
         return open_ros2(name, kind)
     if kind == "folder":
-        return ImageFilesSource(name, image_files(path), config.folder_fps, "folder")
+        files = image_files(path)
+        return ImageFilesSource(name, files, config.folder_fps, "folder", start_time_ns(files[:1], config))
     if kind == "image":
-        return ImageFilesSource(name, [path], config.folder_fps, "image")
-    return VideoSource(name)
+        return ImageFilesSource(name, [path], config.folder_fps, "image", start_time_ns([path], config))
+    return VideoSource(name, start_time_ns([path], config))
+
+
+def start_time_ns(first: Sequence[Path], config: IngestConfig) -> int:
+    """When a folder's or a video's first frame was taken: ``config.start_time_s``, else the modification
+    time of its first file (0 when there is none)."""
+    if config.start_time_s is not None:
+        return round(config.start_time_s * 1e9)
+    try:
+        return first[0].stat().st_mtime_ns if first else 0
+    except OSError:
+        return 0
 
 
 class Drive:
@@ -108,6 +121,29 @@ class Drive:
     def source_kind(self, source: str) -> str:
         """Kind of one source: one of ``ingest.detect.KINDS`` or ``ros1_recovered``."""
         return self._source(source).kind
+
+    def source(self, path: str) -> Source:
+        """One input of the drive, as opened (for ``ingest.info``: its topics and timelines)."""
+        return self._source(path)
+
+    def calibrations(self) -> dict[tuple[str, str], Calibration]:
+        """Each selected image topic's camera calibration, by (source, topic), where its bag has one."""
+        found = {}
+        for path in self.sources:
+            for topic in self.source_topics(path):
+                calibration = read_calibration(self._source(path), topic)
+                if calibration is not None:
+                    found[(path, topic)] = calibration
+        return found
+
+    def gps_fixes(self) -> list[GpsFix]:
+        """Every GPS fix of the drive (``sensor_msgs/NavSatFix`` topics), in time order."""
+        return sorted((f for s in self._sources.values() for f in read_gps(s)), key=lambda f: f.time_ns)
+
+    def count_topic(self, source: str, topic: str) -> int:
+        """Frames of one selected topic of one source that the selection keeps."""
+        lo, hi = self.ranges(source)[topic]
+        return count_selected(lo, hi, self.config.every)
 
     def message_types(self, source: str) -> dict[str, str]:
         """Message type of each selected topic of one source."""

@@ -41,11 +41,11 @@ class ImageFilesSource(Source):
     """A folder of images (sorted by name) or one image file, on the pseudo-topic ``/images``."""
 
     absolute_clock = False
-    start_ns = 0
 
-    def __init__(self, path: str, files: Sequence[Path], fps: float, kind: str) -> None:
+    def __init__(self, path: str, files: Sequence[Path], fps: float, kind: str, start_ns: int = 0) -> None:
         super().__init__()
         self.path, self.kind, self.files = path, kind, list(files)
+        self.start_ns = start_ns  # the first frame's time; the others follow at the folder's rate
         self.topics = {FOLDER_TOPIC: TopicInfo("image_file", len(self.files))}
         self.other_topics = {}
         self._period_ns = 1e9 / fps
@@ -59,7 +59,7 @@ class ImageFilesSource(Source):
         return what_changed(self.files[raw.payload], self._states[raw.payload], growing_ok=False)
 
     def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
-        times = np.round(np.arange(len(self.files)) * self._period_ns).astype(np.int64)
+        times = self.start_ns + np.round(np.arange(len(self.files)) * self._period_ns).astype(np.int64)
         return {t: times for t in topics}
 
     def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
@@ -106,12 +106,12 @@ class VideoSource(Source):
     """
 
     absolute_clock = False
-    start_ns = 0
     kind = "video"
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, start_ns: int = 0) -> None:
         super().__init__()
         self.path = path
+        self.start_ns = start_ns  # the first frame's time; the others follow at the video's rate
         self.watch([path])
         self._fd: int | None = None
         self._opened_as = path
@@ -156,7 +156,7 @@ class VideoSource(Source):
 
     def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
         count = self.topics[VIDEO_TOPIC].count
-        times = np.round(np.arange(count) * (1e9 / self.fps)).astype(np.int64)
+        times = self.start_ns + np.round(np.arange(count) * (1e9 / self.fps)).astype(np.int64)
         return {t: times for t in topics}
 
     def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:

@@ -31,6 +31,8 @@ class FrameInfo:
     height: int = 0
     status: str = "ok"
     error: str = ""
+    #: The message's ``header.frame_id`` (the camera's coordinate frame), "" when it has none.
+    frame_id: str = ""
 
     @property
     def ok(self) -> bool:

@@ -64,6 +64,7 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
         height=d.height,
         image=d.image,
         jpeg=d.jpeg,
+        frame_id=d.frame_id,
     )
 
 

@@ -49,6 +49,7 @@ class Decoded(NamedTuple):
     height: int
     image: np.ndarray
     jpeg: bytes | None = None
+    frame_id: str = ""
 
 
 class FileState(NamedTuple):
@@ -99,7 +100,9 @@ class Source(ABC):
     topics: dict[str, TopicInfo]
     """Image topics by name."""
     other_topics: dict[str, str]
-    """Non-image topics and their types (for error messages)."""
+    """Non-image topics and their types (for error messages and ``info``)."""
+    other_counts: dict[str, int] = {}  # noqa: RUF012 (read-only default: no other topic)
+    """Messages of each non-image topic, where the container says."""
     warnings: list[str]
     recovered: int | None = None
     """Messages recovered from an unindexed (truncated) bag, ``None`` for intact inputs."""
@@ -143,6 +146,11 @@ class Source(ABC):
     @abstractmethod
     def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
         """Pixels of one message; raises ``FrameError`` when it cannot be decoded."""
+
+    def read_side(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(record time, deserialized message) of a non-image topic (``ingest.side_topics``); none for a
+        source that cannot read them (folders, videos, recovered bags)."""
+        return iter(())
 
     def close(self) -> None:  # noqa: B027 - most sources hold nothing open
         """Release open files."""

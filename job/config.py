@@ -8,9 +8,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 from fusion.config import FusionConfig
-from inference.config import InferenceConfig
+from inference.config import DEMO_ENET, DEMO_LANENET, InferenceConfig
 from ingest import drive_name
 from ingest.config import IngestConfig
+from ingest.synthetic.demo import DEMO_DRIVE_PREFIX
 from postproc.config import PostprocConfig
 from reports.config import ReportsConfig
 
@@ -63,6 +64,21 @@ class JobConfig:
     @property
     def drive_name(self) -> str:
         return self.drive or drive_name(self.inputs)
+
+    def warnings(self) -> list[str]:
+        """What the user must hear before trusting the outputs: the demo checkpoints on a real drive."""
+        demo = [name for name, path, default in (
+            ("ENet", self.inference.enet_weights, DEMO_ENET),
+            ("LaneNet", self.inference.lanenet_weights, DEMO_LANENET),
+        ) if Path(path).resolve() == default.resolve()]  # fmt: skip
+        synthetic = all(Path(p).name.startswith(DEMO_DRIVE_PREFIX) for p in self.inputs)
+        if not demo or synthetic or not self.inputs:
+            return []
+        return [
+            f"the {' and '.join(demo)} demo checkpoint(s), trained on synthetic roads, ran on a real drive: "
+            "their results look plausible and mean nothing; pass --enet-weights and --lanenet-weights "
+            "(or set $ROADCONF_ENET_WEIGHTS and $ROADCONF_LANENET_WEIGHTS)"
+        ]
 
     def settings(self) -> dict[str, Any]:
         """Every setting as plain data, for ``run.json``."""

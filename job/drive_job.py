@@ -37,13 +37,15 @@ from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
+from ingest.info import what_it_holds
 from job import stop
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
-from job.merge import Part, merge_annotated, merge_frames, temporal_part
+from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
+from job.side_messages import write_side_messages
 from job.temporal_pass import TemporalPass
 from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, open_runner
@@ -53,12 +55,14 @@ from job.workdir import (
     open_job,
     part_paths,
     remove_parts,
+    side_part_path,
     starts_fresh,
     temporal_part_path,
 )
-from reports.durable import is_disk_full
+from reports.durable import is_disk_full, write_bytes_durably
 from reports.errors import ReportsError
-from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
+from reports.foxglove_layout import layout_json
+from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.report import build_report, prepare_plotting
 from reports.run_json import build_run_info, read_run_json, write_run_json
 
@@ -96,7 +100,7 @@ class DriveJob:
             return self._result_of_complete()
         for note in notes:
             progress.log(note)
-        open_warnings = list(self.drive.warnings)
+        open_warnings = [*self.config.warnings(), *self.drive.warnings]
         for warning in open_warnings:
             progress.log(f"warning: {warning}")
         reused = manifest.landed
@@ -152,17 +156,8 @@ class DriveJob:
         parts = [Part(manifest.done[n], *part_paths(out_dir, n)) for n in range(manifest.units_total)]
         self._check_room(parts)
         files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
-        config, temporal_path = self.config, temporal_part_path(out_dir)
-        temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
-        rows = merge_frames(parts, files["frames"], config.reports, temporal)
-        merged = [*parts, temporal_part(temporal, temporal_path, manifest.units_total)]
-        messages = merge_annotated(merged, files["mcap"], config.reports)
+        self._merge(parts, files)
         pa.default_memory_pool().release_unused()  # the merge's buffers back to the system, before the report
-        if rows != manifest.rows() or messages != sum(p.unit.messages for p in merged):
-            raise JobError(
-                f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
-                "recorded other counts; this is a bug, please report it"
-            )
         files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         try:
             files["report"] = build_report(out_dir, self.config.reports)
@@ -178,6 +173,26 @@ class DriveJob:
         return files
 
     # -- helpers of the steps -----------------------------------------------------------------------------
+
+    def _merge(self, parts: Sequence[Part], files: dict[str, Path]) -> None:
+        """The parts merged into ``frames.parquet`` (through the temporal pass) and ``annotated.mcap``
+        (with the temporal pass's messages and the drive's other topics'), and the Foxglove layout."""
+        out_dir, config, n = self.out_dir, self.config, self.manifest.units_total
+        temporal_path, side_path = temporal_part_path(out_dir), side_part_path(out_dir)
+        temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
+        rows = merge_frames(parts, files["frames"], config.reports, temporal)
+        calibrations, fixes = self.drive.calibrations(), self.drive.gps_fixes()
+        side = write_side_messages(files["frames"], calibrations, fixes, side_path, config.reports)
+        merged = [*parts, extra_part(temporal, temporal_path, n), extra_part(side, side_path, n + 1)]
+        messages = merge_annotated(merged, files["mcap"], config.reports)
+        if rows != self.manifest.rows() or messages != sum(p.unit.messages for p in merged):
+            raise JobError(
+                f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
+                "recorded other counts; this is a bug, please report it"
+            )
+        gps_topics = sorted({f.topic for f in fixes})
+        layout = layout_json(self.drive.topics, {t for _, t in calibrations}, gps_topics)
+        files["layout"] = write_bytes_durably(out_dir / FOXGLOVE_LAYOUT, layout)
 
     def _run_info(self, parts: Sequence[Part], open_warnings: Sequence[str]) -> dict[str, Any]:
         counts: Counter[str] = Counter()
@@ -251,8 +266,9 @@ class DriveJob:
             remove_parts(out_dir)  # a job killed while it removed them
         except OSError as exc:
             raise JobError(f"cannot remove the parts left in {out_dir}: {exc.strerror or exc}") from exc
-        names = {"frames": FRAMES_PARQUET, "mcap": ANNOTATED_MCAP, "run": RUN_JSON, "report": REPORT_HTML}
-        files = {key: out_dir / name for key, name in names.items()}
+        names = {"frames": FRAMES_PARQUET, "mcap": ANNOTATED_MCAP, "layout": FOXGLOVE_LAYOUT, "run": RUN_JSON,
+                 "report": REPORT_HTML}  # fmt: skip
+        files = {key: out_dir / name for key, name in names.items() if (out_dir / name).exists()}
         try:
             read_run_json(files["run"])
         except ReportsError as exc:
@@ -301,6 +317,11 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
     except IngestError as exc:
         raise JobError(str(exc)) from exc
     with drive:
+        if drive.count() == 0:  # before anything is written
+            raise JobError(
+                f"the selection holds no frame: {what_it_holds(drive)} (--start and --end are seconds "
+                "from its start; --topic picks among those topics); nothing was written"
+            )
         if resume:
             starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
         else:

@@ -20,7 +20,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from itertools import groupby
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -114,12 +114,22 @@ def merge_frames(
     return rows
 
 
-def temporal_part(temporal: TemporalPass, path: Path, number: int) -> Part:
-    """The temporal pass's messages as one more part of the merge of messages, numbered ``number``
-    (after every unit's)."""
+class WrittenMessages(Protocol):
+    """What wrote an MCAP of messages: how many, and their first and last log time."""
+
+    @property
+    def messages_written(self) -> int: ...
+
+    @property
+    def time_range(self) -> tuple[int, int] | None: ...
+
+
+def extra_part(written: WrittenMessages, path: Path, number: int) -> Part:
+    """Messages written after the units (the temporal pass's, the drive's other topics') as one more
+    part of the merge of messages, numbered ``number`` (after every unit's)."""
     done = UnitDone(
         number=number, source="", topic="", start=0, stop=0, rows=0, status_counts={}, cluster_capped=0,
-        messages=temporal.messages_written, time_range=temporal.time_range, parquet_bytes=0,
+        messages=written.messages_written, time_range=written.time_range, parquet_bytes=0,
         mcap_bytes=path.stat().st_size if path.exists() else 0,
     )  # fmt: skip
     return Part(done, path, path)

@@ -23,13 +23,15 @@ from fusion import RoadAlgorithm, paper_algorithms
 from job.config import JobConfig
 from job.frames import fused_record
 from job.manifest import UnitDone
-from job.merge import Part, merge_annotated, merge_frames, temporal_part
+from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult
 from job.temporal_pass import TemporalPass
 from job.workdir import part_paths, prepare_out_dir, remove_parts, temporal_part_path
+from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
-from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
+from reports.foxglove_layout import layout_json
+from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, RUN_JSON
 from reports.outputs import DriveOutputs
 from reports.parquet_reader import StoredMasks, iter_masks, open_frames
 from reports.records import FrameRecord
@@ -83,7 +85,7 @@ def _merge(out_dir: Path, config: JobConfig, part: Part) -> None:
     temporal_path = temporal_part_path(out_dir)
     temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
     merge_frames([part], out_dir / FRAMES_PARQUET, config.reports, temporal)
-    messages = [part, temporal_part(temporal, temporal_path, 1)]
+    messages = [part, extra_part(temporal, temporal_path, 1)]
     merge_annotated(messages, out_dir / ANNOTATED_MCAP, config.reports)
 
 
@@ -149,6 +151,8 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     )
     files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
     try:
+        topics = [t for t in old_run.get("topics", []) if isinstance(t, str)]
+        files["layout"] = write_bytes_durably(out_dir / FOXGLOVE_LAYOUT, layout_json(topics))
         files["run"] = write_run_json(out_dir / RUN_JSON, info)
         files["report"] = build_report(out_dir, config.reports)
     except ReportsError as exc:

@@ -37,7 +37,7 @@ from reports.mcap_messages import (
 from reports.mcap_writer import McapAnnotatedWriter, part_config
 
 _READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status",
-         "line_fit", "line_rows", "confidence_png")  # fmt: skip
+         "frame_id", "line_fit", "line_rows", "confidence_png")  # fmt: skip
 
 
 def _fits(coefficients: list | None, rows: list | None) -> list[LineFit]:
@@ -108,7 +108,7 @@ class TemporalPass:
     def _messages(self, row: dict, ns: int, png: bytes, fits: list[LineFit], track_ids: list[int]) -> None:
         assert self.writer is not None
         topic, seq = row["topic"], message_sequence(row["frame_index"])
-        frame_id = frame_id_for(topic)
+        frame_id = row["frame_id"] or frame_id_for(topic)
         colour = colormapped_png(png, self.reports.confidence_colormap)
         data = compressed_image(ns, frame_id, colour, "png").SerializeToString()
         self.writer.write_message(topic + TEMPORAL_SUFFIX, IMAGE, ns, ns, seq, data)

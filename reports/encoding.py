@@ -15,6 +15,7 @@ from reports.config import ReportsConfig
 from reports.image_codec import colormapped_png, confidence_to_u8, encode_jpeg, encode_png
 from reports.mcap_messages import (
     ANNOTATIONS_SUFFIX,
+    CONFIDENCE_ANNOTATIONS_SUFFIX,
     CONFIDENCE_SUFFIX,
     IMAGE_SUFFIX,
     STATS_SUFFIX,
@@ -29,6 +30,8 @@ from reports.records import FrameRecord
 from reports.row import png_row, scalar_row
 
 IMAGE, ANNOTATIONS, STATS = "image", "annotations", "stats"
+#: What a drive's other topics give (``job.side_messages``): a camera's calibration, a GPS fix.
+CALIBRATION, LOCATION = "calibration", "location"
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,7 +70,7 @@ def frame_messages(
     (``confidence_png``: the row's grey PNG of it, if encoded already)."""
     ns = message_time_ns(record.stamp_ns, record.log_time_ns)
     seq = message_sequence(record.index)
-    frame_id = frame_id_for(record.topic)
+    frame_id = record.frame_id or frame_id_for(record.topic)
     topic = record.topic
     out = []
     if record.jpeg is not None or record.image is not None:
@@ -82,6 +85,10 @@ def frame_messages(
     if record.jpeg is not None or record.image is not None:
         data = image_annotations(record, ns).SerializeToString()
         out.append(Message(topic + ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, ns, seq, data))
+    if record.confidence is not None:
+        map_size = (record.confidence.shape[1], record.confidence.shape[0])
+        data = image_annotations(record, ns, map_size).SerializeToString()
+        out.append(Message(topic + CONFIDENCE_ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, ns, seq, data))
     out.append(Message(topic + STATS_SUFFIX, STATS, ns, ns, seq, stats_json(record)))
     return tuple(out)
 

@@ -27,6 +27,8 @@ class Picture:
     alt: str
     caption: str = ""
     tag: str = ""
+    #: A file beside report.html that the picture opens when clicked (a sample's full-size frame).
+    link: str = ""
 
 
 def esc(value: Any) -> str:
@@ -81,6 +83,8 @@ figcaption { font-size: 12.5px; color: #333; margin-top: 4px; overflow-wrap: any
        margin-right: 6px; color: #fff; background: #457b9d; }
 .tag.worst { background: #b3261e; }
 .note { color: #8a5300; font-size: 14px; }
+img.key { height: 14px; width: 240px; vertical-align: middle; }
+.warnings { background: #fff3cd; border: 2px solid #b8860b; padding: 8px 14px; margin: 12px 0; }
 details pre { font-size: 12px; background: #f3f4f6; padding: 8px; overflow-x: auto; max-height: 480px; }
 code { overflow-wrap: anywhere; }
 """
@@ -96,6 +100,11 @@ window.addEventListener("load", function () {
 """
 
 
+def _max_lanes(run: Mapping[str, Any]) -> str:
+    value = ((run.get("settings") or {}).get("postproc") or {}).get("max_lanes")
+    return str(value) if isinstance(value, int) else "the"
+
+
 def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
     run = run or {}
     timing = run.get("timing") or {}
@@ -106,7 +115,12 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
         ("processed", _num(summary.frames_ok), ""),
         ("failed", _num(summary.frames_failed), "bad" if summary.frames_failed else ""),
         ("with a confidence map", esc(_pct(summary.share_with_map)), ""),
-        ("LaneNet over lane limit", esc(_pct(summary.share_over_lane_limit)), ""),
+        (
+            f"LaneNet over the lane limit (more than {_max_lanes(run)} lanes, --max-lanes: a probable "
+            "false detection)",
+            esc(_pct(summary.share_over_lane_limit)),
+            "",
+        ),
         ("steady frames / s", _num(timing.get("steady_frames_per_s"), "{:.2f}"), ""),
         ("whole job frames / s", _num(run.get("frames_per_s"), "{:.2f}"), ""),
         ("start-up", _num(timing.get("startup_s"), "{:.1f} s"), ""),
@@ -153,6 +167,24 @@ def _lanes(summary: DriveSummary, plot: Picture) -> str:
     )
 
 
+def _warnings(run: Mapping[str, Any] | None) -> str:
+    """run.json's warnings, at the top: the demo checkpoints on a real drive, a recovered bag…"""
+    warnings = [w for w in (run or {}).get("warnings", []) if isinstance(w, str)]
+    if not warnings:
+        return ""
+    items = "".join(f"<li>{esc(w)}</li>" for w in warnings)
+    return f'<section id="warnings" class="warnings"><strong>Warnings</strong><ul>{items}</ul></section>'
+
+
+def _route(plot: Picture | None) -> str:
+    if plot is None:
+        return ""  # a drive without GPS
+    return (
+        '<section id="route"><h2>The route, by road confidence</h2><p>Each processed frame where the GPS '
+        f"put it, coloured by its mean road confidence: where detection failed.</p>{_img(plot)}</section>"
+    )
+
+
 def _tracks(summary: DriveSummary, plot: Picture | None) -> str:
     text = "<p>No lane line was tracked.</p>"
     if summary.longest_track is not None:
@@ -196,18 +228,31 @@ def _warmup(summary: DriveSummary) -> str:
     return f" ({summary.warmup_frames} frame(s): {parts})"
 
 
-def _samples(samples: Sequence[Picture], note: str) -> str:
+def _linked(picture: Picture) -> str:
+    image = _img(picture, "sample")
+    if not picture.link:
+        return image
+    return f'<a href="{esc(picture.link)}" target="_blank" title="the full-size frame">{image}</a>'
+
+
+def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None) -> str:
     figures = "".join(
-        f'<figure>{_img(p, "sample")}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
+        f'<figure>{_linked(p)}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
         f"{esc(p.tag)}</span>{esc(p.caption)}</figcaption></figure>"
         for p in samples
+    )
+    legend = (
+        f'<p class="key">road confidence C: 0 {_img(key, "key")} 1 (black: 0, no algorithm says road)</p>'
+        if key is not None
+        else ""
     )
     body = f'<div class="strip">{figures}</div>' if figures else ""
     note_html = f'<p class="note">{esc(note)}</p>' if note else ""
     return (
         '<section id="samples"><h2>Sample frames (worst first) with their overlays</h2>'
         "<p>Input frame with the road confidence map blended over it, ENet road outline (green), "
-        f"lane polygons and lane lines (one colour per lane).</p>{note_html}{body}</section>"
+        "lane polygons and lane lines (one colour per lane, the ego lane filled stronger); click a "
+        f"frame for its full size.</p>{legend}{note_html}{body}</section>"
     )
 
 
@@ -246,6 +291,8 @@ def render_page(
     samples: Sequence[Picture],
     samples_note: str = "",
     tracks_plot: Picture | None = None,
+    colour_key: Picture | None = None,
+    route_plot: Picture | None = None,
 ) -> str:
     """The whole page as a string."""
     regions = (
@@ -258,8 +305,8 @@ def render_page(
         f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
         f"<header><h1>{esc(title)}</h1><p>ENet (road class) + LaneNet (lanes) road confidence: "
         "how each network did on this drive</p></header><main>"
-        f"{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
-        f"{_tracks(summary, tracks_plot)}"
-        f"{_timing(summary, timing_plot)}{_samples(samples, samples_note)}{_run(run)}"
+        f"{_warnings(run)}{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
+        f"{_tracks(summary, tracks_plot)}{_route(route_plot)}"
+        f"{_timing(summary, timing_plot)}{_samples(samples, samples_note, colour_key)}{_run(run)}"
         f"</main><script>{SCRIPT}</script></body></html>\n"
     )

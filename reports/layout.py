@@ -10,6 +10,8 @@ ANNOTATED_MCAP = "annotated.mcap"
 RUN_JSON = "run.json"
 #: The drive report (``reports.report``), with its plots and samples beside it.
 REPORT_HTML = "report.html"
+#: A Foxglove layout for ``annotated.mcap`` (``reports.foxglove_layout``).
+FOXGLOVE_LAYOUT = "foxglove_layout.json"
 #: Suffix of a file being written, renamed away once it is complete (``reports.partial_file``).
 PARTIAL_SUFFIX = ".partial"
 

@@ -23,21 +23,28 @@ import re
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from foxglove_schemas_protobuf.Point2_pb2 import Point2
 from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from ingest.side_topics import Calibration, GpsFix
 from reports.records import STAGES, FrameRecord
 from reports.row import scalar_row
 
 IMAGE_SUFFIX = "/image"
 CONFIDENCE_SUFFIX = "/confidence"
 ANNOTATIONS_SUFFIX = "/annotations"
+#: The same annotations in the confidence map's pixels, to draw over ``T/confidence``.
+CONFIDENCE_ANNOTATIONS_SUFFIX = "/confidence/annotations"
 STATS_SUFFIX = "/stats"
+#: ``foxglove.CameraCalibration`` of each frame's camera, from the bag's ``camera_info`` (``job.side_messages``).
+CALIBRATION_SUFFIX = "/calibration"
 #: The temporal pass's topics (written once the drive's units have landed, see ``job.temporal_pass``).
 TEMPORAL_SUFFIX = "/confidence_temporal"
 TRACKS_SUFFIX = "/lane_tracks"
@@ -71,7 +78,8 @@ def message_sequence(index: int) -> int:
 
 
 def frame_id_for(topic: str) -> str:
-    """A ROS-style frame id from a topic: no leading slash, only ``[A-Za-z0-9_./-]``."""
+    """A ROS-style frame id from a topic, for a message without one of its own: no leading slash, only
+    ``[A-Za-z0-9_./-]``."""
     return re.sub(r"[^A-Za-z0-9_./-]", "_", topic).strip("/") or "camera"
 
 
@@ -107,16 +115,24 @@ def counts_text(rec: FrameRecord) -> str:
     )
 
 
-def image_annotations(rec: FrameRecord, ns: int) -> ImageAnnotations:
-    """Outlines, point strips and the counts text, in the input image's pixel coordinates."""
+def image_annotations(
+    rec: FrameRecord, ns: int, size: tuple[int, int] | None = None
+) -> ImageAnnotations:
+    """Outlines, point strips and the counts text, in the input image's pixel coordinates, or in those
+    of an image of ``size`` (width, height) showing the same view (the confidence map's, so that they
+    line up on ``T/confidence`` too)."""
     ts = timestamp(ns)
-    thickness = max(2.0, (rec.width or 640) / 400.0)
+    width, height = (rec.width or 640), (rec.height or 480)
+    sx, sy = (1.0, 1.0) if size is None else (size[0] / width, size[1] / height)
+    thickness = max(1.0 if size else 2.0, sx * width / 400.0)
     msg = ImageAnnotations()
 
     def points(kind: int, pts: np.ndarray, outline: Color, fill: Color | None = None) -> None:
         ann = msg.points.add()
         ann.timestamp.CopyFrom(ts)
         ann.type = kind
+        if size is not None:  # pixel centres aligned, as the map was resized
+            pts = (np.asarray(pts, np.float64) + 0.5) * (sx, sy) - 0.5
         ann.points.extend(Point2(x=float(x), y=float(y)) for x, y in pts)
         ann.outline_color.CopyFrom(outline)
         if fill is not None:
@@ -131,7 +147,7 @@ def image_annotations(rec: FrameRecord, ns: int) -> ImageAnnotations:
         points(PointsAnnotation.LINE_LOOP, polygon, _color(c), _color(c, alpha))
     for i, line in enumerate(rec.lane_lines):
         points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i)))
-    font = max(14.0, (rec.height or 480) / 30.0)
+    font = max(8.0 if size else 14.0, sy * height / 30.0)
     msg.texts.append(
         TextAnnotation(
             timestamp=ts,
@@ -173,6 +189,23 @@ def track_annotations(
             )
         )
     return msg
+
+
+def camera_calibration(ns: int, frame_id: str, calibration: Calibration) -> CameraCalibration:
+    """``T/calibration``: the camera's intrinsics at a frame's time, in its image's ``frame_id``."""
+    return CameraCalibration(
+        timestamp=timestamp(ns), frame_id=frame_id, width=calibration.width, height=calibration.height,
+        distortion_model=calibration.distortion_model, D=calibration.d, K=calibration.k, R=calibration.r,
+        P=calibration.p,
+    )  # fmt: skip
+
+
+def location_fix(fix: GpsFix) -> LocationFix:
+    """A GPS fix for Foxglove's Map panel (no covariance: NavSatFix's is often unset)."""
+    return LocationFix(
+        timestamp=timestamp(fix.time_ns), frame_id="gps", latitude=fix.latitude, longitude=fix.longitude,
+        altitude=fix.altitude,
+    )  # fmt: skip
 
 
 def _finite(value: Any) -> Any:
@@ -238,6 +271,7 @@ STATS_JSON_SCHEMA: dict[str, Any] = {
         "width": {"type": "integer"},
         "height": {"type": "integer"},
         "encoding": {"type": "string"},
+        "frame_id": {"type": "string"},
         "status": {"type": "string"},
         "error": {"type": "string"},
         "enet_regions": _nullable("integer"),

@@ -19,13 +19,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import IO
 
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from mcap import writer as mcap_writer_module
 from mcap.writer import CompressionType, Writer
 
 from reports.config import ReportsConfig
-from reports.encoding import ANNOTATIONS, IMAGE, STATS, Message, frame_messages
+from reports.encoding import ANNOTATIONS, CALIBRATION, IMAGE, LOCATION, STATS, Message, frame_messages
 from reports.errors import ReportsError
 from reports.layout import PARTIAL_SUFFIX
 from reports.mcap_messages import STATS_JSON_SCHEMA, STATS_SCHEMA_NAME
@@ -41,7 +43,11 @@ SCHEMA_KINDS: dict[str, str] = {
     CompressedImage.DESCRIPTOR.full_name: IMAGE,
     ImageAnnotations.DESCRIPTOR.full_name: ANNOTATIONS,
     STATS_SCHEMA_NAME: STATS,
+    CameraCalibration.DESCRIPTOR.full_name: CALIBRATION,
+    LocationFix.DESCRIPTOR.full_name: LOCATION,
 }
+#: Protobuf schemas registered the first time a message of theirs is written (most files have none).
+_LAZY = {CALIBRATION: CameraCalibration, LOCATION: LocationFix}
 
 
 #: Chunks of a file that is read back while a merge runs: one chunk of each open part is in memory then.
@@ -114,6 +120,12 @@ class McapAnnotatedWriter(PartialFile):
         """Add one encoded message of ``kind`` (``"image"``, ``"annotations"`` or ``"stats"``)."""
         if self._stream is None:
             raise ReportsError(f"{self.path} is already closed")
+        if kind not in self._kinds and kind in _LAZY:
+            message_class = _LAZY[kind]
+            descriptors = file_descriptor_set(message_class)
+            name = message_class.DESCRIPTOR.full_name
+            schema = self._writer.register_schema(name=name, encoding="protobuf", data=descriptors)
+            self._kinds[kind] = (schema, "protobuf")
         schema_id, encoding = self._kinds[kind]
         channel = self._channel(topic, schema_id, encoding)
         try:

@@ -10,6 +10,7 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `stamp_ns`, `log_time_ns` | int64 | header stamp, bag record time |
 | `width`, `height` | int32 | input image size |
 | `encoding` | string | the message's image encoding (`bgr8`, `jpeg`, ...) |
+| `frame_id` | string | the message's `header.frame_id` (the camera's coordinate frame; `""` for folders, videos and messages without one) |
 | `status`, `error` | string | `ok`, or an error kind with its message (`""` when ok) |
 | `enet_road_png` | binary | PNG, 1-bit (1 = road; OpenCV reads it as 0/255), ENet's road-class mask at the network's output size, before post-processing |
 | `lanenet_binary_png` | binary | PNG, 1-bit (1 = lane; OpenCV reads it as 0/255), LaneNet's binary argmax at its output size, before post-processing |
@@ -80,6 +81,7 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
         pa.field("width", pa.int32(), nullable=False),
         pa.field("height", pa.int32(), nullable=False),
         pa.field("encoding", pa.string(), nullable=False),
+        pa.field("frame_id", pa.string(), nullable=False),
         pa.field("status", pa.string(), nullable=False),
         pa.field("error", pa.string(), nullable=False),
         *(pa.field(name, pa.binary()) for name in PNG_COLUMNS),

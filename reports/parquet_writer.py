@@ -24,7 +24,7 @@ from reports.partial_file import PartialFile
 from reports.records import FrameRecord
 from reports.text import display_text
 
-_DICTIONARY_COLUMNS = ["drive", "source", "topic", "encoding", "status", "region_source"]
+_DICTIONARY_COLUMNS = ["drive", "source", "topic", "encoding", "frame_id", "status", "region_source"]
 
 
 class ParquetFramesWriter(PartialFile):

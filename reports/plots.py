@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from reports.report_data import LANE_CLASSES, DriveSummary, StageTime, TopicSeries
+from reports.route import Route
 
 ENET_COLOR = "#2a9d3f"
 LANENET_COLOR = "#d1495b"
@@ -143,6 +144,23 @@ def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
     ax.set_title(f"{summary.tracks} tracks; median {summary.median_track_frames()} frames, longest {longest}",
                  fontsize=10)  # fmt: skip
     ax.grid(axis="y", alpha=0.3)
+    return _png(fig, dpi)
+
+
+def route(route: Route, dpi: int = 100) -> bytes:
+    """The route, each frame a dot where it was, coloured by its mean road confidence."""
+    fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
+    ax.plot(route.longitude, route.latitude, color="0.8", lw=1, zorder=1)
+    dots = ax.scatter(route.longitude, route.latitude, c=route.confidence, cmap="turbo", vmin=0, vmax=0.5,
+                      s=12, zorder=2)  # fmt: skip
+    fig.colorbar(dots, ax=ax, label="frame's mean road confidence")
+    if route.latitude.size:
+        ax.set_aspect(1 / max(np.cos(np.radians(float(np.mean(route.latitude)))), 1e-6))
+    ax.set_xlabel("longitude (°)")
+    ax.set_ylabel("latitude (°)")
+    ax.ticklabel_format(useOffset=False)
+    ax.xaxis.set_major_locator(MaxNLocator(4))
+    ax.set_title(f"{route.latitude.size} frames on {route.fixes} GPS fixes", fontsize=10)
     return _png(fig, dpi)
 
 

@@ -13,15 +13,18 @@ import threading
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pyarrow as pa
 
 from reports.config import ReportsConfig
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page
+from reports.image_codec import colorize_confidence, encode_jpeg, encode_png
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import scalar_batches
 from reports.report_data import SUMMARY_COLUMNS, choose_samples, summarise
+from reports.route import Route, read_fixes, route_of
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
 
@@ -50,6 +53,22 @@ def _plots() -> ModuleType:
     from reports import plots  # matplotlib is imported only to draw
 
     return plots
+
+
+def _route(out: Path) -> Route | None:
+    """The drive's route from the MCAP's GPS fixes, or None (no GPS, or fixes that cannot be read)."""
+    try:
+        fixes = read_fixes(out / ANNOTATED_MCAP)
+    except OutputReadError:
+        return None
+    columns = ("stamp_ns", "log_time_ns", "status", "confidence_mean")
+    return route_of(fixes, scalar_batches(out / FRAMES_PARQUET, columns))
+
+
+def colour_key_png(colormap: str) -> bytes:
+    """The colour scale of the confidence overlay, 0 to 1 left to right, as a PNG strip."""
+    ramp = np.repeat(np.linspace(0, 255, 512).round().astype(np.uint8)[None, :], 16, axis=0)
+    return encode_png(colorize_confidence(ramp, colormap))
 
 
 def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
@@ -81,7 +100,14 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         lifetimes = plots.track_lifetimes(summary, dpi)
         tracks = Picture("report_tracks.png", lifetimes, "image/png", "lifetimes of the lane tracks")
 
+    route_plot = None
+    route = _route(out) if (out / ANNOTATED_MCAP).exists() else None
+    if route is not None:
+        drawn = plots.route(route, dpi)
+        route_plot = Picture("report_route.png", drawn, "image/png", "the route by road confidence")
+
     samples: list[Picture] = []
+    full_frames: dict[str, bytes] = {}
     note = ""
     mcap_path = out / ANNOTATED_MCAP
     choices = choose_samples(lambda columns: scalar_batches(frames, columns), config.sample_frames,
@@ -101,6 +127,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
             if picture is None:
                 missing += 1
                 continue
+            full = f"report_sample_{n:02d}_full.jpg"
+            full_frames[full] = encode_jpeg(picture, 90)
             samples.append(
                 Picture(
                     filename=f"report_sample_{n:02d}.jpg",
@@ -109,6 +137,7 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
                     alt=f"frame {choice.frame.index} of {choice.frame.topic}",
                     caption=f"{choice.frame.topic} #{choice.frame.index}: {choice.caption}",
                     tag=choice.reason,
+                    link=full,
                 )
             )
         if missing:
@@ -118,6 +147,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     if summary.sources:
         names = ", ".join(Path(s).name for s in summary.sources[:3])
         title += f": {names}" + (" …" if len(summary.sources) > 3 else "")
+    key = Picture("report_colour_key.png", colour_key_png(config.confidence_colormap), "image/png",
+                  "confidence colour key, 0 to 1")  # fmt: skip
     page = render_page(
         title=title,
         summary=summary,
@@ -128,12 +159,17 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         samples=samples,
         samples_note=note,
         tracks_plot=tracks,
+        colour_key=key,
+        route_plot=route_plot,
     )
     try:
-        for old in out.glob("report_sample_*.jpg"):
+        for old in out.glob("report_sample_*.jpg"):  # _full ones too
             old.unlink()
-        for picture in (regions, lanes, timing, *([tracks] if tracks else []), *samples):
+        optional = [p for p in (tracks, route_plot) if p is not None]
+        for picture in (regions, lanes, timing, *optional, key, *samples):
             write_bytes_durably(out / picture.filename, picture.data)
+        for name, data in full_frames.items():
+            write_bytes_durably(out / name, data)
         html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))
     except OSError as exc:
         raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc

@@ -311,7 +311,7 @@ def choose_samples(
         table = rows
         rows = lambda columns: table.select(list(columns)).to_batches()  # noqa: E731
     # pass 1: the processed frames, those without a map, and those over the lane limit (most lanes first)
-    n_ok = n_no_map = 0
+    n_ok = n_no_map = n_plain = 0
     over: list[tuple[int, int]] = []  # (-lanes, row) of the ``worst`` frames most over the limit
     n_over_all = 0
     start = 0
@@ -322,6 +322,7 @@ def choose_samples(
         lanes = np.nan_to_num(_col(batch, "lanenet_lanes"))
         n_ok += int(ok.sum())
         n_no_map += int((ok & ~has_map & ~is_over).sum())
+        n_plain += int((ok & has_map & ~is_over).sum())  # the only frames "typical" may label
         n_over_all += int(is_over.sum())
         over = heapq.nsmallest(
             worst, [*over, *((-int(lanes[i]), start + int(i)) for i in np.flatnonzero(is_over))]
@@ -332,8 +333,7 @@ def choose_samples(
     n_over = min(n_over_all, max(worst - n_no_map, (worst + 1) // 2))
     chosen: dict[int, str] = {row: "over lane limit" for _, row in over[:n_over]}
     no_map_picks = set(_spread(n_no_map, worst - n_over))
-    n_typical = n_ok - n_over - len(no_map_picks)
-    typical_picks = set(_spread(n_typical, total - n_over - len(no_map_picks)))
+    typical_picks = set(_spread(n_plain, total - n_over - len(no_map_picks)))
     # pass 2: the frames at the positions picked, and their rows
     picked: dict[int, dict[str, Any]] = {}
     start = no_map_seen = typical_seen = 0
@@ -347,7 +347,7 @@ def choose_samples(
                     no_map_seen += 1
                     if no_map_seen - 1 in no_map_picks:
                         chosen[row] = "no map"
-                if row not in chosen:
+                elif has_map[i] and not is_over[i]:
                     typical_seen += 1
                     if typical_seen - 1 in typical_picks:
                         chosen[row] = "typical"

@@ -283,6 +283,61 @@ def imu_records(
     return out
 
 
+def gps_records(
+    count: int,
+    ros1: bool,
+    start_ns: int = DRIVE_START_NS,
+    period_ns: int = 100_000_000,
+    start: tuple[float, float] = (40.6303, -8.6575),
+    step: tuple[float, float] = (1e-5, 2e-5),
+    topic: str = "/gps/fix",
+) -> list[RawRecord]:
+    """``sensor_msgs/NavSatFix`` messages along a straight line from ``start`` (Aveiro's campus)."""
+    store = _store(ros1)
+    fix, status = store.types["sensor_msgs/msg/NavSatFix"], store.types["sensor_msgs/msg/NavSatStatus"]
+    out = []
+    for i in range(count):
+        t = start_ns + i * period_ns
+        msg = fix(
+            header=_header(t, "gps", ros1), status=status(status=0, service=1),
+            latitude=start[0] + i * step[0], longitude=start[1] + i * step[1], altitude=10.0,
+            position_covariance=np.zeros(9, np.float64), position_covariance_type=0,
+        )  # fmt: skip
+        out.append(
+            RawRecord(
+                topic, "sensor_msgs/msg/NavSatFix", serialize(msg, "sensor_msgs/msg/NavSatFix", ros1), t
+            )
+        )
+    return out
+
+
+def camera_info_records(
+    image_topic: str, times_ns: list[int], size: tuple[int, int], ros1: bool, frame_id: str = "camera"
+) -> list[RawRecord]:
+    """``sensor_msgs/CameraInfo`` beside an image topic (``/ns/camera_info``), one per frame time."""
+    store = _store(ros1)
+    info = store.types["sensor_msgs/msg/CameraInfo"]
+    roi = store.types["sensor_msgs/msg/RegionOfInterest"](
+        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+    )
+    w, h = size
+    k = np.array([800.0, 0, w / 2, 0, 800.0, h / 2, 0, 0, 1])
+    p = np.array([800.0, 0, w / 2, 0, 0, 800.0, h / 2, 0, 0, 0, 1, 0])
+    fields = {"D": np.zeros(5), "K": k, "R": np.eye(3).ravel(), "P": p} if ros1 else {
+        "d": np.zeros(5), "k": k, "r": np.eye(3).ravel(), "p": p}  # fmt: skip
+    topic = image_topic.rsplit("/", 1)[0] + "/camera_info"
+    out = []
+    for t in times_ns:
+        msg = info(header=_header(t, frame_id, ros1), height=h, width=w, distortion_model="plumb_bob",
+                   binning_x=0, binning_y=0, roi=roi, **fields)  # fmt: skip
+        out.append(
+            RawRecord(
+                topic, "sensor_msgs/msg/CameraInfo", serialize(msg, "sensor_msgs/msg/CameraInfo", ros1), t
+            )
+        )
+    return out
+
+
 def _records(
     streams: ImageStream | Iterable[ImageStream], extra: Iterable[RawRecord], ros1: bool
 ) -> list[RawRecord]:

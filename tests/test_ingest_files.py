@@ -20,7 +20,9 @@ def test_a_tusimple_clip_folder_in_frame_order(shared):
     for frame in frames:  # 1.jpg, 2.jpg, ... 20.jpg: name order by number, not 1, 10, 11, ...
         expected = cv2.imread(str(folder / f"{frame.index + 1}.jpg"), cv2.IMREAD_COLOR)
         np.testing.assert_array_equal(frame.image, expected)
-        assert frame.stamp_ns == frame.log_time_ns == frame.index * 100_000_000  # folder_fps 10
+        # folder_fps 10, from the time the first file was written (a folder carries no time of its own)
+        start = (folder / "1.jpg").stat().st_mtime_ns
+        assert frame.stamp_ns == frame.log_time_ns == start + frame.index * 100_000_000
         assert (frame.encoding, frame.width, frame.height, frame.source) == ("jpeg", 1280, 720, str(folder))
 
 
@@ -81,7 +83,8 @@ def test_a_video_file(video):
     assert [f.index for f in frames] == list(range(20))
     for frame, source in zip(frames, clip, strict=True):
         np.testing.assert_array_equal(frame.image, source)
-        assert frame.stamp_ns == frame.index * 50_000_000 and frame.encoding.lower() == "ffv1"
+        start = path.stat().st_mtime_ns  # the video's own time: its file's
+        assert frame.stamp_ns == start + frame.index * 50_000_000 and frame.encoding.lower() == "ffv1"
 
 
 def test_video_units_read_the_same_frames(video):
@@ -114,3 +117,16 @@ def test_bags_and_folders_in_one_drive(shared, tmp_path):
     with open_drive([bag, folder], IngestConfig(topics=("/cam",))) as drive:
         assert drive.count() == 3
         assert any("none of the selected topics" in w for w in drive.warnings)
+
+
+def test_a_start_time_given_stamps_folders_and_videos_from_it(shared, video):
+    folder = shared / TUSIMPLE_CLIP
+    config = IngestConfig(start_time_s=1_765_000_000.5, folder_fps=20.0)
+    for path in (folder, video[0]):
+        with open_drive([path], config) as drive:
+            frames = list(drive.frames())
+        assert frames[0].stamp_ns == 1_765_000_000_500_000_000
+        assert frames[1].stamp_ns - frames[0].stamp_ns == 50_000_000  # 20 frames/s, both
+    windowed = IngestConfig(start_time_s=1e9, start_s=0.5, end_s=1.5, every=3, folder_fps=20.0)
+    with open_drive([folder], windowed) as drive:
+        assert [f.index for f in drive.frames()] == [12, 15, 18]  # the window is still from its start

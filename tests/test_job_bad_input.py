@@ -274,7 +274,9 @@ def test_hostile_topic_names_and_frame_ids_stay_inside_out(tmp_path, clip, weigh
     created = _tree(tmp_path) - before
     assert all(Path(p).is_relative_to(out) or Path(p) == out.parent for p in created), sorted(created)
     names = {p.name for p in out.iterdir()}
-    assert names <= {"frames.parquet", "annotated.mcap", "run.json", "progress.json", "report.html"} | {
+    outputs = {"frames.parquet", "annotated.mcap", "run.json", "progress.json", "report.html"}
+    outputs.add("foxglove_layout.json")
+    assert names <= outputs | {
         n for n in names if n.startswith("report_")
     }
     rows = pq.read_table(out / "frames.parquet").to_pylist()

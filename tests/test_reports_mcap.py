@@ -31,6 +31,7 @@ EXPECTED_SCHEMAS = {
     "/image": ("foxglove.CompressedImage", "protobuf", "protobuf"),
     "/confidence": ("foxglove.CompressedImage", "protobuf", "protobuf"),
     "/annotations": ("foxglove.ImageAnnotations", "protobuf", "protobuf"),
+    "/confidence/annotations": ("foxglove.ImageAnnotations", "protobuf", "protobuf"),
     "/stats": ("roadconf.FrameStats", "jsonschema", "json"),
 }
 
@@ -70,6 +71,7 @@ def _expected_counts(drive) -> Counter:
             counts[rec.topic + "/annotations"] += 1
         if rec.confidence is not None:
             counts[rec.topic + "/confidence"] += 1
+            counts[rec.topic + "/confidence/annotations"] += 1
     return counts
 
 
@@ -237,7 +239,7 @@ def test_partial_until_closed_and_errors_are_one_sentence(tmp_path, drive):
     assert not path.exists() and writer.partial_path.exists()
     writer.abort()
     _, messages = _read_all(writer.partial_path)
-    assert len(messages) == 4
+    assert len(messages) == 5  # image, confidence, annotations on each, stats
     with pytest.raises(ReportsError, match="already closed"):
         writer.write(drive[0])
     (tmp_path / "f").write_text("x")
@@ -276,3 +278,17 @@ def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
     assert all(m["format"] == "jpeg" and m["bytes"] > 10_000 for m in images)
     stats = out["channels"][TOPIC + "/stats"]["messages"]
     assert [s["frame_index"] for s in stats] == [r.index for r in drive if r.topic == TOPIC]
+
+
+def test_the_confidence_map_has_its_annotations_in_its_own_pixels(mcap_file, drive):
+    _, messages = _read_all(mcap_file)
+    found = {(c.topic, m.sequence): m.data for _, c, m in messages}
+    rec = next(r for r in drive if r.confidence is not None and r.road_outlines)
+    on_image = ImageAnnotations.FromString(found[(rec.topic + "/annotations", rec.index)])
+    on_map = ImageAnnotations.FromString(found[(rec.topic + "/confidence/annotations", rec.index)])
+    height, width = rec.confidence.shape
+    assert len(on_map.points) == len(on_image.points)
+    for big, small in zip(on_image.points, on_map.points, strict=True):
+        xy = np.array([(p.x, p.y) for p in big.points])
+        expected = (xy + 0.5) * (width / rec.width, height / rec.height) - 0.5
+        np.testing.assert_allclose([(p.x, p.y) for p in small.points], expected, atol=1e-3)

@@ -179,7 +179,8 @@ def test_report_renders_in_headless_chromium(out_dir, tmp_path):
     body = next(a for a in page.attrs if "data-loaded" in a)
     assert body["data-loaded"] == "1"
     widths = [int(img.get("data-natural-width", "0")) for img in page.images]
-    assert len(widths) == 3 + ReportsConfig().sample_frames and min(widths) >= 300  # every image decoded
+    # every image decoded: the regions, lanes and timing plots, the colour key and the samples
+    assert len(widths) == 4 + ReportsConfig().sample_frames and min(widths) >= 300
 
 
 def test_report_of_a_drive_with_no_processed_frame(tmp_path, drive):

@@ -14,6 +14,7 @@ from inference.config import InferenceConfig
 from inference.errors import InferenceError
 from inference.evaluation.config import EvaluationConfig
 from inference.evaluation.errors import EvaluationError
+from ingest.command import EXIT_INTERRUPTED, CommandParser, CommandStyle
 
 
 def _positive_int(text: str) -> int:
@@ -36,10 +37,15 @@ def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m inference.evaluation",
+LEGACY = CommandStyle("python -m inference.evaluation", "error: ", bad_input=1)
+
+
+def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
+    parser = CommandParser(
+        prog=prog,
         description="Benchmark the networks: Cityscapes mIoU (ENet) or TuSimple lanes (LaneNet).",
+        epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
+        f"lanenet.pth\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
     )
     sub = parser.add_subparsers(dest="benchmark", required=True)
     city = sub.add_parser("cityscapes", help="per-class IoU and mIoU over the 19 train ids")
@@ -197,14 +203,15 @@ def run_tusimple(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 done, 1 bad input, 2 bad arguments, 130 interrupted)."""
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
+    """Entry point; returns the exit status (0 done, ``style.bad_input`` bad input (1 as
+    ``python -m inference.evaluation``, 3 as ``roadconf eval``), 2 bad arguments, 130 interrupted)."""
+    args = build_parser(style.prog).parse_args(argv)
     try:
         return run_cityscapes(args) if args.benchmark == "cityscapes" else run_tusimple(args)
     except InferenceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        style.fail(exc)
+        return style.bad_input
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        print(f"{style.prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

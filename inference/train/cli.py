@@ -18,6 +18,7 @@ from pathlib import Path
 
 from inference.errors import InferenceError
 from inference.train.config import TrainConfig
+from ingest.command import CommandParser, CommandStyle
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -55,9 +56,15 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=PROG, description="Train ENet or LaneNet on a dataset folder, or make the demo checkpoints."
+LEGACY = CommandStyle(PROG, f"{PROG}: error: ", bad_input=EXIT_BAD_INPUT)
+
+
+def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
+    parser = CommandParser(
+        prog=prog,
+        description="Train ENet or LaneNet on a dataset folder, or make the demo checkpoints.",
+        epilog=f"examples:\n  {prog} lanenet --data tusimple/ --out runs/lanenet\n"
+        f"  {prog} enet --data cityscapes/ --out runs/enet --resume",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     d = DEFAULTS
@@ -181,13 +188,13 @@ def _run(args: argparse.Namespace) -> None:
     print(f"wrote {result.checkpoint} after {result.step} of {config.steps} steps ({losses})")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
+    args = build_parser(style.prog).parse_args(argv)
     try:
         _run(args)
     except InferenceError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        style.fail(exc)
+        return style.bad_input
     except KeyboardInterrupt:
         if args.command != "demo":
             hint = f"the last saved state is in {args.out}; run the same command with --resume to continue"
@@ -195,6 +202,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             hint = f"the last saved states are in {args.work}; run the same command to continue"
         else:
             hint = "nothing was kept (give --work to make the demo resumable)"
-        print(f"{PROG}: interrupted; {hint}.", file=sys.stderr)
+        print(f"{style.prog}: interrupted; {hint}.", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0

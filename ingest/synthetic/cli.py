@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Sequence
 
+from ingest.command import CommandParser, CommandStyle
 from ingest.synthetic.bag import write_drive
 from ingest.synthetic.config import DEFAULT_CONFIG
 from ingest.synthetic.errors import SyntheticError
@@ -27,9 +28,16 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+LEGACY = CommandStyle("python -m ingest.synthetic", "error: ", bad_input=EXIT_BAD_REQUEST)
+
+
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
     """``python -m ingest.synthetic``; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m ingest.synthetic", description=__doc__.splitlines()[0])
+    parser = CommandParser(
+        prog=style.prog,
+        description="Write a synthetic drive (procedural road scenes with exact truth) as a ROS1 bag.",
+        epilog=f"examples:\n  {style.prog} drive.bag --frames 150 --seed 7 --truth drive_truth/",
+    )
     parser.add_argument("out", help="the .bag file to write")
     parser.add_argument("--frames", type=int, required=True, metavar="N", help="number of frames")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="which drive (default 0)")
@@ -60,8 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=progress,
         )
     except SyntheticError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_BAD_REQUEST
+        style.fail(err)
+        return style.bad_input
     finally:
         if not args.quiet:
             print(file=sys.stderr)

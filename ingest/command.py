@@ -1,0 +1,105 @@
+"""What every command of the project shares: its exit statuses, its error prefix, an argument parser that
+names a mistyped flag with the closest real one, and messages that name the flag the user typed.
+
+The ``roadconf`` tool's subcommands all follow ``ROADCONF`` statuses; the older module entry points
+(``python -m ingest``, ``python -m inference.evaluation`` …) keep the statuses they always had, given
+as their ``CommandStyle``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, NoReturn
+
+#: Exit statuses of every ``roadconf`` subcommand (and of ``run_batch.py``).
+EXIT_OK = 0
+EXIT_ALL_FAILED = 1  # every frame failed
+EXIT_USAGE = 2  # bad arguments
+EXIT_CANNOT_RUN = 3  # a missing or unreadable input, a bad checkpoint: the message says why
+EXIT_STOPPED = 4  # stopped part way (a full disk, an input gone): resumable
+EXIT_SOME_DRIVES_FAILED = 5  # a fleet whose other drives completed
+EXIT_INTERRUPTED = 130
+
+EXIT_STATUSES = (
+    "exit status: 0 done; 1 every frame failed; 2 bad arguments; 3 could not run (a missing or bad "
+    "input or checkpoint: the message says why); 4 stopped part way, resumable; 5 some drives of a "
+    "fleet failed; 130 interrupted"
+)
+
+
+@dataclass(frozen=True, slots=True)
+class CommandStyle:
+    """How a command names itself in its messages and which status a bad input gets."""
+
+    prog: str
+    error_prefix: str
+    bad_input: int = EXIT_CANNOT_RUN
+
+    def fail(self, message: object) -> None:
+        """Print one error sentence to stderr."""
+        print(f"{self.error_prefix}{message}", file=sys.stderr)
+
+
+def roadconf_style(subcommand: str) -> CommandStyle:
+    """The style of ``roadconf SUBCOMMAND``."""
+    prog = f"roadconf {subcommand}"
+    return CommandStyle(prog, f"{prog}: error: ", EXIT_CANNOT_RUN)
+
+
+#: The command-line flag of each setting an error message may name (the settings' field names).
+FLAG_NAMES: dict[str, str] = {
+    "start_s": "--start", "end_s": "--end", "every": "--every", "topics": "--topic",
+    "start_time_s": "--start-time",
+    "unit_frames": "--unit-frames", "cpu_workers": "--cpu-workers", "threads": "--threads",
+    "batch_size": "--batch-size", "device": "--device", "runtime": "--runtime",
+    "precision": "--precision", "compile": "--compile", "clustering": "--clustering",
+    "max_lanes": "--max-lanes", "lane_method": "--lane-method", "rule": "--fusion-rule",
+    "workers": "--workers", "threads_per_worker": "--threads",
+}  # fmt: skip
+
+
+def with_flags(message: str, names: Mapping[str, str] = FLAG_NAMES) -> str:
+    """``message`` with each setting's field name (``end_s``) written as its flag (``--end``)."""
+    pattern = r"(?<![\w.-])(" + "|".join(map(re.escape, sorted(names, key=len, reverse=True))) + r")(?![\w.])"
+    return re.sub(pattern, lambda m: names[m.group(1)], message)
+
+
+class CommandParser(argparse.ArgumentParser):
+    """``argparse`` that says which flag is unknown (with the closest real one) before anything else, and
+    whose help is plain text (no reStructuredText double backquotes)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        args = list(sys.argv[1:] if args is None else args)
+        if self._subparsers is None:
+            self._check_flags(args)
+        return super().parse_known_args(args, namespace)
+
+    def _check_flags(self, args: Sequence[str]) -> None:
+        known = [s for action in self._actions for s in action.option_strings if s.startswith("--")]
+        for token in args:
+            if token == "--":
+                return
+            if not token.startswith("--"):
+                continue
+            flag = token.split("=", 1)[0]
+            if flag in known or (self.allow_abbrev and sum(k.startswith(flag) for k in known) == 1):
+                continue
+            close = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
+            self.error(f"unknown flag {flag}" + (f"; did you mean {close[0]}?" if close else "; see --help"))
+
+    def format_help(self) -> str:
+        return super().format_help().replace("``", "")
+
+    def error(self, message: str) -> NoReturn:
+        super().error(with_flags(message))

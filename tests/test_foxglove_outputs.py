@@ -1,0 +1,206 @@
+"""What a reviewer navigates. In Foxglove: the layout written beside the MCAP names topics that are in
+it, each frame keeps its own ``header.frame_id``, and the confidence map has annotations in its own
+pixels (read back with the Python MCAP reader and Foxglove's TypeScript one). In the report (headless
+Chromium): a colour key, thumbnails that open the full-size frame, the lane limit explained, and
+sample labels that agree with the flags."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from mcap.reader import make_reader
+
+from reports.parquet_reader import scalar_batches
+from reports.report_data import choose_samples
+from reports.route import read_fixes, route_of
+from tests.bagmaker import (
+    ImageStream,
+    camera_info_records,
+    default_stamps,
+    gps_records,
+    tusimple_clip,
+    write_ros1_bag,
+)
+from tests.externals import read_mcap_with_node, run_chromium
+from tests.job_support import small_checkpoints
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("foxglove") / "out"
+    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--out", str(out), "--quiet"], check=True,
+                   cwd=ROOT, timeout=600)  # fmt: skip
+    return out
+
+
+def _channels(path: Path) -> dict[str, str]:
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+
+
+def test_the_layout_names_only_topics_of_the_mcap(demo) -> None:
+    layout = json.loads((demo / "foxglove_layout.json").read_text(encoding="utf-8"))
+    channels = _channels(demo / "annotated.mcap")
+    images, annotations, plotted = set(), set(), set()
+    for panel_id, config in layout["configById"].items():
+        if panel_id.startswith("Image!"):
+            images.add(config["imageMode"]["imageTopic"])
+            annotations.update(config["imageMode"]["annotations"])
+        if panel_id.startswith("Plot!"):
+            plotted.update(p["value"].rsplit(".", 1)[0] for p in config["paths"])
+    assert images and annotations and plotted
+    assert all(channels[t] == "foxglove.CompressedImage" for t in images)
+    assert all(channels[t] == "foxglove.ImageAnnotations" for t in annotations)
+    assert all(channels[t] == "roadconf.FrameStats" for t in plotted)
+
+    def panels(node) -> set[str]:
+        return {node} if isinstance(node, str) else panels(node["first"]) | panels(node["second"])
+
+    assert panels(layout["layout"]) == set(layout["configById"])
+
+
+def test_frames_keep_their_own_frame_id(demo) -> None:
+    table = pq.read_table(demo / "frames.parquet", columns=["topic", "frame_id", "status"]).to_pylist()
+    ids = {r["frame_id"] for r in table}
+    assert len(ids) == 1 and "" not in ids and ids != {r["topic"].strip("/") for r in table}
+    (frame_id,) = ids
+    with open(demo / "annotated.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic.endswith(("/image", "/confidence", "/confidence_temporal")):
+                assert CompressedImage.FromString(message.data).frame_id == frame_id
+    run = read_mcap_with_node(demo / "annotated.mcap")
+    assert run.returncode == 0, run.stderr
+    counts = {t: c["indexedCount"] for t, c in json.loads(run.stdout)["channels"].items()}
+    ok = sum(r["status"] == "ok" for r in table)
+    assert counts[table[0]["topic"] + "/confidence/annotations"] == ok
+
+
+def test_the_report_keys_its_colours_opens_full_frames_and_explains_the_lane_limit(demo, tmp_path) -> None:
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
+                       (demo / "report.html").as_uri())  # fmt: skip
+    assert dom.returncode == 0
+    assert 'class="key"' in dom.stdout and "road confidence C" in dom.stdout
+    links = re.findall(r'href="(report_sample_\d+_full\.jpg)"', dom.stdout)
+    assert links and all((demo / name).is_file() for name in links)
+    full = cv2.imread(str(demo / links[0]))
+    assert full.shape[1] == 1280  # the frame's own size, not the thumbnail's
+    assert "more than 3 lanes, --max-lanes" in dom.stdout
+
+
+def test_typical_samples_are_never_frames_the_flags_single_out() -> None:
+    rows = [
+        {"source": "s", "topic": "/t", "frame_index": i, "stamp_ns": i, "log_time_ns": i, "width": 8,
+         "height": 8, "encoding": "bgr8", "status": "ok", "error": "", "frame_id": "", "source_bytes": None,
+         "has_map": i % 3 != 0, "over_lane_limit": i % 4 == 0, "lanenet_lanes": 4 if i % 4 == 0 else 2,
+         "lanenet_lines": 3, "enet_regions": 1, "confidence_mean": 0.5}
+        for i in range(40)
+    ]  # fmt: skip
+    choices = choose_samples(pa.Table.from_pylist(rows), total=12, worst=2)
+    by_index = {r["frame_index"]: r for r in rows}
+    typical = [by_index[c.frame.index] for c in choices if c.reason == "typical"]
+    assert len(typical) == 10
+    assert all(r["has_map"] and not r["over_lane_limit"] for r in typical)
+
+
+@pytest.fixture(scope="module")
+def drive_with_gps(shared, tmp_path_factory) -> tuple[Path, Path, int]:
+    """A ROS1 bag of 10 real TuSimple frames with their camera_info and a GPS fix every 100 ms, processed
+    with the real (small) checkpoints."""
+    root = tmp_path_factory.mktemp("gps")
+    frames = tusimple_clip(shared, (320, 180))[:10]
+    topic = "/front/image_raw"
+    stream = ImageStream(topic, frames, "jpeg", frame_id="front_optical")
+    extra = [*camera_info_records(topic, default_stamps(10), (320, 180), ros1=True, frame_id="front_optical"),
+             *gps_records(8, ros1=True)]  # fmt: skip
+    bag = write_ros1_bag(root / "drive.bag", stream, extra=extra)
+    enet, lanenet = small_checkpoints(shared, root)
+    out = root / "out"
+    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(bag), "--out", str(out), "--quiet",
+                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
+                   timeout=600)  # fmt: skip
+    return out, bag, 8
+
+
+def test_camera_calibration_and_gps_fixes_reach_foxglove(drive_with_gps) -> None:
+    out, _, n_fixes = drive_with_gps
+    channels = _channels(out / "annotated.mcap")
+    assert channels["/front/image_raw/calibration"] == "foxglove.CameraCalibration"
+    assert channels["/gps/fix"] == "foxglove.LocationFix"
+    image_ids, calibrations, fixes = set(), [], []
+    with open(out / "annotated.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic == "/front/image_raw/image":
+                image_ids.add(CompressedImage.FromString(message.data).frame_id)
+            elif channel.topic.endswith("/calibration"):
+                calibrations.append(CameraCalibration.FromString(message.data))
+            elif channel.topic == "/gps/fix":
+                fixes.append(LocationFix.FromString(message.data))
+    assert image_ids == {"front_optical"}
+    assert len(calibrations) == 10 and {c.frame_id for c in calibrations} == image_ids
+    assert list(calibrations[0].K) == [800.0, 0, 160.0, 0, 800.0, 90.0, 0, 0, 1]
+    assert (calibrations[0].width, calibrations[0].height) == (320, 180)
+    assert len(fixes) == n_fixes and fixes[0].latitude == pytest.approx(40.6303)
+    node = read_mcap_with_node(out / "annotated.mcap")
+    assert node.returncode == 0, node.stderr
+    read = json.loads(node.stdout)["channels"]
+    assert read["/gps/fix"]["schemaName"] == "foxglove.LocationFix" and read["/gps/fix"]["indexedCount"] == 8
+    layout = json.loads((out / "foxglove_layout.json").read_text())
+    modes = [c["imageMode"] for k, c in layout["configById"].items() if k.startswith("Image!frame")]
+    assert modes[0]["calibrationTopic"] == "/front/image_raw/calibration"
+    assert any(k.startswith("map!") for k in layout["configById"])
+
+
+def test_the_report_draws_the_route_by_confidence(drive_with_gps, tmp_path) -> None:
+    out, _, _ = drive_with_gps
+    assert (out / "report_route.png").is_file()
+    route = cv2.imread(str(out / "report_route.png"))
+    assert route is not None and route.std() > 10
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
+                       (out / "report.html").as_uri())  # fmt: skip
+    assert 'id="route"' in dom.stdout and 'data-file="report_route.png"' in dom.stdout
+    # the frames inside the GPS's time span are placed on it, between its first and last fix
+    fixes = read_fixes(out / "annotated.mcap")
+    on_route = route_of(fixes, scalar_batches(out / "frames.parquet", ("stamp_ns", "log_time_ns", "status",
+                                                                         "confidence_mean")))  # fmt: skip
+    assert on_route is not None and on_route.latitude.size > 0
+    assert fixes[:, 1].min() <= on_route.latitude.min() <= on_route.latitude.max() <= fixes[:, 1].max()
+
+
+def test_a_drive_without_gps_has_no_route_section(demo) -> None:
+    html = (demo / "report.html").read_text()
+    assert 'id="route"' not in html and not (demo / "report_route.png").exists()
+
+
+def test_an_image_folder_lands_on_its_own_day_not_in_1970(shared, tmp_path) -> None:
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, frame in enumerate(tusimple_clip(shared, (160, 90))[:3]):
+        cv2.imwrite(str(folder / f"{i}.jpg"), frame)
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    times = {}
+    for name, extra in (("mtime", []), ("given", ["--start-time", "2026-12-17T09:30:00+00:00"])):
+        out = tmp_path / name
+        subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
+                        "--enet-weights", str(enet), "--lanenet-weights", str(lanenet), *extra],
+                       check=True, cwd=ROOT, timeout=600)  # fmt: skip
+        node = read_mcap_with_node(out / "annotated.mcap")
+        assert node.returncode == 0, node.stderr
+        channels = json.loads(node.stdout)["channels"]
+        times[name] = sorted(int(m["logTime"]) for m in channels["/images/image"]["messages"])
+    first_file = (folder / "0.jpg").stat().st_mtime_ns
+    assert times["mtime"] == [first_file + i * 100_000_000 for i in range(3)]  # 10 frames/s by default
+    assert times["given"][0] == 1_797_499_800 * 10**9
