@@ -5,8 +5,8 @@ and far-right lines of the TuSimple clip, frames 9 and 20). Along the rows, a li
 pixel runs whose x moves smoothly; two lines of one cluster are two chains. Each cluster's runs are
 chained bottom to top (a run joins the chain whose x, extrapolated along its slope, lies within
 ``tolerance`` of it, across gaps of up to ``max_gap`` rows: dashed markings), and every chain becomes
-an instance of its own. Chains of fewer than ``min_pixels`` pixels are not lines: they stay with the
-largest chain of their cluster, so no pixel is lost. Shared by the robust lane method of
+an instance of its own. Chains too small or too short to be lines (``SplitSettings.is_line``) stay
+with the largest chain of their cluster, so no pixel is lost. Shared by the robust lane method of
 post-processing and the TuSimple evaluation.
 """
 
@@ -23,12 +23,19 @@ class SplitSettings:
 
     ``tolerance``: of the width (0.03: 15 px at 512 wide; lane lines of one road are 50+ px apart
     there below the horizon); ``max_gap``: of the height (0.12: 30 rows at 256, a dash's gap);
-    ``min_pixels``: fewest pixels of a line of its own (25).
+    ``min_pixels``: fewest pixels of a line of its own (25); ``min_rows``: fewest rows a line of its
+    own spans, as a fraction of the height (0.08: 20 rows at 256; on the real clips, stray pieces
+    between the ego lines span 3-13 rows and the shortest real far line 33).
     """
 
     tolerance: float = 0.03
     max_gap: float = 0.12
     min_pixels: int = 25
+    min_rows: float = 0.08
+
+    def is_line(self, pixels: int, rows: float, height: int) -> bool:
+        """Whether a piece of ``pixels`` spanning ``rows`` rows of a map ``height`` tall is a line."""
+        return pixels >= self.min_pixels and rows >= self.min_rows * height
 
 
 DEFAULT_SPLIT = SplitSettings()
@@ -69,6 +76,35 @@ def _runs(instances: np.ndarray) -> tuple[np.ndarray, ...]:
     start_idx = np.nonzero(starts)[0]
     stops = cols[start_idx + 1]
     return rows[start_idx], cols[start_idx], stops, values[start_idx]
+
+
+def _row_spans(
+    rows: np.ndarray, starts: np.ndarray, stops: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and centres of a cluster's runs (bottom first, as given) with the runs of one row that lie
+    within ``tolerance`` of each other taken as one (a thick line's pixels broken by holes)."""
+    order = np.lexsort((starts, rows))
+    rows, starts, stops = rows[order], starts[order], stops[order]
+    new = np.ones(rows.size, bool)
+    new[1:] = (rows[1:] != rows[:-1]) | (starts[1:] - stops[:-1] > tolerance)
+    heads = np.flatnonzero(new)
+    first, last = np.minimum.reduceat(starts, heads), np.maximum.reduceat(stops, heads)
+    return rows[heads][::-1], ((first + last - 1) / 2)[::-1]
+
+
+def _one_line(rows: np.ndarray, centres: np.ndarray, tolerance: float, max_gap: int) -> bool:
+    """Whether a cluster's runs (bottom first) are one line at a glance: one run a row, each row's x
+    within ``tolerance`` of the line through the two rows below it, no gap over ``max_gap`` rows (what
+    chaining would find; anything else is chained run by run)."""
+    if rows.size < 3:
+        return rows.size <= 1 or bool(rows[1] < rows[0] and abs(centres[1] - centres[0]) <= tolerance)
+    steps = -np.diff(rows)
+    if np.any(steps <= 0) or np.any(steps > max_gap):
+        return False
+    slope = (centres[1:-1] - centres[:-2]) / (rows[1:-1] - rows[:-2])
+    predicted = centres[1:-1] + slope * (rows[2:] - rows[1:-1])
+    smooth = np.all(np.abs(centres[2:] - predicted) <= tolerance)
+    return bool(smooth and abs(centres[1] - centres[0]) <= tolerance)
 
 
 def _chain_cluster(runs: list[tuple[int, int, int]], tolerance: float, max_gap: int) -> list[_Chain]:
@@ -118,10 +154,17 @@ def split_lines(instances: np.ndarray, settings: SplitSettings = DEFAULT_SPLIT) 
     next_id = 1
     for cluster in np.unique(ids):
         sel = np.nonzero(ids == cluster)[0][::-1]  # bottom row first
+        if _one_line(*_row_spans(rows[sel], starts[sel], stops[sel], tolerance), tolerance, max_gap):
+            if next_id <= 255:
+                out[instances == cluster] = next_id
+            next_id += 1
+            continue
         runs = [(int(rows[i]), int(starts[i]), int(stops[i])) for i in sel]
         chains = _chain_cluster(runs, tolerance, max_gap)
         main = max(chains, key=lambda chain: chain.pixels)
-        lines = [c for c in chains if c is main or c.pixels >= settings.min_pixels]
+        lines = [
+            c for c in chains if c is main or settings.is_line(c.pixels, c.rows[0] - c.rows[-1] + 1, height)
+        ]
         lines.sort(key=lambda chain: (-chain.rows[0], chain.xs[0]))
         if next_id + len(lines) > 256:  # uint8 ids run out: the cluster stays one
             lines = [main]

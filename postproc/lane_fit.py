@@ -8,6 +8,7 @@ covers, ``x_at`` extends it along its end tangents: a quadratic extrapolated far
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ import numpy as np
 
 #: Tukey biweight constant, in units of the residuals' robust scale (MAD × 1.4826).
 _TUKEY_C = 4.685
-_IRLS_ROUNDS = 4
+_IRLS_ROUNDS = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,21 +29,48 @@ class LineFit:
 
     def x_at(self, ys: np.ndarray | float) -> np.ndarray:
         """x at rows ``ys``; beyond the covered rows, along the tangent at the nearer end."""
-        poly = np.polynomial.Polynomial(self.coefficients)
         ys = np.asarray(ys, dtype=np.float64)
         inside = np.clip(ys, self.top, self.bottom)
-        slope = poly.deriv()(inside) if len(self.coefficients) > 1 else np.zeros_like(inside)
-        return poly(inside) + slope * (ys - inside)
+        slope = _horner([k * c for k, c in enumerate(self.coefficients)][1:], inside)
+        return _horner(self.coefficients, inside) + slope * (ys - inside)
 
     def scaled(self, sx: float, sy: float) -> LineFit:
         """The same curve in pixels of an image ``sx``× wider and ``sy``× taller (pixel centres aligned)."""
-        poly = np.polynomial.Polynomial(self.coefficients)
-        # y_map = (y + 0.5) / sy - 0.5, x = (x_map + 0.5) * sx - 0.5
-        composed = poly(np.polynomial.Polynomial([0.5 / sy - 0.5, 1.0 / sy]))
-        coefficients = (composed + 0.5) * sx - 0.5
-        values = tuple(float(c) for c in coefficients.coef)
-        values = values + (0.0,) * (len(self.coefficients) - len(values))
-        return LineFit(values, (self.top + 0.5) * sy - 0.5, (self.bottom + 0.5) * sy - 0.5)
+        # y_map = a + b·y with a = 0.5 / sy - 0.5, b = 1 / sy; x = (x_map + 0.5)·sx - 0.5
+        a, b = 0.5 / sy - 0.5, 1.0 / sy
+        composed = [0.0] * len(self.coefficients)
+        for k, c in enumerate(self.coefficients):  # c·(a + b·y)^k, expanded
+            for j in range(k + 1):
+                composed[j] += c * math.comb(k, j) * a ** (k - j) * b**j
+        values = [v * sx for v in composed]
+        values[0] += 0.5 * sx - 0.5
+        return LineFit(tuple(values), (self.top + 0.5) * sy - 0.5, (self.bottom + 0.5) * sy - 0.5)
+
+
+def _horner(coefficients: Sequence[float], ys: np.ndarray) -> np.ndarray:
+    """c0 + c1·y + c2·y² … at ``ys`` (0 for no coefficient)."""
+    out = np.zeros_like(ys, dtype=np.float64)
+    for c in reversed(coefficients):
+        out = out * ys + c
+    return out
+
+
+def _weighted_fit(rows: np.ndarray, means: np.ndarray, weights: np.ndarray, degree: int) -> np.ndarray:
+    """Least-squares coefficients (low order first) of a polynomial of ``degree`` in rows centred on
+    their mean (for conditioning), converted back to plain powers of the row."""
+    centre = float(rows.mean())
+    t = rows - centre
+    vander = t[:, None] ** np.arange(degree + 1)[None, :]
+    weighted = vander * (weights**2)[:, None]  # the normal equations of the weighted least squares
+    try:
+        solved = np.linalg.solve(weighted.T @ vander, weighted.T @ means)
+    except np.linalg.LinAlgError:  # rows too few or all weight on too few of them
+        solved = np.linalg.lstsq(vander * weights[:, None], means * weights, rcond=None)[0]
+    plain = np.zeros(degree + 1)
+    for k, c in enumerate(solved):  # c·(y - centre)^k, expanded
+        for j in range(k + 1):
+            plain[j] += c * math.comb(k, j) * (-centre) ** (k - j)
+    return plain
 
 
 def fit_line(xs: np.ndarray, ys: np.ndarray, degree: int = 2) -> LineFit:
@@ -54,11 +82,11 @@ def fit_line(xs: np.ndarray, ys: np.ndarray, degree: int = 2) -> LineFit:
     top, bottom = float(rows[0]), float(rows[-1])
     if degree <= 0:
         return LineFit((float(means.mean()),), top, bottom)
+    rows = rows.astype(np.float64)
     base = np.sqrt(counts.astype(np.float64))
-    weights = base
-    poly = np.polynomial.Polynomial.fit(rows, means, degree, w=weights).convert()
+    coefficients = _weighted_fit(rows, means, base, degree)
     for _ in range(_IRLS_ROUNDS):
-        residuals = means - poly(rows)
+        residuals = means - _horner(coefficients, rows)
         scale = 1.4826 * np.median(np.abs(residuals - np.median(residuals)))
         if scale < 1e-6:
             break
@@ -66,10 +94,8 @@ def fit_line(xs: np.ndarray, ys: np.ndarray, degree: int = 2) -> LineFit:
         tukey = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
         if np.count_nonzero(tukey) <= degree:
             break
-        weights = base * tukey
-        poly = np.polynomial.Polynomial.fit(rows, means, degree, w=weights).convert()
-    coefficients = tuple(float(c) for c in poly.coef) + (0.0,) * (degree + 1 - poly.coef.size)
-    return LineFit(coefficients, top, bottom)
+        coefficients = _weighted_fit(rows, means, base * tukey, degree)
+    return LineFit(tuple(float(c) for c in coefficients), top, bottom)
 
 
 def ego_lane(pairs: Sequence[tuple[LineFit, LineFit]], shape: tuple[int, int]) -> int | None:

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from inference.lane_split import split_lines
+from inference.lane_split import DEFAULT_SPLIT, split_lines
 from postproc.lane_fit import LineFit, fit_line
 from postproc.lines import LaneLine, sort_lines
 from postproc.polygons import LanePolygon
@@ -29,8 +29,14 @@ _OUTLINE_POINTS = 24
 
 def robust_lines(cleaned: np.ndarray, degree: int = 2) -> tuple[list[LaneLine], list[LineFit]]:
     """The lines of a cleaned instance map, each cluster split into its lines, with their fits,
-    ordered left to right by their x at the map's bottom row."""
-    lines = sort_lines(split_lines(cleaned))
+    ordered left to right by their x at the map's bottom row. A cluster too short to be a line
+    (``inference.lane_split.SplitSettings.is_line``: a stray piece between two lines would cut
+    their lane in two) is left out."""
+    height = cleaned.shape[0]
+    lines = [
+        line for line in sort_lines(split_lines(cleaned))
+        if DEFAULT_SPLIT.is_line(line.n_pixels, float(line.ys.max() - line.ys.min() + 1), height)
+    ]  # fmt: skip
     fits = [fit_line(line.xs, line.ys, degree) for line in lines]
     bottom = cleaned.shape[0] - 1.0
     order = sorted(range(len(lines)), key=lambda i: (float(fits[i].x_at(bottom)), lines[i].instance_id))
