@@ -42,6 +42,7 @@ from job import stop
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
+from job.memory import use_system_allocator
 from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
@@ -312,6 +313,7 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
     process's start, so that run.json's whole-job figures include start-up."""
     started_at = time.time() if started_at is None else started_at
     out_dir = Path(config.out_dir)
+    use_system_allocator()
     try:
         drive = open_drive(list(config.inputs), config.ingest)
     except IngestError as exc:

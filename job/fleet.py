@@ -33,6 +33,7 @@ from job.config import JobConfig
 from job.drive_job import DriveJob, prepare_drive_job
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
 from job.fleet_worker import run_unit_task
+from job.memory import use_system_allocator
 from job.progress import Progress
 from job.result import JobError
 from job.workdir import check_new_out_dir, starts_fresh
@@ -280,6 +281,7 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
     A drive that cannot be read or fails has its row with the reason; see ``FleetResult.failed``."""
     started_at = time.time() if started_at is None else started_at
     out_dir = Path(config.out_dir)
+    use_system_allocator()  # the client merges every drive
     try:
         drives, skipped = find_drives(config.drives, leave_out=out_dir)
     except FleetDrivesError as exc:

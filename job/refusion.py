@@ -23,6 +23,7 @@ from fusion import RoadAlgorithm, paper_algorithms
 from job.config import JobConfig
 from job.frames import fused_record
 from job.manifest import UnitDone
+from job.memory import use_system_allocator
 from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult
@@ -94,6 +95,7 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     fusion settings; raises ``JobError`` with one sentence when it cannot."""
     started = datetime.now(UTC)
     t0 = time.perf_counter()
+    use_system_allocator()
     from_dir, out_dir = Path(from_dir), Path(config.out_dir)
     try:
         table = open_frames(from_dir / FRAMES_PARQUET)

@@ -22,7 +22,7 @@ LANE_CLASSES: tuple[str, ...] = ("0", "1", "2", "3", ">3")
 #: Frames of its topic after which an unseen lane track has ended (the tracker drops one after a few).
 _TRACK_CLOSED = 16
 #: Points of a per-frame plot: a longer series is drawn as the min/max envelope of bins of frames.
-MAX_SERIES_POINTS = 1000  # about a pixel a bin across the plot
+MAX_SERIES_POINTS = 500  # about two pixels a bin across the plot
 
 
 @dataclass(frozen=True, slots=True)
