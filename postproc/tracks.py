@@ -43,11 +43,17 @@ class TrackState:
 _SAMPLES = 16
 
 
-def curve_distance(a: LineFit, b: LineFit, height: int) -> float:
-    """Mean |x_a(y) - x_b(y)| over the lower half of an image ``height`` rows tall (curves extended
-    along their end tangents where they stop short)."""
+def _lower_half(fits: Sequence[LineFit], height: int) -> np.ndarray:
+    """(len(fits), _SAMPLES) x of each curve on rows spread over the lower half of the image (curves
+    extended along their end tangents where they stop short)."""
     rows = np.linspace(height / 2, height - 1, _SAMPLES)
-    return float(np.mean(np.abs(a.x_at(rows) - b.x_at(rows))))
+    return np.stack([fit.x_at(rows) for fit in fits])
+
+
+def curve_distance(a: LineFit, b: LineFit, height: int) -> float:
+    """Mean |x_a(y) - x_b(y)| over the lower half of an image ``height`` rows tall."""
+    xa, xb = _lower_half([a, b], height)
+    return float(np.mean(np.abs(xa - xb)))
 
 
 def track_lines(
@@ -60,7 +66,8 @@ def track_lines(
     ids: list[int | None] = [None] * len(fits)
     matched: set[int] = set()
     if state.tracks and fits:
-        cost = np.array([[curve_distance(t.fit, f, height) for f in fits] for t in state.tracks])
+        tracked, seen = _lower_half([t.fit for t in state.tracks], height), _lower_half(fits, height)
+        cost = np.abs(tracked[:, None, :] - seen[None, :, :]).mean(axis=2)
         rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e9))
         for r, c in zip(rows, cols, strict=True):
             if cost[r, c] <= gate:
