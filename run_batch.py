@@ -256,7 +256,13 @@ def _main(argv: list[str] | None, style: Any) -> int:
 
 def _fleet(args: argparse.Namespace, job: object, style: Any) -> int:
     """``--fleet``: run it, say how each drive ended, and exit with the fleet's status."""
-    from ingest.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, EXIT_OK, EXIT_SOME_DRIVES_FAILED
+    from ingest.command import (
+        EXIT_CANNOT_RUN,
+        EXIT_INTERRUPTED,
+        EXIT_OK,
+        EXIT_SOME_DRIVES_FAILED,
+        EXIT_STOPPED,
+    )
     from job import JobError
     from job.clock import process_start
     from job.fleet import FleetConfig, run_fleet
@@ -280,7 +286,9 @@ def _fleet(args: argparse.Namespace, job: object, style: Any) -> int:
         print(f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
               f"on {where} -> {result.out_dir}")  # fmt: skip
     for row in result.failed:
-        style.fail(f"drive {row['drive']} failed: {row['error']}")
+        style.fail(f"drive {row['drive']} {row['outcome']}: {row['error']}")
+    if result.stopped:  # resumable: what a single job's stop says
+        return EXIT_STOPPED
     return EXIT_SOME_DRIVES_FAILED if result.failed else EXIT_OK
 
 

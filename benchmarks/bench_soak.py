@@ -4,7 +4,8 @@ after the networks stays bounded in memory by it.
 For each length N (default 10,000 and 100,000 frames), a ROS1 bag of N real TuSimple frames (JPEG
 128x72, the 20 frames of the shared clip over and over) goes through ``run_job`` in its own process,
 with the real checkpoints at a 64x32 input size and a 64x32 output (small, so that 100,000 frames take
-minutes) in batches of 32 and the default units of 64 frames. Each run reports the peak RSS of the
+minutes) in batches of 32 and the default units of 64 frames, the models built before the first
+measured run (a warm model cache, as after a user's first job). Each run reports the peak RSS of the
 whole job (the merge, run.json and the report included), its wall time and the report's, the size of
 progress.json at its largest (after the last unit) and at the end, and then the wall time and peak RSS
 of ``--resume`` (``run_job(resume=True)`` in a new process) on the finished job. The target: the peak
@@ -98,6 +99,10 @@ def main() -> None:
         enet, lanenet = small_checkpoints(args.shared, folder, size=(64, 32))
         driver = folder / "driver.py"
         driver.write_text(DRIVER.format(root=str(ROOT)))
+        # the checkpoints' models built once first, so that no measured run pays (and peaks with) the
+        # build: a user's model cache is warm after the first job
+        warm = write_ros1_bag(folder / "warm.bag", ImageStream("/cam/compressed", clip[:4], "jpeg"))
+        _run(driver, warm, folder / "out_warm", enet, lanenet)
         for n in sorted(args.frames):
             t0 = time.perf_counter()
             frames = [clip[i % len(clip)] for i in range(n)]

@@ -8,19 +8,29 @@ done by the runtime. It is kept in ``cache_dir()/models/<arch>-<key>/`` (``model
 OpenVINO version, the source of the code that defines and converts the graph, and the CPU's features;
 OpenVINO's own compiled kernels are cached beside it (``compiled/``). A checkpoint is hashed on every
 start (milliseconds); it is read and checked by ``load_model`` only when its key is not there yet.
+
+The cache is not trusted: an entry proves it is the one its key names before it is used. Its
+``info.json`` records the key, the checkpoint's sha256 and the sha256 of each of its files when it was
+built; an entry whose record does not match, or whose files do not match their digests (a truncated
+or edited ``model.bin``, a missing ``model.xml``, another model's graph), is built again, saying so.
+The compiled kernels are held to the digests recorded when OpenVINO wrote them (``compiled_kernels``).
 An entry is written under a temporary name and renamed into place, so a killed build leaves nothing
-half-made; an entry that does not read back is rebuilt.
+half-made. A cache that cannot be written (no permission, a path under a file) is not a failure: the
+models are built for this run only, in a private folder, and the job says so.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
 import shutil
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import openvino as ov
 
@@ -33,16 +43,24 @@ GRAPH_MODULES = (
     "blocks", "pooling", "stages", "enet", "lanenet", "variant", "formats", "checkpoints", "meta",
     "models", "preprocess", "torch_runtime", "model_cache",
 )  # fmt: skip
+#: What an entry's ``info.json`` says it is; another format is an entry to rebuild.
+ENTRY_FORMAT = "roadconf.model-cache/2"
+#: The files of an entry whose digests its ``info.json`` records.
+ENTRY_FILES = ("model.xml", "model.bin")
+#: Beside the compiled kernels: each kernel file's sha256, as OpenVINO wrote it.
+KERNEL_DIGESTS = "digests.json"
 _HERE = Path(__file__).resolve().parent
 
 
 @dataclass(frozen=True, slots=True)
 class CachedModel:
-    """A built model: what it is, its OpenVINO model file, and where its compiled kernels go."""
+    """A built model: what it is, its OpenVINO model file, where its compiled kernels go (``None``:
+    nowhere, they cannot be kept), and what the user should be told about the cache."""
 
     info: ModelInfo
     xml: Path
-    compiled_dir: Path
+    compiled_dir: Path | None
+    warnings: tuple[str, ...] = ()
 
 
 def _code_digest() -> str:
@@ -60,6 +78,14 @@ def _cpu_features() -> str:
         return ov.Core().get_property("CPU", "FULL_DEVICE_NAME")
     wanted = ("model name", "flags")
     return "\n".join(dict.fromkeys(line for line in lines if line.split(":")[0].strip() in wanted))
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 def _read_checkpoint_identity(path: Path) -> tuple[str, int, str]:
@@ -115,33 +141,170 @@ def _build(path: Path, arch: str, dest: Path) -> None:
     tmp.mkdir(parents=True)
     try:
         ov.save_model(ppp.build(), tmp / "model.xml", compress_to_fp16=False)
-        (tmp / "info.json").write_text(json.dumps({"meta": loaded.meta.to_dict(), "built_from": str(path)}))
+        record = {
+            "format": ENTRY_FORMAT,
+            "key": dest.name,
+            "checkpoint_sha256": loaded.info.sha256,
+            "meta": loaded.meta.to_dict(),
+            "built_from": str(path),
+            "files": {name: _file_sha256(tmp / name) for name in ENTRY_FILES},
+        }
+        (tmp / "info.json").write_text(json.dumps(record))
         try:
             os.replace(tmp, dest)
-        except OSError:  # another process built it meanwhile: keep theirs
+        except OSError:  # another process built it meanwhile: keep theirs (it is checked on use)
             if not (dest / "info.json").is_file():
                 raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def entry_problem(dest: Path, sha256: str) -> str | None:
+    """Why the entry ``dest`` is not the model of the checkpoint ``sha256`` it is named for; ``None``
+    when it is (see the module docstring)."""
+    try:
+        record = json.loads((dest / "info.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return "it is not there"
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        return f"its info.json cannot be read ({type(exc).__name__})"
+    if not isinstance(record, dict) or record.get("format") != ENTRY_FORMAT:
+        return "it was written by another version of this program"
+    if record.get("key") != dest.name or record.get("checkpoint_sha256") != sha256:
+        return "it holds another checkpoint's model"
+    files = record.get("files")
+    if not isinstance(files, dict):
+        return "its info.json lists no files"
+    for name in ENTRY_FILES:
+        try:
+            digest = _file_sha256(dest / name)
+        except OSError:
+            return f"its {name} is missing"
+        if digest != files.get(name):
+            return f"its {name} is not the file it was built with"
+    return None
+
+
+def _meta(dest: Path) -> ModelMeta:
+    return ModelMeta.from_dict(json.loads((dest / "info.json").read_text(encoding="utf-8"))["meta"])
+
+
+_private: list[Path] = []
+
+
+@atexit.register
+def _remove_private() -> None:
+    for folder in _private:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _models_dir() -> tuple[Path, str | None]:
+    """Where entries are kept, and a warning when that is not the cache (it cannot be written: the
+    models go to a folder of this process's, removed at its exit)."""
+    folder = cache_dir() / "models"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return folder, None
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+    if not _private:
+        _private.append(Path(tempfile.mkdtemp(prefix="roadconf-models-")))
+    return _private[0], (
+        f"the model cache {folder} cannot be written ({why}), so the networks' models were built for "
+        "this run only (about 15 s each); set $ROADCONF_CACHE to a writable folder to keep them"
+    )
+
+
+def _readable_entry(folder: Path, key: str, sha256: str) -> Path | None:
+    """An existing sound entry in the cache that cannot be written (one built before it became so)."""
+    dest = cache_dir() / "models" / key
+    if folder != dest.parent and entry_problem(dest, sha256) is None:
+        return dest
+    return None
+
+
 def openvino_model(path: Path | str, arch: str) -> CachedModel:
-    """The OpenVINO model of a checkpoint, built on first use (raises ``CheckpointError`` for a file
-    that is not a checkpoint of ``arch``)."""
+    """The OpenVINO model of a checkpoint, built on first use and again whenever its entry does not
+    prove sound (raises ``CheckpointError`` for a file that is not a checkpoint of ``arch``)."""
     path = Path(path)
     sha256, size, fmt = _read_checkpoint_identity(path)
-    dest = cache_dir() / "models" / model_key(sha256, arch)
-    for attempt in range(2):
-        if not (dest / "info.json").is_file() or attempt:
+    key = model_key(sha256, arch)
+    folder, cache_warning = _models_dir()
+    notes = [cache_warning] if cache_warning else []
+    dest = _readable_entry(folder, key, sha256) if cache_warning else None
+    if dest is None:
+        dest = folder / key
+        problem = entry_problem(dest, sha256)
+        if problem is not None:
+            if problem != "it is not there":
+                notes.append(f"the cached model of {path.name} was built again: {problem}")
             shutil.rmtree(dest, ignore_errors=True)
-            dest.parent.mkdir(parents=True, exist_ok=True)
             _build(path, arch, dest)
+            problem = entry_problem(dest, sha256)
+            if problem is not None:
+                raise CheckpointError(
+                    f"the model cache in {folder} does not read back what was written ({problem})."
+                )
+    try:
+        meta = _meta(dest)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"the cached model of {path.name} has a damaged record ({exc}).") from None
+    if meta.arch != arch:
+        raise CheckpointError(f"checkpoint {path.name} holds {meta.arch_name} weights, not {arch}.")
+    info = ModelInfo(meta, path, sha256, size, fmt)
+    compiled = dest / "compiled"
+    return CachedModel(info, dest / "model.xml", compiled if _writable(dest) else None, tuple(notes))
+
+
+def _writable(folder: Path) -> bool:
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
+# -- OpenVINO's compiled kernels ---------------------------------------------------------------------
+
+
+def _read_digests(folder: Path) -> dict[str, Any]:
+    try:
+        data = json.loads((folder / KERNEL_DIGESTS).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def check_kernels(folder: Path) -> None:
+    """Before OpenVINO reads its compiled kernels from ``folder``: delete every file that is not the one
+    OpenVINO wrote (unknown, or not matching its recorded digest), so that it compiles them again."""
+    if not folder.is_dir():
+        return
+    digests = _read_digests(folder)
+    for path in folder.iterdir():
+        if path.name == KERNEL_DIGESTS or not path.is_file():
+            continue
         try:
-            meta = ModelMeta.from_dict(json.loads((dest / "info.json").read_text())["meta"])
-        except (OSError, ValueError, KeyError, TypeError):
-            continue  # a damaged entry (a power cut after the rename): built again
-        if meta.arch != arch:
-            raise CheckpointError(f"checkpoint {path.name} holds {meta.arch_name} weights, not {arch}.")
-        info = ModelInfo(meta, path, sha256, size, fmt)
-        return CachedModel(info, dest / "model.xml", dest / "compiled")
-    raise CheckpointError(f"the model cache in {dest.parent} cannot be written or read back.")
+            sound = digests.get(path.name) == _file_sha256(path)
+        except OSError:
+            sound = False
+        if not sound:
+            path.unlink(missing_ok=True)
+
+
+def record_kernels(folder: Path) -> None:
+    """After OpenVINO compiled into ``folder``: record the digest of each kernel file it wrote."""
+    if not folder.is_dir():
+        return
+    digests = _read_digests(folder)
+    changed = False
+    for path in folder.iterdir():
+        if path.name != KERNEL_DIGESTS and path.is_file() and path.name not in digests:
+            digests[path.name] = _file_sha256(path)
+            changed = True
+    if changed:
+        tmp = folder / f".{KERNEL_DIGESTS}.{os.getpid()}.tmp"
+        try:
+            tmp.write_text(json.dumps(digests))
+            os.replace(tmp, folder / KERNEL_DIGESTS)
+        except OSError:
+            tmp.unlink(missing_ok=True)  # not kept: they are compiled again next time

@@ -54,6 +54,8 @@ class Network(ABC):
 
     info: ModelInfo
     placement: Placement
+    #: What the user should be told about how the network was opened (a model cache rebuilt, say).
+    warnings: tuple[str, ...] = ()
 
     @property
     def spec(self) -> Preprocessing:

@@ -23,7 +23,7 @@ import openvino as ov
 
 from inference.errors import ConfigError, InferenceError
 from inference.hardware import Placement, openvino_streams
-from inference.model_cache import openvino_model
+from inference.model_cache import check_kernels, openvino_model, record_kernels
 from inference.network import BatchOutputs, Network, Pending
 
 PRECISION_HINTS = {"fp32": "f32", "bf16": "bf16"}
@@ -38,9 +38,12 @@ class OpenVINONetwork(Network):
         cached = openvino_model(path, arch)
         self.info = cached.info
         self.placement = placement
+        self.warnings = cached.warnings
         streams = openvino_streams(placement.threads)
         core = ov.Core()
-        core.set_property({"CACHE_DIR": str(cached.compiled_dir)})
+        if cached.compiled_dir is not None:
+            check_kernels(cached.compiled_dir)
+            core.set_property({"CACHE_DIR": str(cached.compiled_dir)})
         config = {
             "INFERENCE_PRECISION_HINT": PRECISION_HINTS[placement.precision],
             "INFERENCE_NUM_THREADS": placement.threads,
@@ -52,6 +55,8 @@ class OpenVINONetwork(Network):
         except RuntimeError as exc:
             why = str(exc).splitlines()[0]
             raise InferenceError(f"OpenVINO could not compile {path.name}: {why}") from None
+        if cached.compiled_dir is not None:
+            record_kernels(cached.compiled_dir)
         # two batches' worth: the next batch is submitted before the previous one is collected
         self._free = [self.compiled.create_infer_request() for _ in range(2 * placement.batch_size)]
         self._in_flight: list = []

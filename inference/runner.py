@@ -22,6 +22,7 @@ from inference.lanes import LaneClustering
 from inference.meta import ModelInfo
 from inference.network import Network, Pending, open_network
 from inference.preprocess import check_image
+from ingest import status
 from ingest.frame import Frame
 
 
@@ -94,7 +95,7 @@ class PendingFrames:
             try:
                 check_image(frame.image, frame.index)
             except ImageError as exc:
-                self.records.append(FrameOutputs(frame, None, "bad_image", str(exc)))
+                self.records.append(FrameOutputs(frame, None, status.BAD_IMAGE, str(exc)))
                 continue
             self.good.append(len(self.records))
             self.records.append(None)
@@ -142,6 +143,11 @@ class NetworkRunner:
     def models(self) -> dict[str, ModelInfo]:
         """The two networks' checkpoints by name."""
         return {"enet": self.enet, "lanenet": self.lanenet}
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the user should be told about how the networks were opened (``Network.warnings``)."""
+        return list(dict.fromkeys([*self.segmenter.warnings, *self.lane_detector.warnings]))
 
     @property
     def device(self) -> str:

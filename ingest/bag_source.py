@@ -169,16 +169,18 @@ class RosbagsSource(BagSource):
 
     def read_side(self, topic: str) -> Iterator[tuple[int, Any]]:
         """(record time, message) of a non-image topic whose type the typestore knows; a message that
-        does not deserialize is left out (these are extras: a bad one costs the outputs nothing)."""
+        does not deserialize comes as ``None`` (these are extras: a bad one is counted, and costs the
+        outputs nothing else)."""
         if self.other_topics.get(topic) not in SIDE_TYPES:
             return
         with self._borrow() as reader:
             connections = [c for c in reader.connections if c.topic == topic]
             for conn, log_time, data in reader.messages(connections):
                 try:
-                    yield log_time, self.deserialize(data, conn.msgtype)
+                    msg = self.deserialize(data, conn.msgtype)
                 except Exception:
-                    continue
+                    msg = None
+                yield log_time, msg
 
     def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
         with self._borrow() as reader:

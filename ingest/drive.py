@@ -17,7 +17,7 @@ from ingest.frame import Frame, WorkUnit
 from ingest.prefetch import prefetch_batches
 from ingest.reading import read_frames
 from ingest.selection import count_selected, split, window
-from ingest.side_topics import Calibration, GpsFix, read_calibration, read_gps
+from ingest.side_topics import CalibrationTimeline, GpsFix, SideCounts, read_calibrations, read_gps
 from ingest.source import Source
 
 
@@ -126,19 +126,27 @@ class Drive:
         """One input of the drive, as opened (for ``ingest.info``: its topics and timelines)."""
         return self._source(path)
 
-    def calibrations(self) -> dict[tuple[str, str], Calibration]:
-        """Each selected image topic's camera calibration, by (source, topic), where its bag has one."""
-        found = {}
+    def calibrations(self) -> tuple[dict[tuple[str, str], CalibrationTimeline], SideCounts]:
+        """Each selected image topic's camera calibrations over time, by (source, topic), where its bag
+        has a sound one, and the count of calibration messages read and left out (``ingest.side_topics``)."""
+        found, counts = {}, SideCounts()
         for path in self.sources:
             for topic in self.source_topics(path):
-                calibration = read_calibration(self._source(path), topic)
-                if calibration is not None:
-                    found[(path, topic)] = calibration
-        return found
+                timeline, read = read_calibrations(self._source(path), topic)
+                counts.merge(read)
+                if timeline is not None:
+                    found[(path, topic)] = timeline
+        return found, counts
 
-    def gps_fixes(self) -> list[GpsFix]:
-        """Every GPS fix of the drive (``sensor_msgs/NavSatFix`` topics), in time order."""
-        return sorted((f for s in self._sources.values() for f in read_gps(s)), key=lambda f: f.time_ns)
+    def gps_fixes(self) -> tuple[list[GpsFix], SideCounts]:
+        """Every usable GPS fix of the drive (``sensor_msgs/NavSatFix`` topics), in time order, and the
+        count of fixes read and left out (``ingest.side_topics.fix_problem``)."""
+        fixes, counts = [], SideCounts()
+        for source in self._sources.values():
+            found, read = read_gps(source)
+            fixes.extend(found)
+            counts.merge(read)
+        return sorted(fixes, key=lambda f: f.time_ns), counts
 
     def count_topic(self, source: str, topic: str) -> int:
         """Frames of one selected topic of one source that the selection keeps."""

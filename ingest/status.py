@@ -1,7 +1,9 @@
-"""The small set of status kinds a ``Frame`` can carry.
+"""The small set of status kinds a frame's row can carry, declared once for every stage.
 
 Every image message of a selected topic comes out as exactly one ``Frame``: ``OK`` with pixels, or one
-of the kinds below with ``image=None`` and an ``error`` text saying what was wrong.
+of ingest's kinds below with ``image=None`` and an ``error`` text saying what was wrong; the later
+stages add theirs (``BAD_IMAGE``, ``INFERENCE_ERROR``, ``FUSION_ERROR``). ``ROW_STATUSES`` is every
+status a ``frames.parquet`` row may have.
 """
 
 from __future__ import annotations
@@ -27,3 +29,15 @@ READ_ERROR = "read_error"
 shorter than its header says); the message is known only from the index."""
 
 ALL = (OK, BAD_MESSAGE, BAD_ENCODING, BAD_SIZE, DECODE_ERROR, READ_ERROR)
+"""The kinds ingest gives."""
+
+BAD_IMAGE = "bad_image"
+"""The networks' input check refused the decoded pixels (not an H×W×3 uint8 image)."""
+
+INFERENCE_ERROR = "inference_error"
+"""The networks failed on the batch holding this frame."""
+
+FUSION_ERROR = "fusion_error"
+"""Post-processing or fusion refused the networks' masks (or an algorithm failed on the frame)."""
+
+ROW_STATUSES = (*ALL, BAD_IMAGE, INFERENCE_ERROR, FUSION_ERROR)

@@ -26,7 +26,7 @@ import shutil
 import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -53,19 +53,21 @@ from job.units import UnitProcessor, open_runner
 from job.workdir import (
     check_new_out_dir,
     land_unit,
+    lock_out_dir,
     open_job,
     part_paths,
     remove_parts,
     side_part_path,
     starts_fresh,
     temporal_part_path,
+    unlock_out_dir,
 )
 from reports.durable import is_disk_full, write_bytes_durably
 from reports.errors import ReportsError
 from reports.foxglove_layout import layout_json
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.report import build_report, prepare_plotting
-from reports.run_json import build_run_info, read_run_json, write_run_json
+from reports.run_json import build_run_info, describe_outputs, read_run_json, write_run_json
 
 
 @dataclass
@@ -83,6 +85,8 @@ class DriveJob:
     #: When the job's clock started (epoch s): the process's start for the command line.
     started_at: float
     processor: UnitProcessor | None = None
+    #: The side topics' messages read and left out (``ingest.side_topics``), counted by the merge.
+    side_topics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def out_dir(self) -> Path:
@@ -101,7 +105,9 @@ class DriveJob:
             return self._result_of_complete()
         for note in notes:
             progress.log(note)
-        open_warnings = [*self.config.warnings(), *self.drive.warnings]
+        assert self.processor is not None
+        runtime_warnings = self.processor.runner.warnings
+        open_warnings = [*self.config.warnings(), *self.drive.warnings, *runtime_warnings]
         for warning in open_warnings:
             progress.log(f"warning: {warning}")
         reused = manifest.landed
@@ -111,7 +117,6 @@ class DriveJob:
                 f"({manifest.rows()} frames) are done already"
             )
         manifest.begin_session(self.started_at)
-        assert self.processor is not None
         try:
             manifest.save(self.out_dir)
             for number in self.todo():
@@ -182,7 +187,9 @@ class DriveJob:
         temporal_path, side_path = temporal_part_path(out_dir), side_part_path(out_dir)
         temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
         rows = merge_frames(parts, files["frames"], config.reports, temporal)
-        calibrations, fixes = self.drive.calibrations(), self.drive.gps_fixes()
+        calibrations, calibration_counts = self.drive.calibrations()
+        fixes, fix_counts = self.drive.gps_fixes()
+        self.side_topics = {"calibrations": calibration_counts.as_json(), "gps_fixes": fix_counts.as_json()}
         side = write_side_messages(files["frames"], calibrations, fixes, side_path, config.reports)
         merged = [*parts, extra_part(temporal, temporal_path, n), extra_part(side, side_path, n + 1)]
         messages = merge_annotated(merged, files["mcap"], config.reports)
@@ -217,6 +224,8 @@ class DriveJob:
             extra={
                 "warnings": list(dict.fromkeys(warnings)),
                 "cluster_capped": sum(p.unit.cluster_capped for p in parts),
+                "side_topics": self.side_topics,
+                "outputs": describe_outputs(self.out_dir),
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
                 "sessions": self.manifest.sessions,
                 "timing": timing,
@@ -287,13 +296,15 @@ def prepare_drive_job(
     *,
     resume: bool,
     started_at: float,
+    leave_out: Path | None = None,
 ) -> tuple[DriveJob, list[str]]:
     """The ``DriveJob`` of an open drive, its output directory opened (a new one, or the job in it to
-    resume, checked against its fingerprint), and what the user should be told about it."""
+    resume, checked against its fingerprint), and what the user should be told about it. ``leave_out``:
+    the folder of every output of the run (a fleet's; default the job's own), never part of an input."""
     out_dir = Path(config.out_dir)
     units = drive.units(config.unit_frames)
     try:
-        identity = identify_job(config, models, placement)
+        identity = identify_job(config, models, placement, leave_out=leave_out)
     except OSError as exc:
         raise JobError(f"cannot read the inputs to identify the job: {exc.strerror or exc}") from exc
     try:
@@ -324,20 +335,24 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
                 f"the selection holds no frame: {what_it_holds(drive)} (--start and --end are seconds "
                 "from its start; --topic picks among those topics); nothing was written"
             )
-        if resume:
-            starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
-        else:
-            check_new_out_dir(out_dir)
+        lock = lock_out_dir(out_dir)  # one process per --out, for the job's life
         try:
-            runner = open_runner(config)
-        except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
-            raise JobError(str(exc)) from exc
-        job, notes = prepare_drive_job(
-            config, drive, runner.models, runner.placement, resume=resume, started_at=started_at
-        )
-        callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
-        job.processor = UnitProcessor(config, drive, runner, **callbacks)
-        try:
-            return job.run(notes)
+            if resume:
+                starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
+            else:
+                check_new_out_dir(out_dir)
+            try:
+                runner = open_runner(config)
+            except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
+                raise JobError(str(exc)) from exc
+            job, notes = prepare_drive_job(
+                config, drive, runner.models, runner.placement, resume=resume, started_at=started_at
+            )
+            callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
+            job.processor = UnitProcessor(config, drive, runner, **callbacks)
+            try:
+                return job.run(notes)
+            finally:
+                job.progress.close()
         finally:
-            job.progress.close()
+            unlock_out_dir(lock)

@@ -15,7 +15,10 @@ its row in ``drives.parquet`` with the one sentence why; the others complete.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
+import queue
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -33,20 +36,37 @@ from job.config import JobConfig
 from job.drive_job import DriveJob, prepare_drive_job
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
 from job.fleet_worker import run_unit_task
+from job.identity import difference, output_settings
+from job.lock import FolderLock
 from job.memory import use_system_allocator
 from job.progress import Progress
-from job.result import JobError
-from job.workdir import check_new_out_dir, starts_fresh
+from job.result import JobError, JobStopped
+from job.workdir import check_new_out_dir, lock_out_dir, starts_fresh, unlock_out_dir
 from reports.errors import ReportsError
-from reports.fleet_outputs import COMPLETE, drive_row, failed_row, write_drives, write_fleet_page
+from reports.fleet_outputs import (
+    COMPLETE,
+    FAILED,
+    STOPPED,
+    drive_row,
+    failed_row,
+    write_drives,
+    write_fleet_page,
+)
 from reports.layout import DRIVES_PARQUET, FLEET_JSON, RUN_JSON
 from reports.run_json import json_safe, read_run_json, write_run_json
 
-EXIT_SOME_DRIVES_FAILED = 5
+#: Seconds of waiting with nothing landed before the fleet says why (a cluster with no workers).
+WAIT_NOTE_S = 30.0
 
 
 class FleetError(JobError):
     """The fleet could not run (no drives, a cluster that does not answer): one sentence."""
+
+
+def _sentence(exc: BaseException) -> str:
+    """An error as one line: its message's first line, else its type's name."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +104,13 @@ class FleetResult:
 
     @property
     def failed(self) -> list[dict[str, Any]]:
+        """The drives that did not complete (failed or stopped)."""
         return [r for r in self.rows if r["outcome"] != COMPLETE]
+
+    @property
+    def stopped(self) -> list[dict[str, Any]]:
+        """The drives that stopped part way (an input changed): ``--resume`` continues them."""
+        return [r for r in self.rows if r["outcome"] == STOPPED]
 
 
 class _Cluster:
@@ -95,16 +121,7 @@ class _Cluster:
 
         self.cluster = None
         if config.scheduler:
-            target = {"scheduler_file": config.scheduler} if Path(config.scheduler).is_file() else {
-                "address": config.scheduler
-            }
-            try:
-                self.client = Client(**target, timeout=config.connect_timeout_s)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise FleetError(
-                    f"the Dask scheduler {config.scheduler} does not answer ({type(exc).__name__}); start "
-                    "it, or leave --scheduler out to run on a local cluster"
-                ) from None
+            self.client = _connect(config.scheduler, config.connect_timeout_s)
             self.workers = len(self.client.scheduler_info().get("workers", {}))
             self.threads = config.threads_per_worker or 2
         else:
@@ -137,18 +154,56 @@ class _Cluster:
                 self.cluster.close()
 
 
+def _scheduler_address(scheduler: str) -> str:
+    """The address of ``--scheduler``: as given, or read from a scheduler file (``dask scheduler
+    --scheduler-file``: JSON with the address)."""
+    path = Path(scheduler)
+    if not path.is_file():
+        return scheduler
+    try:
+        address = json.loads(path.read_text(encoding="utf-8")).get("address")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        address = None
+    if not isinstance(address, str) or "://" not in address:
+        raise FleetError(
+            f"{scheduler} is not a Dask scheduler file (the JSON `dask scheduler --scheduler-file` writes, "
+            "with the scheduler's address)"
+        )
+    return address
+
+
+def _connect(scheduler: str, timeout_s: float) -> Any:
+    """A client of the scheduler at ``scheduler``, within ``timeout_s`` whatever answers there: a port
+    that is not a Dask scheduler's (a web server, a proxy) is one sentence, never a hang or a crash."""
+    from distributed import Client
+
+    address = _scheduler_address(scheduler)
+    made: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            made["client"] = Client(address, timeout=timeout_s, set_as_default=False)
+        except BaseException as exc:
+            made["error"] = exc
+
+    thread = threading.Thread(target=connect, name="roadconf-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 5.0)
+    if "client" in made:
+        return made["client"]
+    why = "no answer" if thread.is_alive() else type(made.get("error")).__name__
+    raise FleetError(
+        f"the Dask scheduler {scheduler} does not answer as one ({why} within {timeout_s:g} s); start it "
+        "(`dask scheduler`), or leave --scheduler out to run on a local cluster"
+    )
+
+
 def _has_dashboard() -> bool:
     try:
         import bokeh  # noqa: F401
     except ImportError:
         return False
     return True
-
-
-def _check_out_dir(out_dir: Path, resume: bool) -> None:
-    if not resume:
-        check_new_out_dir(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
 
 
 class _Fleet:
@@ -164,6 +219,7 @@ class _Fleet:
         self.placement = Placement.resolve(self.base.inference)
         self.rows: dict[str, dict[str, Any]] = {}
         self.jobs: dict[str, DriveJob] = {}
+        self.locks: dict[str, FolderLock] = {}
         self.total_drives = 0
 
     def models(self) -> dict[str, ModelInfo]:
@@ -177,34 +233,47 @@ class _Fleet:
             raise FleetError(str(exc)) from exc
 
     def open(self, drive: FleetDrive, models: Mapping[str, ModelInfo]) -> None:
-        """Open a drive's job, or give it its row: failed (unreadable), or complete already."""
+        """Open a drive's job, or give it its row: failed (unreadable, or not a drive at all), or complete
+        already. Whatever goes wrong in one drive is that drive's row."""
+        inputs = [str(p) for p in drive.inputs]
+        if drive.problem:
+            self.rows[drive.name] = failed_row(drive.name, inputs, drive.problem)
+            return
         out = self.config.out_dir / drive.name
         config = replace(self.base, inputs=drive.inputs, out_dir=out, drive=drive.name)
-        inputs = [str(p) for p in drive.inputs]
         try:
             opened = open_drive(list(drive.inputs), config.ingest)
         except IngestError as exc:
             self.rows[drive.name] = failed_row(drive.name, inputs, str(exc))
             return
+        except (OSError, ValueError) as exc:  # a path the system refuses
+            self.rows[drive.name] = failed_row(drive.name, inputs, f"its inputs cannot be opened: {exc}")
+            return
+        lock: FolderLock | None = None
         try:
+            lock = lock_out_dir(Path(config.out_dir), "drive's output directory")
             if self.resume:
                 starts_fresh(Path(config.out_dir))
             else:
                 check_new_out_dir(Path(config.out_dir))
             job, _ = prepare_drive_job(
-                config, opened, models, self.placement, resume=self.resume, started_at=self.started_at
-            )
-        except JobError as exc:
+                config, opened, models, self.placement, resume=self.resume, started_at=self.started_at,
+                leave_out=self.config.out_dir,
+            )  # fmt: skip
+            if job.manifest.complete:
+                self.rows[drive.name] = self._row(job)
+            else:
+                job.manifest.begin_session(self.started_at)
+                job.manifest.save(job.out_dir)
+        except Exception as exc:
+            self.rows[drive.name] = failed_row(drive.name, inputs, _sentence(exc))
+        if drive.name in self.rows:
             opened.close()
-            self.rows[drive.name] = failed_row(drive.name, inputs, str(exc))
+            if lock is not None:
+                unlock_out_dir(lock)
             return
-        if job.manifest.complete:
-            opened.close()
-            self.rows[drive.name] = self._row(job)
-            return
-        job.manifest.begin_session(self.started_at)
-        job.manifest.save(job.out_dir)
         self.jobs[drive.name] = job
+        self.locks[drive.name] = lock
 
     def _row(self, job: DriveJob) -> dict[str, Any]:
         name = job.config.drive_name
@@ -215,22 +284,30 @@ class _Fleet:
             units=len(job.units), wall_s=wall, fleet_dir=self.config.out_dir,
         )  # fmt: skip
 
-    def fail(self, name: str, why: str) -> None:
+    def fail(self, name: str, why: str, outcome: str = FAILED) -> None:
+        """End a drive's part in the fleet: ``failed``, or ``stopped`` (resumable)."""
         job = self.jobs.pop(name)
         job.manifest.end_session(f"stopped: {why}")
         with contextlib.suppress(OSError):
             job.manifest.save(job.out_dir)
         job.drive.close()
-        self.rows[name] = failed_row(name, [str(p) for p in job.config.inputs], why, units=len(job.units))
+        self._unlock(name)
+        self.rows[name] = failed_row(
+            name, [str(p) for p in job.config.inputs], why, units=len(job.units), outcome=outcome
+        )
+
+    def _unlock(self, name: str) -> None:
+        lock = self.locks.pop(name, None)
+        if lock is not None:
+            unlock_out_dir(lock)
 
     def run(self, progress: Progress) -> None:
-        from distributed import as_completed
-
         futures = {}
+        landed: queue.Queue[Any] = queue.Queue()  # futures as they finish, whatever client made them
         for priority, (name, job) in enumerate(self.jobs.items()):
             for number in job.todo():
                 future = self.cluster.client.submit(
-                    run_unit_task, job.config, number, job.units[number],
+                    run_unit_task, job.config, number, job.units[number], job.identity.inputs,
                     key=f"roadconf-{name}-unit{number:05d}-{int(self.started_at * 1000)}",
                     retries=2, priority=-priority, pure=False,
                 )  # fmt: skip
@@ -238,42 +315,74 @@ class _Fleet:
         for name, job in list(self.jobs.items()):
             if not job.todo():  # every unit landed before a kill: merge now
                 self.finish(name)
-        landing = as_completed(list(futures))
-        for future in landing:
+        for future in futures:
+            future.add_done_callback(landed.put)
+        pending = set(futures)
+        while pending:
             stop.check()
-            name, number = futures[future]
-            if name not in self.jobs:
-                continue  # its drive stopped
             try:
-                done = future.result()
-            except Exception as exc:
-                if future.status != "error":  # its result was lost with a killed worker: computed again
-                    landing.add(future)
-                    continue
-                # a unit that failed on every try stops its drive (one sentence)
-                why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                self.fail(name, f"unit {number} failed: {why}")
-                for other, (n, _) in futures.items():
-                    if n == name:
-                        other.cancel()
+                future = landed.get(timeout=WAIT_NOTE_S)
+            except queue.Empty:
+                self._say_why_waiting(progress)
                 continue
-            job = self.jobs[name]
-            job.land(done)
-            if not job.todo():
-                self.finish(name)
-                progress.set_note(f"{len(self.rows)}/{self.total_drives} drives done")
-            progress.update(done.rows)
+            if future not in pending:
+                continue
+            pending.discard(future)
+            if not self._landed(future, *futures[future], futures, progress):
+                pending.add(future)  # its result was lost with a killed worker: computed again
+                future.add_done_callback(landed.put)
+            pending = {f for f in pending if futures[f][0] in self.jobs}  # a stopped drive's are cancelled
+
+    def _say_why_waiting(self, progress: Progress) -> None:
+        """Nothing landed for a while: say so when the cluster has no worker to run the units."""
+        with contextlib.suppress(Exception):  # a scheduler busy answering: try again next time
+            if not self.cluster.client.nthreads():
+                progress.log(
+                    f"the Dask scheduler {self.cluster.client.scheduler.address} has no workers; waiting "
+                    "for one (start it with `dask worker ADDRESS`)"
+                )
+
+    def _landed(self, future: Any, name: str, number: int, futures: Mapping[Any, tuple[str, int]],
+                progress: Progress) -> bool:  # fmt: skip
+        """Take one finished unit (False: its result was lost and it is computed again)."""
+        if name not in self.jobs:
+            return True  # its drive stopped
+        try:
+            done = future.result()
+        except Exception as exc:
+            if future.status != "error":
+                return False
+            if isinstance(exc, IngestError):  # an input changed under the fleet: as a single job
+                self.fail(name, str(self.jobs[name]._stopped(exc)), STOPPED)
+            else:  # a unit that failed on every try stops its drive (one sentence)
+                self.fail(name, f"unit {number} failed: {_sentence(exc)}")
+            for other, (n, _) in futures.items():
+                if n == name:
+                    other.cancel()
+            return True
+        job = self.jobs[name]
+        job.land(done)
+        if not job.todo():
+            self.finish(name)
+            progress.set_note(f"{len(self.rows)}/{self.total_drives} drives done")
+        progress.update(done.rows)
+        return True
 
     def finish(self, name: str) -> None:
+        """Merge a drive whose units have all landed; whatever fails in it fails that drive alone."""
         job = self.jobs[name]
         try:
             job.finish(list(job.drive.warnings))
-        except (JobError, ReportsError, OSError) as exc:
-            self.fail(name, f"its merge failed: {exc}")
+            self.rows[name] = self._row(job)
+        except JobStopped as exc:
+            self.fail(name, str(exc), STOPPED)
             return
-        self.rows[name] = self._row(job)
+        except Exception as exc:
+            self.fail(name, f"its finish failed: {_sentence(exc)}")
+            return
         job.drive.close()
         del self.jobs[name]
+        self._unlock(name)
 
 
 def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | None = None) -> FleetResult:
@@ -286,37 +395,84 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
         drives, skipped = find_drives(config.drives, leave_out=out_dir)
     except FleetDrivesError as exc:
         raise FleetError(str(exc)) from None
-    if resume:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    else:
-        check_new_out_dir(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-    cluster = _Cluster(config)
     try:
-        fleet = _Fleet(config, cluster, resume, started_at)
-        models = fleet.models()
-        fleet.total_drives = len(drives)
-        for drive in drives:
-            fleet.open(drive, models)
-        total = sum(job.drive.count(job.units[n]) for job in fleet.jobs.values() for n in job.todo())
-        progress = Progress(total, config.job.progress, config.job.log_every_s)
-        if cluster.dashboard:
-            progress.log(f"Dask dashboard: {cluster.dashboard}")
-        progress.set_note(f"{len(fleet.rows)}/{len(drives)} drives done")
+        lock = lock_out_dir(out_dir, "fleet's output directory")  # one fleet per folder, for its life
+    except JobError as exc:
+        raise FleetError(str(exc)) from None
+    try:
+        if not resume:
+            try:
+                check_new_out_dir(out_dir)
+            except JobError as exc:
+                raise FleetError(str(exc)) from None
+        fingerprint = _fleet_fingerprint(config)
+        if resume:
+            _check_resumable(out_dir, fingerprint)
+        cluster = _Cluster(config)
         try:
-            fleet.run(progress)
-        except KeyboardInterrupt:
-            for name in list(fleet.jobs):
-                fleet.fail(name, "interrupted")
-            raise
+            fleet = _Fleet(config, cluster, resume, started_at)
+            models = fleet.models()
+            _write_start(out_dir, config, fingerprint, started_at)
+            fleet.total_drives = len(drives)
+            for drive in drives:
+                fleet.open(drive, models)
+            total = sum(job.drive.count(job.units[n]) for job in fleet.jobs.values() for n in job.todo())
+            progress = Progress(total, config.job.progress, config.job.log_every_s)
+            if cluster.dashboard:
+                progress.log(f"Dask dashboard: {cluster.dashboard}")
+            progress.set_note(f"{len(fleet.rows)}/{len(drives)} drives done")
+            try:
+                fleet.run(progress)
+            except KeyboardInterrupt:
+                for name in list(fleet.jobs):
+                    fleet.fail(name, "interrupted", STOPPED)
+                raise
+            finally:
+                progress.close()
+            rows = [fleet.rows[d.name] for d in drives]
+            wall = time.time() - started_at
+            files = _write_fleet(out_dir, rows, cluster.describe(), config, skipped, started_at, wall)
+            return FleetResult(out_dir, rows, files, wall, cluster.describe())
         finally:
-            progress.close()
-        rows = [fleet.rows[d.name] for d in drives]
-        wall = time.time() - started_at
-        files = _write_fleet(out_dir, rows, cluster.describe(), config, skipped, started_at, wall)
-        return FleetResult(out_dir, rows, files, wall, cluster.describe())
+            cluster.close()
     finally:
-        cluster.close()
+        unlock_out_dir(lock)
+
+
+def _fleet_fingerprint(config: FleetConfig) -> dict[str, Any]:
+    """What every drive's outputs depend on, fleet-wide: the drives' settings (``job.identity``)."""
+    return {"settings": output_settings(config.job)}
+
+
+def _check_resumable(out_dir: Path, fingerprint: dict[str, Any]) -> None:
+    """Refuse to resume a fleet whose settings changed (as a single job is refused), before any drive
+    is touched: its finished drives stay as they are."""
+    try:
+        before = read_run_json(out_dir / FLEET_JSON)
+    except ReportsError:
+        return  # none yet (killed before it was written), or not ours: each drive checks its own
+    changed = difference(before.get("fingerprint") or {}, fingerprint) if before.get("fingerprint") else None
+    if changed:
+        raise FleetError(
+            f"cannot resume the fleet in {out_dir}: {changed}; rerun with the settings it was started "
+            "with, or choose a new --out"
+        )
+
+
+def _write_start(out_dir: Path, config: FleetConfig, fingerprint: dict[str, Any], started_at: float) -> None:
+    """``fleet.json`` as the fleet starts (``finished`` null): what a resume checks its settings against."""
+    try:
+        if (out_dir / FLEET_JSON).is_file() and read_run_json(out_dir / FLEET_JSON).get("fingerprint"):
+            return  # a resumed fleet keeps its record until it finishes again
+    except ReportsError:
+        pass
+    record = {"schema_version": "1", "drives_source": str(config.drives), "fingerprint": fingerprint,
+              "settings": json_safe(config.job.settings()),
+              "started": datetime.fromtimestamp(started_at, UTC).isoformat(), "finished": None}  # fmt: skip
+    try:
+        write_run_json(out_dir / FLEET_JSON, record)
+    except (OSError, ReportsError) as exc:
+        raise FleetError(f"cannot write to the fleet's output directory {out_dir}: {exc}") from None
 
 
 def _write_fleet(
@@ -332,6 +488,7 @@ def _write_fleet(
     fleet = {
         "schema_version": "1",
         "drives_source": str(config.drives),
+        "fingerprint": _fleet_fingerprint(config),
         "cluster": cluster,
         "settings": json_safe(config.job.settings()),
         "started": datetime.fromtimestamp(started_at, UTC).isoformat(),
@@ -340,12 +497,13 @@ def _write_fleet(
         "totals": {
             "drives": len(rows),
             "complete": sum(r["outcome"] == COMPLETE for r in rows),
-            "failed": sum(r["outcome"] != COMPLETE for r in rows),
+            "failed": sum(r["outcome"] != COMPLETE for r in rows),  # stopped ones too: see "resumable"
             "frames_total": frames,
             "frames_ok": sum(r["frames_ok"] or 0 for r in rows),
             "frames_per_s": round(frames / wall, 3) if wall > 0 else None,
         },
         "drives": [{k: r[k] for k in ("drive", "outcome", "error", "frames_total", "report")} for r in rows],
+        "resumable": [r["drive"] for r in rows if r["outcome"] == STOPPED],  # what --resume continues
         "skipped": skipped,
     }
     return {
@@ -355,4 +513,4 @@ def _write_fleet(
     }
 
 
-__all__ = ["EXIT_SOME_DRIVES_FAILED", "FleetConfig", "FleetError", "FleetResult", "run_fleet"]
+__all__ = ["FleetConfig", "FleetError", "FleetResult", "run_fleet"]

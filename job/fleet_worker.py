@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 from ingest import Drive, WorkUnit, open_drive
+from ingest.errors import InputChangedError
 from job.config import JobConfig
+from job.identity import describe_input
 from job.manifest import UnitDone
 from job.units import UnitProcessor, open_runner
 
@@ -58,12 +61,26 @@ def _runner(config: JobConfig) -> Any:
     return _runners[key]
 
 
-def _processor(config: JobConfig) -> UnitProcessor:
+def _check_inputs(config: JobConfig, expected: Sequence[dict[str, Any]]) -> None:
+    """Raise ``InputChangedError`` when the drive's inputs are not as the client described them when the
+    fleet opened them (a bag cut short or replaced since): its units were made from those."""
+    fleet_dir = Path(config.out_dir).parent
+    for path, described in zip(config.inputs, expected, strict=True):
+        if describe_input(path, leave_out=fleet_dir) != described:
+            raise InputChangedError(
+                f"{path} changed while the fleet read it: its files, size or modification time differ from "
+                "when the fleet started",
+                str(path),
+            )
+
+
+def _processor(config: JobConfig, expected: Sequence[dict[str, Any]]) -> UnitProcessor:
     runner = _runner(config)
     key = (tuple(map(str, config.inputs)), config.ingest, config.drive_name, id(runner), config.out_dir)
     if key in _drives:
         _drives.move_to_end(key)
         return _drives[key][1]
+    _check_inputs(config, expected)
     drive = open_drive(list(config.inputs), config.ingest)
     _drives[key] = (drive, UnitProcessor(config, drive, runner))
     while len(_drives) > OPEN_DRIVES:
@@ -73,7 +90,10 @@ def _processor(config: JobConfig) -> UnitProcessor:
     return _drives[key][1]
 
 
-def run_unit_task(config: JobConfig, number: int, unit: WorkUnit) -> UnitDone:
-    """Process unit ``number`` (``unit``) of the drive ``config`` describes into its part files."""
-    processor = _processor(replace(config, progress="quiet"))
+def run_unit_task(
+    config: JobConfig, number: int, unit: WorkUnit, inputs: Sequence[dict[str, Any]]
+) -> UnitDone:
+    """Process unit ``number`` (``unit``) of the drive ``config`` describes into its part files;
+    ``inputs``: the drive's inputs as the client described them (``job.identity.describe_input``)."""
+    processor = _processor(replace(config, progress="quiet"), inputs)
     return processor.run_unit(number, unit, Path(config.out_dir))

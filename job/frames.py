@@ -18,13 +18,12 @@ from fusion.errors import FusionError
 from inference.errors import InferenceError
 from inference.runner import FrameOutputs, NetworkRunner, PendingFrames
 from ingest import Frame
+from ingest.status import FUSION_ERROR, INFERENCE_ERROR
 from postproc.errors import PostprocError
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame, encode_frame
 from reports.records import FrameRecord
 
-FUSION_ERROR = "fusion_error"
-INFERENCE_ERROR = "inference_error"
 #: What a failing forward pass raises: our errors, and torch's or OpenVINO's own.
 NETWORK_ERRORS = (InferenceError, RuntimeError, ValueError)
 #: Fusion statistics the record stores as they are (its map statistics it derives from the map).

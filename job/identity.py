@@ -168,12 +168,14 @@ class JobIdentity:
 
 
 def identify_job(
-    config: JobConfig, models: Mapping[str, ModelInfo], placement: Placement
+    config: JobConfig, models: Mapping[str, ModelInfo], placement: Placement, leave_out: Path | None = None
 ) -> JobIdentity:
     """Describe ``config``'s inputs on disk and the networks' checkpoints and placement (``OSError`` when
-    an input cannot be listed)."""
+    an input cannot be listed). ``leave_out`` (default the job's ``out_dir``): the outputs' folder, never
+    part of an input (a fleet's, inside a drive folder, holds the other drives' outputs too)."""
+    skip = config.out_dir if leave_out is None else leave_out
     return JobIdentity(
-        inputs=[describe_input(p, leave_out=config.out_dir) for p in config.inputs],
+        inputs=[describe_input(p, leave_out=skip) for p in config.inputs],
         checkpoints={name: model.describe() for name, model in models.items()},
         device=describe_device(placement),
         libraries=library_versions(),

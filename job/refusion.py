@@ -2,9 +2,10 @@
 
 The stored ENet road masks and LaneNet instance maps of ``FROM_DIR/frames.parquet`` go through
 post-processing and fusion again under new settings (another rule, lane limit, output size...); the input
-frames for the new MCAP come from ``FROM_DIR/annotated.mcap``. Failed rows are carried over as they were;
-a row whose stored masks are damaged or of the wrong size (``reports.parquet_reader``) becomes a failed
-row saying so.
+frames for the new MCAP come from ``FROM_DIR/annotated.mcap``. The source is checked against itself
+first (``job.refusion_source``). Failed rows are carried over as they were; a row whose stored masks
+are damaged or of the wrong size (``reports.parquet_reader``), or that is damaged otherwise
+(``job.refusion_source.row_problem``), becomes a failed row saying so.
 """
 
 from __future__ import annotations
@@ -20,24 +21,33 @@ from pathlib import Path
 import numpy as np
 
 from fusion import RoadAlgorithm, paper_algorithms
+from ingest import status
 from job.config import JobConfig
 from job.frames import fused_record
 from job.manifest import UnitDone
 from job.memory import use_system_allocator
 from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
+from job.refusion_source import RefusionSource, missing_frame, open_source, row_problem
 from job.result import JobError, JobResult
 from job.temporal_pass import TemporalPass
-from job.workdir import part_paths, prepare_out_dir, remove_parts, temporal_part_path
+from job.workdir import (
+    check_new_out_dir,
+    lock_out_dir,
+    part_paths,
+    remove_parts,
+    temporal_part_path,
+    unlock_out_dir,
+)
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.foxglove_layout import layout_json
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, RUN_JSON
 from reports.outputs import DriveOutputs
-from reports.parquet_reader import StoredMasks, iter_masks, open_frames
+from reports.parquet_reader import StoredMasks, iter_masks
 from reports.records import FrameRecord
 from reports.report import build_report
-from reports.run_json import build_run_info, read_run_json, write_run_json
+from reports.run_json import build_run_info, describe_outputs, write_run_json
 from reports.samples import read_frame_messages
 
 _CHUNK = 64
@@ -48,20 +58,15 @@ def _chunks(rows: Iterator[StoredMasks]) -> Iterator[list[StoredMasks]]:
         yield chunk
 
 
-def _network_sizes(run: dict) -> dict[str, tuple[int, int]]:
-    """The networks' output sizes that the stored masks must have, as the job's run.json records them."""
-    sizes = {}
-    for network, described in (run.get("checkpoints") or {}).items():
-        size = described.get("input_size") if isinstance(described, dict) else None
-        if isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size):
-            sizes[network] = (size[0], size[1])
-    return sizes
-
-
 def fused_again(
     stored: StoredMasks, image: np.ndarray | None, algorithms: list[RoadAlgorithm], config: JobConfig
 ) -> FrameRecord:
-    """The row again, with post-processing and fusion re-run on its stored masks."""
+    """The row again, with post-processing and fusion re-run on its stored masks (a damaged row becomes
+    a ``decode_error`` row saying why)."""
+    problem = row_problem(stored)
+    if problem is not None:
+        fields = {**stored.info_fields(), "status": status.DECODE_ERROR, "error": problem}
+        return FrameRecord.of(StoredMasks(**fields), image=image)
     if not stored.ok:
         return FrameRecord.of(stored.info, image=image)
     masks = {
@@ -97,17 +102,20 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     t0 = time.perf_counter()
     use_system_allocator()
     from_dir, out_dir = Path(from_dir), Path(config.out_dir)
-    try:
-        table = open_frames(from_dir / FRAMES_PARQUET)
-        total = table.metadata.num_rows
-        stored_drive = table.read_row_group(0, columns=["drive"]).column(0)[0].as_py() if total else ""
-        old_run = read_run_json(from_dir / RUN_JSON) if (from_dir / RUN_JSON).exists() else {}
-    except OutputReadError as exc:
-        raise JobError(f"cannot re-run fusion from {from_dir}: {exc}") from exc
     if from_dir.resolve() == out_dir.resolve():
         raise JobError("re-running fusion needs a new --out directory; it never overwrites the job it reads")
-    prepare_out_dir(out_dir)
-    mcap = from_dir / ANNOTATED_MCAP
+    source = open_source(from_dir)
+    lock = lock_out_dir(out_dir)
+    try:
+        check_new_out_dir(out_dir)
+        return _rerun(source, config, started, t0)
+    finally:
+        unlock_out_dir(lock)
+
+
+def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: float) -> JobResult:
+    from_dir, out_dir = source.folder, Path(config.out_dir)
+    total, stored_drive, old_run, mcap = source.rows, source.drive, source.run, source.mcap
     algorithms = paper_algorithms(config.postproc)
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
@@ -122,11 +130,13 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
             mcap_name=mcap_part.name,
             drive=config.drive or stored_drive,
         ) as outputs:
-            rows = iter_masks(from_dir / FRAMES_PARQUET, network_sizes=_network_sizes(old_run))
+            rows = iter_masks(from_dir / FRAMES_PARQUET, network_sizes=source.network_sizes())
             for chunk in _chunks(rows):
                 images = [None] * len(chunk)
-                if mcap.exists():
+                if mcap is not None:
                     images = [m.image for m in read_frame_messages(mcap, chunk)]
+                    if any(image is None and stored.ok for stored, image in zip(chunk, images, strict=True)):
+                        raise missing_frame(from_dir)
                 for stored, image in zip(chunk, images, strict=True):
                     record = fused_again(stored, image, algorithms, config)
                     outputs.write(record)
@@ -149,8 +159,9 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
         started=started,
         finished=datetime.now(UTC),
         status_counts=counts,
-        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run},
-    )
+        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run,
+               "outputs": describe_outputs(out_dir)},
+    )  # fmt: skip
     files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
     try:
         topics = [t for t in old_run.get("topics", []) if isinstance(t, str)]

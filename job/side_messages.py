@@ -1,11 +1,11 @@
 """The drive's other topics in the annotated MCAP: each frame's camera calibration, and the GPS fixes.
 
 Written once the units have landed, from the merged ``frames.parquet`` (the frames' times and frame
-ids) and the drive's ``camera_info`` and ``NavSatFix`` topics (``ingest.side_topics``), into an MCAP
-of their own that the merge of messages takes in: ``T/calibration`` (``foxglove.CameraCalibration``,
-one per processed frame, in the frame's ``frame_id``, so Foxglove's Image and 3D panels know the
-camera) and, per GPS topic, the same topic name carrying ``foxglove.LocationFix`` (the Map panel shows
-the route).
+ids) and the drive's ``camera_info`` and ``NavSatFix`` topics (``ingest.side_topics``, checked), into
+an MCAP of their own that the merge of messages takes in: ``T/calibration``
+(``foxglove.CameraCalibration``, one per processed frame: the calibration in force when it was
+recorded, in the frame's ``frame_id``, so Foxglove's Image and 3D panels know the camera) and, per GPS
+topic, the same topic name carrying ``foxglove.LocationFix`` (the Map panel shows the route).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from ingest.side_topics import Calibration, GpsFix
+from ingest.side_topics import CalibrationTimeline, GpsFix
 from reports.config import ReportsConfig
 from reports.encoding import CALIBRATION, LOCATION
 from reports.mcap_messages import (
@@ -32,7 +32,7 @@ _COLUMNS = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "status
 
 def write_side_messages(
     frames: Path,
-    calibrations: Mapping[tuple[str, str], Calibration],
+    calibrations: Mapping[tuple[str, str], CalibrationTimeline],
     fixes: Sequence[GpsFix],
     dest: Path,
     config: ReportsConfig,
@@ -43,9 +43,10 @@ def write_side_messages(
         if calibrations:
             for batch in scalar_batches(frames, _COLUMNS):
                 for row in batch.to_pylist():
-                    calibration = calibrations.get((row["source"], row["topic"]))
-                    if calibration is None or row["status"] != "ok":
+                    timeline = calibrations.get((row["source"], row["topic"]))
+                    if timeline is None or row["status"] != "ok":
                         continue
+                    calibration = timeline.at(row["log_time_ns"])  # the one in force when it was recorded
                     ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
                     frame_id = row["frame_id"] or frame_id_for(row["topic"])
                     data = camera_calibration(ns, frame_id, calibration).SerializeToString()

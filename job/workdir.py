@@ -12,6 +12,7 @@ summary the message count.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from mcap.reader import make_reader
 
 from ingest import WorkUnit
 from job.identity import difference
+from job.lock import LOCK_NAME, FolderBusy, FolderLock
 from job.manifest import PROGRESS_JSON, JobManifest, ManifestError, UnitDone
 from job.result import JobError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, PARTIAL_SUFFIX
@@ -142,9 +144,30 @@ def _names(out_dir: Path) -> set[str]:
     if not out_dir.is_dir():
         raise JobError(f"the output path {out_dir} exists and is not a directory")
     try:
-        return {p.name for p in out_dir.iterdir()}
+        return {p.name for p in out_dir.iterdir()} - {LOCK_NAME}  # the lock is this process's own
     except OSError as exc:
         raise JobError(f"cannot read the output directory {out_dir}: {exc.strerror or exc}") from exc
+
+
+def lock_out_dir(out_dir: Path, what: str = "output directory") -> FolderLock:
+    """Take ``out_dir``'s exclusive lock for the job's life (``job.lock``; the folder is created):
+    another process in it is one sentence saying who."""
+    try:
+        return FolderLock(out_dir, what)
+    except FolderBusy as exc:
+        raise JobError(str(exc)) from None
+    except OSError as exc:
+        if out_dir.exists() and not out_dir.is_dir():
+            raise JobError(f"the output path {out_dir} exists and is not a directory") from None
+        raise JobError(f"cannot write to the output directory {out_dir}: {exc.strerror or exc}") from None
+
+
+def unlock_out_dir(lock: FolderLock) -> None:
+    """Release the lock; a folder it created and nothing else was written to is removed again."""
+    lock.release()
+    if lock.created_folder:
+        with contextlib.suppress(OSError):
+            lock.folder.rmdir()  # only when empty
 
 
 def check_new_out_dir(out_dir: Path) -> None:

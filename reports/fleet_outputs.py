@@ -7,7 +7,7 @@ r"""A fleet's outputs beside its drives' folders: ``drives.parquet`` (one row pe
 |---|---|---|
 | `drive` | string | the drive's name, its folder in the fleet's |
 | `inputs`, `topics` | list\<string\> | its input paths, its image topics |
-| `outcome`, `error` | string | `complete` or `failed`, with the one-sentence reason (`""` when complete) |
+| `outcome`, `error` | string | `complete`, `failed` (it could not run, or every frame failed) or `stopped` (part way, e.g. an input changed: `--resume` continues it), with the one-sentence reason (`""` when complete) |
 | `frames_total`, `frames_ok` | int64 | rows of its frames.parquet, and those processed |
 | `share_with_map` | double | share of processed frames with a confidence map |
 | `lanes_histogram` | list\<int64\> | processed frames with 0, 1, 2, 3 and more than 3 lanes |
@@ -36,7 +36,7 @@ from reports.parquet_reader import scalar_batches
 from reports.report_data import LANE_CLASSES, SUMMARY_COLUMNS, summarise
 from reports.text import display_values
 
-COMPLETE, FAILED = "complete", "failed"
+COMPLETE, FAILED, STOPPED = "complete", "failed", "stopped"
 
 DRIVES_SCHEMA = pa.schema(
     [
@@ -61,14 +61,16 @@ DRIVES_SCHEMA = pa.schema(
 def drive_row(
     name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path
 ) -> dict[str, Any]:
-    """The row of a drive whose job completed in ``folder``, from its ``frames.parquet``."""
+    """The row of a drive whose job completed in ``folder``, from its ``frames.parquet``: ``failed`` when
+    every frame failed (the outcome a single job's exit status 1 gives)."""
     summary = summarise(scalar_batches(folder / FRAMES_PARQUET, SUMMARY_COLUMNS))
+    all_failed = summary.frames_read > 0 and summary.frames_ok == 0
     return {
         "drive": name,
         "inputs": list(inputs),
         "topics": list(summary.topics),
-        "outcome": COMPLETE,
-        "error": "",
+        "outcome": FAILED if all_failed else COMPLETE,
+        "error": f"all {summary.frames_read} frames failed; see its run.json" if all_failed else "",
         "frames_total": summary.frames_read,
         "frames_ok": summary.frames_ok,
         "share_with_map": summary.share_with_map,
@@ -81,10 +83,13 @@ def drive_row(
     }
 
 
-def failed_row(name: str, inputs: Sequence[str], error: str, *, units: int | None = None) -> dict[str, Any]:
-    """The row of a drive that could not run or stopped, with the one sentence saying why."""
+def failed_row(
+    name: str, inputs: Sequence[str], error: str, *, units: int | None = None, outcome: str = FAILED
+) -> dict[str, Any]:
+    """The row of a drive that could not run (``failed``) or stopped part way (``stopped``), with the one
+    sentence saying why."""
     row: dict[str, Any] = dict.fromkeys(DRIVES_SCHEMA.names)
-    row.update(drive=name, inputs=list(inputs), outcome=FAILED, error=error, units=units)
+    row.update(drive=name, inputs=list(inputs), outcome=outcome, error=error, units=units)
     return row
 
 
@@ -97,8 +102,8 @@ def write_drives(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
 
 
 def worst_first(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    """Failed drives first, then by the share of frames with a map, lowest first."""
-    return sorted(rows, key=lambda r: (r["outcome"] != FAILED, r["share_with_map"] or 0.0, r["drive"]))
+    """Failed and stopped drives first, then by the share of frames with a map, lowest first."""
+    return sorted(rows, key=lambda r: (r["outcome"] == COMPLETE, r["share_with_map"] or 0.0, r["drive"]))
 
 
 def _pct(value: float | None) -> str:
@@ -116,7 +121,7 @@ def write_fleet_page(rows: Sequence[Mapping[str, Any]], fleet: Mapping[str, Any]
         name = esc(r["drive"])
         link = f'<a href="{esc(r["report"])}">{name}</a>' if r["report"] else name
         hist = " / ".join(map(str, r["lanes_histogram"])) if r["lanes_histogram"] else "–"
-        cls = ' class="failed"' if r["outcome"] == FAILED else ""
+        cls = ' class="failed"' if r["outcome"] != COMPLETE else ""
         lines.append(
             f"<tr{cls}><td>{link}</td><td>{esc(r['outcome'])}</td><td>{_cell(r['frames_total'], '{:,}')}</td>"
             f"<td>{_cell(r['frames_ok'], '{:,}')}</td><td>{esc(_pct(r['share_with_map']))}</td>"
@@ -130,7 +135,7 @@ def write_fleet_page(rows: Sequence[Mapping[str, Any]], fleet: Mapping[str, Any]
         f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>Fleet report</title>'
         f"<style>{CSS} tr.failed td {{ color: #a4161a; }}</style></head><body>"
         f"<header><h1>Fleet report: {len(rows)} drive(s)</h1>"
-        f"<p>{esc(totals.get('complete', 0))} complete, {esc(totals.get('failed', 0))} failed; "
+        f"<p>{esc(totals.get('complete', 0))} complete, {esc(totals.get('failed', 0))} failed or stopped; "
         f"{_cell(totals.get('frames_total'), '{:,}')} frames at {_cell(totals.get('frames_per_s'), '{:.2f}')}"
         f" frames/s on {esc(cluster.get('workers', '?'))} worker(s) × {esc(cluster.get('threads_per_worker', '?'))}"
         " thread(s)</p></header><main>"

@@ -63,7 +63,30 @@ def open_frames(path: Path | str) -> pq.ParquetFile:
         raise OutputReadError(
             f"{path} is not a frames.parquet of schema version {SCHEMA_VERSION} (found {version or 'none'})"
         )
+    problem = schema_problem(pf.schema_arrow)
+    if problem:
+        raise OutputReadError(f"{path} is not a frames.parquet of schema version {SCHEMA_VERSION}: {problem}")
     return pf
+
+
+def schema_problem(schema: pa.Schema) -> str:
+    """How a table's columns differ from ``FRAMES_SCHEMA``'s (names, order and types); "" when they do
+    not: a file that says it is ours but was edited (a column dropped or retyped) is not read as ours."""
+    want = [(f.name, f.type) for f in FRAMES_SCHEMA]
+    got = [(f.name, f.type) for f in schema]
+    if got == want:
+        return ""
+    missing = [name for name, _ in want if name not in schema.names]
+    if missing:
+        return f"it has no column {missing[0]}"
+    extra = [name for name, _ in got if name not in FRAMES_SCHEMA.names]
+    if extra:
+        return f"it has a column {extra[0]} of no frames.parquet"
+    for name, kind in got:
+        wanted = FRAMES_SCHEMA.field(name).type
+        if kind != wanted:
+            return f"its column {name} is {kind}, not {wanted}"
+    return "its columns are not in the order of a frames.parquet"
 
 
 def read_scalars(path: Path | str, columns: Sequence[str] = SCALAR_COLUMNS) -> pa.Table:

@@ -154,7 +154,7 @@ def route(route: Route, dpi: int = 100) -> bytes:
     dots = ax.scatter(route.longitude, route.latitude, c=route.confidence, cmap="turbo", vmin=0, vmax=0.5,
                       s=12, zorder=2)  # fmt: skip
     fig.colorbar(dots, ax=ax, label="frame's mean road confidence")
-    if route.latitude.size:
+    if route.latitude.size and np.isfinite(route.latitude).all():
         ax.set_aspect(1 / max(np.cos(np.radians(float(np.mean(route.latitude)))), 1e-6))
     ax.set_xlabel("longitude (°)")
     ax.set_ylabel("latitude (°)")

@@ -29,8 +29,8 @@ class Route:
 
 
 def read_fixes(mcap: Path) -> np.ndarray:
-    """(N, 3) float64 of (time ns, latitude, longitude) of the file's ``foxglove.LocationFix`` messages,
-    in time order; (0, 3) for a drive without GPS."""
+    """(N, 3) float64 of (time ns, latitude, longitude) of the file's ``foxglove.LocationFix`` messages
+    that can be placed on a map, in time order; (0, 3) for a drive without GPS."""
     rows = []
     try:
         with open(mcap, "rb") as f:
@@ -48,6 +48,8 @@ def read_fixes(mcap: Path) -> np.ndarray:
     except Exception as exc:  # the mcap reader reports damage as several exception types
         raise OutputReadError(f"cannot read the GPS fixes of {mcap}: {exc}") from exc
     out = np.array(rows, dtype=np.float64).reshape(-1, 3)
+    placeable = np.isfinite(out).all(axis=1) & (np.abs(out[:, 1]) <= 90) & (np.abs(out[:, 2]) <= 180)
+    out = out[placeable]  # the job writes none that is not; a file from elsewhere may hold some
     return out[np.argsort(out[:, 0], kind="stable")]
 
 

@@ -13,6 +13,7 @@ Layout of ``run.json`` (``build_run_info``)::
      "started": ISO-8601 UTC, "finished": ISO-8601 UTC, "wall_s",
      "frames": {"total", "ok", "failed", "by_status": {"ok": n, "<error kind>": n}},
      "frames_per_s": ok frames / wall_s, "frames_considered_per_s": total / wall_s,
+     "outputs": {"frames.parquet": {"bytes", "rows"}, "annotated.mcap": {"bytes", "messages"}},
      ...extra}
 
 ``run.json`` is what marks a finished job, so it is written durably (``reports.durable``).
@@ -31,9 +32,12 @@ from pathlib import Path, PurePath
 from typing import Any
 
 import numpy as np
+import pyarrow.parquet as pq
+from mcap.reader import make_reader
 
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET
 from reports.text import display_values
 
 RUN_SCHEMA_VERSION = "1"
@@ -111,6 +115,21 @@ def build_run_info(
     if extra:
         info.update(json_safe(dict(extra)))
     return info
+
+
+def describe_outputs(out_dir: Path | str) -> dict[str, dict[str, int]]:
+    """The merged outputs as run.json records them (sizes, rows, messages): what ties them to it, so a
+    reader can tell them from another job's (``job.refusion_source``)."""
+    out_dir = Path(out_dir)
+    frames, mcap = out_dir / FRAMES_PARQUET, out_dir / ANNOTATED_MCAP
+    described: dict[str, dict[str, int]] = {
+        FRAMES_PARQUET: {"bytes": frames.stat().st_size, "rows": pq.ParquetFile(frames).metadata.num_rows}
+    }
+    with open(mcap, "rb") as f:
+        summary = make_reader(f).get_summary()
+    messages = 0 if summary is None or summary.statistics is None else summary.statistics.message_count
+    described[ANNOTATED_MCAP] = {"bytes": mcap.stat().st_size, "messages": messages}
+    return described
 
 
 def write_run_json(path: Path | str, info: Mapping[str, Any]) -> Path:

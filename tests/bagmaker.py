@@ -293,14 +293,27 @@ def gps_records(
     topic: str = "/gps/fix",
 ) -> list[RawRecord]:
     """``sensor_msgs/NavSatFix`` messages along a straight line from ``start`` (Aveiro's campus)."""
+    points = [(start[0] + i * step[0], start[1] + i * step[1], 0) for i in range(count)]
+    return fix_records(points, ros1, start_ns, period_ns, topic)
+
+
+def fix_records(
+    points: Sequence[tuple[float, float, int]],
+    ros1: bool,
+    start_ns: int = DRIVE_START_NS,
+    period_ns: int = 100_000_000,
+    topic: str = "/gps/fix",
+) -> list[RawRecord]:
+    """``sensor_msgs/NavSatFix`` messages of the given (latitude, longitude, status), ``period_ns`` apart
+    (NaN, infinite or out-of-range values as a receiver without a fix may publish them)."""
     store = _store(ros1)
     fix, status = store.types["sensor_msgs/msg/NavSatFix"], store.types["sensor_msgs/msg/NavSatStatus"]
     out = []
-    for i in range(count):
+    for i, (latitude, longitude, state) in enumerate(points):
         t = start_ns + i * period_ns
         msg = fix(
-            header=_header(t, "gps", ros1), status=status(status=0, service=1),
-            latitude=start[0] + i * step[0], longitude=start[1] + i * step[1], altitude=10.0,
+            header=_header(t, "gps", ros1), status=status(status=state, service=1),
+            latitude=latitude, longitude=longitude, altitude=10.0,
             position_covariance=np.zeros(9, np.float64), position_covariance_type=0,
         )  # fmt: skip
         out.append(
@@ -312,19 +325,30 @@ def gps_records(
 
 
 def camera_info_records(
-    image_topic: str, times_ns: list[int], size: tuple[int, int], ros1: bool, frame_id: str = "camera"
+    image_topic: str,
+    times_ns: list[int],
+    size: tuple[int, int],
+    ros1: bool,
+    frame_id: str = "camera",
+    *,
+    focal: float = 800.0,
+    d: np.ndarray | None = None,
+    k: np.ndarray | None = None,
 ) -> list[RawRecord]:
-    """``sensor_msgs/CameraInfo`` beside an image topic (``/ns/camera_info``), one per frame time."""
+    """``sensor_msgs/CameraInfo`` beside an image topic (``/ns/camera_info``), one per frame time, of a
+    camera of focal length ``focal`` (``d`` and ``k`` replace the distortion and the intrinsics: a
+    hostile driver's)."""
     store = _store(ros1)
     info = store.types["sensor_msgs/msg/CameraInfo"]
     roi = store.types["sensor_msgs/msg/RegionOfInterest"](
         x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
     )
     w, h = size
-    k = np.array([800.0, 0, w / 2, 0, 800.0, h / 2, 0, 0, 1])
-    p = np.array([800.0, 0, w / 2, 0, 0, 800.0, h / 2, 0, 0, 0, 1, 0])
-    fields = {"D": np.zeros(5), "K": k, "R": np.eye(3).ravel(), "P": p} if ros1 else {
-        "d": np.zeros(5), "k": k, "r": np.eye(3).ravel(), "p": p}  # fmt: skip
+    k = np.array([focal, 0, w / 2, 0, focal, h / 2, 0, 0, 1]) if k is None else k
+    p = np.array([focal, 0, w / 2, 0, 0, focal, h / 2, 0, 0, 0, 1, 0])
+    d = np.zeros(5) if d is None else d
+    fields = {"D": d, "K": k, "R": np.eye(3).ravel(), "P": p} if ros1 else {
+        "d": d, "k": k, "r": np.eye(3).ravel(), "p": p}  # fmt: skip
     topic = image_topic.rsplit("/", 1)[0] + "/camera_info"
     out = []
     for t in times_ns:
