@@ -96,8 +96,13 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
         "on the CPU, which keep every core busy; one per core but one, at most 8, with them on CUDA)")
     add("--clustering", default="fast", choices=["fast", "sklearn"],
         help="lane mean shift: our vectorised one or scikit-learn's reference (default: fast)")
-    add("--fusion-rule", default="solidity", choices=["solidity", "uniform"],
-        help="weight of a region: its solidity / N (the paper) or 1 / N (the older method)")
+    add("--algorithms", default="enet,lanenet", metavar="NAME[,NAME...]",
+        help="the road algorithms taking part, in order, N their number: enet, lanenet (the paper's two, "
+        "the default), classical (a classical ego-lane detector, no network) or an installed plug-in's "
+        "(entry-point group roadconf.algorithms)")
+    add("--fusion-rule", default="solidity",
+        help="weight of a region: solidity (its solidity / N, the paper's; default), uniform (1 / N, the "
+        "older method) or an installed plug-in's (entry-point group roadconf.fusion_rules)")
     add("--lane-method", default="robust", choices=["robust", "paper"],
         help="how lane lines become lanes: robust (a cluster holding two lines split, every line fitted "
         "x(y), lanes that follow both curves and never cross, the ego lane marked; default) or paper "
@@ -214,7 +219,7 @@ def _main(argv: list[str] | None, style: Any) -> int:
                 clustering=args.clustering,
             ),
             postproc=PostprocConfig(max_lanes=args.max_lanes, lane_method=args.lane_method),
-            fusion=FusionConfig(rule=args.fusion_rule),
+            fusion=FusionConfig(rule=args.fusion_rule, algorithms=_names(args.algorithms)),
             progress="quiet" if args.quiet else "auto",
             unit_frames=args.unit_frames,
             cpu_workers=args.cpu_workers,
@@ -252,6 +257,11 @@ def _main(argv: list[str] | None, style: Any) -> int:
         style.fail(f"all {result.total} frames failed; see {result.out_dir}/run.json")
         return EXIT_ALL_FAILED
     return EXIT_OK
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """``a,b`` as ``("a", "b")``."""
+    return tuple(name.strip() for name in text.split(",") if name.strip())
 
 
 def _fleet(args: argparse.Namespace, job: object, style: Any) -> int:

@@ -4,15 +4,16 @@ A road algorithm is a small object with a ``name``, the frame inputs it ``needs`
 BGR frame, or a network's output such as ``"enet_road"`` and ``"lanenet_instances"``), and
 ``detect(inputs)`` returning what it found in one frame as a ``Detection``: its road regions (each a
 mask at the algorithm's own working resolution, with an outline for drawing) and any lines it drew
-them from. ``fuse_frame`` runs a list of them; a third network or a classical detector takes part by
-implementing this, with no change to fusion.
+them from. ``fuse_frame`` runs a list of them; ``fusion.registry`` names them, so a third network or
+a classical detector takes part by implementing this and registering, with no change after fusion.
+Optional class attributes say how an algorithm is drawn and what it reads (``fusion.registry.describe``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -68,6 +69,14 @@ class EnetRoad:
     config: PostprocConfig = DEFAULT_POSTPROC
     name: str = ENET
     needs: tuple[str, ...] = ("enet_road",)
+    label: ClassVar[str] = "ENet"
+    color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.9, 0.3, 1.0)
+    plot_color: ClassVar[str] = "#2a9d3f"
+    lanes: ClassVar[bool] = False
+    #: The network whose checkpoint its results come from (run.json names it with the algorithm).
+    network: ClassVar[str] = "enet"
+    #: The count columns ``frames.parquet`` had for it before the registry ("regions": column).
+    legacy_columns: ClassVar[dict[str, str]] = {"regions": "enet_regions"}
 
     def detect(self, inputs: Mapping[str, Any]) -> Detection:
         road = inputs["enet_road"]
@@ -83,6 +92,13 @@ class LanenetLanes:
     config: PostprocConfig = DEFAULT_POSTPROC
     name: str = LANENET
     needs: tuple[str, ...] = ("lanenet_instances",)
+    label: ClassVar[str] = "LaneNet"
+    color: ClassVar[tuple[float, float, float, float]] = (1.0, 0.25, 0.25, 1.0)
+    plot_color: ClassVar[str] = "#d1495b"
+    lanes: ClassVar[bool] = True
+    palette: ClassVar[bool] = True
+    network: ClassVar[str] = "lanenet"
+    legacy_columns: ClassVar[dict[str, str]] = {"lines": "lanenet_lines", "regions": "lanenet_lanes"}
 
     def detect(self, inputs: Mapping[str, Any]) -> Detection:
         lanes = lanenet_lanes(inputs["lanenet_instances"], self.config)

@@ -2,22 +2,25 @@
 
 Each region's mask is brought to the map's resolution (nearest neighbour), its solidity s_i measured
 there, and it weighs w_i = s_i / N, N the number of algorithms taking part ("solidity", the paper),
-or 1 / N ("uniform", the older method). Each algorithm's regions are laid down with a per-pixel
-maximum before the algorithms are summed. For disjoint regions (ENet's connected components, lanes
-that only touch) this is exactly the paper's sum; where one algorithm's own regions overlap (the
-shared edge of two adjacent lanes, crossing lines) it keeps that algorithm from voting twice for the
-same pixel. As every w_i <= 1/N and at most N algorithms add, the map stays in [0, 1].
+or 1 / N ("uniform", the older method), or what a plug-in rule says (``fusion.rules``). Each
+algorithm's regions are laid down with a per-pixel maximum before the algorithms are summed. For
+disjoint regions (ENet's connected components, lanes that only touch) this is exactly the paper's
+sum; where one algorithm's own regions overlap (the shared edge of two adjacent lanes, crossing
+lines) it keeps that algorithm from voting twice for the same pixel. As every w_i <= 1/N and at most
+N algorithms add, the map stays in [0, 1].
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import cv2
 import numpy as np
 
 from fusion.config import DEFAULT_FUSION, FusionConfig
-from fusion.errors import FusionConfigError, FusionInputError
+from fusion.errors import FusionInputError
+from fusion.rules import get_rule
 from fusion.solidity import solidity
 from fusion.stats import RegionStat
 from postproc.region import Region
@@ -41,15 +44,20 @@ def scale_points(
     return ((np.asarray(points, np.float32) + 0.5) * scale - 0.5).astype(np.float32)
 
 
-def region_weight(solidity: float, n_representations: int, rule: str = "solidity") -> float:
-    """w_i = s_i / N ("solidity", the paper) or 1 / N ("uniform", the older method); 0 when N = 0."""
+def region_weight(
+    solidity: float, n_representations: int, rule: str = "solidity", mask: np.ndarray | None = None
+) -> float:
+    """The region's weight by the rule named ``rule`` (``fusion.rules``: s_i / N, the paper's, or 1 / N,
+    the older method's, or a plug-in's from the region's ``mask`` and solidity), held to [0, 1 / N];
+    0 when N = 0."""
     if n_representations <= 0:
         return 0.0
-    if rule == "solidity":
-        return solidity / n_representations
-    if rule == "uniform":
-        return 1.0 / n_representations
-    raise FusionConfigError(f"unknown fusion rule {rule!r}; use 'solidity' or 'uniform'.")
+    chosen = get_rule(rule)
+    weight = float(chosen.weight(mask if mask is not None else np.zeros((0, 0), np.bool_), solidity,
+                                 n_representations))  # fmt: skip
+    if not math.isfinite(weight):
+        raise FusionInputError(f"the fusion rule {rule!r} gave a weight that is not a number.")
+    return min(max(weight, 0.0), 1.0 / n_representations)
 
 
 def _region_mask(region: object, name: str) -> np.ndarray:
@@ -74,18 +82,31 @@ def confidence_map(
     ``representations`` maps each algorithm's name to the regions it returned for this frame (an
     empty list when it ran and found nothing); stats follow the mapping's order, then each list's.
     """
+    total, stats, _ = confidence_layers(representations, config)
+    return total, stats
+
+
+def confidence_layers(
+    representations: Mapping[str, Sequence[Region]], config: FusionConfig = DEFAULT_FUSION
+) -> tuple[np.ndarray, list[RegionStat], dict[str, np.ndarray]]:
+    """``confidence_map``, and each algorithm's road at the map's resolution (the union of its regions,
+    bool): what the algorithms' agreement is measured on (``fusion.agreement``)."""
     width, height = config.output_size
     n = count_representations(representations, config.count_empty)
     total = np.zeros((height, width), np.float32)
     stats: list[RegionStat] = []
+    roads: dict[str, np.ndarray] = {}
     for name, regions in representations.items():
         layer = np.zeros((height, width), np.float32)
+        road = np.zeros((height, width), np.bool_)
         for region in regions:
             mask = to_output(_region_mask(region, name), config.output_size)
             shape_score = solidity(mask)
-            weight = region_weight(shape_score, n, config.rule)
+            weight = region_weight(shape_score, n, config.rule, mask)
             np.maximum(layer, mask * np.float32(weight), out=layer)
+            road |= mask
             stats.append(RegionStat(name, int(np.count_nonzero(mask)), shape_score, weight))
         total += layer
+        roads[name] = road
     np.clip(total, 0.0, 1.0, out=total)
-    return total, stats
+    return total, stats, roads

@@ -5,17 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fusion.errors import FusionConfigError
+from fusion.registry import DEFAULT_ALGORITHMS, check_algorithms
+from fusion.rules import BUILT_IN_RULES, get_rule, rule_names
 
-RULES = ("solidity", "uniform")
+#: The built-in rules (``fusion.rules``; plug-ins add theirs).
+RULES = tuple(BUILT_IN_RULES)
 
 
 @dataclass(frozen=True, slots=True)
 class FusionConfig:
     """How road representations are weighted and summed into the confidence map.
 
+    - ``algorithms = ("enet", "lanenet")``: the algorithms taking part, in order, by their registered
+      names (``fusion.registry``: ``classical`` and any plug-in's too); N is their number.
     - ``rule = "solidity"``: each region weighs w_i = s_i / N (s_i its solidity, N the number of
       representations taking part), the paper's method. ``"uniform"``: w_i = 1 / N, the older method
-      the paper improves on.
+      the paper improves on; a plug-in's rule by its name (``fusion.rules``).
     - ``output_size = (512, 256)`` (width, height): resolution of the map, LaneNet's working size;
       every region mask is resized to it with nearest-neighbour first, and its area and solidity are
       measured there (so all regions are measured in the same pixels, whatever their source).
@@ -29,6 +34,7 @@ class FusionConfig:
       the temporal map.
     """
 
+    algorithms: tuple[str, ...] = DEFAULT_ALGORITHMS
     rule: str = "solidity"
     output_size: tuple[int, int] = (512, 256)
     count_empty: bool = True
@@ -36,8 +42,17 @@ class FusionConfig:
     temporal_reset_periods: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.rule not in RULES:
-            raise FusionConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}.")
+        object.__setattr__(self, "algorithms", tuple(self.algorithms))
+        check_algorithms(self.algorithms)
+        if self.rule not in BUILT_IN_RULES:
+            try:
+                get_rule(self.rule)
+            except FusionConfigError as exc:
+                if "does not load" in str(exc) or "gives no rule" in str(exc):
+                    raise
+                raise FusionConfigError(
+                    f"rule must be one of {', '.join(rule_names())}, got {self.rule!r}."
+                ) from None
         if len(self.output_size) != 2 or min(self.output_size) <= 0:
             raise FusionConfigError(
                 f"output_size must be a positive (width, height), got {self.output_size}."

@@ -14,10 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from fusion.algorithms import ENET, LANENET, Detection, RoadAlgorithm, paper_algorithms
-from fusion.confidence import confidence_map, count_representations, scale_points
+from fusion.agreement import disagreement_map, pairwise_iou
+from fusion.algorithms import Detection, RoadAlgorithm, paper_algorithms
+from fusion.confidence import confidence_layers, count_representations, scale_points
 from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.errors import FusionInputError
+from fusion.registry import describe
 from fusion.stats import FrameStats
 from postproc.errors import PostprocError
 from postproc.lane_fit import LineFit
@@ -33,9 +35,10 @@ class FusedFrame:
     ``outlines``: each algorithm's region outlines, in the order of its regions; ``lines``: the lines
     each drew its regions from (LaneNet's lane lines, left to right). Both are in pixels of
     ``confidence``; ``geometry_at(width, height)`` gives them in the camera image's pixels, for drawing.
-    ``line_fits``: LaneNet's lines as fitted curves, in pixels of ``confidence`` too
-    (``fits_at`` gives them in the camera image's). ``timings_ms`` holds the milliseconds spent in
-    ``"postproc"`` (the algorithms) and ``"fusion"``.
+    ``line_fits``: the lane source's lines (``FrameStats.lane_source``) as fitted curves, in pixels of
+    ``confidence`` too (``fits_at`` gives them in the camera image's). ``disagreement``: where the
+    algorithms disagree, per pixel of ``confidence`` (``fusion.agreement``). ``timings_ms`` holds the
+    milliseconds spent in ``"postproc"`` (the algorithms) and ``"fusion"``.
     """
 
     confidence: np.ndarray
@@ -44,6 +47,7 @@ class FusedFrame:
     lines: Geometry
     timings_ms: dict[str, float]
     line_fits: list[LineFit]
+    disagreement: np.ndarray | None = None
 
     def geometry_at(self, width: int, height: int) -> tuple[Geometry, Geometry]:
         """``outlines`` and ``lines`` in pixels of a ``width``×``height`` image."""
@@ -60,14 +64,47 @@ class FusedFrame:
         return [fit.scaled(width / map_width, height / map_height) for fit in self.line_fits]
 
 
+def _checked(detection: Any, name: str) -> Detection:
+    """An algorithm's ``Detection``, held to what fusion and the outputs rely on (a plug-in's may not)."""
+    if not isinstance(detection, Detection):
+        what = type(detection).__name__
+        raise FusionInputError(f"algorithm {name!r} returned {what}, not a fusion.Detection.")
+    shape = detection.shape
+    if len(shape) != 2 or not all(isinstance(v, int | np.integer) and v > 0 for v in shape):
+        raise FusionInputError(f"algorithm {name!r} returned a Detection whose shape is not (H, W) > 0.")
+    for region in detection.regions:
+        mask = getattr(region, "mask", None)
+        if getattr(region, "source", None) != name:
+            raise FusionInputError(f"algorithm {name!r} returned a region whose source is not {name!r}.")
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != tuple(shape):
+            raise FusionInputError(
+                f"algorithm {name!r} returned a region whose mask is not a bool array of its shape {shape}."
+            )
+    for points in [*(r.outline for r in detection.regions), *detection.lines]:
+        arr = np.asarray(points)
+        if arr.ndim != 2 or arr.shape[1] != 2 or not np.issubdtype(arr.dtype, np.number) or \
+                not np.all(np.isfinite(arr)):  # fmt: skip
+            raise FusionInputError(f"algorithm {name!r} returned an outline or line not of (K, 2) points.")
+    if detection.ego is not None and not 0 <= detection.ego < len(detection.regions):
+        count = len(detection.regions)
+        raise FusionInputError(f"algorithm {name!r} named ego region {detection.ego} of its {count}.")
+    return detection
+
+
 def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
+    name = algorithm.name
     missing = [need for need in algorithm.needs if need not in inputs]
     if missing:
-        raise FusionInputError(f"algorithm {algorithm.name!r} needs {missing[0]!r}, which this frame lacks.")
+        raise FusionInputError(f"algorithm {name!r} needs {missing[0]!r}, which this frame lacks.")
     try:
-        return algorithm.detect(inputs)
+        return _checked(algorithm.detect(inputs), name)
     except PostprocError as error:
         raise FusionInputError(str(error)) from None
+    except FusionInputError:
+        raise
+    except Exception as error:  # an algorithm that fails on a frame makes it an error row, never a crash
+        why = f"{type(error).__name__}: {error}"
+        raise FusionInputError(f"algorithm {name!r} failed on this frame: {why}") from None
 
 
 def fuse_frame(
@@ -79,8 +116,9 @@ def fuse_frame(
 
     ``inputs`` maps names to what the algorithms need: ``"enet_road"`` (ENet's road mask, bool or 0/1
     integers, any size; use ``postproc.road_mask`` on train ids), ``"lanenet_instances"`` (uint8, 0 =
-    none, k+1 = line k), ``"image"`` (the BGR frame). Raises ``FusionInputError`` (one sentence) for
-    unusable input or clashing algorithm names.
+    none, k+1 = line k), ``"image"`` (the BGR frame). Raises ``FusionInputError`` (one sentence, naming
+    the algorithm) for unusable input, an algorithm that fails or returns something malformed, or
+    clashing algorithm names.
     """
     algorithms = paper_algorithms() if algorithms is None else algorithms
     start = time.perf_counter()
@@ -94,28 +132,35 @@ def fuse_frame(
     outlines = {n: [scale_points(r.outline, d.shape, size) for r in d.regions] for n, d in detections.items()}
     lines = {n: [scale_points(line, d.shape, size) for line in d.lines] for n, d in detections.items()}
     representations = {n: d.regions for n, d in detections.items()}
-    confidence, region_stats = confidence_map(representations, config)
+    confidence, region_stats, roads = confidence_layers(representations, config)
     positive = np.count_nonzero(confidence > 0)
-    enet, lanenet = detections.get(ENET), detections.get(LANENET)
+    lane_source = next((a.name for a in algorithms if describe(a).lanes), None)
+    lanes = detections.get(lane_source) if lane_source is not None else None
+    agreement = pairwise_iou(roads)
+    disagreement = disagreement_map(roads, confidence.shape)
     stats = FrameStats(
-        enet_regions=len(enet.regions) if enet else 0,
-        lanenet_lines=len(lanenet.lines) if lanenet else 0,
-        lanenet_lanes=len(lanenet.regions) if lanenet else 0,
+        algorithms=tuple(detections),
+        regions_by_algorithm={n: len(d.regions) for n, d in detections.items()},
+        lines_by_algorithm={n: len(d.lines) for n, d in detections.items()},
         n_representations=count_representations(representations, config.count_empty),
         regions=tuple(region_stats),
         confidence_mean=float(confidence.mean(dtype=np.float64)),
         confidence_max=float(confidence.max()),
         confidence_nonzero=float(positive / confidence.size),
         has_map=bool(positive),
-        over_lane_limit=bool(lanenet and lanenet.over_limit),
-        ego_lane=lanenet.ego if lanenet else None,
+        over_lane_limit=bool(lanes and lanes.over_limit),
+        ego_lane=lanes.ego if lanes else None,
+        lane_source=lane_source,
+        agreement_iou=agreement,
+        agreement_min=min(agreement.values()) if agreement else None,
+        disagreement_mean=float(disagreement.mean(dtype=np.float64)),
     )
     timings = {
         "postproc": 1e3 * (postproc_done - start),
         "fusion": 1e3 * (time.perf_counter() - postproc_done),
     }
     fits: list[LineFit] = []
-    if lanenet is not None:
-        height, width = lanenet.shape
-        fits = [f.scaled(size[0] / width, size[1] / height) for f in lanenet.line_fits]
-    return FusedFrame(confidence, stats, outlines, lines, timings, fits)
+    if lanes is not None:
+        height, width = lanes.shape
+        fits = [f.scaled(size[0] / width, size[1] / height) for f in lanes.line_fits]
+    return FusedFrame(confidence, stats, outlines, lines, timings, fits, disagreement)

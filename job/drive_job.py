@@ -31,8 +31,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-
 from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
@@ -42,14 +40,14 @@ from job import stop
 from job.config import JobConfig
 from job.identity import JobIdentity, identify_job
 from job.manifest import JobManifest, UnitDone
-from job.memory import use_system_allocator
+from job.memory import give_back, use_system_allocator
 from job.merge import Part, extra_part, merge_annotated, merge_frames
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
 from job.side_messages import write_side_messages
 from job.temporal_pass import TemporalPass
 from job.timing import job_timing, parse_time
-from job.units import UnitProcessor, open_runner
+from job.units import UnitProcessor, open_algorithms, open_runner
 from job.workdir import (
     check_new_out_dir,
     land_unit,
@@ -122,6 +120,7 @@ class DriveJob:
             for number in self.todo():
                 stop.check()
                 self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
+            self.processor.close()  # the networks' memory freed: the finish's peak stays under theirs
             files = self.finish(open_warnings)
         except KeyboardInterrupt:
             self._save_quietly("interrupted")
@@ -163,7 +162,7 @@ class DriveJob:
         self._check_room(parts)
         files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
         self._merge(parts, files)
-        pa.default_memory_pool().release_unused()  # the merge's buffers back to the system, before the report
+        give_back()  # the merge's memory back to the system, before the report allocates its own
         files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
         try:
             files["report"] = build_report(out_dir, self.config.reports)
@@ -224,6 +223,7 @@ class DriveJob:
             extra={
                 "warnings": list(dict.fromkeys(warnings)),
                 "cluster_capped": sum(p.unit.cluster_capped for p in parts),
+                "algorithms": self.identity.algorithms,
                 "side_topics": self.side_topics,
                 "outputs": describe_outputs(self.out_dir),
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
@@ -341,6 +341,7 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
                 starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
             else:
                 check_new_out_dir(out_dir)
+            open_algorithms(config)  # a plug-in that does not load: said now, before the networks load
             try:
                 runner = open_runner(config)
             except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile

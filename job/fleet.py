@@ -41,6 +41,7 @@ from job.lock import FolderLock
 from job.memory import use_system_allocator
 from job.progress import Progress
 from job.result import JobError, JobStopped
+from job.units import open_algorithms
 from job.workdir import check_new_out_dir, lock_out_dir, starts_fresh, unlock_out_dir
 from reports.errors import ReportsError
 from reports.fleet_outputs import (
@@ -405,6 +406,10 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
                 check_new_out_dir(out_dir)
             except JobError as exc:
                 raise FleetError(str(exc)) from None
+        try:
+            open_algorithms(config.job)  # a plug-in that does not load: said before the cluster starts
+        except JobError as exc:
+            raise FleetError(str(exc)) from None
         fingerprint = _fleet_fingerprint(config)
         if resume:
             _check_resumable(out_dir, fingerprint)

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
-from fusion import ENET, LANENET, FusedFrame, RoadAlgorithm, fuse_frame
+from fusion import FusedFrame, RoadAlgorithm, fuse_frame
 from fusion.config import FusionConfig
 from fusion.errors import FusionError
 from inference.errors import InferenceError
@@ -28,8 +28,8 @@ from reports.records import FrameRecord
 NETWORK_ERRORS = (InferenceError, RuntimeError, ValueError)
 #: Fusion statistics the record stores as they are (its map statistics it derives from the map).
 _FROM_STATS = (
-    "enet_regions", "lanenet_lines", "lanenet_lanes", "region_source", "region_area", "region_solidity",
-    "region_weight", "over_lane_limit", "ego_lane",
+    "region_source", "region_area", "region_solidity", "region_weight", "over_lane_limit", "ego_lane",
+    "agreement_min",
 )  # fmt: skip
 
 
@@ -37,16 +37,21 @@ def fused_fields(fused: FusedFrame, width: int, height: int) -> dict[str, Any]:
     """The record fields fusion decides: the map, counts, region lists, flags and overlay geometry
     (in pixels of a ``width``×``height`` input image)."""
     outlines, lines = fused.geometry_at(width, height)
-    row = fused.stats.as_row()
+    stats = fused.stats
+    row = stats.as_row()
     fits = fused.fits_at(width, height)
     return {
         "line_fit": [fit.coefficients for fit in fits],
         "line_rows": [(fit.top, fit.bottom) for fit in fits],
         "confidence": fused.confidence,
+        **stats.legacy_counts(),
         **{name: row[name] for name in _FROM_STATS},
-        "road_outlines": outlines.get(ENET, []),
-        "lane_lines": lines.get(LANENET, []),
-        "lane_polygons": outlines.get(LANENET, []),
+        "algorithms": stats.algorithms,
+        "lane_source": stats.lane_source,
+        "agreement_iou": stats.agreement_iou,
+        "disagreement": fused.disagreement,
+        "outlines": outlines,
+        "lines": lines,
     }
 
 
@@ -57,16 +62,27 @@ def fused_record(
     frame whose masks fusion refuses becomes a ``fusion_error`` row. A record without masks (a frame
     that failed earlier) is returned as it is."""
     if not record.ok or record.enet_road is None or record.lanenet_instances is None:
-        return record
-    inputs: dict[str, Any] = {"enet_road": record.enet_road, "lanenet_instances": record.lanenet_instances}
-    if record.image is not None:
-        inputs["image"] = record.image
+        return replace(record, algorithms=tuple(a.name for a in algorithms))
+    inputs = frame_inputs(record)
     try:
         fused = fuse_frame(inputs, algorithms, config)
     except (FusionError, PostprocError) as exc:
         return record.failed(FUSION_ERROR, str(exc))
     timings = {**record.timings_ms, **fused.timings_ms}
     return replace(record, timings_ms=timings, **fused_fields(fused, record.width, record.height))
+
+
+def frame_inputs(record: FrameRecord) -> dict[str, Any]:
+    """What a frame offers its algorithms (``fusion.registry.FRAME_INPUTS``): the networks' masks, and
+    the BGR frame when the record has its pixels."""
+    inputs: dict[str, Any] = {
+        "enet_road": record.enet_road,
+        "lanenet_binary": record.lanenet_binary,
+        "lanenet_instances": record.lanenet_instances,
+    }
+    if record.image is not None:
+        inputs["image"] = record.image
+    return {k: v for k, v in inputs.items() if v is not None}
 
 
 def finish_frame(

@@ -14,11 +14,12 @@ import hashlib
 import os
 import platform
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from fusion.registry import build_algorithms, provenance
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from job.config import JobConfig
@@ -153,6 +154,8 @@ class JobIdentity:
     checkpoints: dict[str, dict[str, Any]]
     device: dict[str, Any]
     libraries: dict[str, str | None]
+    #: The algorithms taking part, in order, each with what computed it (``fusion.registry.provenance``).
+    algorithms: list[dict[str, Any]] = field(default_factory=list)
 
     def fingerprint(self, config: JobConfig) -> dict[str, Any]:
         """The fingerprint of a job about to run ``config`` on this identity."""
@@ -162,6 +165,7 @@ class JobIdentity:
             "inputs": self.inputs,
             "settings": output_settings(config),
             "checkpoints": {name: c["sha256"] for name, c in self.checkpoints.items()},
+            "algorithms": [{k: a.get(k) for k in ("name", "version")} for a in self.algorithms],
             "device": {k: self.device.get(k) for k in ("name", "runtime", "precision", "gpu", "threads")},
             "libraries": {PROJECT: project_version(), **libraries},
         }
@@ -174,11 +178,14 @@ def identify_job(
     an input cannot be listed). ``leave_out`` (default the job's ``out_dir``): the outputs' folder, never
     part of an input (a fleet's, inside a drive folder, holds the other drives' outputs too)."""
     skip = config.out_dir if leave_out is None else leave_out
+    checkpoints = {name: model.describe() for name, model in models.items()}
+    algorithms = build_algorithms(config.fusion.algorithms, config.postproc)
     return JobIdentity(
         inputs=[describe_input(p, leave_out=skip) for p in config.inputs],
-        checkpoints={name: model.describe() for name, model in models.items()},
+        checkpoints=checkpoints,
         device=describe_device(placement),
         libraries=library_versions(),
+        algorithms=[provenance(a, checkpoints) for a in algorithms],
     )
 
 
@@ -203,6 +210,8 @@ def _what(name: str, old: Any, new: Any) -> str:
         return f"the {name.removeprefix('checkpoints.')} checkpoint is another file (its sha256 differs)"
     if name.startswith("device."):
         return f"the device the networks run on changed ({name.removeprefix('device.')}: {then_now[1:]}"
+    if name.startswith("algorithms"):
+        return f"the algorithms or their versions changed {then_now}"
     if name.startswith("libraries."):
         return f"the installed {name.removeprefix('libraries.')} changed {then_now}"
     return f"{name} changed {then_now}"

@@ -1,12 +1,19 @@
-"""Where the job's Arrow buffers come from: the system allocator, not Arrow's default mimalloc pool.
+"""Where the job's Arrow buffers come from: the system allocator, not Arrow's default mimalloc pool;
+and memory given back between the finish's steps.
 
 mimalloc keeps the pages it frees for reuse, so each part read and row group written during the merge
 raises the process's peak a little more: a drive three times as long peaked 5-12 MiB higher (whole job,
 measured on 1,200 against 3,600 frames). With the system allocator freed buffers go back at once and
 the peak stays that of the largest row group; Arrow's share of a job's time is small either way.
+(The job's peak is the networks' in any case: they are released before the finish, whose merge and
+report then fit in the memory they held, ``job.drive_job``.)
 """
 
 from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
 
 import pyarrow as pa
 
@@ -16,3 +23,12 @@ def use_system_allocator() -> None:
     pool = pa.system_memory_pool()
     if pa.default_memory_pool().backend_name != pool.backend_name:
         pa.set_memory_pool(pool)
+
+
+def give_back() -> None:
+    """Return the memory freed so far to the system (Arrow's pool, then glibc's ``malloc_trim``): between
+    the finish's steps, so that the next one's peak starts from what is live, not from what the last
+    one freed."""
+    pa.default_memory_pool().release_unused()
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)

@@ -50,7 +50,7 @@ def _topic_rows(parts: Sequence[Part]) -> Iterator[tuple[tuple[int, str, int], p
     """(sort key, table, row) of one topic's parts, in unit order, one part in memory at a time."""
     for part in sorted(parts, key=lambda p: p.unit.start):
         try:
-            table = pq.read_table(part.frames)
+            table = pq.ParquetFile(part.frames).read(use_threads=False)  # not the dataset API: a flat peak
         except (OSError, pa.ArrowException) as exc:
             raise ReportsError(f"cannot read the part {part.frames}: {exc}") from exc
         times = table.column("log_time_ns").to_pylist()

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion import RoadAlgorithm, paper_algorithms
+from fusion import RoadAlgorithm
+from fusion.registry import provenance
 from ingest import status
 from job.config import JobConfig
 from job.frames import fused_record
@@ -31,6 +32,7 @@ from job.progress import Progress
 from job.refusion_source import RefusionSource, missing_frame, open_source, row_problem
 from job.result import JobError, JobResult
 from job.temporal_pass import TemporalPass
+from job.units import open_algorithms
 from job.workdir import (
     check_new_out_dir,
     lock_out_dir,
@@ -116,7 +118,12 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
 def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: float) -> JobResult:
     from_dir, out_dir = source.folder, Path(config.out_dir)
     total, stored_drive, old_run, mcap = source.rows, source.drive, source.run, source.mcap
-    algorithms = paper_algorithms(config.postproc)
+    algorithms = open_algorithms(config)
+    if mcap is None:
+        blind = [a.name for a in algorithms if "image" in a.needs]
+        if blind:
+            raise JobError(f"cannot re-run fusion from {from_dir}: the algorithm {blind[0]!r} needs the "
+                           f"frames, and it has no {ANNOTATED_MCAP}")  # fmt: skip
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
     frames_part, mcap_part = part_paths(out_dir, 0)  # one part, then the job's merge with the temporal pass
@@ -160,6 +167,7 @@ def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: flo
         finished=datetime.now(UTC),
         status_counts=counts,
         extra={"fusion_rerun_from": str(from_dir), "original_run": old_run,
+               "algorithms": [provenance(a, source.run["checkpoints"]) for a in algorithms],
                "outputs": describe_outputs(out_dir)},
     )  # fmt: skip
     files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}

@@ -14,7 +14,9 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
-from fusion import RoadAlgorithm, paper_algorithms
+from fusion import RoadAlgorithm
+from fusion.errors import FusionConfigError
+from fusion.registry import build_algorithms
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
@@ -23,6 +25,7 @@ from job.config import JobConfig
 from job.finishing import Finishing
 from job.frames import BatchPipeline
 from job.manifest import UnitDone
+from job.result import JobError
 from job.workdir import part_names, part_paths, parts_dir
 from reports.outputs import DriveOutputs
 from reports.records import FrameRecord
@@ -44,6 +47,15 @@ def open_runner(config: JobConfig) -> NetworkRunner:
     return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
 
 
+def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
+    """The job's algorithms, in its order (``fusion.registry``); a plug-in that does not load is one
+    sentence (``JobError``)."""
+    try:
+        return build_algorithms(config.fusion.algorithms, config.postproc)
+    except FusionConfigError as exc:
+        raise JobError(str(exc)) from None
+
+
 class UnitProcessor:
     """Units of one drive into part files (see the module docstring); ``close`` when done."""
 
@@ -57,7 +69,9 @@ class UnitProcessor:
         on_warmed_up: Callable[[int], None] | None = None,
     ) -> None:
         self.config, self.drive, self.runner = config, drive, runner
-        self.algorithms = list(paper_algorithms(config.postproc) if algorithms is None else algorithms)
+        if algorithms is None:
+            algorithms = open_algorithms(config)
+        self.algorithms = list(algorithms)
         self.pipeline = BatchPipeline(runner)
         workers = config.cpu_workers
         if workers is None:  # on the CPU the networks keep every core busy: finish frames in process

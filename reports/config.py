@@ -35,6 +35,10 @@ class ReportsConfig:
     mcap_chunk_bytes: int = 4 * 1024 * 1024
     #: OpenCV colour map of ``T/confidence`` (a colour-mapped PNG; confidence 0 is drawn black).
     confidence_colormap: str = "turbo"
+    #: OpenCV colour map of ``T/disagreement`` (0, every algorithm agreeing, is drawn black).
+    disagreement_colormap: str = "inferno"
+    #: Frames the report shows where the algorithms disagree most.
+    disagreement_frames: int = 4
     #: Frames shown in the report's sample strip, of which up to ``worst_frames`` are the worst ones.
     sample_frames: int = 8
     worst_frames: int = 4

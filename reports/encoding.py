@@ -17,6 +17,7 @@ from reports.mcap_messages import (
     ANNOTATIONS_SUFFIX,
     CONFIDENCE_ANNOTATIONS_SUFFIX,
     CONFIDENCE_SUFFIX,
+    DISAGREEMENT_SUFFIX,
     IMAGE_SUFFIX,
     STATS_SUFFIX,
     compressed_image,
@@ -67,7 +68,8 @@ def frame_messages(
 ) -> tuple[Message, ...]:
     """``T/stats`` always (a failed frame too, with its error); ``T/image`` and ``T/annotations`` when
     the record has a picture (its JPEG or its pixels); ``T/confidence`` when it has a confidence map
-    (``confidence_png``: the row's grey PNG of it, if encoded already)."""
+    (``confidence_png``: the row's grey PNG of it, if encoded already); ``T/disagreement`` when it has
+    its algorithms' disagreement."""
     ns = message_time_ns(record.stamp_ns, record.log_time_ns)
     seq = message_sequence(record.index)
     frame_id = record.frame_id or frame_id_for(record.topic)
@@ -90,6 +92,11 @@ def frame_messages(
         data = image_annotations(record, ns, map_size).SerializeToString()
         out.append(Message(topic + CONFIDENCE_ANNOTATIONS_SUFFIX, ANNOTATIONS, ns, ns, seq, data))
     out.append(Message(topic + STATS_SUFFIX, STATS, ns, ns, seq, stats_json(record)))
+    if record.disagreement is not None:
+        grey = encode_png(confidence_to_u8(record.disagreement), config.png_compression)
+        png = colormapped_png(grey, config.disagreement_colormap)
+        data = compressed_image(ns, frame_id, png, "png").SerializeToString()
+        out.append(Message(topic + DISAGREEMENT_SUFFIX, IMAGE, ns, ns, seq, data))
     return tuple(out)
 
 

@@ -27,7 +27,7 @@ from reports.mcap_messages import (
 #: in Foxglove's panel settings).
 MAX_CAMERAS = 3
 #: The ``T/stats`` fields plotted over the drive.
-PLOTTED = ("lanenet_lanes", "enet_regions", "confidence_mean")
+PLOTTED = ("lanenet_lanes", "enet_regions", "confidence_mean", "agreement_min")
 
 
 def _image(topic: str, annotations: Sequence[str], calibration: str | None = None) -> dict[str, Any]:

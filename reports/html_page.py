@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from fusion.registry import safe_info
 from reports.report_data import LANE_CLASSES, DriveSummary
 from reports.text import display_text
 
@@ -82,6 +83,8 @@ figcaption { font-size: 12.5px; color: #333; margin-top: 4px; overflow-wrap: any
 .tag { display: inline-block; font-size: 11px; font-weight: bold; border-radius: 3px; padding: 1px 6px;
        margin-right: 6px; color: #fff; background: #457b9d; }
 .tag.worst { background: #b3261e; }
+.swatch { display: inline-block; width: 12px; height: 12px; border: 1px solid #999; margin-right: 4px;
+  vertical-align: middle; }
 .note { color: #8a5300; font-size: 14px; }
 img.key { height: 14px; width: 240px; vertical-align: middle; }
 .warnings { background: #fff3cd; border: 2px solid #b8860b; padding: 8px 14px; margin: 12px 0; }
@@ -105,6 +108,23 @@ def _max_lanes(run: Mapping[str, Any]) -> str:
     return str(value) if isinstance(value, int) else "the"
 
 
+def _lane_label(summary: DriveSummary) -> str:
+    return safe_info(summary.lane_source).label if summary.lane_source else "The lane algorithm"
+
+
+def _algorithms_key(summary: DriveSummary) -> str:
+    """Each algorithm's outline colour, in words and swatches."""
+    parts = []
+    for name in summary.algorithms:
+        shown = safe_info(name)
+        r, g, b, _ = shown.color
+        rgb = f"rgb({r * 255:.0f}, {g * 255:.0f}, {b * 255:.0f})"
+        swatch = f'<span class="swatch" style="background: {rgb}"></span>'
+        what = "lanes, one colour per lane, the ego lane filled stronger" if shown.palette else "outline"
+        parts.append(f"{swatch}{esc(shown.label)} ({esc(what)})")
+    return ", ".join(parts)
+
+
 def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
     run = run or {}
     timing = run.get("timing") or {}
@@ -116,8 +136,8 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
         ("failed", _num(summary.frames_failed), "bad" if summary.frames_failed else ""),
         ("with a confidence map", esc(_pct(summary.share_with_map)), ""),
         (
-            f"LaneNet over the lane limit (more than {_max_lanes(run)} lanes, --max-lanes: a probable "
-            "false detection)",
+            f"{_lane_label(summary)} over the lane limit (more than {_max_lanes(run)} lanes, --max-lanes: "
+            "a probable false detection)",
             esc(_pct(summary.share_over_lane_limit)),
             "",
         ),
@@ -235,7 +255,7 @@ def _linked(picture: Picture) -> str:
     return f'<a href="{esc(picture.link)}" target="_blank" title="the full-size frame">{image}</a>'
 
 
-def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None) -> str:
+def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None, algorithms: str = "") -> str:
     figures = "".join(
         f'<figure>{_linked(p)}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
         f"{esc(p.tag)}</span>{esc(p.caption)}</figcaption></figure>"
@@ -250,9 +270,26 @@ def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None) 
     note_html = f'<p class="note">{esc(note)}</p>' if note else ""
     return (
         '<section id="samples"><h2>Sample frames (worst first) with their overlays</h2>'
-        "<p>Input frame with the road confidence map blended over it, ENet road outline (green), "
-        "lane polygons and lane lines (one colour per lane, the ego lane filled stronger); click a "
-        f"frame for its full size.</p>{legend}{note_html}{body}</section>"
+        f"<p>Input frame with the road confidence map blended over it and each algorithm's regions: "
+        f"{algorithms}; click a frame for its full size.</p>{legend}{note_html}{body}</section>"
+    )
+
+
+def _disagreement(pictures: Sequence[Picture]) -> str:
+    """The frames where the algorithms disagree most (none: a run of one algorithm, or outputs of
+    before the algorithms' agreement was measured)."""
+    if not pictures:
+        return ""
+    figures = "".join(
+        f'<figure>{_linked(p)}<figcaption><span class="tag worst">{esc(p.tag)}</span>{esc(p.caption)}'
+        "</figcaption></figure>"
+        for p in pictures
+    )
+    return (
+        '<section id="disagreement"><h2>Where the algorithms disagree most</h2><p>The frames whose '
+        "algorithms agree least on where the road is (the lowest IoU of any two of them, "
+        "<code>agreement_min</code>), lowest first: the frames to review first. The per-pixel disagreement "
+        f"is <code>T/disagreement</code> in the MCAP.</p><div class=\"strip\">{figures}</div></section>"
     )
 
 
@@ -293,20 +330,25 @@ def render_page(
     tracks_plot: Picture | None = None,
     colour_key: Picture | None = None,
     route_plot: Picture | None = None,
+    disagreement: Sequence[Picture] = (),
 ) -> str:
     """The whole page as a string."""
     regions = (
         '<section id="regions"><h2>Regions per frame over the drive (cf. the paper\'s Fig. 13)</h2>'
         f"{_img(regions_plot)}</section>"
     )
+    names = " + ".join(safe_info(name).label for name in summary.algorithms) or "Road"
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
-        f"<header><h1>{esc(title)}</h1><p>ENet (road class) + LaneNet (lanes) road confidence: "
-        "how each network did on this drive</p></header><main>"
+        f"<header><h1>{esc(title)}</h1><p>{esc(names)} road confidence: how each algorithm did on this "
+        "drive</p></header><main>"
         f"{_warnings(run)}{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
         f"{_tracks(summary, tracks_plot)}{_route(route_plot)}"
-        f"{_timing(summary, timing_plot)}{_samples(samples, samples_note, colour_key)}{_run(run)}"
+        f"{_timing(summary, timing_plot)}"
+        f"{_samples(samples, samples_note, colour_key, _algorithms_key(summary))}"
+        f"{_disagreement(disagreement)}"
+        f"{_run(run)}"
         f"</main><script>{SCRIPT}</script></body></html>\n"
     )

@@ -7,7 +7,8 @@ For an input topic ``T``:
 |---|---|---|
 | `T/image` | `foxglove.CompressedImage` (protobuf) | the input frame as JPEG |
 | `T/confidence` | `foxglove.CompressedImage` (protobuf) | C_M colour-mapped (0 = black) as PNG, at the output resolution |
-| `T/annotations` | `foxglove.ImageAnnotations` (protobuf) | ENet road outlines and lane polygons (LINE_LOOP), lane lines (LINE_STRIP), a text with the counts, in `T/image` pixels |
+| `T/annotations` | `foxglove.ImageAnnotations` (protobuf) | each algorithm's regions (LINE_LOOP: ENet road outlines, lane polygons) and lines (LINE_STRIP), in its colour (the lane source's lanes one colour per lane, the ego lane filled stronger), a text with the counts, in `T/image` pixels |
+| `T/disagreement` | `foxglove.CompressedImage` (protobuf) | where the algorithms disagree (``fusion.agreement``), colour-mapped (0 = black) as PNG, at the output resolution |
 | `T/stats` | `roadconf.FrameStats` (jsonschema, json) | the row's numbers: ``STATS_JSON_SCHEMA`` |
 
 Times: every message's log time, publish time and ``timestamp`` are the frame's header stamp; when the
@@ -33,6 +34,7 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from fusion.registry import info as algorithm_info
 from ingest.side_topics import Calibration, GpsFix
 from reports.records import STAGES, FrameRecord
 from reports.row import scalar_row
@@ -43,6 +45,7 @@ ANNOTATIONS_SUFFIX = "/annotations"
 #: The same annotations in the confidence map's pixels, to draw over ``T/confidence``.
 CONFIDENCE_ANNOTATIONS_SUFFIX = "/confidence/annotations"
 STATS_SUFFIX = "/stats"
+DISAGREEMENT_SUFFIX = "/disagreement"
 #: ``foxglove.CameraCalibration`` of each frame's camera, from the bag's ``camera_info`` (``job.side_messages``).
 CALIBRATION_SUFFIX = "/calibration"
 #: The temporal pass's topics (written once the drive's units have landed, see ``job.temporal_pass``).
@@ -50,12 +53,11 @@ TEMPORAL_SUFFIX = "/confidence_temporal"
 TRACKS_SUFFIX = "/lane_tracks"
 STATS_SCHEMA_NAME = "roadconf.FrameStats"
 
-#: RGBA in [0, 1] of the overlays.
-ROAD_COLOR = (0.15, 0.9, 0.3, 1.0)
-ROAD_FILL = (0.15, 0.9, 0.3, 0.12)
+#: RGBA in [0, 1] of the overlays (each algorithm's own colour is its, ``fusion.registry.describe``).
+REGION_FILL_ALPHA = 0.12
 TEXT_COLOR = (1.0, 1.0, 1.0, 1.0)
 TEXT_BACKGROUND = (0.0, 0.0, 0.0, 0.6)
-#: One colour per lane, left to right, cycling.
+#: One colour per lane of an algorithm drawn lane by lane (LaneNet's), left to right, cycling.
 LANE_COLORS = (
     (1.0, 0.25, 0.25, 1.0),
     (1.0, 0.8, 0.1, 1.0),
@@ -101,18 +103,22 @@ def compressed_image(ns: int, frame_id: str, data: bytes, fmt: str) -> Compresse
     return CompressedImage(timestamp=timestamp(ns), frame_id=frame_id, data=data, format=fmt)
 
 
+def _algorithm_text(rec: FrameRecord, name: str) -> str:
+    info = algorithm_info(name)
+    lines = f"{len(rec.lines.get(name, ()))} line(s), " if info.lanes else ""
+    ego = f" (ego lane {rec.ego_lane})" if name == rec.lane_source and rec.ego_lane is not None else ""
+    return f"{info.label} {lines}{rec.algorithm_regions[name]} {info.region_word}(s){ego}"
+
+
 def counts_text(rec: FrameRecord) -> str:
-    """The one-line summary drawn on the frame."""
+    """The one-line summary drawn on the frame: each algorithm's counts, then the map's."""
     if not rec.ok:
         return f"frame {rec.index}: {rec.status}"
     mean = rec.confidence_mean
     conf = "no map" if not rec.has_map else f"mean C {mean:.2f}"
     flags = " · over lane limit" if rec.over_lane_limit else ""
-    ego = "" if rec.ego_lane is None else f" (ego lane {rec.ego_lane})"
-    return (
-        f"frame {rec.index} · ENet {rec.enet_regions} region(s) · LaneNet {rec.lanenet_lines} line(s), "
-        f"{rec.lanenet_lanes} lane(s){ego} · {conf}{flags}"
-    )
+    parts = [f"frame {rec.index}", *(_algorithm_text(rec, name) for name in rec.algorithms)]
+    return f"{' · '.join(parts)} · {conf}{flags}"
 
 
 def image_annotations(
@@ -139,14 +145,19 @@ def image_annotations(
             ann.fill_color.CopyFrom(fill)
         ann.thickness = thickness
 
-    for outline in rec.road_outlines:
-        points(PointsAnnotation.LINE_LOOP, outline, _color(ROAD_COLOR), _color(ROAD_FILL))
-    for i, polygon in enumerate(rec.lane_polygons):
-        c = lane_color(i)
-        alpha = min(1.0, 2 * LANE_FILL_ALPHA) if i == rec.ego_lane else LANE_FILL_ALPHA  # the ego lane stands out
-        points(PointsAnnotation.LINE_LOOP, polygon, _color(c), _color(c, alpha))
-    for i, line in enumerate(rec.lane_lines):
-        points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i)))
+    drawn = [algorithm_info(name) for name in rec.algorithms]
+    for info in drawn:  # every algorithm's regions, then every algorithm's lines
+        for i, outline in enumerate(rec.outlines.get(info.name, ())):
+            if info.palette:
+                c = lane_color(i)
+                ego = info.name == rec.lane_source and i == rec.ego_lane  # the ego lane stands out
+                alpha = min(1.0, 2 * LANE_FILL_ALPHA) if ego else LANE_FILL_ALPHA
+                points(PointsAnnotation.LINE_LOOP, outline, _color(c), _color(c, alpha))
+            else:
+                points(PointsAnnotation.LINE_LOOP, outline, _color(info.color), _color(info.color, REGION_FILL_ALPHA))
+    for info in drawn:
+        for i, line in enumerate(rec.lines.get(info.name, ())):
+            points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i) if info.palette else info.color))
     font = max(8.0 if size else 14.0, sy * height / 30.0)
     msg.texts.append(
         TextAnnotation(
@@ -237,6 +248,8 @@ def stats_json(rec: FrameRecord) -> bytes:
                "lane_track_ids", "confidence_temporal_mean")  # fmt: skip
     for name in dropped:  # the regions as a list below; a path's bytes stay the Parquet's, and the
         del row[name]  # temporal pass's results are T/lane_tracks and T/confidence_temporal
+    for name in ("algorithm_regions", "agreement_iou"):  # the Parquet's maps, as JSON objects
+        row[name] = None if row[name] is None else {k: _finite(v) for k, v in row[name]}
     out = {k: _finite(v) for k, v in row.items()}
     out["stamp"] = _sec_nsec(max(rec.stamp_ns, 0))
     out["log_time"] = _sec_nsec(max(rec.log_time_ns, 0))
@@ -282,13 +295,17 @@ STATS_JSON_SCHEMA: dict[str, Any] = {
             "items": {
                 "type": "object",
                 "properties": {
-                    "source": {"type": "string", "enum": ["enet", "lanenet"]},
+                    "source": {"type": "string", "description": "the algorithm's name (of the run's)"},
                     "area": {"type": "integer"},
                     "solidity": _nullable("number"),
                     "weight": _nullable("number"),
                 },
             },
         },
+        "algorithm_regions": {"type": ["object", "null"], "additionalProperties": {"type": "integer"}},
+        "agreement_iou": {"type": ["object", "null"], "additionalProperties": _nullable("number")},
+        "agreement_min": _nullable("number"),
+        "disagreement_mean": _nullable("number"),
         "confidence_mean": _nullable("number"),
         "confidence_nonzero": _nullable("number"),
         "has_map": _nullable("boolean"),

@@ -16,16 +16,20 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `lanenet_binary_png` | binary | PNG, 1-bit (1 = lane; OpenCV reads it as 0/255), LaneNet's binary argmax at its output size, before post-processing |
 | `lanenet_instances_png` | binary | PNG uint8, lane cluster id + 1 after the top is cleared, before blob removal; 0 = none |
 | `confidence_png` | binary | PNG uint8, round(255 × C_M) at the output resolution |
-| `enet_regions`, `lanenet_lines`, `lanenet_lanes` | int32 | counts after post-processing |
-| `region_source` | list\<string\> | one entry per region, ENet's first, then lanes left to right: `enet` or `lanenet` |
+| `enet_regions`, `lanenet_lines`, `lanenet_lanes` | int32 | counts after post-processing (the count columns that predate the registry of algorithms: 0 when that algorithm did not take part) |
+| `region_source` | list\<string\> | one entry per region, the name of the algorithm that found it (one of the run's `--algorithms`: built in `enet`, `lanenet`, `classical`, or a plug-in's), grouped in the run's order of algorithms (by default ENet's first, then lanes left to right) |
 | `region_area` | list\<int64\> | region area in output-resolution pixels, same order |
 | `region_solidity` | list\<double\> | region area / convex hull area, same order |
 | `region_weight` | list\<double\> | the region's weight in the fusion sum, same order |
+| `algorithm_regions` | map\<string, int32\> | regions per algorithm, every algorithm of the run in its order (0 for one that found none): `algorithm_regions['classical']` |
+| `agreement_iou` | map\<string, double\> | per pair of algorithms (`"enet\|lanenet"`, in the run's order): the IoU of their roads (the union of each one's regions, at the output resolution); 1 when neither found road |
+| `agreement_min` | double | the lowest of `agreement_iou`: how much the algorithms disagree on this frame (null with fewer than two algorithms) |
+| `disagreement_mean` | double | mean over the map of the per-pixel disagreement 4·p·(1 − p), p the share of algorithms saying "road" there (0: all agree; the map is `T/disagreement` in the MCAP) |
 | `confidence_mean` | double | mean of C_M over the map |
 | `confidence_nonzero` | double | fraction of map pixels with C_M > 0 |
 | `has_map` | bool | some pixel of the map is above 0 |
-| `over_lane_limit` | bool | LaneNet found more lanes than post-processing allows |
-| `ego_lane` | int32 | the index among the frame's lanes (`lanenet_lanes`, left to right) of the vehicle's own, the lane under the image's bottom centre; null when there is none |
+| `over_lane_limit` | bool | the lane source (the first algorithm of the run whose regions are lanes: LaneNet by default) found more lanes than post-processing allows |
+| `ego_lane` | int32 | the index among the lane source's lanes (left to right) of the vehicle's own, the lane under the image's bottom centre; null when there is none |
 | `line_fit` | list\<list\<double\>\> | per lane line, left to right: the coefficients [c0, c1, c2] of its robust fit x = c0 + c1·y + c2·y², in pixels of the input image |
 | `line_rows` | list\<list\<double\>\> | per lane line: [top, bottom], the rows of the input image it covers (the fit holds there) |
 | `lane_track_ids` | list\<int32\> | per lane line, same order: its track id, the same from frame to frame while the line is seen (per source and topic, from 0) |
@@ -50,8 +54,8 @@ import pyarrow as pa
 from reports.records import STAGES
 
 #: 2: the drive and warm_up columns; 3: source_bytes; 4: ego_lane, line_fit, line_rows and the
-#: temporal pass's columns.
-SCHEMA_VERSION = "4"
+#: temporal pass's columns; 5: algorithm_regions and the algorithms' agreement.
+SCHEMA_VERSION = "5"
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -92,6 +96,10 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
         pa.field("region_area", pa.list_(pa.int64())),
         pa.field("region_solidity", pa.list_(pa.float64())),
         pa.field("region_weight", pa.list_(pa.float64())),
+        pa.field("algorithm_regions", pa.map_(pa.string(), pa.int32())),
+        pa.field("agreement_iou", pa.map_(pa.string(), pa.float64())),
+        pa.field("agreement_min", pa.float64()),
+        pa.field("disagreement_mean", pa.float64()),
         pa.field("confidence_mean", pa.float64()),
         pa.field("confidence_nonzero", pa.float64()),
         pa.field("has_map", pa.bool_()),

@@ -25,6 +25,10 @@ from reports.records import FrameRecord
 from reports.text import display_text
 
 _DICTIONARY_COLUMNS = ["drive", "source", "topic", "encoding", "frame_id", "status", "region_source"]
+#: Bytes of a data page. The writer keeps each column's page buffer at the largest size it reached, so
+#: Parquet's default (1 MiB) made a merge of full row groups peak a few MiB higher than one of fewer
+#: (measured: 4.5 MiB more for 3,600 frames than for 1,200); 64 KiB pages keep it flat.
+DATA_PAGE_BYTES = 64 * 1024
 
 
 class ParquetFramesWriter(PartialFile):
@@ -48,6 +52,7 @@ class ParquetFramesWriter(PartialFile):
                 compression=compression,
                 use_dictionary=_DICTIONARY_COLUMNS,
                 write_statistics=list(SCALAR_COLUMNS),
+                data_page_size=DATA_PAGE_BYTES,
             )
         except (OSError, pa.ArrowException) as exc:
             raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc

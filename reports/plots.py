@@ -18,12 +18,18 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from fusion.registry import safe_info
 from reports.report_data import LANE_CLASSES, DriveSummary, StageTime, TopicSeries
 from reports.route import Route
 
-ENET_COLOR = "#2a9d3f"
-LANENET_COLOR = "#d1495b"
+#: The colour of the lane plots (the lane histogram, the tracks' lifetimes).
+LANES_COLOR = "#d1495b"
 MAX_TOPIC_PANELS = 6
+
+
+def _series_label(name: str) -> str:
+    shown = safe_info(name)
+    return f"{shown.label} regions" + (" (lanes)" if shown.lanes else "")
 
 
 def _png(fig: Figure, dpi: int) -> bytes:
@@ -42,9 +48,10 @@ def warm_up() -> None:
 
 
 def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
-    """ENet regions and LaneNet regions (lanes) per frame over the drive, one panel per topic (Fig. 13):
-    every frame while a topic has few, else the band between the fewest and the most of each bin of
-    frames (``reports.streaming_stats.Envelope``), so a long drive is drawn in the same time and memory."""
+    """Each algorithm's regions per frame over the drive, one curve per algorithm and one panel per topic
+    (Fig. 13): every frame while a topic has few, else the band between the fewest and the most of each
+    bin of frames (``reports.streaming_stats.Envelope``), so a long drive is drawn in the same time and
+    memory."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()
     n = max(len(series), 1)
     fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False, layout="constrained")
@@ -52,7 +59,7 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
         axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
     top = 1.0
     for s in series:
-        for values in (s.enet_high, s.lanes_high):
+        for values in s.high.values():
             if np.isfinite(values).any():
                 top = max(top, float(np.nanmax(values)))
     for ax, s in zip(axes[:, 0], series, strict=False):
@@ -65,26 +72,24 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel("regions")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, ncols=3)
+        ax.legend(loc="upper right", fontsize=8, ncols=min(4, len(s.high) + 1))
     axes[-1, 0].set_xlabel("frame number")
     return _png(fig, dpi)
 
 
 def _frame_steps(ax: Axes, s: TopicSeries) -> None:
     """Every frame's counts as steps, failed frames marked."""
-    x = np.arange(len(s.enet_high))
+    x = np.arange(s.frames)
     marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
-    for values, color, label in (
-        (s.enet_high, ENET_COLOR, "ENet regions"),
-        (s.lanes_high, LANENET_COLOR, "LaneNet regions (lanes)"),
-    ):
-        ax.step(x, values, where="mid", color=color, lw=1.4, label=label, marker=marker, ms=3.5)
+    for name, values in s.high.items():
+        color = safe_info(name).plot_color
+        ax.step(x, values, where="mid", color=color, lw=1.4, label=_series_label(name), marker=marker, ms=3.5)
     ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
     if len(x) <= 12:
         ax.set_xticks(x)
     else:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    failed = ~np.isfinite(s.enet_high)
+    failed = s.failed > 0
     if failed.any():
         ax.plot(x[failed], np.zeros(int(failed.sum())), "x", color="0.35", ms=5, label="failed frame")
 
@@ -92,10 +97,8 @@ def _frame_steps(ax: Axes, s: TopicSeries) -> None:
 def _envelopes(ax: Axes, s: TopicSeries) -> None:
     """Each bin's fewest to most counts as a band, bins with failed frames marked."""
     edges = np.append(s.starts, s.frames)
-    for low, high, color, label in (
-        (s.enet_low, s.enet_high, ENET_COLOR, "ENet regions"),
-        (s.lanes_low, s.lanes_high, LANENET_COLOR, "LaneNet regions (lanes)"),
-    ):
+    for name, high in s.high.items():
+        low, color, label = s.low[name], safe_info(name).plot_color, _series_label(name)
         ax.stairs(high, edges, baseline=low, fill=True, color=color, alpha=0.35, lw=0)
         ax.stairs(high, edges, color=color, lw=0.8, label=f"{label}: fewest to most of {s.bin_frames} frames")
     failed = s.failed > 0
@@ -109,7 +112,7 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
     """Share of processed frames with 0, 1, 2, 3 and more than 3 lanes detected (Fig. 14)."""
     fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
     shares = [100.0 * summary.lane_shares[k] for k in LANE_CLASSES]
-    bars = ax.bar(LANE_CLASSES, shares, color=[LANENET_COLOR] * 4 + ["#7a1f2b"])
+    bars = ax.bar(LANE_CLASSES, shares, color=[LANES_COLOR] * 4 + ["#7a1f2b"])
     for bar, share, k in zip(bars, shares, LANE_CLASSES, strict=True):
         ax.annotate(
             f"{share:.1f} %\n({summary.lane_counts[k]})",
@@ -118,7 +121,8 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
             va="bottom",
             fontsize=9,
         )
-    ax.set_xlabel("lanes detected by LaneNet in the frame")
+    source = safe_info(summary.lane_source).label if summary.lane_source else "the lane algorithm"
+    ax.set_xlabel(f"lanes detected by {source} in the frame")
     ax.set_ylabel("share of processed frames (%)")
     ax.set_ylim(0, max([*shares, 1.0]) * 1.25)
     ax.grid(axis="y", alpha=0.3)
@@ -138,7 +142,7 @@ def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
     frames = np.array(list(lifetimes), dtype=np.int64)
     counts, _ = np.histogram(frames, bins=edges, weights=np.array(list(lifetimes.values())))
     labels = [str(lo) if hi - lo == 1 else f"{lo}-{hi - 1}" for lo, hi in itertools.pairwise(edges)]
-    ax.bar(labels, counts, color=LANENET_COLOR)
+    ax.bar(labels, counts, color=LANES_COLOR)
     ax.set_xlabel("frames a lane track was seen in")
     ax.set_ylabel("lane tracks")
     ax.set_title(f"{summary.tracks} tracks; median {summary.median_track_frames()} frames, longest {longest}",

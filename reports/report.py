@@ -23,7 +23,7 @@ from reports.html_page import Picture, render_page
 from reports.image_codec import colorize_confidence, encode_jpeg, encode_png
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import scalar_batches
-from reports.report_data import SUMMARY_COLUMNS, choose_samples, summarise
+from reports.report_data import SUMMARY_COLUMNS, SampleChoice, choose_disagreements, choose_samples, summarise
 from reports.route import Route, read_fixes, route_of
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
@@ -65,6 +65,40 @@ def _route(out: Path) -> Route | None:
     return route_of(fixes, scalar_batches(out / FRAMES_PARQUET, columns))
 
 
+def _pictures(
+    mcap: Path, choices: list[SampleChoice], prefix: str, config: ReportsConfig, full_frames: dict[str, bytes]
+) -> tuple[list[Picture], str]:
+    """The chosen frames with their overlays, as thumbnails (their full-size frames into ``full_frames``),
+    and a note on what could not be shown."""
+    if not choices or not mcap.exists():
+        return [], ""
+    try:
+        messages = read_frame_messages(mcap, [c.frame for c in choices])
+    except OutputReadError as exc:
+        return [], str(exc)
+    pictures, missing = [], 0
+    for n, (choice, msgs) in enumerate(zip(choices, messages, strict=False), start=1):
+        picture = render_overlay(msgs, config.overlay_alpha)
+        if picture is None:
+            missing += 1
+            continue
+        full = f"report_{prefix}_{n:02d}_full.jpg"
+        full_frames[full] = encode_jpeg(picture, 90)
+        pictures.append(
+            Picture(
+                filename=f"report_{prefix}_{n:02d}.jpg",
+                data=thumbnail_jpeg(picture, config.thumb_width),
+                mime="image/jpeg",
+                alt=f"frame {choice.frame.index} of {choice.frame.topic}",
+                caption=f"{choice.frame.topic} #{choice.frame.index}: {choice.caption}",
+                tag=choice.reason,
+                link=full,
+            )
+        )
+    note = f"{missing} chosen frame(s) have no image in {ANNOTATED_MCAP}." if missing else ""
+    return pictures, note
+
+
 def colour_key_png(colormap: str) -> bytes:
     """The colour scale of the confidence overlay, 0 to 1 left to right, as a PNG strip."""
     ramp = np.repeat(np.linspace(0, 255, 512).round().astype(np.uint8)[None, :], 16, axis=0)
@@ -87,7 +121,7 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         "report_regions.png",
         plots.regions_per_frame(summary, dpi),
         "image/png",
-        "ENet and LaneNet regions per frame",
+        "each algorithm's regions per frame",
     )
     lanes = Picture(
         "report_lanes.png", plots.lanes_histogram(summary, dpi), "image/png", "histogram of lanes per frame"
@@ -106,42 +140,17 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         drawn = plots.route(route, dpi)
         route_plot = Picture("report_route.png", drawn, "image/png", "the route by road confidence")
 
-    samples: list[Picture] = []
     full_frames: dict[str, bytes] = {}
-    note = ""
     mcap_path = out / ANNOTATED_MCAP
-    choices = choose_samples(lambda columns: scalar_batches(frames, columns), config.sample_frames,
-                             config.worst_frames)  # fmt: skip
+    batches = lambda columns: scalar_batches(frames, columns)  # noqa: E731
+    choices = choose_samples(batches, config.sample_frames, config.worst_frames)
+    samples, note = _pictures(mcap_path, choices, "sample", config, full_frames)
     if not mcap_path.exists():
         note = f"{ANNOTATED_MCAP} was not found, so no sample frames are shown."
     elif not choices:
         note = "No frame was processed, so there is no sample to show."
-    else:
-        try:
-            messages = read_frame_messages(mcap_path, [c.frame for c in choices])
-        except OutputReadError as exc:
-            messages, note = [], str(exc)
-        missing = 0
-        for n, (choice, msgs) in enumerate(zip(choices, messages, strict=False), start=1):
-            picture = render_overlay(msgs, config.overlay_alpha)
-            if picture is None:
-                missing += 1
-                continue
-            full = f"report_sample_{n:02d}_full.jpg"
-            full_frames[full] = encode_jpeg(picture, 90)
-            samples.append(
-                Picture(
-                    filename=f"report_sample_{n:02d}.jpg",
-                    data=thumbnail_jpeg(picture, config.thumb_width),
-                    mime="image/jpeg",
-                    alt=f"frame {choice.frame.index} of {choice.frame.topic}",
-                    caption=f"{choice.frame.topic} #{choice.frame.index}: {choice.caption}",
-                    tag=choice.reason,
-                    link=full,
-                )
-            )
-        if missing:
-            note = f"{missing} chosen frame(s) have no image in {ANNOTATED_MCAP}."
+    disagreement, _ = _pictures(mcap_path, choose_disagreements(batches, config.disagreement_frames),
+                                "disagreement", config, full_frames)  # fmt: skip
 
     title = "Drive report"
     if summary.sources:
@@ -161,12 +170,14 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         tracks_plot=tracks,
         colour_key=key,
         route_plot=route_plot,
+        disagreement=disagreement,
     )
     try:
-        for old in out.glob("report_sample_*.jpg"):  # _full ones too
-            old.unlink()
+        for pattern in ("report_sample_*.jpg", "report_disagreement_*.jpg"):  # _full ones too
+            for old in out.glob(pattern):
+                old.unlink()
         optional = [p for p in (tracks, route_plot) if p is not None]
-        for picture in (regions, lanes, timing, *optional, key, *samples):
+        for picture in (regions, lanes, timing, *optional, key, *samples, *disagreement):
             write_bytes_durably(out / picture.filename, picture.data)
         for name, data in full_frames.items():
             write_bytes_durably(out / name, data)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from fusion.registry import LEGACY_COLUMNS, safe_info, safe_lane_source
 from ingest.frame import FrameInfo
 from reports.records import STAGES
 from reports.row import IDENTITY_COLUMNS, info_from_row
@@ -44,33 +45,41 @@ class StageTime:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class TopicSeries:
-    """One topic's per-frame counts over the drive, as bins of ``bin_frames`` frames (one frame each on a
-    drive short enough, ``streaming_stats.Envelope``): each bin's lowest and highest count, NaN where
-    every frame of the bin failed, and how many of its frames failed."""
+    """One topic's per-frame regions of each algorithm over the drive, as bins of ``bin_frames`` frames
+    (one frame each on a drive short enough, ``streaming_stats.Envelope``): each bin's lowest and
+    highest count (``low``/``high`` by algorithm), NaN where every frame of the bin failed, and how
+    many of its frames failed."""
 
     topic: str
     frames: int
     bin_frames: int
     starts: np.ndarray
-    enet_low: np.ndarray
-    enet_high: np.ndarray
-    lanes_low: np.ndarray
-    lanes_high: np.ndarray
+    low: dict[str, np.ndarray]
+    high: dict[str, np.ndarray]
     failed: np.ndarray
 
     @property
-    def enet_regions(self) -> np.ndarray:
-        """ENet regions per bin: per frame (NaN where it failed) while a bin is a frame, else the most."""
-        return self.enet_high
+    def algorithms(self) -> tuple[str, ...]:
+        return tuple(self.high)
 
-    @property
-    def lanenet_lanes(self) -> np.ndarray:
-        """LaneNet lanes per bin, as ``enet_regions``."""
-        return self.lanes_high
+    def regions(self, algorithm: str) -> np.ndarray:
+        """An algorithm's regions per bin: per frame (NaN where it failed) while a bin is a frame, else
+        the most."""
+        return self.high[algorithm]
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        """A regions count column that predates the registry (``enet_regions`` …), as its series."""
+        algorithm, what = LEGACY_COLUMNS.get(name, ("", ""))
+        if what == "regions" and algorithm in self.high:
+            return self.high[algorithm]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class DriveSummary:
+    """The drive's numbers. ``algorithms``: those that took part, in the run's order; ``lane_source``:
+    the one whose lanes ``lane_counts`` and ``share_over_lane_limit`` are about."""
+
     frames_read: int
     frames_ok: int
     failures: tuple[Failure, ...]
@@ -93,6 +102,8 @@ class DriveSummary:
     track_lifetimes: dict[int, int] = field(default_factory=dict)
     #: The longest-seen track's frames seen and its span (first sighting to last), or None.
     longest_track: tuple[int, int] | None = None
+    algorithms: tuple[str, ...] = ()
+    lane_source: str | None = None
 
     @property
     def tracks(self) -> int:
@@ -146,7 +157,10 @@ class _Summing:
         self.lane_counts = dict.fromkeys(LANE_CLASSES, 0)
         self.steady = {stage: Times() for stage in STAGES}
         self.warmup = {stage: Times() for stage in STAGES}
-        self.topics: dict[str, tuple[Envelope, Envelope]] = {}
+        #: Per topic: its frames (0 processed, NaN failed) and each algorithm's regions, as envelopes.
+        self.topics: dict[str, tuple[Envelope, dict[str, Envelope]]] = {}
+        self.algorithms: dict[str, None] = {}
+        self.lane_source: str | None = None
         self.sources: dict[str, None] = {}
         # Tracks still open, by (source, topic, id): [first, last, seen]; a track unseen for
         # _TRACK_CLOSED frames of its topic has ended (the tracker never brings an id back) and folds
@@ -168,9 +182,11 @@ class _Summing:
         self.over += int(np.nansum(_col(batch, "over_lane_limit")[ok]))
         means = _col(batch, "confidence_mean")[ok]
         self.confidence_sum += float(np.nansum(means))
-        lanes = _col(batch, "lanenet_lanes")[ok]
-        for value in lanes[np.isfinite(lanes)].astype(int):
-            self.lane_counts[lane_class(int(value))] += 1
+        regions = self._regions(batch, ok)
+        if self.lane_source is not None:
+            lanes = regions[self.lane_source][ok]
+            for value in lanes[np.isfinite(lanes)].astype(int):
+                self.lane_counts[lane_class(int(value))] += 1
         warm = _col(batch, "warm_up") > 0
         self.warm += int(warm.sum())
         for stage in STAGES:
@@ -178,17 +194,37 @@ class _Summing:
             self.steady[stage].extend(values[~warm])
             self.warmup[stage].extend(values[warm])
         topics = _col(batch, "topic")
-        enet = np.where(ok, _col(batch, "enet_regions"), np.nan)
-        lanenet = np.where(ok, _col(batch, "lanenet_lanes"), np.nan)
         for topic in dict.fromkeys(topics.tolist()):
             mine = topics == topic
             if topic not in self.topics:
-                self.topics[topic] = (Envelope(self.max_points), Envelope(self.max_points))
-            self.topics[topic][0].extend(enet[mine])
-            self.topics[topic][1].extend(lanenet[mine])
+                self.topics[topic] = (Envelope(self.max_points), {})
+            frames, envelopes = self.topics[topic]
+            for algorithm in self.algorithms:
+                if algorithm not in envelopes:  # named first now: nothing of it before
+                    envelopes[algorithm] = Envelope(self.max_points)
+                    envelopes[algorithm].extend(np.full(frames.frames, np.nan))
+                envelopes[algorithm].extend(regions[algorithm][mine])
+            frames.extend(np.where(ok[mine], 0.0, np.nan))
         self.sources.update(dict.fromkeys(_col(batch, "source").tolist()))
         if "lane_track_ids" in batch.schema.names:
             self._add_tracks(batch, topics)
+
+    def _regions(self, batch: pa.RecordBatch, ok: np.ndarray) -> dict[str, np.ndarray]:
+        """Each algorithm's regions per row of the batch (NaN where the row failed), from the
+        ``algorithm_regions`` column; the algorithms in the order the rows name them."""
+        maps = batch.column("algorithm_regions").to_pylist()
+        for value in maps:
+            if value:
+                new = [name for name, _ in value if name not in self.algorithms]
+                if new:
+                    self.algorithms.update(dict.fromkeys(new))
+                    self.lane_source = safe_lane_source(tuple(self.algorithms))
+        out = {name: np.full(batch.num_rows, np.nan) for name in self.algorithms}
+        for i, value in enumerate(maps):
+            if value and ok[i]:
+                for name, count in value:
+                    out[name][i] = count
+        return out
 
     def _add_tracks(self, batch: pa.RecordBatch, topics: np.ndarray) -> None:
         sources, indices = _col(batch, "source"), _col(batch, "frame_index")
@@ -219,13 +255,14 @@ class _Summing:
         self._close_tracks()
         n_ok = self.ok
         failures = sorted(self.failures.items(), key=lambda kv: (-kv[1][0], kv[0]))
-        series = tuple(
+        series = [
             TopicSeries(
-                topic=t, frames=e.frames, bin_frames=e.bin_frames, starts=e.starts, enet_low=e.low,
-                enet_high=e.high, lanes_low=lane.low, lanes_high=lane.high, failed=e.missing,
+                topic=topic, frames=frames.frames, bin_frames=frames.bin_frames, starts=frames.starts,
+                low={a: e.low for a, e in envelopes.items()}, high={a: e.high for a, e in envelopes.items()},
+                failed=frames.missing,
             )
-            for t, (e, lane) in self.topics.items()
-        )  # fmt: skip
+            for topic, (frames, envelopes) in self.topics.items()
+        ]  # fmt: skip
         return DriveSummary(
             frames_read=self.rows,
             frames_ok=n_ok,
@@ -237,12 +274,14 @@ class _Summing:
             stage_times=_stage_times(self.steady),
             warmup_times=_stage_times(self.warmup),
             warmup_frames=self.warm,
-            series=series,
+            series=tuple(series),
             topics=tuple(self.topics),
             sources=tuple(self.sources),
             confidence_mean=self.confidence_sum / n_ok if n_ok else None,
             track_lifetimes=dict(sorted(self.lifetimes.items())),
             longest_track=self.longest,
+            algorithms=tuple(self.algorithms),
+            lane_source=self.lane_source,
         )
 
 
@@ -250,7 +289,7 @@ class _Summing:
 #: costs memory to decode and says nothing the summary shows).
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "source", "topic", "frame_index", "status", "error", "has_map", "over_lane_limit", "confidence_mean",
-    "enet_regions", "lanenet_lanes", "warm_up", "lane_track_ids", *(f"t_{stage}_ms" for stage in STAGES),
+    "algorithm_regions", "warm_up", "lane_track_ids", *(f"t_{stage}_ms" for stage in STAGES),
 )  # fmt: skip
 
 
@@ -272,17 +311,50 @@ class SampleChoice:
 
     row: int
     frame: FrameInfo
-    reason: str  # "over lane limit", "no map" or "typical"
+    reason: str  # "over lane limit", "no map", "typical" or "disagreement"
     caption: str
 
 
+#: Each algorithm's count column of its lines that predates the registry.
+_LINES_COLUMNS = {name: column for column, (name, what) in LEGACY_COLUMNS.items() if what == "lines"}
+
+
+def _counts(row: dict[str, Any]) -> dict[str, int]:
+    """A row's regions per algorithm: its ``algorithm_regions``, or for a table without that column
+    (from before the registry) its count columns."""
+    if "algorithm_regions" in row:
+        return dict(row["algorithm_regions"] or ())
+    return {name: row[column] for column, (name, what) in LEGACY_COLUMNS.items()
+            if what == "regions" and row.get(column) is not None}  # fmt: skip
+
+
 def _caption(row: dict[str, Any]) -> str:
+    """Each algorithm's regions (and the lane source's lines), and the map's mean."""
     mean = row["confidence_mean"]
     conf = f"mean C {mean:.2f}" if mean is not None and row["has_map"] else "no map"
-    return (
-        f"ENet {row['enet_regions']} region(s), LaneNet {row['lanenet_lines']} line(s) / "
-        f"{row['lanenet_lanes']} lane(s), {conf}"
-    )
+    counts = _counts(row)
+    source = safe_lane_source(tuple(counts))
+    parts = []
+    for name, count in counts.items():
+        shown = safe_info(name)
+        lines = ""
+        if name == source:
+            column = _LINES_COLUMNS.get(name)
+            lines = f"{row[column] if column else len(row.get('line_fit') or [])} line(s) / "
+        parts.append(f"{shown.label} {lines}{count} {shown.region_word}(s)")
+    return ", ".join([*parts, conf])
+
+
+def lane_counts(batch: pa.RecordBatch | pa.Table) -> np.ndarray:
+    """Per row, the lanes of its lane source (the first of its algorithms whose regions are lanes),
+    NaN where there is none: what the lane histogram counts and the worst frames are ranked by."""
+    out = np.full(batch.num_rows, np.nan)
+    for i, row in enumerate(batch.to_pylist()):
+        counts = _counts(row)
+        source = safe_lane_source(tuple(counts))
+        if source is not None:
+            out[i] = counts[source]
+    return out
 
 
 def _spread(count: int, k: int) -> list[int]:
@@ -294,8 +366,8 @@ def _spread(count: int, k: int) -> list[int]:
     return list(dict.fromkeys(np.linspace(0, count - 1, k).round().astype(int).tolist()))
 
 
-_CHOICE_COLUMNS = ("status", "has_map", "over_lane_limit", "lanenet_lanes")
-_CAPTION_COLUMNS = ("lanenet_lanes", "lanenet_lines", "enet_regions", "confidence_mean", "has_map")
+_CHOICE_COLUMNS = ("status", "has_map", "over_lane_limit", "algorithm_regions", *LEGACY_COLUMNS)
+_CAPTION_COLUMNS = ("algorithm_regions", *LEGACY_COLUMNS, "line_fit", "confidence_mean", "has_map")
 
 
 def choose_samples(
@@ -309,7 +381,7 @@ def choose_samples(
     picking, so that the memory used does not grow with the drive."""
     if isinstance(rows, pa.Table):
         table = rows
-        rows = lambda columns: table.select(list(columns)).to_batches()  # noqa: E731
+        rows = lambda columns: table.select([c for c in columns if c in table.column_names]).to_batches()  # noqa: E731
     # pass 1: the processed frames, those without a map, and those over the lane limit (most lanes first)
     n_ok = n_no_map = n_plain = 0
     over: list[tuple[int, int]] = []  # (-lanes, row) of the ``worst`` frames most over the limit
@@ -319,7 +391,7 @@ def choose_samples(
         ok = _col(batch, "status") == "ok"
         has_map = _col(batch, "has_map") > 0
         is_over = (_col(batch, "over_lane_limit") > 0) & ok
-        lanes = np.nan_to_num(_col(batch, "lanenet_lanes"))
+        lanes = np.nan_to_num(lane_counts(batch))
         n_ok += int(ok.sum())
         n_no_map += int((ok & ~has_map & ~is_over).sum())
         n_plain += int((ok & has_map & ~is_over).sum())  # the only frames "typical" may label
@@ -360,3 +432,36 @@ def choose_samples(
         SampleChoice(row=i, frame=info_from_row(picked[i]), reason=chosen[i], caption=_caption(picked[i]))
         for i in worst_first
     ]
+
+
+_DISAGREEMENT_COLUMNS = ("status", "agreement_min", "agreement_iou", *IDENTITY_COLUMNS)
+
+
+def choose_disagreements(
+    rows: pa.Table | Callable[[Sequence[str]], Iterable[pa.RecordBatch]], count: int
+) -> list[SampleChoice]:
+    """The ``count`` processed frames whose algorithms agree least (lowest ``agreement_min``, ties by
+    drive order), lowest first, in one pass and the memory of ``count`` rows; none without agreement
+    figures (a run of one algorithm)."""
+    if isinstance(rows, pa.Table):
+        table = rows
+        rows = lambda columns: table.select(list(columns)).to_batches()  # noqa: E731
+    kept: list[tuple[float, int, int, dict[str, Any]]] = []  # max-heap of (-agreement, -row, ...)
+    start = 0
+    for batch in rows(_DISAGREEMENT_COLUMNS):
+        agreement = _col(batch, "agreement_min")
+        ok = (_col(batch, "status") == "ok") & np.isfinite(agreement)
+        for i in np.flatnonzero(ok):
+            entry = (-float(agreement[i]), -(start + int(i)))
+            if len(kept) < count:
+                heapq.heappush(kept, (*entry, start + int(i), batch.slice(int(i), 1).to_pylist()[0]))
+            elif entry > kept[0][:2]:
+                heapq.heapreplace(kept, (*entry, start + int(i), batch.slice(int(i), 1).to_pylist()[0]))
+        start += batch.num_rows
+    out = []
+    for _, _, row_number, row in sorted(kept, key=lambda k: (-k[0], -k[1])):
+        pairs = ", ".join(f"{pair} {iou:.2f}" for pair, iou in (row["agreement_iou"] or ()))
+        caption = f"lowest IoU {row['agreement_min']:.2f} ({pairs})"
+        frame = info_from_row(row)
+        out.append(SampleChoice(row=row_number, frame=frame, reason="disagreement", caption=caption))
+    return out

@@ -165,9 +165,8 @@ def derived_record(
             "fusion": 1.5,
         },
         image=image,
-        road_outlines=tuple(road_outlines),
-        lane_lines=tuple(_to_input(line, w, h) for line in lines),
-        lane_polygons=tuple(polygons),
+        outlines={"enet": tuple(road_outlines), "lanenet": tuple(polygons)},
+        lines={"lanenet": tuple(_to_input(line, w, h) for line in lines)},
     )
 
 

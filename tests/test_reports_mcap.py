@@ -121,10 +121,12 @@ def test_images_confidence_and_annotations_match_the_records(mcap_file, drive):
         ann = ImageAnnotations.FromString(found[(rec.topic + "/annotations", rec.index)])
         loops = [p for p in ann.points if p.type == PointsAnnotation.LINE_LOOP]
         strips = [p for p in ann.points if p.type == PointsAnnotation.LINE_STRIP]
-        assert len(loops) == len(rec.road_outlines) + len(rec.lane_polygons)
-        assert len(strips) == len(rec.lane_lines) == rec.lanenet_lines
-        expected = [*rec.road_outlines, *rec.lane_polygons]
-        for got, want in zip([*loops, *strips], [*expected, *rec.lane_lines], strict=True):
+        road_outlines, lane_polygons = rec.outlines["enet"], rec.outlines["lanenet"]
+        lane_lines = rec.lines["lanenet"]
+        assert len(loops) == len(road_outlines) + len(lane_polygons)
+        assert len(strips) == len(lane_lines) == rec.lanenet_lines
+        expected = [*road_outlines, *lane_polygons]
+        for got, want in zip([*loops, *strips], [*expected, *lane_lines], strict=True):
             pts = np.array([[p.x, p.y] for p in got.points])
             assert np.array_equal(pts, want)
             assert got.timestamp.ToNanoseconds() == rec.stamp_ns
@@ -272,8 +274,8 @@ def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
         assert msg["logTime"] == str(rec.stamp_ns)
         loops = [p["n"] for p in msg["points"] if p["type"] == "LINE_LOOP"]
         strips = [p["n"] for p in msg["points"] if p["type"] == "LINE_STRIP"]
-        assert loops == [len(p) for p in (*rec.road_outlines, *rec.lane_polygons)]
-        assert strips == [len(p) for p in rec.lane_lines]
+        assert loops == [len(p) for p in (*rec.outlines["enet"], *rec.outlines["lanenet"])]
+        assert strips == [len(p) for p in rec.lines["lanenet"]]
     images = out["channels"][TOPIC + "/image"]["messages"]
     assert all(m["format"] == "jpeg" and m["bytes"] > 10_000 for m in images)
     stats = out["channels"][TOPIC + "/stats"]["messages"]
@@ -283,7 +285,7 @@ def test_foxglove_typescript_reader_reads_the_file(mcap_file, drive):
 def test_the_confidence_map_has_its_annotations_in_its_own_pixels(mcap_file, drive):
     _, messages = _read_all(mcap_file)
     found = {(c.topic, m.sequence): m.data for _, c, m in messages}
-    rec = next(r for r in drive if r.confidence is not None and r.road_outlines)
+    rec = next(r for r in drive if r.confidence is not None and r.outlines["enet"])
     on_image = ImageAnnotations.FromString(found[(rec.topic + "/annotations", rec.index)])
     on_map = ImageAnnotations.FromString(found[(rec.topic + "/confidence/annotations", rec.index)])
     height, width = rec.confidence.shape

@@ -48,11 +48,11 @@ def test_from_frame_copies_identity_and_failed_drops_results():
         region_solidity=[1.0],
         region_weight=[0.5],
         timings_ms={"decode": 1.0, "enet": 20.0},
-        road_outlines=[[[0, 0], [10, 0], [10, 10]]],
+        outlines={"enet": [[[0, 0], [10, 0], [10, 10]]]},
     )
     assert (rec.index, rec.stamp_ns, rec.log_time_ns, rec.encoding) == (7, 100, 101, "rgb8")
     assert rec.image is img and rec.region_source == ("enet",)
-    assert rec.road_outlines[0].shape == (3, 2) and rec.road_outlines[0].dtype == np.float64
+    assert rec.outlines["enet"][0].shape == (3, 2) and rec.outlines["enet"][0].dtype == np.float64
     failed = rec.failed("lanenet_error", "LaneNet produced NaN logits")
     assert failed.status == "lanenet_error" and not failed.ok
     assert failed.enet_road is None and failed.confidence is None and failed.region_source == ()
@@ -103,8 +103,8 @@ def test_from_a_failed_ingest_frame():
             "'enet' or 'lanenet'",
         ),
         ({"timings_ms": {"network": 3.0}}, "unknown timing stage 'network'"),
-        ({"lane_lines": [np.zeros((3, 3))]}, r"\(K, 2\) points"),
-        ({"lane_polygons": [np.array([[0, 0], [np.inf, 1]])]}, "non-finite"),
+        ({"lines": {"lanenet": [np.zeros((3, 3))]}}, r"\(K, 2\) points"),
+        ({"outlines": {"lanenet": [np.array([[0, 0], [np.inf, 1]])]}}, "non-finite"),
         ({"status": "decode_error", "enet_road": np.zeros((2, 2), bool)}, "must not carry masks"),
         ({"status": ""}, "status must be"),
     ],
