@@ -1,8 +1,8 @@
 """Throughput of the CPU stages after the networks (post-processing, fusion, PNG/JPEG encoding): in this
-process, and in 1 and 2 worker processes (``job.finishing``), side by side in one run.
+process, and in 1 and 2 worker processes (``job.cpu_stages``), side by side in one run.
 
 The records come from the real networks (OpenVINO) on the real TuSimple clip at full size, three times
-over (60 frames); each is finished as the job finishes it (``job.frames.finish_frame``) and the
+over (60 frames); each is finished as the job finishes it (``job.frames.fuse_and_encode``) and the
 frames/s are timed, with the per-frame lane clustering (done beside the networks) measured apart.
 On a GPU host the networks leave ~3 ms of wall time per frame at 300 frames/s, so what matters is
 frames/s per core and how it scales with workers. Usage: python benchmarks/bench_cpu_stages.py
@@ -21,13 +21,13 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fusion import paper_algorithms  # noqa: E402
 from fusion.config import FusionConfig  # noqa: E402
+from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms  # noqa: E402
 from inference import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from ingest import Frame  # noqa: E402
-from job.finishing import Finishing  # noqa: E402
-from job.frames import finish_frame, records_of_results  # noqa: E402
+from job.cpu_stages import CpuStages  # noqa: E402
+from job.frames import fuse_and_encode, records_of_results  # noqa: E402
 from reports.config import ReportsConfig  # noqa: E402
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
@@ -50,26 +50,26 @@ def main() -> None:
     results = runner.run_frames(frames)
     cluster_ms = sorted(r.outputs.timings.clustering_ms for r in results if r.outputs)[len(results) // 2]
     records = records_of_results(results, 0.0) * 3
-    algorithms, fusion, reports = paper_algorithms(), FusionConfig(), ReportsConfig()
+    algorithms, fusion, reports = build_algorithms(DEFAULT_ALGORITHMS), FusionConfig(), ReportsConfig()
     cv2.setNumThreads(1)
     rows = {}
     t0 = time.perf_counter()
     for record in records:
-        finish_frame(record, algorithms, fusion, reports)
+        fuse_and_encode(record, algorithms, fusion, reports)
     rows["in process (1 core)"] = len(records) / (time.perf_counter() - t0)
     for workers in (1, 2):
-        finishing = Finishing(algorithms, fusion, reports, workers)
+        stages = CpuStages(algorithms, fusion, reports, workers)
         for record in records[:workers * 2]:  # start the workers (imports) before timing
-            finishing.submit(record)
-        list(finishing.ready(wait=True))
+            stages.submit(record)
+        list(stages.ready(wait=True))
         t0 = time.perf_counter()
         done = 0
         for record in records:
-            finishing.submit(record)
-            done += sum(1 for _ in finishing.ready())
-        done += sum(1 for _ in finishing.ready(wait=True))
+            stages.submit(record)
+            done += sum(1 for _ in stages.ready())
+        done += sum(1 for _ in stages.ready(wait=True))
         rows[f"{workers} worker process(es)"] = done / (time.perf_counter() - t0)
-        finishing.close()
+        stages.close()
     out = {name: round(fps, 1) for name, fps in rows.items()}
     out["scaling 1 -> 2 workers"] = round(rows["2 worker process(es)"] / rows["1 worker process(es)"], 2)
     out["lane clustering ms per frame (beside the networks)"] = round(cluster_ms, 2)

@@ -117,6 +117,11 @@ class LanenetLanes:
         )
 
 
-def paper_algorithms(config: PostprocConfig = DEFAULT_POSTPROC) -> list[RoadAlgorithm]:
-    """The paper's two: ENet's road and LaneNet's lanes."""
+#: The paper's post-processing: its lane method, the rest at the defaults (which are the paper's).
+PAPER_POSTPROC = PostprocConfig(lane_method="paper")
+
+
+def paper_algorithms(config: PostprocConfig = PAPER_POSTPROC) -> list[RoadAlgorithm]:
+    """The paper's two, ENet's road and LaneNet's lanes, by the paper's lane method unless ``config``
+    says another (a job's default list is ``fusion.registry.DEFAULT_ALGORITHMS`` with its settings)."""
     return [EnetRoad(config), LanenetLanes(config)]

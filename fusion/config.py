@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from fusion.errors import FusionConfigError
 from fusion.registry import DEFAULT_ALGORITHMS, check_algorithms
 from fusion.rules import BUILT_IN_RULES, get_rule, rule_names
+from ingest.settings import named, setting
+
+#: Where the fusion settings act: wherever frames are fused, from the networks or re-run.
+_FUSES = ("run", "fleet", "rerun")
 
 #: The built-in rules (``fusion.rules``; plug-ins add theirs).
 RULES = tuple(BUILT_IN_RULES)
@@ -34,8 +38,23 @@ class FusionConfig:
       the temporal map.
     """
 
-    algorithms: tuple[str, ...] = DEFAULT_ALGORITHMS
-    rule: str = "solidity"
+    algorithms: tuple[str, ...] = setting(
+        DEFAULT_ALGORITHMS,
+        flag="--algorithms",
+        metavar="NAME[,NAME...]",
+        commands=_FUSES,
+        help="the road algorithms taking part, in order, N their number: enet, lanenet (the paper's two), "
+        "classical (a classical ego-lane detector, no network) or an installed plug-in's (entry-point "
+        "group roadconf.algorithms)",
+    )
+    rule: str = setting(
+        "solidity",
+        flag="--fusion-rule",
+        metavar="RULE",
+        commands=_FUSES,
+        help="weight of a region: solidity (its solidity / N, the paper's), uniform (1 / N, the older "
+        "method) or an installed plug-in's (entry-point group roadconf.fusion_rules)",
+    )
     output_size: tuple[int, int] = (512, 256)
     count_empty: bool = True
     temporal_alpha: float = 0.5
@@ -43,26 +62,24 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "algorithms", tuple(self.algorithms))
-        check_algorithms(self.algorithms)
+        check_algorithms(self.algorithms)  # its sentences name algorithms, not the setting
         if self.rule not in BUILT_IN_RULES:
             try:
                 get_rule(self.rule)
             except FusionConfigError as exc:
                 if "does not load" in str(exc) or "gives no rule" in str(exc):
                     raise
-                raise FusionConfigError(
-                    f"rule must be one of {', '.join(rule_names())}, got {self.rule!r}."
-                ) from None
+                message = f"rule must be one of {', '.join(rule_names())}, got {self.rule!r}."
+                raise named(FusionConfigError(message), "rule") from None
         if len(self.output_size) != 2 or min(self.output_size) <= 0:
-            raise FusionConfigError(
-                f"output_size must be a positive (width, height), got {self.output_size}."
-            )
+            message = f"output_size must be a positive (width, height), got {self.output_size}."
+            raise named(FusionConfigError(message), "output_size")
         if not 0.0 < self.temporal_alpha <= 1.0:
-            raise FusionConfigError(f"temporal_alpha must be in (0, 1], got {self.temporal_alpha}.")
+            message = f"temporal_alpha must be in (0, 1], got {self.temporal_alpha}."
+            raise named(FusionConfigError(message), "temporal_alpha")
         if not self.temporal_reset_periods >= 1.0:  # also NaN
-            raise FusionConfigError(
-                f"temporal_reset_periods must be at least 1, got {self.temporal_reset_periods}."
-            )
+            message = f"temporal_reset_periods must be at least 1, got {self.temporal_reset_periods}."
+            raise named(FusionConfigError(message), "temporal_reset_periods")
 
 
 DEFAULT_FUSION = FusionConfig()

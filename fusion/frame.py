@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 
 from fusion.agreement import disagreement_map, pairwise_iou
-from fusion.algorithms import Detection, RoadAlgorithm, paper_algorithms
+from fusion.algorithms import Detection, RoadAlgorithm
 from fusion.confidence import confidence_layers, count_representations, scale_points
 from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.errors import FusionInputError
-from fusion.registry import describe
+from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms, describe
 from fusion.stats import FrameStats
 from postproc.errors import PostprocError
 from postproc.lane_fit import LineFit
@@ -112,7 +112,8 @@ def fuse_frame(
     algorithms: Sequence[RoadAlgorithm] | None = None,
     config: FusionConfig = DEFAULT_FUSION,
 ) -> FusedFrame:
-    """Run ``algorithms`` (default: the paper's two) on one frame's ``inputs`` and fuse their regions.
+    """Run ``algorithms`` (default: a job's default list, ``fusion.registry.DEFAULT_ALGORITHMS``, with the
+    default settings) on one frame's ``inputs`` and fuse their regions.
 
     ``inputs`` maps names to what the algorithms need: ``"enet_road"`` (ENet's road mask, bool or 0/1
     integers, any size; use ``postproc.road_mask`` on train ids), ``"lanenet_instances"`` (uint8, 0 =
@@ -120,7 +121,7 @@ def fuse_frame(
     the algorithm) for unusable input, an algorithm that fails or returns something malformed, or
     clashing algorithm names.
     """
-    algorithms = paper_algorithms() if algorithms is None else algorithms
+    algorithms = build_algorithms(DEFAULT_ALGORITHMS) if algorithms is None else algorithms
     start = time.perf_counter()
     detections: dict[str, Detection] = {}
     for algorithm in algorithms:

@@ -2,7 +2,7 @@
 
 - ``inference.config.InferenceConfig``: how the networks run (device, runtime, precision, threads...).
 - ``inference.runner.NetworkRunner``: both networks on a job's frames (``submit`` / ``run_frames``).
-- ``inference.network.open_network``: one network on its runtime (OpenVINO or torch), the one way a
+- ``inference.runtimes.open_network``: one network on its runtime (OpenVINO or torch), the one way a
   model runs; ``inference.model_cache`` keeps the OpenVINO models built from checkpoints.
 - ``inference.checkpoints.load_model``: read a checkpoint (untrusted: ``weights_only``), with
   ``inference.meta`` (what it holds) and ``inference.models`` (the torch modules).

@@ -11,7 +11,6 @@ pre-processing, in plain types only.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import os
 import pickle
@@ -24,6 +23,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.formats import EXTERNAL_FORMATS, ExternalFormat, identity_rename, match_state_dict
 from inference.meta import ARCHS, ModelInfo, ModelMeta, file_format
@@ -191,7 +191,7 @@ def load_model(path: str | os.PathLike[str], *, arch: str | None = None) -> Load
     rename = identity_rename if fmt is None else fmt.rename_for(model)
     label = f"{label} ({meta.source_format})"
     model.load_state_dict(match_state_dict(state, model, rename, label))
-    info = ModelInfo(meta, p, hashlib.sha256(data).hexdigest(), len(data), file_format(data[:16], p.suffix))
+    info = ModelInfo(meta, p, sha256_of(p, data), len(data), file_format(data[:16], p.suffix))
     return LoadedModel(model.eval(), info, zero_subnormals(model))
 
 

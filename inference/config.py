@@ -1,18 +1,26 @@
-"""Settings of the inference stage, in one frozen dataclass with documented defaults."""
+"""Settings of the inference stage, in one frozen dataclass with documented defaults, each declared once
+(``ingest.settings``)."""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 from inference.errors import ConfigError
+from ingest.settings import from_env, named, setting
 
-DEVICES = ("cpu", "cuda", "auto")
-RUNTIMES = ("auto", "openvino", "torch")
-PRECISIONS = ("fp32", "bf16", "fp16")
-CLUSTERING = ("fast", "sklearn")
-EMBEDDING_DTYPES = ("float16", "float32")
+Device = Literal["auto", "cpu", "cuda"]
+Runtime = Literal["auto", "openvino", "torch"]
+Precision = Literal["fp32", "bf16", "fp16"]
+Clustering = Literal["fast", "sklearn"]
+EmbeddingDtype = Literal["float16", "float32"]
+DEVICES: tuple[str, ...] = get_args(Device)
+RUNTIMES: tuple[str, ...] = get_args(Runtime)
+PRECISIONS: tuple[str, ...] = get_args(Precision)
+CLUSTERING: tuple[str, ...] = get_args(Clustering)
+EMBEDDING_DTYPES: tuple[str, ...] = get_args(EmbeddingDtype)
 
 
 def shared_models_dir() -> Path:
@@ -30,7 +38,8 @@ DEMO_WEIGHTS_DIR = Path(__file__).resolve().parent / "demo_weights"
 """The project's own small demo checkpoints, trained on the synthetic generator (see its README)."""
 DEMO_ENET = DEMO_WEIGHTS_DIR / "enet_demo.pth"
 DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
-#: Environment variables that name the checkpoints once, for every job that gives none on its command line.
+#: Environment variables that name the checkpoints once, for every job that names none (the command
+#: line's and the Python API's alike: the dataclass reads them).
 WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROADCONF_LANENET_WEIGHTS"}
 
 
@@ -39,7 +48,8 @@ class InferenceConfig:
     """How to run the two networks on frame batches.
 
     - ``enet_weights`` / ``lanenet_weights``: checkpoint files, in any format ``load_model`` reads
-      (default: the demo checkpoints of ``inference/demo_weights``; pass the public ones for real drives).
+      (default: ``$ROADCONF_ENET_WEIGHTS`` / ``$ROADCONF_LANENET_WEIGHTS``, else the demo checkpoints
+      of ``inference/demo_weights``; pass the public ones for real drives).
     - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available, else CPU).
     - ``runtime``: what runs the networks: ``"openvino"`` (the CPU runtime: 2-3x torch's speed
       here, its model built once per checkpoint and cached on disk), ``"torch"`` (the reference, eager
@@ -62,42 +72,90 @@ class InferenceConfig:
     - ``seed``: seed of the sampling under the cap.
     """
 
-    enet_weights: Path | str = DEMO_ENET
-    lanenet_weights: Path | str = DEMO_LANENET
-    device: str = "auto"
-    runtime: str = "auto"
-    precision: str = "fp32"
-    threads: int | None = None
-    compile: bool = False
-    batch_size: int | None = None
-    clustering: str = "fast"
+    enet_weights: Path = setting(
+        default_factory=from_env(WEIGHTS_ENV["enet_weights"], DEMO_ENET),
+        flag="--enet-weights",
+        metavar="PTH",
+        env=WEIGHTS_ENV["enet_weights"],
+        default_text="the demo checkpoint trained on synthetic drives",
+        output=False,  # its sha256 is in the fingerprint: a checkpoint moved is the same one
+        help="ENet checkpoint: torch_semantic_segmentation's Cityscapes layout or ours; for real drives the "
+        "public one, e.g. ../shared/models/enet_cityscapes.pth",
+    )
+    lanenet_weights: Path = setting(
+        default_factory=from_env(WEIGHTS_ENV["lanenet_weights"], DEMO_LANENET),
+        flag="--lanenet-weights",
+        metavar="PTH",
+        env=WEIGHTS_ENV["lanenet_weights"],
+        default_text="the demo checkpoint",
+        output=False,
+        help="LaneNet checkpoint: LaneNet-PyTorch's layout or ours, e.g. "
+        "../shared/models/lanenet_tusimple.pth",
+    )
+    # device and runtime as asked ("auto") change no output by themselves: the fingerprint's device
+    # part holds what they resolved to
+    device: Device = setting(
+        "auto",
+        flag="--device",
+        output=False,
+        help="where the networks run: auto (CUDA when there is one, else the CPU), cpu or cuda",
+    )
+    runtime: Runtime = setting(
+        "auto",
+        flag="--runtime",
+        output=False,
+        help="what runs the networks: openvino (the CPU runtime, its model built once per checkpoint and "
+        "cached), torch (the reference; the CUDA runtime) or auto",
+    )
+    precision: Precision = setting(
+        "fp32",
+        flag="--precision",
+        help="fp32: exact, the stored masks are the original implementations'; bf16: fast, on the CPU's AMX "
+        "units, masks >= 99.5 % the same; fp16: CUDA only",
+    )
+    threads: int | None = setting(
+        None,
+        flag="--threads",
+        metavar="N",
+        output=False,
+        help="CPU threads for the networks (default: every core)",
+    )
+    compile: bool = setting(
+        False,
+        flag="--compile",
+        help="torch.compile both networks (torch runtime): a slower start, faster frames on long drives",
+    )
+    batch_size: int | None = setting(
+        None,
+        flag="--batch-size",
+        metavar="N",
+        help="frames per submission to the networks (default: OpenVINO's streams on the CPU, 8 on CUDA)",
+    )
+    clustering: Clustering = setting(
+        "fast", flag="--clustering", help="lane mean shift: our vectorised one or scikit-learn's reference"
+    )
     bandwidth: float = 1.5
     max_cluster_points: int | None = 20000
-    embedding_dtype: str = "float16"
+    embedding_dtype: EmbeddingDtype = "float16"
     seed: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "enet_weights", Path(self.enet_weights))
         object.__setattr__(self, "lanenet_weights", Path(self.lanenet_weights))
-        if self.device not in DEVICES:
-            raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}.")
-        if self.runtime not in RUNTIMES:
-            raise ConfigError(f"runtime must be one of {', '.join(RUNTIMES)}, got {self.runtime!r}.")
-        if self.precision not in PRECISIONS:
-            raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}.")
+        for name, allowed in (("device", DEVICES), ("runtime", RUNTIMES), ("precision", PRECISIONS),
+                              ("clustering", CLUSTERING), ("embedding_dtype", EMBEDDING_DTYPES)):  # fmt: skip
+            value = getattr(self, name)
+            if value not in allowed:
+                raise named(ConfigError(f"{name} must be one of {', '.join(allowed)}, got {value!r}."), name)
         if self.compile and self.runtime == "openvino":
-            raise ConfigError("compile is torch.compile, for the torch runtime; openvino compiles anyway.")
+            message = "compile is torch.compile, for the torch runtime; openvino compiles anyway."
+            raise named(ConfigError(message), "compile")
         if self.threads is not None and self.threads < 1:
-            raise ConfigError(f"threads must be at least 1 (or None for all cores), got {self.threads}.")
+            raise named(ConfigError(f"threads must be at least 1, got {self.threads}."), "threads")
         if self.batch_size is not None and self.batch_size < 1:
-            raise ConfigError(f"batch_size must be at least 1, got {self.batch_size}.")
-        if self.clustering not in CLUSTERING:
-            raise ConfigError(f"clustering must be one of {', '.join(CLUSTERING)}, got {self.clustering!r}.")
+            raise named(ConfigError(f"batch_size must be at least 1, got {self.batch_size}."), "batch_size")
         if not self.bandwidth > 0:
-            raise ConfigError(f"bandwidth must be positive, got {self.bandwidth}.")
+            raise named(ConfigError(f"bandwidth must be positive, got {self.bandwidth}."), "bandwidth")
         if self.max_cluster_points is not None and self.max_cluster_points < 1:
-            raise ConfigError(
-                f"max_cluster_points must be at least 1 (or None), got {self.max_cluster_points}."
-            )
-        if self.embedding_dtype not in EMBEDDING_DTYPES:
-            raise ConfigError(f"embedding_dtype must be one of {', '.join(EMBEDDING_DTYPES)}.")
+            message = f"max_cluster_points must be at least 1 (or None), got {self.max_cluster_points}."
+            raise named(ConfigError(message), "max_cluster_points")

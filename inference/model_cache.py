@@ -34,6 +34,7 @@ from typing import Any
 
 import openvino as ov
 
+from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
 from ingest.cache import cache_dir
@@ -93,16 +94,12 @@ def _read_checkpoint_identity(path: Path) -> tuple[str, int, str]:
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist." if not path.exists() else
                               f"checkpoint {path} is not a file.")  # fmt: skip
-    digest, size, head = hashlib.sha256(), 0, b""
     try:
         with open(path, "rb") as f:
-            while chunk := f.read(1 << 20):
-                head = head or chunk[:16]
-                digest.update(chunk)
-                size += len(chunk)
+            head = f.read(16)
+        return sha256_of(path), path.stat().st_size, file_format(head, path.suffix)
     except OSError as exc:
         raise CheckpointError(f"checkpoint {path} cannot be read: {exc.strerror or exc}.") from None
-    return digest.hexdigest(), size, file_format(head, path.suffix)
 
 
 def model_key(sha256: str, arch: str) -> str:

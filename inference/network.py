@@ -1,8 +1,9 @@
 """One network on batches of frames, whatever runs it: the one way a model runs here (the batch job,
 the evaluation and the benchmarks).
 
-``open_network(path, arch, placement)`` gives a ``Network`` of the placement's runtime (OpenVINO or
-torch, ``inference.openvino_runtime`` / ``inference.torch_runtime``). Per batch it resizes each BGR
+``Network`` is what every runtime gives (``inference.runtimes.open_network`` picks the placement's:
+OpenVINO or torch, ``inference.openvino_runtime`` / ``inference.torch_runtime``, which build on this
+module and are not imported by it). Per batch it resizes each BGR
 frame to the network's input (``cv2.resize``, never cropping), hands the uint8 pixels to the runtime
 (``submit``: the forward pass starts, and may run while the caller does other work) and gives the
 argmax maps, and LaneNet's embedding, as numpy arrays with the time spent per frame (``result``).
@@ -14,7 +15,6 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -89,31 +89,3 @@ class Network(ABC):
     @abstractmethod
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
         """Start the forward pass of (N, H, W, 3) uint8 BGR pixels at the network's input size."""
-
-
-def describe_network(path: Path | str, arch: str, placement: Placement) -> ModelInfo:
-    """What ``open_network`` would open, without opening it (a fleet's client): for OpenVINO from the
-    model cache (building the entry if it is not there yet), for torch from the checkpoint itself."""
-    if placement.runtime == "openvino":
-        from inference.model_cache import openvino_model
-
-        return openvino_model(Path(path), arch).info
-    from inference.checkpoints import load_model
-
-    return load_model(path, arch=arch).info
-
-
-def open_network(path: Path | str, arch: str, placement: Placement, compile: bool = False) -> Network:
-    """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime; a compiled torch
-    network is compiled now (warmed up), so that a failing compiler is one sentence up front."""
-    if placement.runtime == "openvino":
-        from inference.openvino_runtime import OpenVINONetwork
-
-        network: Network = OpenVINONetwork(Path(path), arch, placement)
-    else:
-        from inference.torch_runtime import TorchNetwork
-
-        network = TorchNetwork(Path(path), arch, placement, compile)
-        if compile:
-            network.warm_up()
-    return network

@@ -20,8 +20,9 @@ from inference.errors import ConfigError, ImageError
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
 from inference.meta import ModelInfo
-from inference.network import Network, Pending, open_network
+from inference.network import Network, Pending
 from inference.preprocess import check_image
+from inference.runtimes import open_network
 from ingest import status
 from ingest.frame import Frame
 

@@ -11,37 +11,45 @@
 Whole-input problems raise ``IngestError`` (print ``str(err)``, exit non-zero); a message that cannot
 be decoded is a ``Frame`` with a status from ``ingest.status``, never dropped. A unit of work
 (``Drive.units``) read through ``Drive.batches(unit)`` yields every selected message exactly once.
+
+The names below are imported when first used, so that a light module of the package (``ingest.settings``,
+``ingest.command``, ``ingest.status``), which every stage's config and command imports, costs nothing.
 """
 
-from ingest import status
-from ingest.accounting import AccountingError
-from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig
-from ingest.decode import decode_compressed, decode_image, decode_image_file, decode_raw
-from ingest.drive import Drive, drive_name, open_drive
-from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
-from ingest.errors import FrameError, IngestConfigError, IngestError
-from ingest.frame import FRAME_INFO_FIELDS, Frame, FrameInfo, WorkUnit
+from __future__ import annotations
 
-__all__ = [
-    "COMPRESSED_FORMATS",
-    "FOLDER_TOPIC",
-    "FRAME_INFO_FIELDS",
-    "RAW_ENCODINGS",
-    "VIDEO_TOPIC",
-    "AccountingError",
-    "Drive",
-    "Frame",
-    "FrameError",
-    "FrameInfo",
-    "IngestConfig",
-    "IngestConfigError",
-    "IngestError",
-    "WorkUnit",
-    "decode_compressed",
-    "decode_image",
-    "decode_image_file",
-    "decode_raw",
-    "drive_name",
-    "open_drive",
-    "status",
-]
+import importlib
+from typing import Any
+
+_WHERE = {
+    "status": "ingest.status",
+    "AccountingError": "ingest.accounting",
+    "FOLDER_TOPIC": "ingest.config",
+    "VIDEO_TOPIC": "ingest.config",
+    "IngestConfig": "ingest.config",
+    "decode_compressed": "ingest.decode",
+    "decode_image": "ingest.decode",
+    "decode_image_file": "ingest.decode",
+    "decode_raw": "ingest.decode",
+    "Drive": "ingest.drive",
+    "drive_name": "ingest.drive",
+    "open_drive": "ingest.drive",
+    "COMPRESSED_FORMATS": "ingest.encodings",
+    "RAW_ENCODINGS": "ingest.encodings",
+    "FrameError": "ingest.errors",
+    "IngestConfigError": "ingest.errors",
+    "IngestError": "ingest.errors",
+    "FRAME_INFO_FIELDS": "ingest.frame",
+    "Frame": "ingest.frame",
+    "FrameInfo": "ingest.frame",
+    "WorkUnit": "ingest.frame",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'ingest' has no attribute {name!r}")
+    module = importlib.import_module(_WHERE[name])
+    return module if name == "status" else getattr(module, name)

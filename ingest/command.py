@@ -1,20 +1,20 @@
-"""What every command of the project shares: its exit statuses, its error prefix, an argument parser that
-names a mistyped flag with the closest real one, and messages that name the flag the user typed.
+"""What every command of the project shares: its exit statuses (the one table), its error prefix, and an
+argument parser that names a mistyped flag with the closest real one. (Messages name the flags typed
+through the settings' declarations, ``ingest.settings``.)
 
-The ``roadconf`` tool's subcommands all follow ``ROADCONF`` statuses; the older module entry points
-(``python -m ingest``, ``python -m inference.evaluation`` …) keep the statuses they always had, given
-as their ``CommandStyle``.
+The ``roadconf`` tool's subcommands all follow these statuses; the older module entry points
+(``python -m ingest``, ``python -m inference.evaluation`` …) keep the bad-input status they always had
+(``LEGACY_BAD_INPUT``, of the same table), given as their ``CommandStyle``.
 """
 
 from __future__ import annotations
 
 import argparse
 import difflib
-import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NoReturn
+from typing import Any
 
 #: Exit statuses of every ``roadconf`` subcommand (and of ``run_batch.py``).
 EXIT_OK = 0
@@ -24,6 +24,17 @@ EXIT_CANNOT_RUN = 3  # a missing or unreadable input, a bad checkpoint: the mess
 EXIT_STOPPED = 4  # stopped part way (a full disk, an input gone): resumable
 EXIT_SOME_DRIVES_FAILED = 5  # a fleet whose other drives completed
 EXIT_INTERRUPTED = 130
+
+#: The bad-input status of the module entry points that predate ``roadconf`` (``python -m ingest`` …):
+#: kept for their users' scripts; under ``roadconf`` a bad input is ``EXIT_CANNOT_RUN`` whatever the
+#: subcommand.
+LEGACY_BAD_INPUT: dict[str, int] = {
+    "python -m ingest": EXIT_USAGE,
+    "python -m ingest.synthetic": EXIT_USAGE,
+    "python -m inference": EXIT_USAGE,
+    "python -m inference.train": EXIT_USAGE,
+    "python -m inference.evaluation": EXIT_ALL_FAILED,
+}
 
 EXIT_STATUSES = (
     "exit status: 0 done; 1 every frame failed; 2 bad arguments; 3 could not run (a missing or bad "
@@ -49,24 +60,6 @@ def roadconf_style(subcommand: str) -> CommandStyle:
     """The style of ``roadconf SUBCOMMAND``."""
     prog = f"roadconf {subcommand}"
     return CommandStyle(prog, f"{prog}: error: ", EXIT_CANNOT_RUN)
-
-
-#: The command-line flag of each setting an error message may name (the settings' field names).
-FLAG_NAMES: dict[str, str] = {
-    "start_s": "--start", "end_s": "--end", "every": "--every", "topics": "--topic",
-    "start_time_s": "--start-time",
-    "unit_frames": "--unit-frames", "cpu_workers": "--cpu-workers", "threads": "--threads",
-    "batch_size": "--batch-size", "device": "--device", "runtime": "--runtime",
-    "precision": "--precision", "compile": "--compile", "clustering": "--clustering",
-    "max_lanes": "--max-lanes", "lane_method": "--lane-method", "rule": "--fusion-rule",
-    "workers": "--workers", "threads_per_worker": "--threads",
-}  # fmt: skip
-
-
-def with_flags(message: str, names: Mapping[str, str] = FLAG_NAMES) -> str:
-    """``message`` with each setting's field name (``end_s``) written as its flag (``--end``)."""
-    pattern = r"(?<![\w.-])(" + "|".join(map(re.escape, sorted(names, key=len, reverse=True))) + r")(?![\w.])"
-    return re.sub(pattern, lambda m: names[m.group(1)], message)
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -100,6 +93,3 @@ class CommandParser(argparse.ArgumentParser):
 
     def format_help(self) -> str:
         return super().format_help().replace("``", "")
-
-    def error(self, message: str) -> NoReturn:
-        super().error(with_flags(message))

@@ -1,8 +1,9 @@
 """``roadconf``: the project's one command-line tool, with subcommands as ``ros2 bag`` and ``mcap`` have.
 
-Each subcommand is the entry point it always was (``run_batch.py``, ``python -m ingest`` …) given the
-``roadconf`` style: the same error prefix (``roadconf SUBCOMMAND: error:``) and the same exit statuses
-(``ingest.command``), whatever the subcommand.
+``run`` and ``rerun`` are the job's own (``job.run_command``; ``run_batch.py`` is ``run`` under its old
+name); the others are the stages' entry points (``python -m ingest`` …) given the ``roadconf`` style:
+the same error prefix (``roadconf SUBCOMMAND: error:``) and the same exit statuses (``ingest.command``),
+whatever the subcommand.
 """
 
 from __future__ import annotations
@@ -16,18 +17,15 @@ Main = Callable[[Sequence[str], CommandStyle], int]
 
 
 def _run(argv: Sequence[str], style: CommandStyle) -> int:
-    import run_batch
+    from job.run_command import run_main
 
-    return run_batch.main(list(argv), style)
+    return run_main(argv, style)
 
 
 def _rerun(argv: Sequence[str], style: CommandStyle) -> int:
-    import run_batch
+    from job.run_command import rerun_main
 
-    args = list(argv)
-    if args and not args[0].startswith("-"):
-        args = ["--rerun-fusion", *args]
-    return run_batch.main(args, style)
+    return rerun_main(argv, style)
 
 
 def _info(argv: Sequence[str], style: CommandStyle) -> int:

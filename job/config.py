@@ -11,6 +11,7 @@ from fusion.config import FusionConfig
 from inference.config import DEMO_ENET, DEMO_LANENET, InferenceConfig
 from ingest import drive_name
 from ingest.config import IngestConfig
+from ingest.settings import named, setting
 from ingest.synthetic.demo import DEMO_DRIVE_PREFIX
 from postproc.config import PostprocConfig
 from reports.config import ReportsConfig
@@ -38,7 +39,7 @@ class JobConfig:
     name, ``ingest.drive_name``); a fleet names each of its drives.
 
     ``cpu_workers``: worker processes for the CPU stages after the networks (post-processing, fusion,
-    encoding; ``job.finishing``); ``None`` = none with the networks on the CPU (they keep every core
+    encoding; ``job.cpu_stages``); ``None`` = none with the networks on the CPU (they keep every core
     busy), one per core but one (at most 8) with them on CUDA.
     """
 
@@ -49,17 +50,27 @@ class JobConfig:
     postproc: PostprocConfig = field(default_factory=PostprocConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     reports: ReportsConfig = field(default_factory=ReportsConfig)
-    progress: ProgressMode = "auto"
-    log_every_s: float = 30.0
-    unit_frames: int = 64
-    cpu_workers: int | None = None
-    drive: str | None = None
+    progress: ProgressMode = setting("auto", output=False, commands=("run", "fleet", "rerun"))
+    log_every_s: float = setting(30.0, output=False, commands=("run", "fleet", "rerun"))
+    unit_frames: int = setting(64, flag="--unit-frames", metavar="N",
+                               help="frames per unit of work, the most a crash can cost")
+    cpu_workers: int | None = setting(
+        None, flag="--cpu-workers", metavar="N", output=False,
+        help="worker processes for post-processing, fusion and encoding (default: none with the networks "
+        "on the CPU, which keep every core busy; one per core but one, at most 8, with them on CUDA)",
+    )
+    drive: str | None = setting(
+        None, flag="--drive-name", metavar="NAME", commands=("run", "rerun"),
+        help="the drive's name in every row of frames.parquet (default: its first input's name)",
+    )
 
     def __post_init__(self) -> None:
         if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
-            raise JobConfigError(f"unit_frames must be at least 1, got {self.unit_frames}")
+            message = f"unit_frames must be at least 1, got {self.unit_frames}"
+            raise named(JobConfigError(message), "unit_frames")
         if self.cpu_workers is not None and self.cpu_workers < 0:
-            raise JobConfigError(f"cpu_workers must be 0 or more, got {self.cpu_workers}")
+            message = f"cpu_workers must be 0 or more, got {self.cpu_workers}"
+            raise named(JobConfigError(message), "cpu_workers")
 
     @property
     def drive_name(self) -> str:

@@ -25,7 +25,7 @@ import contextlib
 import shutil
 import time
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -34,18 +34,19 @@ from typing import Any
 from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
+from inference.runner import NetworkRunner
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from ingest.info import what_it_holds
 from job import stop
 from job.config import JobConfig
+from job.finish import DriveSide, merge_outputs, run_record
 from job.identity import JobIdentity, identify_job
+from job.lock import FolderLock
 from job.manifest import JobManifest, UnitDone
 from job.memory import give_back, use_system_allocator
-from job.merge import Part, extra_part, merge_annotated, merge_frames
+from job.merge import Part
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
-from job.side_messages import write_side_messages
-from job.temporal_pass import TemporalPass
 from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, open_algorithms, open_runner
 from job.workdir import (
@@ -55,17 +56,14 @@ from job.workdir import (
     open_job,
     part_paths,
     remove_parts,
-    side_part_path,
     starts_fresh,
-    temporal_part_path,
     unlock_out_dir,
 )
-from reports.durable import is_disk_full, write_bytes_durably
+from reports.durable import is_disk_full
 from reports.errors import ReportsError
-from reports.foxglove_layout import layout_json
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.report import build_report, prepare_plotting
-from reports.run_json import build_run_info, describe_outputs, read_run_json, write_run_json
+from reports.run_json import read_run_json, write_run_json
 
 
 @dataclass
@@ -83,12 +81,23 @@ class DriveJob:
     #: When the job's clock started (epoch s): the process's start for the command line.
     started_at: float
     processor: UnitProcessor | None = None
+    #: The output directory's lock (``job.lock``), held until ``close``.
+    lock: FolderLock | None = None
     #: The side topics' messages read and left out (``ingest.side_topics``), counted by the merge.
     side_topics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def out_dir(self) -> Path:
         return Path(self.config.out_dir)
+
+    def close(self) -> None:
+        """Release what the job holds: its networks and CPU stages, its drive, its directory's lock."""
+        if self.processor is not None:
+            self.processor.close()
+        self.drive.close()
+        if self.lock is not None:
+            unlock_out_dir(self.lock)
+            self.lock = None
 
     def _kept(self) -> str:
         return f"{self.manifest.landed} of {self.manifest.units_total} units of work are saved"
@@ -180,59 +189,32 @@ class DriveJob:
     # -- helpers of the steps -----------------------------------------------------------------------------
 
     def _merge(self, parts: Sequence[Part], files: dict[str, Path]) -> None:
-        """The parts merged into ``frames.parquet`` (through the temporal pass) and ``annotated.mcap``
-        (with the temporal pass's messages and the drive's other topics'), and the Foxglove layout."""
-        out_dir, config, n = self.out_dir, self.config, self.manifest.units_total
-        temporal_path, side_path = temporal_part_path(out_dir), side_part_path(out_dir)
-        temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
-        rows = merge_frames(parts, files["frames"], config.reports, temporal)
-        calibrations, calibration_counts = self.drive.calibrations()
-        fixes, fix_counts = self.drive.gps_fixes()
-        self.side_topics = {"calibrations": calibration_counts.as_json(), "gps_fixes": fix_counts.as_json()}
-        side = write_side_messages(files["frames"], calibrations, fixes, side_path, config.reports)
-        merged = [*parts, extra_part(temporal, temporal_path, n), extra_part(side, side_path, n + 1)]
-        messages = merge_annotated(merged, files["mcap"], config.reports)
-        if rows != self.manifest.rows() or messages != sum(p.unit.messages for p in merged):
-            raise JobError(
-                f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
-                "recorded other counts; this is a bug, please report it"
-            )
-        gps_topics = sorted({f.topic for f in fixes})
-        layout = layout_json(self.drive.topics, {t for _, t in calibrations}, gps_topics)
-        files["layout"] = write_bytes_durably(out_dir / FOXGLOVE_LAYOUT, layout)
+        """The parts merged into the outputs (``job.finish.merge_outputs``), with the drive's other topics."""
+        side_source = DriveSide(self.drive)
+        merged, side = merge_outputs(self.out_dir, parts, self.config, self.drive.topics, side_source,
+                                     expected_rows=self.manifest.rows())  # fmt: skip
+        files.update(merged)
+        self.side_topics = side.counts
 
     def _run_info(self, parts: Sequence[Part], open_warnings: Sequence[str]) -> dict[str, Any]:
         counts: Counter[str] = Counter()
         for p in parts:
             counts.update(p.unit.status_counts)
         now = datetime.now(UTC)
-        timing = job_timing(self.manifest.sessions, sum(counts.values()), now)
-        whole = timing["whole_s"]
-        ok, total = counts.get("ok", 0), sum(counts.values())
-        warnings = [*open_warnings, *(w for p in parts for w in p.unit.warnings)]
-        return build_run_info(
-            inputs=self.identity.inputs,
-            topics=list(self.drive.topics),
-            settings=self.config.settings(),
-            checkpoints=self.identity.checkpoints,
-            libraries=self.identity.libraries,
-            device=self.identity.device,
-            started=parse_time(self.manifest.first_started, now),
-            finished=now,
-            status_counts=counts,
+        return run_record(
+            out_dir=self.out_dir, config=self.config, inputs=self.identity.inputs, topics=self.drive.topics,
+            checkpoints=self.identity.checkpoints, libraries=self.identity.libraries,
+            device=self.identity.device, algorithms=self.identity.algorithms,
+            started=parse_time(self.manifest.first_started, now), finished=now, status_counts=counts,
+            timing=job_timing(self.manifest.sessions, sum(counts.values()), now),
+            warnings=[*open_warnings, *(w for p in parts for w in p.unit.warnings)],
+            side_topics=self.side_topics,
             extra={
-                "warnings": list(dict.fromkeys(warnings)),
                 "cluster_capped": sum(p.unit.cluster_capped for p in parts),
-                "algorithms": self.identity.algorithms,
-                "side_topics": self.side_topics,
-                "outputs": describe_outputs(self.out_dir),
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
                 "sessions": self.manifest.sessions,
-                "timing": timing,
-                "frames_per_s": round(ok / whole, 3) if whole > 0 else None,
-                "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,
             },
-        )
+        )  # fmt: skip
 
     def _check_room(self, parts: Sequence[Part]) -> None:
         """Refuse to start a merge that cannot fit: it writes about as many bytes as the parts hold."""
@@ -316,6 +298,53 @@ def prepare_drive_job(
     return DriveJob(config, drive, identity, units, manifest, progress, started_at), notes
 
 
+def open_drive_job(
+    config: JobConfig,
+    networks: Callable[[], tuple[Mapping[str, ModelInfo], Placement]],
+    *,
+    resume: bool,
+    started_at: float,
+    leave_out: Path | None = None,
+    what: str = "output directory",
+) -> tuple[DriveJob, list[str]]:
+    """A drive's job, opened, the one way a single job and a fleet's drive are: its inputs (one sentence
+    when they cannot be read or select no frame), its output directory locked for the job's life and
+    checked (new, or the job in it to resume), its algorithms made, its networks' (``networks()``,
+    called once the rest checks out: a single job loads them there) and its fingerprint. ``DriveJob.close``
+    releases what it holds; on any failure it is released here."""
+    out_dir = Path(config.out_dir)
+    try:
+        drive = open_drive(list(config.inputs), config.ingest)
+    except IngestError as exc:
+        raise JobError(str(exc)) from exc
+    except (OSError, ValueError) as exc:  # a path the system refuses (too long, a NUL byte)
+        raise JobError(f"its inputs cannot be opened: {exc}") from exc
+    lock = None
+    try:
+        if drive.count() == 0:  # before anything is written
+            raise JobError(
+                f"the selection holds no frame: {what_it_holds(drive)} (--start and --end are seconds "
+                "from its start; --topic picks among those topics); nothing was written"
+            )
+        lock = lock_out_dir(out_dir, what)  # one process per --out, for the job's life
+        if resume:
+            starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
+        else:
+            check_new_out_dir(out_dir)
+        open_algorithms(config)  # a plug-in that does not load: said now, before the networks load
+        models, placement = networks()
+        job, notes = prepare_drive_job(
+            config, drive, models, placement, resume=resume, started_at=started_at, leave_out=leave_out
+        )
+    except BaseException:
+        drive.close()
+        if lock is not None:
+            unlock_out_dir(lock)
+        raise
+    job.lock = lock
+    return job, notes
+
+
 def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None = None) -> JobResult:
     """Run the whole job (or continue it, with ``resume``); raises ``JobError`` with one sentence when it
     cannot run, and ``JobStopped`` when it stopped part way and can be resumed.
@@ -323,37 +352,21 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
     ``started_at`` (epoch s, default now) is when the job's clock starts: the command line passes its
     process's start, so that run.json's whole-job figures include start-up."""
     started_at = time.time() if started_at is None else started_at
-    out_dir = Path(config.out_dir)
     use_system_allocator()
-    try:
-        drive = open_drive(list(config.inputs), config.ingest)
-    except IngestError as exc:
-        raise JobError(str(exc)) from exc
-    with drive:
-        if drive.count() == 0:  # before anything is written
-            raise JobError(
-                f"the selection holds no frame: {what_it_holds(drive)} (--start and --end are seconds "
-                "from its start; --topic picks among those topics); nothing was written"
-            )
-        lock = lock_out_dir(out_dir)  # one process per --out, for the job's life
+    runners: list[NetworkRunner] = []
+
+    def networks() -> tuple[Mapping[str, ModelInfo], Placement]:
         try:
-            if resume:
-                starts_fresh(out_dir)  # refuses a folder of other files now, before the networks load
-            else:
-                check_new_out_dir(out_dir)
-            open_algorithms(config)  # a plug-in that does not load: said now, before the networks load
-            try:
-                runner = open_runner(config)
-            except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
-                raise JobError(str(exc)) from exc
-            job, notes = prepare_drive_job(
-                config, drive, runner.models, runner.placement, resume=resume, started_at=started_at
-            )
-            callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
-            job.processor = UnitProcessor(config, drive, runner, **callbacks)
-            try:
-                return job.run(notes)
-            finally:
-                job.progress.close()
-        finally:
-            unlock_out_dir(lock)
+            runners.append(open_runner(config))
+        except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
+            raise JobError(str(exc)) from exc
+        return runners[0].models, runners[0].placement
+
+    job, notes = open_drive_job(config, networks, resume=resume, started_at=started_at)
+    try:
+        callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
+        job.processor = UnitProcessor(config, job.drive, runners[0], **callbacks)
+        return job.run(notes)
+    finally:
+        job.progress.close()
+        job.close()

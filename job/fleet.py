@@ -29,20 +29,20 @@ from typing import Any
 from inference.errors import InferenceError
 from inference.hardware import Placement, available_cores
 from inference.meta import ModelInfo
-from inference.network import describe_network
-from ingest import IngestError, open_drive
+from inference.runtimes import describe_network
+from ingest import IngestError
+from ingest.settings import named
 from job import stop
-from job.config import JobConfig
-from job.drive_job import DriveJob, prepare_drive_job
+from job.drive_job import DriveJob, open_drive_job
+from job.fleet_config import FleetConfig
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
 from job.fleet_worker import run_unit_task
 from job.identity import difference, output_settings
-from job.lock import FolderLock
 from job.memory import use_system_allocator
 from job.progress import Progress
 from job.result import JobError, JobStopped
 from job.units import open_algorithms
-from job.workdir import check_new_out_dir, lock_out_dir, starts_fresh, unlock_out_dir
+from job.workdir import check_new_out_dir, lock_out_dir, unlock_out_dir
 from reports.errors import ReportsError
 from reports.fleet_outputs import (
     COMPLETE,
@@ -68,29 +68,6 @@ def _sentence(exc: BaseException) -> str:
     """An error as one line: its message's first line, else its type's name."""
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
-
-
-@dataclass(frozen=True, slots=True)
-class FleetConfig:
-    """A fleet job: where its drives are, where its outputs go, the settings of every drive's job, and
-    where it runs.
-
-    - ``drives``: a folder of drives or a manifest file (``job.fleet_drives``).
-    - ``job``: every drive's ``JobConfig`` (its inputs, output folder and name are each drive's own).
-    - ``workers`` / ``threads_per_worker``: a local cluster of that many worker processes, each running
-      the networks with that many threads; ``None`` = two threads per worker, as many workers as fill
-      the cores (on 2 cores: one worker of two threads, OpenVINO's two streams).
-    - ``scheduler``: ``tcp://HOST:8786`` or a scheduler file: join that cluster instead (its workers
-      run the networks with ``threads_per_worker`` threads, 2 when not given).
-    """
-
-    drives: Path
-    out_dir: Path
-    job: JobConfig
-    workers: int | None = None
-    threads_per_worker: int | None = None
-    scheduler: str | None = None
-    connect_timeout_s: float = 10.0
 
 
 @dataclass
@@ -220,7 +197,6 @@ class _Fleet:
         self.placement = Placement.resolve(self.base.inference)
         self.rows: dict[str, dict[str, Any]] = {}
         self.jobs: dict[str, DriveJob] = {}
-        self.locks: dict[str, FolderLock] = {}
         self.total_drives = 0
 
     def models(self) -> dict[str, ModelInfo]:
@@ -234,8 +210,9 @@ class _Fleet:
             raise FleetError(str(exc)) from exc
 
     def open(self, drive: FleetDrive, models: Mapping[str, ModelInfo]) -> None:
-        """Open a drive's job, or give it its row: failed (unreadable, or not a drive at all), or complete
-        already. Whatever goes wrong in one drive is that drive's row."""
+        """Open a drive's job (``job.drive_job.open_drive_job``, as a single job's), or give it its row:
+        failed (unreadable, or not a drive at all), or complete already. Whatever goes wrong in one
+        drive is that drive's row."""
         inputs = [str(p) for p in drive.inputs]
         if drive.problem:
             self.rows[drive.name] = failed_row(drive.name, inputs, drive.problem)
@@ -243,24 +220,14 @@ class _Fleet:
         out = self.config.out_dir / drive.name
         config = replace(self.base, inputs=drive.inputs, out_dir=out, drive=drive.name)
         try:
-            opened = open_drive(list(drive.inputs), config.ingest)
-        except IngestError as exc:
-            self.rows[drive.name] = failed_row(drive.name, inputs, str(exc))
-            return
-        except (OSError, ValueError) as exc:  # a path the system refuses
-            self.rows[drive.name] = failed_row(drive.name, inputs, f"its inputs cannot be opened: {exc}")
-            return
-        lock: FolderLock | None = None
-        try:
-            lock = lock_out_dir(Path(config.out_dir), "drive's output directory")
-            if self.resume:
-                starts_fresh(Path(config.out_dir))
-            else:
-                check_new_out_dir(Path(config.out_dir))
-            job, _ = prepare_drive_job(
-                config, opened, models, self.placement, resume=self.resume, started_at=self.started_at,
-                leave_out=self.config.out_dir,
+            job, _ = open_drive_job(
+                config, lambda: (models, self.placement), resume=self.resume, started_at=self.started_at,
+                leave_out=self.config.out_dir, what="drive's output directory",
             )  # fmt: skip
+        except Exception as exc:
+            self.rows[drive.name] = failed_row(drive.name, inputs, _sentence(exc))
+            return
+        try:
             if job.manifest.complete:
                 self.rows[drive.name] = self._row(job)
             else:
@@ -269,12 +236,9 @@ class _Fleet:
         except Exception as exc:
             self.rows[drive.name] = failed_row(drive.name, inputs, _sentence(exc))
         if drive.name in self.rows:
-            opened.close()
-            if lock is not None:
-                unlock_out_dir(lock)
+            job.close()
             return
         self.jobs[drive.name] = job
-        self.locks[drive.name] = lock
 
     def _row(self, job: DriveJob) -> dict[str, Any]:
         name = job.config.drive_name
@@ -291,16 +255,10 @@ class _Fleet:
         job.manifest.end_session(f"stopped: {why}")
         with contextlib.suppress(OSError):
             job.manifest.save(job.out_dir)
-        job.drive.close()
-        self._unlock(name)
+        job.close()
         self.rows[name] = failed_row(
             name, [str(p) for p in job.config.inputs], why, units=len(job.units), outcome=outcome
         )
-
-    def _unlock(self, name: str) -> None:
-        lock = self.locks.pop(name, None)
-        if lock is not None:
-            unlock_out_dir(lock)
 
     def run(self, progress: Progress) -> None:
         futures = {}
@@ -381,9 +339,8 @@ class _Fleet:
         except Exception as exc:
             self.fail(name, f"its finish failed: {_sentence(exc)}")
             return
-        job.drive.close()
+        job.close()
         del self.jobs[name]
-        self._unlock(name)
 
 
 def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | None = None) -> FleetResult:
@@ -458,9 +415,12 @@ def _check_resumable(out_dir: Path, fingerprint: dict[str, Any]) -> None:
         return  # none yet (killed before it was written), or not ours: each drive checks its own
     changed = difference(before.get("fingerprint") or {}, fingerprint) if before.get("fingerprint") else None
     if changed:
-        raise FleetError(
-            f"cannot resume the fleet in {out_dir}: {changed}; rerun with the settings it was started "
-            "with, or choose a new --out"
+        raise named(
+            FleetError(
+                f"cannot resume the fleet in {out_dir}: {changed}; rerun with the settings it was started "
+                "with, or choose a new --out"
+            ),
+            *changed.settings,
         )
 
 

@@ -8,13 +8,13 @@ caches are bounded, so a worker's memory does not grow with the units it has don
 
 from __future__ import annotations
 
-import hashlib
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
+from inference.digest import sha256_of
 from ingest import Drive, WorkUnit, open_drive
 from ingest.errors import InputChangedError
 from job.config import JobConfig
@@ -26,27 +26,14 @@ from job.units import UnitProcessor, open_runner
 OPEN_DRIVES = 2
 _runners: OrderedDict[tuple, Any] = OrderedDict()
 _drives: OrderedDict[tuple, tuple[Drive, UnitProcessor]] = OrderedDict()
-_hashes: dict[tuple, str] = {}
-
-
-def _sha256(path: Path) -> str:
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    if key not in _hashes:
-        digest = hashlib.sha256()
-        with open(path, "rb") as f:
-            while chunk := f.read(1 << 20):
-                digest.update(chunk)
-        _hashes[key] = digest.hexdigest()
-    return _hashes[key]
 
 
 def _runner_key(config: JobConfig) -> tuple:
     inference = config.inference
     settings = {k: v for k, v in asdict(inference).items() if not k.endswith("_weights")}
     return (
-        _sha256(Path(inference.enet_weights)),
-        _sha256(Path(inference.lanenet_weights)),
+        sha256_of(inference.enet_weights),
+        sha256_of(inference.lanenet_weights),
         tuple(sorted(settings.items())),
         config.postproc.horizon_fraction,
     )
@@ -85,7 +72,7 @@ def _processor(config: JobConfig, expected: Sequence[dict[str, Any]]) -> UnitPro
     _drives[key] = (drive, UnitProcessor(config, drive, runner))
     while len(_drives) > OPEN_DRIVES:
         old_drive, old_processor = _drives.popitem(last=False)[1]
-        old_processor.finishing.close()
+        old_processor.cpu_stages.close()
         old_drive.close()
     return _drives[key][1]
 

@@ -85,7 +85,7 @@ def frame_inputs(record: FrameRecord) -> dict[str, Any]:
     return {k: v for k, v in inputs.items() if v is not None}
 
 
-def finish_frame(
+def fuse_and_encode(
     record: FrameRecord, algorithms: Sequence[RoadAlgorithm], fusion: FusionConfig, reports: ReportsConfig
 ) -> EncodedFrame:
     """A frame from the networks' masks to its encoded row and messages: fusion, then encoding (the CPU

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import os
 import platform
+import re
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -23,45 +24,27 @@ from fusion.registry import build_algorithms, provenance
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from job.config import JobConfig
+from job.options import in_fingerprint, sections
 from reports.run_json import json_safe
 
 PROJECT = "atlascar-roadconf"
-#: Distributions whose versions go into ``run.json`` and the fingerprint (absent ones are null).
-LIBRARIES: tuple[str, ...] = (
-    "torch",
-    "numpy",
-    "opencv-python-headless",
-    "rosbags",
-    "rosbags-image",
-    "mcap",
-    "foxglove-schemas-protobuf",
-    "protobuf",
-    "pyarrow",
-    "scikit-learn",
-    "onnxruntime",
-    "openvino",
-    "threadpoolctl",
-    "matplotlib",
-)
-#: Settings that never change an output row or message: how progress is shown, decode-ahead depth,
-#: and what the report draws (the report is rebuilt from the merged outputs at the end anyway). The
-#: checkpoints' paths are left out too: their sha256s are in, so a moved checkpoint is the same one;
-#: and the threads setting, since the device part has the number of threads it resolved to (the last
-#: bits of the networks' sums depend on it).
-NOT_IN_FINGERPRINT: frozenset[str] = frozenset(
-    {
-        "ingest.prefetch_batches",
-        "inference.enet_weights",
-        "inference.lanenet_weights",
-        "inference.threads",
-        "reports.sample_frames",
-        "reports.worst_frames",
-        "reports.thumb_width",
-        "reports.overlay_alpha",
-        "reports.plot_dpi",
-        "job.cpu_workers",
-    }
-)
+#: The project's dependencies that compute no output: its progress bar, its scheduler, its plots (the
+#: report, drawn again from the outputs at every finish). Every other dependency is in the fingerprint.
+COMPUTE_NO_OUTPUT: frozenset[str] = frozenset({"tqdm", "distributed", "matplotlib", "joblib"})
+
+
+def dependencies() -> tuple[str, ...]:
+    """The distributions the installed project needs (its ``pyproject.toml``'s ``dependencies``, not its
+    extras'), as its metadata lists them; read from ``pyproject.toml`` when it is not installed."""
+    try:
+        requirements = metadata.requires(PROJECT) or []
+    except metadata.PackageNotFoundError:
+        import tomllib
+
+        pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+        requirements = tomllib.loads(pyproject.read_text())["project"]["dependencies"]
+    names = (re.split(r"[\s;<>=!~\[(]", r, maxsplit=1)[0] for r in requirements if "extra ==" not in r)
+    return tuple(sorted({n.lower() for n in names if n}))
 
 
 def _files(path: Path, leave_out: Path | None) -> Iterator[Path]:
@@ -102,8 +85,10 @@ def describe_input(path: Path | str, leave_out: Path | str | None = None) -> dic
     }
 
 
-def library_versions(names: Iterable[str] = LIBRARIES) -> dict[str, str | None]:
-    """Installed versions of ``names`` plus Python and the platform."""
+def library_versions(names: Iterable[str] | None = None) -> dict[str, str | None]:
+    """Installed versions of ``names`` (default: the project's dependencies) plus Python and the
+    platform."""
+    names = dependencies() if names is None else names
     out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
     for name in names:
         try:
@@ -139,10 +124,15 @@ def describe_device(place: Placement) -> dict[str, Any]:
 
 
 def output_settings(config: JobConfig) -> dict[str, Any]:
-    """``config.settings()`` as JSON, less the settings of ``NOT_IN_FINGERPRINT``."""
+    """``config.settings()`` as JSON, less the settings that change no output (each declares whether it
+    does, ``ingest.settings.Setting.output``: how progress is shown, decode-ahead depth, the report's
+    drawing, the checkpoints' paths (their sha256s are in), the threads (the device part has the number
+    resolved), the device and runtime as asked (the device part has what they resolved to), the CPU
+    stages' worker processes)."""
+    where = sections(type(config))  # the config's own classes: a setting added to one is seen
     out: dict[str, Any] = {}
     for stage, values in json_safe(config.settings()).items():
-        out[stage] = {k: v for k, v in values.items() if f"{stage}.{k}" not in NOT_IN_FINGERPRINT}
+        out[stage] = {k: v for k, v in values.items() if in_fingerprint(f"{stage}.{k}", where)}
     return out
 
 
@@ -159,8 +149,10 @@ class JobIdentity:
 
     def fingerprint(self, config: JobConfig) -> dict[str, Any]:
         """The fingerprint of a job about to run ``config`` on this identity."""
-        # a kernel update between crash and resume changes no output: the platform is left out
-        libraries = {k: v for k, v in self.libraries.items() if k != "platform"}
+        # a kernel update between crash and resume changes no output: the platform is left out, as are
+        # the libraries that compute none
+        left_out = {"platform", *COMPUTE_NO_OUTPUT}
+        libraries = {k: v for k, v in self.libraries.items() if k not in left_out}
         return {
             "inputs": self.inputs,
             "settings": output_settings(config),
@@ -202,31 +194,52 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _what(name: str, old: Any, new: Any) -> str:
+class Difference(str):
+    """What differs between two fingerprints, as words for a sentence; ``settings``: the places
+    (``section.field``) of the settings it names, which a command line calls by their flags
+    (``ingest.settings.naming``) and the Python API by these places."""
+
+    settings: tuple[str, ...] = ()
+
+
+def _said(text: str, *settings: str) -> Difference:
+    said = Difference(text)
+    said.settings = settings
+    return said
+
+
+def _what(name: str, old: Any, new: Any) -> Difference:
     then_now = f"({_short(old)} then, {_short(new)} now)"
     if name.startswith("settings."):
-        return f"the setting {name.removeprefix('settings.')} changed {then_now}"
+        place = name.removeprefix("settings.")
+        return _said(f"the setting {place} changed {then_now}", place)
     if name.startswith("checkpoints."):
-        return f"the {name.removeprefix('checkpoints.')} checkpoint is another file (its sha256 differs)"
+        return _said(
+            f"the {name.removeprefix('checkpoints.')} checkpoint is another file (its sha256 differs)"
+        )
     if name.startswith("device."):
-        return f"the device the networks run on changed ({name.removeprefix('device.')}: {then_now[1:]}"
+        return _said(
+            f"the device the networks run on changed ({name.removeprefix('device.')}: {then_now[1:]}"
+        )
     if name.startswith("algorithms"):
-        return f"the algorithms or their versions changed {then_now}"
+        return _said(f"the algorithms or their versions changed {then_now}")
     if name.startswith("libraries."):
-        return f"the installed {name.removeprefix('libraries.')} changed {then_now}"
-    return f"{name} changed {then_now}"
+        return _said(f"the installed {name.removeprefix('libraries.')} changed {then_now}")
+    return _said(f"{name} changed {then_now}")
 
 
-def difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str | None:
-    """What differs between two fingerprints, as words for a sentence; ``None`` when they are equal."""
+def difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> Difference | None:
+    """What differs between two fingerprints (``Difference``); ``None`` when they are equal."""
     old_inputs, new_inputs = list(old.get("inputs", [])), list(new.get("inputs", []))
     if len(old_inputs) != len(new_inputs):
-        return f"the number of inputs changed ({len(old_inputs)} then, {len(new_inputs)} now)"
+        return _said(f"the number of inputs changed ({len(old_inputs)} then, {len(new_inputs)} now)")
     for i, (a, b) in enumerate(zip(old_inputs, new_inputs, strict=True)):
         if a.get("path") != b.get("path"):
-            return f"input {i + 1} is another path ({a.get('path')} then, {b.get('path')} now)"
+            return _said(f"input {i + 1} is another path ({a.get('path')} then, {b.get('path')} now)")
         if a != b:
-            return f"the input {b.get('path')} changed since (its files, size or modification time differ)"
+            return _said(
+                f"the input {b.get('path')} changed since (its files, size or modification time differ)"
+            )
     rest = lambda fp: {k: v for k, v in fp.items() if k != "inputs"}  # noqa: E731
     before, after = dict(_leaves(rest(old))), dict(_leaves(rest(new)))
     for name in [*before, *(k for k in after if k not in before)]:

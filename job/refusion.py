@@ -24,32 +24,30 @@ from fusion import RoadAlgorithm
 from fusion.registry import provenance
 from ingest import status
 from job.config import JobConfig
+from job.finish import CopiedSide, merge_outputs, run_record
 from job.frames import fused_record
+from job.identity import library_versions
 from job.manifest import UnitDone
 from job.memory import use_system_allocator
-from job.merge import Part, extra_part, merge_annotated, merge_frames
+from job.merge import Part
 from job.progress import Progress
 from job.refusion_source import RefusionSource, missing_frame, open_source, row_problem
 from job.result import JobError, JobResult
-from job.temporal_pass import TemporalPass
 from job.units import open_algorithms
 from job.workdir import (
     check_new_out_dir,
     lock_out_dir,
     part_paths,
     remove_parts,
-    temporal_part_path,
     unlock_out_dir,
 )
-from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
-from reports.foxglove_layout import layout_json
-from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, RUN_JSON
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
 from reports.outputs import DriveOutputs
 from reports.parquet_reader import StoredMasks, iter_masks
 from reports.records import FrameRecord
 from reports.report import build_report
-from reports.run_json import build_run_info, describe_outputs, write_run_json
+from reports.run_json import write_run_json
 from reports.samples import read_frame_messages
 
 _CHUNK = 64
@@ -80,21 +78,15 @@ def fused_again(
     return fused_record(FrameRecord.of(stored.info, image=image, **masks), algorithms, config.fusion)
 
 
-def _whole(time_range: tuple[int, int] | None) -> UnitDone:
-    """The re-fusion's rows and messages as one unit of work (its rows are in the drive's order)."""
-    return UnitDone(
-        number=0, source="", topic="", start=0, stop=0, rows=0, status_counts={}, cluster_capped=0,
-        messages=1 if time_range else 0, time_range=time_range, parquet_bytes=0, mcap_bytes=0,
+def _whole(outputs: DriveOutputs, frames: Path, mcap: Path) -> Part:
+    """The re-run's rows and messages, written in the drive's order already, as the one part of the merge."""
+    counts = dict(outputs.status_counts)
+    done = UnitDone(
+        number=0, source="", topic="", start=0, stop=0, rows=sum(counts.values()), status_counts=counts,
+        cluster_capped=outputs.cluster_capped, messages=outputs.message_count, time_range=outputs.time_range,
+        parquet_bytes=frames.stat().st_size, mcap_bytes=mcap.stat().st_size,
     )  # fmt: skip
-
-
-def _merge(out_dir: Path, config: JobConfig, part: Part) -> None:
-    """The outputs from the one part, through the temporal pass as a job's are."""
-    temporal_path = temporal_part_path(out_dir)
-    temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
-    merge_frames([part], out_dir / FRAMES_PARQUET, config.reports, temporal)
-    messages = [part, extra_part(temporal, temporal_path, 1)]
-    merge_annotated(messages, out_dir / ANNOTATED_MCAP, config.reports)
+    return Part(done, frames, mcap)
 
 
 def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
@@ -149,31 +141,25 @@ def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: flo
                     outputs.write(record)
                     counts[record.status] += 1
                 progress.update(len(chunk))
-            time_range = outputs.time_range
-        _merge(out_dir, config, Part(_whole(time_range), frames_part, mcap_part))
+        files, side = merge_outputs(out_dir, [_whole(outputs, frames_part, mcap_part)], config, source.topics,
+                                    CopiedSide(mcap, old_run.get("side_topics") or {}))  # fmt: skip
     except (OutputReadError, ReportsError) as exc:
         raise JobError(f"re-running fusion from {from_dir} failed: {exc}") from exc
     finally:
         progress.close()
         remove_parts(out_dir)  # done with, or what a failure left
-    info = build_run_info(
-        inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}],
-        topics=old_run.get("topics", []),
-        settings=config.settings(),
-        checkpoints={},
-        libraries=old_run.get("libraries", {}),
-        device="none (fusion re-run from stored masks)",
-        started=started,
-        finished=datetime.now(UTC),
-        status_counts=counts,
-        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run,
-               "algorithms": [provenance(a, source.run["checkpoints"]) for a in algorithms],
-               "outputs": describe_outputs(out_dir)},
+    finished = datetime.now(UTC)
+    info = run_record(
+        out_dir=out_dir, config=config,
+        inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}], topics=source.topics,
+        checkpoints=old_run["checkpoints"],  # the stored masks are their networks'
+        libraries=library_versions(), device="none (fusion re-run from stored masks)",
+        algorithms=[provenance(a, old_run["checkpoints"]) for a in algorithms], started=started,
+        finished=finished, status_counts=counts, timing={"whole_s": round(time.perf_counter() - t0, 3)},
+        warnings=[], side_topics=side.counts,
+        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run},
     )  # fmt: skip
-    files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
     try:
-        topics = [t for t in old_run.get("topics", []) if isinstance(t, str)]
-        files["layout"] = write_bytes_durably(out_dir / FOXGLOVE_LAYOUT, layout_json(topics))
         files["run"] = write_run_json(out_dir / RUN_JSON, info)
         files["report"] = build_report(out_dir, config.reports)
     except ReportsError as exc:

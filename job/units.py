@@ -2,7 +2,7 @@
 
 A ``UnitProcessor`` holds what turning units into parts needs, whatever process it runs in (the job's
 own, or a fleet's worker): the drive, the networks, the algorithms taking part, the batch pipeline
-(the networks a batch ahead) and the CPU stages (``job.finishing``). ``run_unit`` writes the unit's
+(the networks a batch ahead) and the CPU stages (``job.cpu_stages``). ``run_unit`` writes the unit's
 parts under their ``.partial`` names, renames them into place when complete, and describes the unit
 (``UnitDone``); on any failure its unfinished files are deleted and the error raised.
 """
@@ -22,7 +22,7 @@ from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
 from job import stop
 from job.config import JobConfig
-from job.finishing import Finishing
+from job.cpu_stages import CpuStages
 from job.frames import BatchPipeline
 from job.manifest import UnitDone
 from job.result import JobError
@@ -76,7 +76,7 @@ class UnitProcessor:
         workers = config.cpu_workers
         if workers is None:  # on the CPU the networks keep every core busy: finish frames in process
             workers = 0 if runner.device == "cpu" else min(max(available_cores() - 1, 0), 8)
-        self.finishing = Finishing(self.algorithms, config.fusion, config.reports, workers)
+        self.cpu_stages = CpuStages(self.algorithms, config.fusion, config.reports, workers)
         self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
         self._warmed_up = False
 
@@ -120,9 +120,9 @@ class UnitProcessor:
         stop request that a signal could not deliver is honoured, ``job.stop``)."""
         stop.check()
         for record in records:
-            self.finishing.submit(record)
+            self.cpu_stages.submit(record)
         written = 0
-        for item in self.finishing.ready(wait):
+        for item in self.cpu_stages.ready(wait):
             outputs.write(item)
             written += 1
         if written and not self._warmed_up:
@@ -134,5 +134,5 @@ class UnitProcessor:
 
     def close(self) -> None:
         """Stop the CPU stages' workers and wait for any batch a failure left in flight."""
-        self.finishing.close()
+        self.cpu_stages.close()
         self.runner.close()

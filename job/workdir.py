@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
 from ingest import WorkUnit
+from ingest.settings import named
 from job.identity import difference
 from job.lock import LOCK_NAME, FolderBusy, FolderLock
 from job.manifest import PROGRESS_JSON, JobManifest, ManifestError, UnitDone
@@ -222,9 +223,12 @@ def open_job(
         raise JobError(f"cannot resume the job in {out_dir}: {exc}") from exc
     changed = difference(manifest.fingerprint, fingerprint)
     if changed:
-        raise JobError(
-            f"cannot resume the job in {out_dir}: {changed}; rerun with the inputs and settings it was "
-            "started with, or choose a new --out"
+        raise named(
+            JobError(
+                f"cannot resume the job in {out_dir}: {changed}; rerun with the inputs and settings it was "
+                "started with, or choose a new --out"
+            ),
+            *changed.settings,
         )
     if manifest.units_total != len(units):
         raise JobError(

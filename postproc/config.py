@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from inference.config import DEFAULT_HORIZON_FRACTION
+from ingest.settings import named, setting
 from postproc.errors import PostprocConfigError
 
+LaneMethod = Literal["robust", "paper"]
 #: The ways lane lines become lanes (``PostprocConfig.lane_method``).
-LANE_METHODS: tuple[str, ...] = ("robust", "paper")
+LANE_METHODS: tuple[str, ...] = get_args(LaneMethod)
+#: Where the post-processing settings act: wherever frames are fused, from the networks or re-run.
+_FUSES = ("run", "fleet", "rerun")
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,33 +46,34 @@ class PostprocConfig:
     min_blob_pixels_ref: float = 4500
     ref_size: tuple[int, int] = (1280, 720)
     connectivity: int = 8
-    max_lanes: int = 3
-    lane_method: str = "robust"
+    max_lanes: int = setting(3, flag="--max-lanes", metavar="N", commands=_FUSES,
+                             help="flag frames where LaneNet finds more lanes than the road can have")
+    lane_method: LaneMethod = setting(
+        "robust", flag="--lane-method", commands=_FUSES,
+        help="how lane lines become lanes: robust (a cluster holding two lines split, every line fitted "
+        "x(y), lanes that follow both curves and never cross, the ego lane marked) or paper (the paper's "
+        "exactly: lines by centroid, four-corner polygons)",
+    )
     lane_fit_degree: int = 2
     track_gate: float = 0.05
     track_max_missed: int = 3
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.horizon_fraction < 1.0:
-            raise PostprocConfigError(f"horizon_fraction must be in [0, 1), got {self.horizon_fraction}.")
-        if self.min_blob_pixels_ref < 0:
-            raise PostprocConfigError(f"min_blob_pixels_ref must be >= 0, got {self.min_blob_pixels_ref}.")
-        if len(self.ref_size) != 2 or min(self.ref_size) <= 0:
-            raise PostprocConfigError(f"ref_size must be a positive (width, height), got {self.ref_size}.")
-        if self.connectivity not in (4, 8):
-            raise PostprocConfigError(f"connectivity must be 4 or 8, got {self.connectivity}.")
-        if self.max_lanes < 0:
-            raise PostprocConfigError(f"max_lanes must be >= 0, got {self.max_lanes}.")
-        if self.lane_method not in LANE_METHODS:
-            raise PostprocConfigError(
-                f"lane_method must be one of {', '.join(LANE_METHODS)}, got {self.lane_method!r}."
-            )
-        if not 0 < self.track_gate <= 1:
-            raise PostprocConfigError(f"track_gate must be in (0, 1], got {self.track_gate}.")
-        if self.track_max_missed < 0:
-            raise PostprocConfigError(f"track_max_missed must be >= 0, got {self.track_max_missed}.")
-        if not 0 <= self.lane_fit_degree <= 3:
-            raise PostprocConfigError(f"lane_fit_degree must be 0 to 3, got {self.lane_fit_degree}.")
+        checks = (
+            ("horizon_fraction", 0.0 <= self.horizon_fraction < 1.0, "must be in [0, 1)"),
+            ("min_blob_pixels_ref", self.min_blob_pixels_ref >= 0, "must be >= 0"),
+            ("ref_size", len(self.ref_size) == 2 and min(self.ref_size) > 0,
+             "must be a positive (width, height)"),
+            ("connectivity", self.connectivity in (4, 8), "must be 4 or 8"),
+            ("max_lanes", self.max_lanes >= 0, "must be >= 0"),
+            ("lane_method", self.lane_method in LANE_METHODS, f"must be one of {', '.join(LANE_METHODS)}"),
+            ("track_gate", 0 < self.track_gate <= 1, "must be in (0, 1]"),
+            ("track_max_missed", self.track_max_missed >= 0, "must be >= 0"),
+            ("lane_fit_degree", 0 <= self.lane_fit_degree <= 3, "must be 0 to 3"),
+        )
+        for name, sound, rule in checks:
+            if not sound:
+                raise named(PostprocConfigError(f"{name} {rule}, got {getattr(self, name)!r}."), name)
 
     def min_blob_pixels(self, shape: tuple[int, ...]) -> float:
         """The small-blob threshold for a mask of ``shape`` (H, W): the reference scaled by area."""

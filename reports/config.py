@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ingest.settings import setting
 from reports.errors import ReportsError
+
+#: The report's drawing: rebuilt from the merged outputs at the end, it changes none of them.
+_REPORT_ONLY = {"output": False, "commands": ("run", "fleet", "rerun")}
 
 MCAP_COMPRESSIONS = ("lz4", "zstd", "none")
 
@@ -38,16 +42,16 @@ class ReportsConfig:
     #: OpenCV colour map of ``T/disagreement`` (0, every algorithm agreeing, is drawn black).
     disagreement_colormap: str = "inferno"
     #: Frames the report shows where the algorithms disagree most.
-    disagreement_frames: int = 4
+    disagreement_frames: int = setting(4, **_REPORT_ONLY)
     #: Frames shown in the report's sample strip, of which up to ``worst_frames`` are the worst ones.
-    sample_frames: int = 8
-    worst_frames: int = 4
+    sample_frames: int = setting(8, **_REPORT_ONLY)
+    worst_frames: int = setting(4, **_REPORT_ONLY)
     #: Width in pixels of a sample thumbnail in the report.
-    thumb_width: int = 480
+    thumb_width: int = setting(480, **_REPORT_ONLY)
     #: Opacity of the confidence map over a sample frame in the report.
-    overlay_alpha: float = 0.45
+    overlay_alpha: float = setting(0.45, **_REPORT_ONLY)
     #: Dots per inch of the report's plots.
-    plot_dpi: int = 100
+    plot_dpi: int = setting(100, **_REPORT_ONLY)
 
     def __post_init__(self) -> None:
         for name in ("row_group_rows", "table_row_group_rows"):

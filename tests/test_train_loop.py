@@ -3,6 +3,9 @@ uninterrupted one, the checkpoints it writes run in the batch job's runner, and 
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -209,11 +212,30 @@ def test_init_from_the_public_checkpoints(shared: Path, tmp_path: Path) -> None:
         train(_enet_config(shared, tmp_path / "wrong", steps=1, init_weights=models / "lanenet_tusimple.pth"))
 
 
+_TRAIN_WITH_A_WORKER = """
+import faulthandler, json, sys
+faulthandler.enable()
+sys.path.insert(0, sys.argv[1])
+from pathlib import Path
+from tests.test_train_loop import _lanenet_config
+from dataclasses import replace
+from inference.train.loop import train
+config = _lanenet_config(Path(sys.argv[2]), Path(sys.argv[3]), steps=3, input_size=(64, 32), workers=1)
+print(json.dumps(train(config).history))
+"""
+
+
 def test_worker_processes_give_the_same_run(shared: Path, tmp_path: Path) -> None:
     config = _lanenet_config(shared, tmp_path / "inline", steps=3, input_size=(64, 32))
     inline = train(config)
-    workers = train(replace(config, out_dir=tmp_path / "workers", workers=1))
-    assert workers.history == inline.history
+    # the run with a DataLoader worker in a process of its own, as the command line trains: a worker
+    # process started from this test process (which has run OpenVINO, Dask and compiled graphs by
+    # now) once took it down with a segmentation fault on an AMX machine
+    root = Path(__file__).resolve().parents[1]
+    script = [sys.executable, "-c", _TRAIN_WITH_A_WORKER, str(root), str(shared), str(tmp_path / "workers")]
+    done = subprocess.run(script, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == inline.history
 
 
 def test_cli_trains_with_a_progress_bar_showing_the_losses(

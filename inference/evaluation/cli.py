@@ -14,7 +14,7 @@ from inference.config import InferenceConfig
 from inference.errors import InferenceError
 from inference.evaluation.config import EvaluationConfig
 from inference.evaluation.errors import EvaluationError
-from ingest.command import EXIT_INTERRUPTED, CommandParser, CommandStyle
+from ingest.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 
 
 def _positive_int(text: str) -> int:
@@ -37,7 +37,8 @@ def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-LEGACY = CommandStyle("python -m inference.evaluation", "error: ", bad_input=1)
+LEGACY = CommandStyle("python -m inference.evaluation", "error: ",
+                      bad_input=LEGACY_BAD_INPUT["python -m inference.evaluation"])  # fmt: skip
 
 
 def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:

@@ -2,7 +2,8 @@
 
 The batch job's ``NetworkRunner`` always runs both networks; a benchmark needs one, and on a CPU
 the other would double the time. These are built of the runner's own pieces (``Placement``,
-``open_network``, ``LaneClustering``), so their outputs are the runner's (a test checks it). Each lane
+``inference.runtimes.open_network``, ``LaneClustering``), so their outputs are the runner's (a test
+checks it). Each lane
 output carries its time per frame in ms: the batch's pre-processing and forward time shared by its
 frames, plus that frame's own clustering.
 """
@@ -20,8 +21,8 @@ from inference.evaluation.errors import EvaluationError
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
 from inference.meta import ModelInfo
-from inference.network import open_network
 from inference.preprocess import check_image
+from inference.runtimes import open_network
 
 
 class LaneOutput(NamedTuple):

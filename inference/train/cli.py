@@ -18,10 +18,8 @@ from pathlib import Path
 
 from inference.errors import InferenceError
 from inference.train.config import TrainConfig
-from ingest.command import CommandParser, CommandStyle
+from ingest.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 
-EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
 PROG = "python -m inference.train"
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 
@@ -56,7 +54,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-LEGACY = CommandStyle(PROG, f"{PROG}: error: ", bad_input=EXIT_BAD_INPUT)
+LEGACY = CommandStyle(PROG, f"{PROG}: error: ", bad_input=LEGACY_BAD_INPUT["python -m inference.train"])
 
 
 def build_parser(prog: str = PROG) -> argparse.ArgumentParser:

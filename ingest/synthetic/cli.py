@@ -10,12 +10,10 @@ import sys
 import time
 from collections.abc import Sequence
 
-from ingest.command import CommandParser, CommandStyle
+from ingest.command import LEGACY_BAD_INPUT, CommandParser, CommandStyle
 from ingest.synthetic.bag import write_drive
 from ingest.synthetic.config import DEFAULT_CONFIG
 from ingest.synthetic.errors import SyntheticError
-
-EXIT_BAD_REQUEST = 2
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -28,7 +26,8 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-LEGACY = CommandStyle("python -m ingest.synthetic", "error: ", bad_input=EXIT_BAD_REQUEST)
+PROG = "python -m ingest.synthetic"
+LEGACY = CommandStyle(PROG, "error: ", bad_input=LEGACY_BAD_INPUT[PROG])
 
 
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:

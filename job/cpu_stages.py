@@ -19,7 +19,7 @@ from dataclasses import replace
 
 from fusion import RoadAlgorithm
 from fusion.config import FusionConfig
-from job.frames import finish_frame, fused_record
+from job.frames import fuse_and_encode, fused_record
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame
 from reports.records import FrameRecord
@@ -35,7 +35,7 @@ def _one_thread_each() -> None:
     threadpool_limits(1)
 
 
-class Finishing:
+class CpuStages:
     """``submit(record)``, then ``ready()``: the finished frames, in order, as they are done."""
 
     def __init__(
@@ -62,7 +62,7 @@ class Finishing:
             return
         if record.jpeg is not None and not self._need_pixels:
             record = replace(record, image=None)  # its JPEG stands for it: 30x less to send
-        work = (finish_frame, record, self.algorithms, self.fusion, self.reports)
+        work = (fuse_and_encode, record, self.algorithms, self.fusion, self.reports)
         self._futures.append(self._pool.submit(*work))
 
     def ready(self, wait: bool = False) -> Iterator[Finished]:
