@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import job.drive_job as drive_job  # noqa: E402
+import job.finish  # noqa: E402
 import job.manifest  # noqa: E402
 import reports.mcap_writer  # noqa: E402
 import reports.parquet_writer  # noqa: E402
@@ -92,8 +93,9 @@ def main() -> None:
     for module in (reports.parquet_writer, reports.mcap_writer):
         module.replace_durably = _part_renames(spent, module.replace_durably)  # type: ignore[attr-defined]
     job.manifest.JobManifest.save = _timed(spent, "progress.json", job.manifest.JobManifest.save)
-    drive_job.merge_frames = _timed(spent, "merge parquet", drive_job.merge_frames)
-    drive_job.merge_annotated = _timed(spent, "merge mcap", drive_job.merge_annotated)
+    merge = job.finish.OutputsMerge
+    merge.add = _timed(spent, "merge (as units land)", merge.add)  # type: ignore[method-assign]
+    merge.close = _timed(spent, "merge (its end)", merge.close)  # type: ignore[method-assign]
     with tempfile.TemporaryDirectory() as tmp:
         bag = write_ros1_bag(Path(tmp) / "clip.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
         config = JobConfig(

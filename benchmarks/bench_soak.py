@@ -44,14 +44,15 @@ import job.manifest as manifest
 bag, out, enet, lanenet = map(Path, sys.argv[1:5])
 resume = sys.argv[5:] == ["resume"]
 spent, largest = {{"report": 0.0}}, [0]
-build = drive_job.build_report
+import job.finish as finish
+build = finish.build_report
 def timed_report(*args, **kwargs):
     t0 = time.perf_counter()
     try:
         return build(*args, **kwargs)
     finally:
         spent["report"] += time.perf_counter() - t0
-drive_job.build_report = timed_report
+finish.build_report = timed_report
 save = manifest.JobManifest.save
 def measured_save(self, out_dir):
     path = save(self, out_dir)

@@ -205,10 +205,9 @@ def cost(shared: Path) -> None:
                 lanes[method].append(1e3 * (time.perf_counter() - t0) / len(instances))
         passes = []
         for _ in range(3):
-            temporal = TemporalPass(PostprocConfig(), DEFAULT_FUSION, ReportsConfig(), Path(tmp) / "t.mcap")
+            temporal = TemporalPass(PostprocConfig(), DEFAULT_FUSION, ReportsConfig())
             t0 = time.perf_counter()
-            temporal.apply(table)
-            temporal.close()
+            temporal.apply(table, messages=True)
             passes.append(1e3 * (time.perf_counter() - t0) / table.num_rows)
     extra = statistics.median(lanes["robust"]) - statistics.median(lanes["paper"])
     temporal_ms = statistics.median(passes)

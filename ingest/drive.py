@@ -215,14 +215,19 @@ class Drive:
         """The selection as (source, topic, index range) units of at most ``max_frames`` frames each.
 
         Units are independent: any process that opens the same inputs with the same config reads a
-        unit's frames with ``frames(unit)``; together the units yield exactly ``frames()``.
+        unit's frames with ``frames(unit)``; together the units yield exactly ``frames()``. They come
+        input by input and, within an input, by the record time of their first frame (ties by topic),
+        so units done in order finish the drive's record order in order: its merge keeps up with them.
         """
         units = []
         for source in self._sources:
-            for topic, (lo, hi) in self.ranges(source).items():
-                units.extend(
-                    WorkUnit(source, topic, a, b) for a, b in split(lo, hi, self.config.every, max_frames)
-                )
+            mine = [
+                WorkUnit(source, topic, a, b)
+                for topic, (lo, hi) in self.ranges(source).items()
+                for a, b in split(lo, hi, self.config.every, max_frames)
+            ]
+            mine.sort(key=lambda u: (self.record_time_ns(u.source, u.topic, u.start), u.topic))
+            units.extend(mine)
         return units
 
     def frames(self, unit: WorkUnit | None = None) -> Iterator[Frame]:

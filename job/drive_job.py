@@ -7,22 +7,23 @@ exactly one row.
 
 The drive is processed in units of work (one topic of one input, ``unit_frames`` frames at a time, see
 ``ingest.Drive.units``), in order. Each finished unit lands atomically as two part files in
-``DIR/.parts`` and an entry in ``DIR/progress.json``; at the end the parts are merged into
-``frames.parquet`` and ``annotated.mcap`` (``job.merge``), ``run.json`` and the report are written,
-and the parts are removed. A job killed at any moment is continued by ``resume=True``: the units that
-landed are kept (after a check), the one in flight is redone, and since an uninterrupted job goes
-through the same parts and the same merge, the outputs are the same.
+``DIR/.parts`` and an entry in ``DIR/progress.json``, and the merge into ``frames.parquet`` and
+``annotated.mcap`` (``job.merge``) takes it in as it lands, so that after the last unit only its own
+rows are left to merge; then ``run.json`` and the report are written, and the parts are removed. A
+job killed at any moment is continued by ``resume=True``: the units that landed are kept (after a
+check) and merged again, the one in flight is redone, and since an uninterrupted job goes through the
+same parts and the same merge, the outputs are the same.
 
 ``run_job`` opens what a job needs (the drive, the networks, its identity and output directory) into
 one ``DriveJob``, whose methods are the job's steps in order: ``run`` → each unit through its
 ``UnitProcessor`` (``job.units``) and ``land``ed → ``finish`` (merge, run.json, report). A fleet
-(``job.fleet``) uses the same ``DriveJob`` for each drive, its units run by workers elsewhere.
+(``job.fleet``) uses the same ``DriveJob`` for each drive, its units run by workers elsewhere and its
+merge in a worker's process (``job.fleet_merge``).
 """
 
 from __future__ import annotations
 
 import contextlib
-import shutil
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -39,14 +40,15 @@ from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from ingest.info import what_it_holds
 from job import stop
 from job.config import JobConfig
-from job.finish import DriveSide, merge_outputs, run_record
+from job.finish import FinishOutputs, OutputsMerge, finish_outputs, run_record
 from job.identity import JobIdentity, identify_job
 from job.lock import FolderLock
 from job.manifest import JobManifest, UnitDone
 from job.memory import give_back, use_system_allocator
-from job.merge import Part
+from job.merge import Part, Slot
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
+from job.side_messages import SideMessages
 from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, open_algorithms, open_runner
 from job.workdir import (
@@ -62,7 +64,7 @@ from job.workdir import (
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
-from reports.report import build_report, prepare_plotting
+from reports.report import prepare_plotting
 from reports.run_json import read_run_json, write_run_json
 
 
@@ -85,15 +87,23 @@ class DriveJob:
     lock: FolderLock | None = None
     #: The side topics' messages read and left out (``ingest.side_topics``), counted by the merge.
     side_topics: dict[str, Any] = field(default_factory=dict)
+    #: The merge of the landed units into the outputs (``start_merge``), in this process.
+    merge: OutputsMerge | None = None
+    #: Seconds the merge took as units landed (before the finish).
+    streamed_s: float = 0.0
 
     @property
     def out_dir(self) -> Path:
         return Path(self.config.out_dir)
 
     def close(self) -> None:
-        """Release what the job holds: its networks and CPU stages, its drive, its directory's lock."""
+        """Release what the job holds: its networks and CPU stages, its merge (an unfinished one's files
+        deleted: a resume merges again), its drive, its directory's lock."""
         if self.processor is not None:
             self.processor.close()
+        if self.merge is not None:
+            self.merge.abort()
+            self.merge = None
         self.drive.close()
         if self.lock is not None:
             unlock_out_dir(self.lock)
@@ -126,6 +136,7 @@ class DriveJob:
         manifest.begin_session(self.started_at)
         try:
             manifest.save(self.out_dir)
+            self.start_merge()
             for number in self.todo():
                 stop.check()
                 self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
@@ -155,26 +166,50 @@ class DriveJob:
 
     def land(self, done: UnitDone) -> None:
         """A unit's parts are in place: its record beside them, and it is listed in ``progress.json``
-        (both saved before returning)."""
+        (both saved before returning); then the merge takes it in (when it runs in this process)."""
         land_unit(self.out_dir, self.manifest, done)
+        if self.merge is not None:
+            t0 = time.perf_counter()
+            self.merge.add(self.part(done.number))
+            give_back()  # what the merge freed, back before the next unit: the peak stays flat
+            spent = time.perf_counter() - t0
+            self.streamed_s += spent
+            session = self.manifest.sessions[-1]  # the merge as units land: the units' time
+            session["processing_s"] = round(session.get("processing_s", 0.0) + spent, 3)
+
+    def part(self, number: int) -> Part:
+        """A landed unit and its files."""
+        return Part(self.manifest.done[number], *part_paths(self.out_dir, number))
+
+    def slots(self) -> list[Slot]:
+        """Where each unit's rows go in the merge."""
+        return [Slot(n, u.source, u.topic, u.start) for n, u in enumerate(self.units)]
+
+    def start_merge(self) -> None:
+        """Open the merge of the outputs in this process and take in the units landed before (a resume's)."""
+        side = SideMessages.from_drive(self.drive)
+        self.side_topics = side.counts
+        self.merge = OutputsMerge(self.out_dir, self.slots(), self.config, self.drive.topics, side)
+        for number in sorted(self.manifest.done):
+            self.merge.add(self.part(number))
 
     def warmed_up(self, frames: int) -> None:
         """The session's first batch is through the networks (``UnitProcessor``'s call)."""
         self.manifest.warmed_up(frames)
         prepare_plotting()  # while the networks run: the report is drawn sooner at the end
 
-    def finish(self, open_warnings: Sequence[str]) -> dict[str, Path]:
-        """Merge the parts, write ``run.json`` and the report, mark the job complete, remove the parts."""
+    def finish(self, open_warnings: Sequence[str], outputs: FinishOutputs | None = None) -> dict[str, Path]:
+        """End the merge, write ``run.json`` and the report, mark the job complete, remove the parts.
+
+        ``outputs`` does the drive's own part of it where the merge runs (``finish_here``, in this
+        process, by default; a fleet's runs it on a worker, ``job.fleet_merge``); this process keeps the
+        bookkeeping: the session's times, the final ``run.json``, ``progress.json``."""
         out_dir, manifest = self.out_dir, self.manifest
         t0 = time.perf_counter()
-        parts = [Part(manifest.done[n], *part_paths(out_dir, n)) for n in range(manifest.units_total)]
-        self._check_room(parts)
-        files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
-        self._merge(parts, files)
-        give_back()  # the merge's memory back to the system, before the report allocates its own
-        files["run"] = write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
+        parts = [self.part(n) for n in range(manifest.units_total)]
+        manifest.sessions[-1]["streamed_merge_s"] = round(self.streamed_s, 3)
+        files, self.side_topics = (outputs or self.finish_here)(self._run_info(parts, open_warnings))
         try:
-            files["report"] = build_report(out_dir, self.config.reports)
             manifest.sessions[-1]["finish_s"] = round(time.perf_counter() - t0, 3)
             manifest.end_session("complete")  # the report's time counted too
             write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
@@ -186,15 +221,15 @@ class DriveJob:
         remove_parts(out_dir)
         return files
 
-    # -- helpers of the steps -----------------------------------------------------------------------------
+    def finish_here(self, info: dict[str, Any]) -> tuple[dict[str, Path], dict[str, Any]]:
+        """The merge ended, ``run.json`` (``info``) and the report written, in this process."""
+        if self.merge is None:  # every unit had landed when this process came to the drive
+            self.start_merge()
+        assert self.merge is not None
+        merge, self.merge = self.merge, None
+        return finish_outputs(merge, info, self.config.reports), self.side_topics
 
-    def _merge(self, parts: Sequence[Part], files: dict[str, Path]) -> None:
-        """The parts merged into the outputs (``job.finish.merge_outputs``), with the drive's other topics."""
-        side_source = DriveSide(self.drive)
-        merged, side = merge_outputs(self.out_dir, parts, self.config, self.drive.topics, side_source,
-                                     expected_rows=self.manifest.rows())  # fmt: skip
-        files.update(merged)
-        self.side_topics = side.counts
+    # -- helpers of the steps -----------------------------------------------------------------------------
 
     def _run_info(self, parts: Sequence[Part], open_warnings: Sequence[str]) -> dict[str, Any]:
         counts: Counter[str] = Counter()
@@ -215,17 +250,6 @@ class DriveJob:
                 "sessions": self.manifest.sessions,
             },
         )  # fmt: skip
-
-    def _check_room(self, parts: Sequence[Part]) -> None:
-        """Refuse to start a merge that cannot fit: it writes about as many bytes as the parts hold."""
-        need = sum(p.unit.parquet_bytes + p.unit.mcap_bytes for p in parts)
-        free = shutil.disk_usage(self.out_dir).free
-        if free < need:
-            raise JobStopped(
-                f"the disk holding {self.out_dir} is full: merging the parts needs about {need / 1e6:.1f} "
-                f"MB and {free / 1e6:.1f} MB are free ({self._kept()}); free some space and rerun with "
-                "--resume to continue"
-            )
 
     def _stopped(self, exc: BaseException) -> JobError:
         """The one sentence for an error that stopped a running job, saying what is kept and what to do."""

@@ -1,105 +1,125 @@
-"""A job's finish, the one way outputs are made from parts, for a drive's job and a fusion re-run alike:
-the parts merged into ``frames.parquet`` (through the temporal pass) and ``annotated.mcap`` (with the
-temporal pass's messages and the drive's other topics'), the Foxglove layout, and ``run.json``'s
-record of the run (``run_record``); the report is built from those.
+"""A job's finish, the one way outputs are made from parts, for a drive's job, a fleet's drive and a fusion
+re-run alike: the parts merged as they land (``OutputsMerge``: ``frames.parquet`` through the temporal
+pass, ``annotated.mcap`` with the drive's calibrations and GPS fixes, the Foxglove layout), and
+``run.json``'s record of the run (``run_record``); the report is built from those.
 
 Where the drive's other topics come from is the only difference: a drive's job reads its calibrations
-and GPS fixes from the drive (``DriveSide``), a re-run copies them from the job it reads
-(``CopiedSide``).
+and GPS fixes from the drive, a re-run copies them from the job it reads (``job.side_messages``).
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
-from ingest import Drive
 from job.config import JobConfig
-from job.merge import Part, extra_part, merge_annotated, merge_frames
+from job.memory import give_back
+from job.merge import OutputMerge, Part, Slot
 from job.result import JobError
-from job.side_messages import copy_side_messages, write_side_messages
-from job.temporal_pass import TemporalPass
-from job.workdir import side_part_path, temporal_part_path
+from job.side_messages import SideMessages
+from reports.config import ReportsConfig
 from reports.durable import write_bytes_durably
 from reports.foxglove_layout import layout_json
-from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET
-from reports.mcap_writer import McapAnnotatedWriter
-from reports.run_json import build_run_info, describe_outputs
+from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, RUN_JSON
+from reports.report import build_report
+from reports.run_json import build_run_info, describe_outputs, write_run_json
 
 
-@dataclass
-class SideWritten:
-    """The drive's other topics, written: the closed writer, the calibrated image topics, the GPS
-    topics, and what run.json counts of them."""
+class OutputsMerge:
+    """A drive's outputs in ``out_dir``, merged as its parts are ``add``-ed (in any order: each row goes
+    out once every part before it is in, ``job.merge``); ``close`` once all are in gives the files."""
 
-    writer: McapAnnotatedWriter
-    calibrated: set[str]
-    gps: list[str]
-    counts: dict[str, Any] = field(default_factory=dict)
+    def __init__(
+        self,
+        out_dir: Path,
+        slots: Sequence[Slot],
+        config: JobConfig,
+        topics: Sequence[str],
+        side: SideMessages,
+    ) -> None:
+        self.out_dir, self.topics, self.side = Path(out_dir), list(topics), side
+        self.files = {"frames": self.out_dir / FRAMES_PARQUET, "mcap": self.out_dir / ANNOTATED_MCAP}
+        self.merge = OutputMerge(
+            slots,
+            self.files["frames"],
+            self.files["mcap"],
+            side,
+            config.postproc,
+            config.fusion,
+            config.reports,
+        )
+        self.rows = self.messages = 0  # what the parts added hold
+
+    def add(self, part: Part) -> None:
+        self.rows += part.unit.rows
+        self.messages += part.unit.messages
+        self.merge.add(part)
+
+    def close(self) -> dict[str, Path]:
+        """The outputs in place (``frames``, ``mcap``, ``layout``); a count that differs from the parts'
+        is a bug, said in one sentence."""
+        rows, messages = self.merge.close()
+        if rows != self.rows or messages != self.messages + self.merge.extra_messages:
+            raise JobError(
+                f"merging the parts in {self.out_dir} gave {rows} rows and {messages} messages where the "
+                "units recorded other counts; this is a bug, please report it"
+            )
+        layout = layout_json(self.topics, self.side.calibrated, self.side.gps)
+        return {**self.files, "layout": write_bytes_durably(self.out_dir / FOXGLOVE_LAYOUT, layout)}
+
+    def abort(self) -> None:
+        self.merge.abort()
 
 
-class SideSource(Protocol):
-    def write(self, frames: Path, dest: Path, config: JobConfig) -> SideWritten: ...
+#: A drive's part of its finish, wherever its merge runs: given run.json's content, the outputs in
+#: place (``finish_outputs``); returns their files and the side topics' counts.
+FinishOutputs = Callable[[dict[str, Any]], tuple[dict[str, Path], dict[str, Any]]]
 
 
-@dataclass
-class DriveSide:
-    """A drive's calibrations and GPS fixes, read from it (``ingest.side_topics``, checked)."""
-
-    drive: Drive
-
-    def write(self, frames: Path, dest: Path, config: JobConfig) -> SideWritten:
-        calibrations, calibration_counts = self.drive.calibrations()
-        fixes, fix_counts = self.drive.gps_fixes()
-        writer = write_side_messages(frames, calibrations, fixes, dest, config.reports)
-        counts = {"calibrations": calibration_counts.as_json(), "gps_fixes": fix_counts.as_json()}
-        return SideWritten(writer, {t for _, t in calibrations}, sorted({f.topic for f in fixes}), counts)
-
-
-@dataclass
-class CopiedSide:
-    """The calibration and GPS messages of a finished job's MCAP, copied (what it counted of them)."""
-
-    mcap: Path | None
-    counts: dict[str, Any] = field(default_factory=dict)
-
-    def write(self, frames: Path, dest: Path, config: JobConfig) -> SideWritten:
-        if self.mcap is None:
-            writer = McapAnnotatedWriter(dest, config.reports)
-            writer.close()
-            return SideWritten(writer, set(), [], self.counts)
-        writer, calibrated, gps = copy_side_messages(self.mcap, dest, config.reports)
-        return SideWritten(writer, calibrated, gps, self.counts)
+def finish_outputs(merge: OutputsMerge, info: dict[str, Any], reports: ReportsConfig) -> dict[str, Path]:
+    """A drive's merge ended (every part in), ``run.json`` written (``info``, with the side topics'
+    counts) and the report built from them; on a failure no ``run.json`` is left (only a finished job
+    has one) and the merge's unfinished files are deleted."""
+    try:
+        files = merge.close()
+    except BaseException:
+        merge.abort()
+        raise
+    give_back()  # the merge's memory back to the system, before the report allocates its own
+    info = {**info, "side_topics": merge.side.counts, "outputs": describe_outputs(merge.out_dir)}
+    files["run"] = write_run_json(merge.out_dir / RUN_JSON, info)
+    try:
+        files["report"] = build_report(merge.out_dir, reports)
+    except BaseException:
+        files["run"].unlink(missing_ok=True)
+        raise
+    return files
 
 
 def merge_outputs(
-    out_dir: Path, parts: Sequence[Part], config: JobConfig, topics: Sequence[str], side: SideSource,
-    expected_rows: int | None = None,
-) -> tuple[dict[str, Path], SideWritten]:  # fmt: skip
-    """``frames.parquet``, ``annotated.mcap`` and ``foxglove_layout.json`` in ``out_dir`` from the parts
-    (see the module docstring); their files, and the side topics written. ``expected_rows``: what the
-    units recorded (a difference is a bug, said in one sentence)."""
-    files = {"frames": out_dir / FRAMES_PARQUET, "mcap": out_dir / ANNOTATED_MCAP}
-    n = max((p.unit.number for p in parts), default=-1) + 1
-    temporal_path, side_path = temporal_part_path(out_dir), side_part_path(out_dir)
-    temporal = TemporalPass(config.postproc, config.fusion, config.reports, temporal_path)
-    rows = merge_frames(parts, files["frames"], config.reports, temporal)
-    written = side.write(files["frames"], side_path, config)
-    merged = [*parts, extra_part(temporal, temporal_path, n), extra_part(written.writer, side_path, n + 1)]
-    messages = merge_annotated(merged, files["mcap"], config.reports)
-    counted = sum(p.unit.messages for p in merged)
-    if (expected_rows is not None and rows != expected_rows) or messages != counted:
-        raise JobError(
-            f"merging the parts in {out_dir} gave {rows} rows and {messages} messages where the units "
-            "recorded other counts; this is a bug, please report it"
-        )
-    layout = layout_json(topics, written.calibrated, written.gps)
-    files["layout"] = write_bytes_durably(out_dir / FOXGLOVE_LAYOUT, layout)
-    return files, written
+    out_dir: Path, parts: Sequence[Part], config: JobConfig, topics: Sequence[str], side: SideMessages
+) -> dict[str, Path]:
+    """``frames.parquet``, ``annotated.mcap`` and ``foxglove_layout.json`` in ``out_dir`` from parts that
+    have all landed (a fusion re-run's)."""
+    slots = [Slot(p.unit.number, p.unit.source, p.unit.topic, p.unit.start) for p in parts]
+    merge = OutputsMerge(out_dir, slots, config, topics, side)
+    try:
+        for part in parts:
+            merge.add(part)
+        return merge.close()
+    except BaseException:
+        merge.abort()
+        raise
+
+
+def _outputs(out_dir: Path) -> dict[str, Any]:
+    """The outputs as run.json describes them, once they are in place (``finish_outputs`` adds it
+    where they are made)."""
+    merged = all((Path(out_dir) / name).is_file() for name in (FRAMES_PARQUET, ANNOTATED_MCAP))
+    return describe_outputs(out_dir) if merged else {}
 
 
 def run_record(
@@ -130,7 +150,7 @@ def run_record(
             "warnings": list(dict.fromkeys(warnings)),
             "algorithms": list(algorithms),
             "side_topics": dict(side_topics),
-            "outputs": describe_outputs(out_dir),
+            "outputs": _outputs(out_dir),
             "timing": dict(timing),
             "frames_per_s": round(ok / whole, 3) if whole > 0 else None,
             "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,

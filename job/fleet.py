@@ -1,12 +1,14 @@
 """A fleet of drives on a Dask cluster: every drive's units of work spread over the workers, each drive
 merged as soon as its last unit lands.
 
-Built on Dask's own futures (``distributed.Client.submit`` / ``as_completed``), not joblib: a drive
-is merged the moment its last unit lands, which needs each result as it completes rather than all of
-them in order, and a unit that fails must stop only its drive. The client (this process) holds every
-drive's ``DriveJob``: it opens the drives, lists their units, keeps their ``progress.json`` and
-merges them; the workers (``job.fleet_worker``) run units into the drives' part files, so the workers
-and the client must see the inputs and the fleet's folder at the same paths (a shared file system).
+Built on Dask's own futures (``distributed.Client.submit``) and actors, not joblib: a drive's merge
+takes each unit in as it lands, which needs each result as it completes rather than all of them in
+order, and a unit that fails must stop only its drive. The client (this process) holds every drive's
+``DriveJob`` and keeps only the bookkeeping: it opens the drives, lists their units, keeps their
+``progress.json`` and the fleet's tables. The workers run the units into the drives' part files
+(``job.fleet_worker``) and each drive's merge, run.json and report, in an actor per drive
+(``job.fleet_merge``), so the workers and the client must see the inputs and the fleet's folder at the
+same paths (a shared file system).
 A worker killed mid-unit costs only that unit: Dask runs it again elsewhere. The whole fleet killed
 and rerun with ``resume`` redoes only the units that had not landed. A drive that cannot be read gets
 its row in ``drives.parquet`` with the one sentence why; the others complete.
@@ -36,6 +38,7 @@ from job import stop
 from job.drive_job import DriveJob, open_drive_job
 from job.fleet_config import FleetConfig
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
+from job.fleet_merge import MERGE_ERRORS, RemoteMerge
 from job.fleet_worker import run_unit_task
 from job.identity import difference, output_settings
 from job.memory import use_system_allocator
@@ -197,6 +200,7 @@ class _Fleet:
         self.placement = Placement.resolve(self.base.inference)
         self.rows: dict[str, dict[str, Any]] = {}
         self.jobs: dict[str, DriveJob] = {}
+        self.merges: dict[str, RemoteMerge] = {}  # each open drive's merge, on a worker
         self.total_drives = 0
 
     def models(self) -> dict[str, ModelInfo]:
@@ -233,25 +237,36 @@ class _Fleet:
             else:
                 job.manifest.begin_session(self.started_at)
                 job.manifest.save(job.out_dir)
+                merge = RemoteMerge(self.cluster.client, job.config, job.slots(), job.drive.topics)
+                self.merges[drive.name] = merge
+                for number in sorted(job.manifest.done):  # what landed before a kill
+                    merge.add(job.manifest.done[number])
         except Exception as exc:
             self.rows[drive.name] = failed_row(drive.name, inputs, _sentence(exc))
         if drive.name in self.rows:
             job.close()
+            merge = self.merges.pop(drive.name, None)
+            if merge is not None:
+                merge.abort()
             return
         self.jobs[drive.name] = job
 
-    def _row(self, job: DriveJob) -> dict[str, Any]:
+    def _row(self, job: DriveJob, frames: dict[str, Any] | None = None) -> dict[str, Any]:
+        """A complete drive's row; ``frames``: its figures, as its merge gave them (else read here)."""
         name = job.config.drive_name
         run = read_run_json(job.out_dir / RUN_JSON)  # its whole time: from the fleet's start
         wall = float(run.get("timing", {}).get("whole_s") or run.get("wall_s") or 0.0)
         return drive_row(
             name, [str(p) for p in job.config.inputs], job.out_dir,
-            units=len(job.units), wall_s=wall, fleet_dir=self.config.out_dir,
+            units=len(job.units), wall_s=wall, fleet_dir=self.config.out_dir, frames=frames,
         )  # fmt: skip
 
     def fail(self, name: str, why: str, outcome: str = FAILED) -> None:
         """End a drive's part in the fleet: ``failed``, or ``stopped`` (resumable)."""
         job = self.jobs.pop(name)
+        merge = self.merges.pop(name, None)
+        if merge is not None:
+            merge.abort()
         job.manifest.end_session(f"stopped: {why}")
         with contextlib.suppress(OSError):
             job.manifest.save(job.out_dir)
@@ -287,10 +302,12 @@ class _Fleet:
             if future not in pending:
                 continue
             pending.discard(future)
+            open_drives = len(self.jobs)
             if not self._landed(future, *futures[future], futures, progress):
                 pending.add(future)  # its result was lost with a killed worker: computed again
                 future.add_done_callback(landed.put)
-            pending = {f for f in pending if futures[f][0] in self.jobs}  # a stopped drive's are cancelled
+            if len(self.jobs) < open_drives:  # a drive ended: a stopped one's units are cancelled
+                pending = {f for f in pending if futures[f][0] in self.jobs}  # once a drive, not once a unit
 
     def _say_why_waiting(self, progress: Progress) -> None:
         """Nothing landed for a while: say so when the cluster has no worker to run the units."""
@@ -321,18 +338,25 @@ class _Fleet:
             return True
         job = self.jobs[name]
         job.land(done)
-        if not job.todo():
+        try:
+            self.merges[name].add(done)
+        except (*MERGE_ERRORS, OSError) as exc:
+            self.fail(name, f"its merge failed: {_sentence(exc)}")
+            return True
+        if len(job.manifest.done) == len(job.units):  # its last unit (a count: constant per unit)
             self.finish(name)
             progress.set_note(f"{len(self.rows)}/{self.total_drives} drives done")
         progress.update(done.rows)
         return True
 
     def finish(self, name: str) -> None:
-        """Merge a drive whose units have all landed; whatever fails in it fails that drive alone."""
+        """Finish a drive whose units have all landed (its merge's end, run.json and report on a worker);
+        whatever fails in it fails that drive alone."""
         job = self.jobs[name]
         try:
-            job.finish(list(job.drive.warnings))
-            self.rows[name] = self._row(job)
+            merge = self.merges[name]
+            job.finish(list(job.drive.warnings), outputs=merge.finish)
+            self.rows[name] = self._row(job, merge.frames)
         except JobStopped as exc:
             self.fail(name, str(exc), STOPPED)
             return
@@ -341,6 +365,7 @@ class _Fleet:
             return
         job.close()
         del self.jobs[name]
+        del self.merges[name]
 
 
 def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | None = None) -> FleetResult:
@@ -348,7 +373,7 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
     A drive that cannot be read or fails has its row with the reason; see ``FleetResult.failed``."""
     started_at = time.time() if started_at is None else started_at
     out_dir = Path(config.out_dir)
-    use_system_allocator()  # the client merges every drive
+    use_system_allocator()
     try:
         drives, skipped = find_drives(config.drives, leave_out=out_dir)
     except FleetDrivesError as exc:
@@ -382,6 +407,8 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
             progress = Progress(total, config.job.progress, config.job.log_every_s)
             if cluster.dashboard:
                 progress.log(f"Dask dashboard: {cluster.dashboard}")
+            for warning in fleet.placement.warnings:
+                progress.log(f"warning: {warning}")
             progress.set_note(f"{len(fleet.rows)}/{len(drives)} drives done")
             try:
                 fleet.run(progress)

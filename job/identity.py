@@ -112,6 +112,7 @@ def describe_device(place: Placement) -> dict[str, Any]:
         "name": place.device,
         "runtime": place.runtime,
         "precision": place.precision,
+        **({"precision_asked": place.asked_precision} if place.asked_precision else {}),
         "threads": place.threads,
         "batch_size": place.batch_size,
         "cpu_count": os.cpu_count(),

@@ -24,7 +24,7 @@ from fusion import RoadAlgorithm
 from fusion.registry import provenance
 from ingest import status
 from job.config import JobConfig
-from job.finish import CopiedSide, merge_outputs, run_record
+from job.finish import merge_outputs, run_record
 from job.frames import fused_record
 from job.identity import library_versions
 from job.manifest import UnitDone
@@ -33,6 +33,7 @@ from job.merge import Part
 from job.progress import Progress
 from job.refusion_source import RefusionSource, missing_frame, open_source, row_problem
 from job.result import JobError, JobResult
+from job.side_messages import SideMessages
 from job.units import open_algorithms
 from job.workdir import (
     check_new_out_dir,
@@ -141,8 +142,8 @@ def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: flo
                     outputs.write(record)
                     counts[record.status] += 1
                 progress.update(len(chunk))
-        files, side = merge_outputs(out_dir, [_whole(outputs, frames_part, mcap_part)], config, source.topics,
-                                    CopiedSide(mcap, old_run.get("side_topics") or {}))  # fmt: skip
+        side = SideMessages.copied_from(mcap, old_run.get("side_topics") or {})
+        files = merge_outputs(out_dir, [_whole(outputs, frames_part, mcap_part)], config, source.topics, side)
     except (OutputReadError, ReportsError) as exc:
         raise JobError(f"re-running fusion from {from_dir} failed: {exc}") from exc
     finally:

@@ -1,24 +1,26 @@
 """The drive's other topics in the annotated MCAP: each frame's camera calibration, and the GPS fixes.
 
-Written once the units have landed, from the merged ``frames.parquet`` (the frames' times and frame
-ids) and the drive's ``camera_info`` and ``NavSatFix`` topics (``ingest.side_topics``, checked), into
-an MCAP of their own that the merge of messages takes in: ``T/calibration``
-(``foxglove.CameraCalibration``, one per processed frame: the calibration in force when it was
-recorded, in the frame's ``frame_id``, so Foxglove's Image and 3D panels know the camera) and, per GPS
-topic, the same topic name carrying ``foxglove.LocationFix`` (the Map panel shows the route). A fusion
-re-run, which reads no drive, copies those messages from the job it reads (``copy_side_messages``).
+``T/calibration`` (``foxglove.CameraCalibration``, one per processed frame: the calibration in force
+when it was recorded, in the frame's ``frame_id``, so Foxglove's Image and 3D panels know the camera)
+and, per GPS topic, the same topic name carrying ``foxglove.LocationFix`` (the Map panel shows the
+route). ``SideMessages`` holds them for the merge (``job.merge``), which writes each frame's calibration
+after its row's messages and each fix by its record time: read from the drive (``from_drive``, from
+``ingest.side_topics``, checked), or, for a fusion re-run, which reads no drive, copied from the job it
+reads (``copied_from``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, ClassVar
 
 from mcap.reader import make_reader
 
-from ingest.side_topics import CalibrationTimeline, GpsFix
-from reports.config import ReportsConfig
-from reports.encoding import CALIBRATION, LOCATION
+from ingest import Drive
+from ingest.side_topics import CalibrationTimeline
+from reports.encoding import CALIBRATION, LOCATION, Message
 from reports.errors import OutputReadError
 from reports.mcap_messages import (
     CALIBRATION_SUFFIX,
@@ -28,76 +30,85 @@ from reports.mcap_messages import (
     message_sequence,
     message_time_ns,
 )
-from reports.mcap_writer import SCHEMA_KINDS, McapAnnotatedWriter, part_config
-from reports.parquet_reader import scalar_batches
-
-_COLUMNS = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "status", "frame_id")
+from reports.mcap_writer import SCHEMA_KINDS
 
 
-def write_side_messages(
-    frames: Path,
-    calibrations: Mapping[tuple[str, str], CalibrationTimeline],
-    fixes: Sequence[GpsFix],
-    dest: Path,
-    config: ReportsConfig,
-) -> McapAnnotatedWriter:
-    """Write ``dest`` (see the module docstring); returns its closed writer (counts, time range)."""
-    writer = McapAnnotatedWriter(dest, part_config(config))
-    try:
-        if calibrations:
-            for batch in scalar_batches(frames, _COLUMNS):
-                for row in batch.to_pylist():
-                    timeline = calibrations.get((row["source"], row["topic"]))
-                    if timeline is None or row["status"] != "ok":
-                        continue
-                    calibration = timeline.at(row["log_time_ns"])  # the one in force when it was recorded
-                    ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
-                    frame_id = row["frame_id"] or frame_id_for(row["topic"])
-                    data = camera_calibration(ns, frame_id, calibration).SerializeToString()
-                    seq = message_sequence(row["frame_index"])
-                    writer.write_message(row["topic"] + CALIBRATION_SUFFIX, CALIBRATION, ns, ns, seq, data)
-        for n, fix in enumerate(fixes):
-            data = location_fix(fix).SerializeToString()
-            writer.write_message(fix.topic, LOCATION, fix.time_ns, fix.time_ns, n & 0xFFFFFFFF, data)
-        writer.close()
-    except BaseException:
-        writer.abort()
-        writer.partial_path.unlink(missing_ok=True)
-        raise
-    return writer
+@dataclass
+class SideMessages:
+    """A drive's calibration and GPS messages (see the module docstring), what was read of them
+    (``counts``, for run.json), the image topics with a calibration and the GPS topics."""
 
+    #: The row columns ``calibration`` reads.
+    COLUMNS: ClassVar[tuple[str, ...]] = (
+        "source", "topic", "frame_index", "stamp_ns", "log_time_ns", "status", "frame_id",
+    )  # fmt: skip
 
-def copy_side_messages(
-    source: Path, dest: Path, config: ReportsConfig
-) -> tuple[McapAnnotatedWriter, set[str], list[str]]:
-    """Write ``dest`` with the calibration and GPS messages of a finished job's MCAP (``source``), as they
-    are: a fusion re-run's, which reads no drive. Returns the closed writer, the image topics that have
-    a calibration and the GPS topics."""
-    writer = McapAnnotatedWriter(dest, part_config(config))
-    calibrated: set[str] = set()
-    gps: set[str] = set()
-    try:
-        with open(source, "rb") as f:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            channels = [] if summary is None else list(summary.channels.values())
-            kinds = {c.topic: SCHEMA_KINDS.get(summary.schemas[c.schema_id].name) for c in channels}
-            topics = [topic for topic, kind in kinds.items() if kind in (CALIBRATION, LOCATION)]
-            found = reader.iter_messages(topics=topics, log_time_order=True) if topics else ()
-            for schema, channel, m in found:
-                kind = SCHEMA_KINDS[schema.name]
-                writer.write_message(channel.topic, kind, m.log_time, m.publish_time, m.sequence, m.data)
-                if kind == CALIBRATION:
-                    calibrated.add(channel.topic.removesuffix(CALIBRATION_SUFFIX))
-                else:
-                    gps.add(channel.topic)
-        writer.close()
-    except Exception as exc:  # the mcap reader reports damage as several exception types
-        writer.abort()
-        writer.partial_path.unlink(missing_ok=True)
-        raise OutputReadError(f"cannot read the calibrations and GPS fixes of {source}: {exc}") from exc
-    except BaseException:
-        writer.abort()
-        writer.partial_path.unlink(missing_ok=True)
-        raise
-    return writer, calibrated, sorted(gps)
+    fixes: list[Message] = field(default_factory=list)
+    calibrations: Mapping[tuple[str, str], CalibrationTimeline] = field(default_factory=dict)
+    copied: Mapping[tuple[str, int, int], Message] = field(default_factory=dict)
+    counts: dict[str, Any] = field(default_factory=dict)
+    calibrated: set[str] = field(default_factory=set)
+    gps: list[str] = field(default_factory=list)
+
+    @classmethod
+    def from_drive(cls, drive: Drive) -> SideMessages:
+        calibrations, calibration_counts = drive.calibrations()
+        found, fix_counts = drive.gps_fixes()
+        fixes = [
+            Message(
+                f.topic, LOCATION, f.time_ns, f.time_ns, n & 0xFFFFFFFF, location_fix(f).SerializeToString()
+            )
+            for n, f in enumerate(found)
+        ]
+        counts = {"calibrations": calibration_counts.as_json(), "gps_fixes": fix_counts.as_json()}
+        return cls(
+            fixes, calibrations, {}, counts, {t for _, t in calibrations}, sorted({f.topic for f in found})
+        )
+
+    @classmethod
+    def copied_from(cls, mcap: Path | None, counts: Mapping[str, Any]) -> SideMessages:
+        """The calibration and GPS messages of a finished job's MCAP, as they are."""
+        side = cls(counts=dict(counts))
+        if mcap is None:
+            return side
+        copied: dict[tuple[str, int, int], Message] = {}
+        gps: set[str] = set()
+        try:
+            with open(mcap, "rb") as f:
+                reader = make_reader(f)
+                summary = reader.get_summary()
+                channels = [] if summary is None else list(summary.channels.values())
+                kinds = {c.topic: SCHEMA_KINDS.get(summary.schemas[c.schema_id].name) for c in channels}
+                topics = [topic for topic, kind in kinds.items() if kind in (CALIBRATION, LOCATION)]
+                found = reader.iter_messages(topics=topics, log_time_order=False) if topics else ()
+                for schema, channel, m in found:
+                    kind = SCHEMA_KINDS[schema.name]
+                    message = Message(channel.topic, kind, m.log_time, m.publish_time, m.sequence, m.data)
+                    if kind == CALIBRATION:
+                        copied[(channel.topic, m.sequence, m.log_time)] = message
+                        side.calibrated.add(channel.topic.removesuffix(CALIBRATION_SUFFIX))
+                    else:
+                        side.fixes.append(message)
+                        gps.add(channel.topic)
+        except Exception as exc:  # the mcap reader reports damage as several exception types
+            raise OutputReadError(f"cannot read the calibrations and GPS fixes of {mcap}: {exc}") from exc
+        side.fixes.sort(key=lambda m: m.log_time)  # as the job wrote them: in time order
+        side.copied, side.gps = copied, sorted(gps)
+        return side
+
+    def calibration(self, row: Mapping[str, Any]) -> Message | None:
+        """The calibration message of a row (``COLUMNS``), or None: not processed, or no calibration."""
+        if row["status"] != "ok":
+            return None
+        ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
+        seq = message_sequence(row["frame_index"])
+        topic = row["topic"] + CALIBRATION_SUFFIX
+        if self.copied:
+            return self.copied.get((topic, seq, ns))
+        timeline = self.calibrations.get((row["source"], row["topic"]))
+        if timeline is None:
+            return None
+        calibration = timeline.at(row["log_time_ns"])  # the one in force when it was recorded
+        frame_id = row["frame_id"] or frame_id_for(row["topic"])
+        data = camera_calibration(ns, frame_id, calibration).SerializeToString()
+        return Message(topic, CALIBRATION, ns, ns, seq, data)

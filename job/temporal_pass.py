@@ -1,16 +1,16 @@
 """The temporal pass: lane tracks and the temporal confidence map, over a drive's rows in frame order.
 
 Both carry state from frame to frame, so they cannot run inside independent units of work. They run
-once every unit has landed, as the merge streams the rows out in the drive's order (and again over a
-re-fusion's rows): one state per (source, topic), so a new source restarts both. The results depend
-only on the rows, never on how the drive was cut into units, on a kill and ``--resume``, or on where
-units ran. The pass fills the Parquet's ``TEMPORAL_COLUMNS`` and writes ``T/confidence_temporal`` and
-``T/lane_tracks`` messages to an MCAP of its own, merged with the units' messages.
+as the merge streams the rows out in the drive's order, as units land (and again over a re-fusion's
+rows): one state per (source, topic), so a new source restarts both. The results depend only on the
+rows, never on how the drive was cut into units, on a kill and ``--resume``, or on where units ran.
+The pass fills the Parquet's ``TEMPORAL_COLUMNS`` and gives each row's ``T/confidence_temporal`` and
+``T/lane_tracks`` messages, which the merge writes after the row's own.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,7 +23,7 @@ from postproc.lane_fit import LineFit
 from postproc.robust_lanes import fit_strip
 from postproc.tracks import TrackState, track_lines
 from reports.config import ReportsConfig
-from reports.encoding import ANNOTATIONS, IMAGE
+from reports.encoding import ANNOTATIONS, IMAGE, Message
 from reports.image_codec import colormapped_png, confidence_to_u8, encode_png
 from reports.mcap_messages import (
     TEMPORAL_SUFFIX,
@@ -34,7 +34,6 @@ from reports.mcap_messages import (
     message_time_ns,
     track_annotations,
 )
-from reports.mcap_writer import McapAnnotatedWriter, part_config
 
 _READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status",
          "frame_id", "line_fit", "line_rows", "confidence_png")  # fmt: skip
@@ -46,33 +45,28 @@ def _fits(coefficients: list | None, rows: list | None) -> list[LineFit]:
 
 class TemporalPass:
     """``apply(table)`` on a drive's rows, batch after batch in frame order: the table with the temporal
-    columns filled; with ``mcap`` given, the temporal messages are written there (``close`` ends it)."""
+    columns filled (and, asked for, each row's temporal messages)."""
 
-    def __init__(
-        self,
-        postproc: PostprocConfig,
-        fusion: FusionConfig,
-        reports: ReportsConfig,
-        mcap: Path | None = None,
-    ) -> None:
+    def __init__(self, postproc: PostprocConfig, fusion: FusionConfig, reports: ReportsConfig) -> None:
         self.postproc, self.fusion, self.reports = postproc, fusion, reports
         self._tracks: dict[tuple[str, str], TrackState] = {}
         self._maps: dict[tuple[str, str], TemporalState] = {}
-        self.writer = McapAnnotatedWriter(mcap, part_config(reports)) if mcap is not None else None
 
-    def apply(self, table: pa.Table) -> pa.Table:
+    def apply(self, table: pa.Table, messages: bool = False) -> Any:
         """``table`` (rows of ``FRAMES_SCHEMA``) with ``lane_track_ids``, ``confidence_temporal_png`` and
-        ``confidence_temporal_mean`` computed."""
+        ``confidence_temporal_mean`` computed; with ``messages``, (that table, each row's messages)."""
         columns = {name: table.column(name).to_pylist() for name in _READ}
         ids: list[list[int] | None] = []
         pngs: list[bytes | None] = []
         means: list[float | None] = []
+        written: list[list[Message]] = []
         for k in range(table.num_rows):
             row = {name: values[k] for name, values in columns.items()}
-            track_ids, png, mean = self._row(row)
+            track_ids, png, mean, row_messages = self._row(row, messages)
             ids.append(track_ids)
             pngs.append(png)
             means.append(mean)
+            written.append(row_messages)
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),
@@ -80,11 +74,11 @@ class TemporalPass:
             ("confidence_temporal_mean", means, pa.float64()),
         ):
             out = out.set_column(out.schema.get_field_index(name), name, pa.array(values, kind))
-        return out
+        return (out, written) if messages else out
 
-    def _row(self, row: dict) -> tuple[list[int] | None, bytes | None, float | None]:
+    def _row(self, row: dict, messages: bool) -> tuple[list[int] | None, bytes | None, float | None, list]:
         if row["status"] != "ok" or row["confidence_png"] is None:
-            return None, None, None
+            return None, None, None, []
         key = (row["source"], row["topic"])
         fits = _fits(row["line_fit"], row["line_rows"])
         grey = cv2.imdecode(np.frombuffer(row["confidence_png"], np.uint8), cv2.IMREAD_UNCHANGED)
@@ -101,38 +95,19 @@ class TemporalPass:
             self.fusion.temporal_reset_periods,
         )
         png = encode_png(confidence_to_u8(temporal), self.reports.png_compression)
-        if self.writer is not None:
-            self._messages(row, ns, png, fits, track_ids)
-        return track_ids, png, float(temporal.mean(dtype=np.float64))
+        written = self._messages(row, ns, png, fits, track_ids) if messages else []
+        return track_ids, png, float(temporal.mean(dtype=np.float64)), written
 
-    def _messages(self, row: dict, ns: int, png: bytes, fits: list[LineFit], track_ids: list[int]) -> None:
-        assert self.writer is not None
+    def _messages(
+        self, row: dict, ns: int, png: bytes, fits: list[LineFit], track_ids: list[int]
+    ) -> list[Message]:
         topic, seq = row["topic"], message_sequence(row["frame_index"])
         frame_id = row["frame_id"] or frame_id_for(topic)
         colour = colormapped_png(png, self.reports.confidence_colormap)
-        data = compressed_image(ns, frame_id, colour, "png").SerializeToString()
-        self.writer.write_message(topic + TEMPORAL_SUFFIX, IMAGE, ns, ns, seq, data)
+        image = compressed_image(ns, frame_id, colour, "png").SerializeToString()
         strips = [fit_strip(fit, step=8.0) for fit in fits]
-        data = track_annotations(ns, int(row["width"]), strips, track_ids).SerializeToString()
-        self.writer.write_message(topic + TRACKS_SUFFIX, ANNOTATIONS, ns, ns, seq, data)
-
-    @property
-    def messages_written(self) -> int:
-        return 0 if self.writer is None else self.writer.messages_written
-
-    @property
-    def time_range(self) -> tuple[int, int] | None:
-        """The first and last log time of the messages written (None: none)."""
-        return None if self.writer is None else self.writer.time_range
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-
-    def abort(self) -> None:
-        """After a failure: the messages' file closed and deleted (a resume merges again)."""
-        if self.writer is not None:
-            try:
-                self.writer.abort()
-            finally:
-                self.writer.partial_path.unlink(missing_ok=True)
+        tracks = track_annotations(ns, int(row["width"]), strips, track_ids).SerializeToString()
+        return [
+            Message(topic + TEMPORAL_SUFFIX, IMAGE, ns, ns, seq, image),
+            Message(topic + TRACKS_SUFFIX, ANNOTATIONS, ns, ns, seq, tracks),
+        ]

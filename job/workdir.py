@@ -49,16 +49,6 @@ def part_paths(out_dir: Path | str, number: int) -> tuple[Path, Path]:
     return folder / frames, folder / mcap
 
 
-def temporal_part_path(out_dir: Path | str) -> Path:
-    """Where the temporal pass writes its messages during the merge, before they join the others."""
-    return parts_dir(out_dir) / "temporal.mcap"
-
-
-def side_part_path(out_dir: Path | str) -> Path:
-    """Where the drive's other topics' messages are written during the merge (``job.side_messages``)."""
-    return parts_dir(out_dir) / "side.mcap"
-
-
 def unit_record_path(out_dir: Path | str, number: int) -> Path:
     """Where unit ``number``'s record (``UnitDone``) lies, beside its parts."""
     return parts_dir(out_dir) / f"{number:05d}.json"

@@ -23,10 +23,10 @@ class ReportsConfig:
     #: Rows buffered before a Parquet row group is written: bounds memory on a long drive.
     row_group_rows: int = 64
     #: Rows per row group of a finished frames.parquet (the job's merge, a fusion re-run): few enough
-    #: groups that a long drive's footer stays small (98 for 100,000 frames, rather than 1,563 of 64
-    #: rows, which cost the writer 100 MB and every reader its parse), few enough rows that one group's
-    #: masks fit in memory (20-40 MB at full size).
-    table_row_group_rows: int = 1024
+    #: groups that a long drive's footer stays small (391 for 100,000 frames, rather than 1,563 of 64
+    #: rows, which cost the writer 100 MB and every reader its parse), few enough rows that the one
+    #: group the merge holds while the networks run stays small (5-10 MB at full size).
+    table_row_group_rows: int = 256
     #: zlib level of the mask PNGs (0-9). 1 is ~3x faster than the default 3 and barely larger for masks.
     png_compression: int = 1
     #: Codec of the non-PNG Parquet columns; PNG columns are stored uncompressed (they already are).
@@ -35,8 +35,9 @@ class ReportsConfig:
     jpeg_quality: int = 85
     #: MCAP chunk compression: "lz4" (fast; JPEG payloads gain nothing from zstd), "zstd" or "none".
     mcap_compression: str = "lz4"
-    #: Target size of an MCAP chunk before it is compressed and written.
-    mcap_chunk_bytes: int = 4 * 1024 * 1024
+    #: Target size of an MCAP chunk before it is compressed and written (the merge holds one of the
+    #: output's while the networks run: 1 MiB keeps that small; readers seek as well by 1 MiB chunks).
+    mcap_chunk_bytes: int = 1024 * 1024
     #: OpenCV colour map of ``T/confidence`` (a colour-mapped PNG; confidence 0 is drawn black).
     confidence_colormap: str = "turbo"
     #: OpenCV colour map of ``T/disagreement`` (0, every algorithm agreeing, is drawn black).

@@ -58,27 +58,43 @@ DRIVES_SCHEMA = pa.schema(
 )
 
 
-def drive_row(
-    name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path
-) -> dict[str, Any]:
-    """The row of a drive whose job completed in ``folder``, from its ``frames.parquet``: ``failed`` when
-    every frame failed (the outcome a single job's exit status 1 gives)."""
+def frames_fields(folder: Path) -> dict[str, Any]:
+    """What a drive's row says of its frames, from its ``frames.parquet``: read where it was merged (a
+    fleet's worker), so that the client never reads a drive's frames."""
     summary = summarise(scalar_batches(folder / FRAMES_PARQUET, SUMMARY_COLUMNS))
-    all_failed = summary.frames_read > 0 and summary.frames_ok == 0
     return {
-        "drive": name,
-        "inputs": list(inputs),
         "topics": list(summary.topics),
-        "outcome": FAILED if all_failed else COMPLETE,
-        "error": f"all {summary.frames_read} frames failed; see its run.json" if all_failed else "",
         "frames_total": summary.frames_read,
         "frames_ok": summary.frames_ok,
         "share_with_map": summary.share_with_map,
         "lanes_histogram": [summary.lane_counts[k] for k in LANE_CLASSES],
         "confidence_mean": summary.confidence_mean,
+    }
+
+
+def drive_row(
+    name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path,
+    frames: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """The row of a drive whose job completed in ``folder``, from ``frames`` (``frames_fields``, read now
+    when not given): ``failed`` when every frame failed (the outcome a single job's exit status 1 gives)."""
+    fields = dict(frames) if frames is not None else frames_fields(folder)
+    total, ok = fields["frames_total"], fields["frames_ok"]
+    all_failed = total > 0 and ok == 0
+    return {
+        "drive": name,
+        "inputs": list(inputs),
+        "topics": fields["topics"],
+        "outcome": FAILED if all_failed else COMPLETE,
+        "error": f"all {total} frames failed; see its run.json" if all_failed else "",
+        "frames_total": total,
+        "frames_ok": ok,
+        "share_with_map": fields["share_with_map"],
+        "lanes_histogram": fields["lanes_histogram"],
+        "confidence_mean": fields["confidence_mean"],
         "units": units,
         "wall_s": round(wall_s, 3),
-        "frames_per_s": round(summary.frames_read / wall_s, 3) if wall_s > 0 else None,
+        "frames_per_s": round(total / wall_s, 3) if wall_s > 0 else None,
         "report": str((folder / REPORT_HTML).relative_to(fleet_dir)),
     }
 

@@ -32,9 +32,20 @@ def _series_label(name: str) -> str:
     return f"{shown.label} regions" + (" (lanes)" if shown.lanes else "")
 
 
+def _figure(nrows: int, figsize: tuple[float, float], left: float = 0.85, right: float = 0.2,
+            top: float = 0.4, bottom: float = 0.55, gap: float = 0.55) -> tuple[Figure, np.ndarray]:
+    """A figure of ``nrows`` axes with fixed margins, in inches: drawn in half the time of matplotlib's
+    constrained layout, which measures every label first (the report is drawn after the last unit)."""
+    fig, axes = plt.subplots(nrows, 1, figsize=figsize, squeeze=False)
+    w, h = figsize
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        hspace=gap / max((h - top - bottom) / nrows - gap, 0.1))  # fmt: skip
+    return fig, axes
+
+
 def _png(fig: Figure, dpi: int) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})  # fast: drawn at the end
     plt.close(fig)
     return buf.getvalue()
 
@@ -54,7 +65,7 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
     memory."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()
     n = max(len(series), 1)
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False, layout="constrained")
+    fig, axes = _figure(n, (10, 2.6 * n + 0.6))
     if not series:
         axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
     top = 1.0
@@ -110,7 +121,7 @@ def _envelopes(ax: Axes, s: TopicSeries) -> None:
 
 def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
     """Share of processed frames with 0, 1, 2, 3 and more than 3 lanes detected (Fig. 14)."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+    fig, ((ax,),) = _figure(1, (6.4, 3.6))
     shares = [100.0 * summary.lane_shares[k] for k in LANE_CLASSES]
     bars = ax.bar(LANE_CLASSES, shares, color=[LANES_COLOR] * 4 + ["#7a1f2b"])
     for bar, share, k in zip(bars, shares, LANE_CLASSES, strict=True):
@@ -131,7 +142,7 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
 
 def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
     """How long the drive's lane tracks lived: the number of tracks seen in 1, 2-3, 4-7 … frames."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+    fig, ((ax,),) = _figure(1, (6.4, 3.4))
     lifetimes = summary.track_lifetimes
     if not lifetimes:
         ax.text(0.5, 0.5, "no lane tracks", ha="center", va="center", transform=ax.transAxes)
@@ -170,7 +181,7 @@ def route(route: Route, dpi: int = 100) -> bytes:
 
 def stage_times(times: tuple[StageTime, ...], dpi: int = 100) -> bytes:
     """Median milliseconds per frame of each stage, with a whisker to the 95th percentile."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+    fig, ((ax,),) = _figure(1, (6.4, 3.4), left=1.45)
     if not times:
         ax.text(0.5, 0.5, "no timings recorded", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()

@@ -4,6 +4,7 @@ client costs nothing but time."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -131,6 +132,53 @@ def test_a_worker_killed_mid_fleet_costs_only_its_unit(fleet, tmp_path):
         assert killed and killed[0] not in client.run(os.getpid).values()  # it died (and was replaced)
     assert [r["outcome"] for r in result.rows if r["drive"] in GOOD] == ["complete"] * 3
     _same_as_single_jobs(out, references)
+
+
+def _dask(*args: str, log: Path) -> subprocess.Popen:
+    """Dask's own command-line tool, as a user starts a cluster: a process group of its own."""
+    dask = Path(sys.executable).parent / "dask"
+    with open(log, "ab") as out:
+        return subprocess.Popen([str(dask), *args], cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)  # fmt: skip
+
+
+def _stop(process: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=30)
+
+
+def test_a_cluster_started_with_dask_s_own_tools_survives_a_killed_worker(fleet, tmp_path):
+    # `dask scheduler` and two `dask worker` processes, the fleet through --scheduler (a scheduler
+    # file), one worker killed (with its nanny) once a unit has landed: each drive is its single job's,
+    # its merge made again on the other worker where it was lost
+    drives, job, references = fleet
+    address, log, out = tmp_path / "scheduler.json", tmp_path / "dask.log", tmp_path / "fleet"
+    scheduler = _dask("scheduler", "--scheduler-file", str(address), "--port", "0", "--no-dashboard", log=log)
+    workers: list[subprocess.Popen] = []
+    try:
+        deadline = time.monotonic() + 60
+        while not address.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert address.exists(), log.read_text()
+        workers = [
+            _dask("worker", "--scheduler-file", str(address), "--nthreads", "1", "--no-dashboard", log=log)
+            for _ in range(2)
+        ]
+        fleet_run = _fleet_cli(drives, out, job, "--scheduler", str(address))
+        while not list(out.glob("*/.parts/*.parquet")) and fleet_run.poll() is None:
+            time.sleep(0.02)
+        _stop(workers[0])
+        _, err = fleet_run.communicate(timeout=600)
+        assert fleet_run.returncode == 5, err  # the broken drive
+        assert "Traceback" not in err
+        rows = {r["drive"]: r for r in pq.read_table(out / "drives.parquet").to_pylist()}
+        assert [rows[name]["outcome"] for name in GOOD] == ["complete"] * 3
+        _same_as_single_jobs(out, references)
+        assert json.loads((out / "fleet.json").read_text())["cluster"]["local"] is False
+    finally:
+        for process in [*workers, scheduler]:
+            _stop(process)
 
 
 def _fleet_cli(drives: Path, out: Path, job: JobConfig, *extra: str) -> subprocess.Popen:

@@ -99,7 +99,7 @@ def _fail_on_call(monkeypatch, owner, name: str, n: int, error=_no_room) -> None
 
 
 def _where(stage: str):
-    import job.drive_job
+    import job.finish
     import job.manifest
     import reports.mcap_writer
     import reports.parquet_writer
@@ -112,7 +112,7 @@ def _where(stage: str):
         # the Parquet merge (it writes the rows as one row group)
         "merge": (reports.parquet_writer.ParquetFramesWriter, "write_table", 1),
         # the report's plots
-        "report": (job.drive_job, "build_report", 1),
+        "report": (job.finish, "build_report", 1),
     }[stage]
 
 

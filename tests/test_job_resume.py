@@ -195,10 +195,11 @@ def test_killed_saving_progress_during_the_merge_and_while_removing_the_parts(jo
     assert _units_done(out) == 1 and list(out.glob(".progress.json.*.tmp"))
     assert len(list((out / ".parts").glob("*.mcap"))) == 2  # the second unit landed, but is not listed
 
-    # as the merge opens its third MCAP part: the Parquet is merged and in place, the MCAP half done
-    _run_to_its_own_kill([*args, "--resume"], _killer("job.merge:make_reader", 3))
+    # as the merge, which takes the units in as they land, opens the last unit's MCAP part: every unit
+    # is done, both outputs are half written
+    _run_to_its_own_kill([*args, "--resume"], _killer("job.merge:make_reader", UNITS))
     assert _units_done(out) == UNITS
-    assert (out / "frames.parquet").is_file()
+    assert (out / "frames.parquet.partial").is_file() and not (out / "frames.parquet").exists()
     assert (out / "annotated.mcap.partial").is_file() and not (out / "annotated.mcap").exists()
     assert not (out / "run.json").exists()  # nothing says the job finished
 
@@ -264,3 +265,57 @@ def test_without_resume_an_unfinished_job_is_refused_and_a_changed_job_cannot_re
     result = run_job(replace(config, inference=replace(config.inference, enet_weights=moved)), resume=True)
     assert result.units_reused == listed - 1 and result.total == 10  # it was done again
     assert_same_outputs(job_outputs(out), reference[1])
+
+
+def test_the_merge_keeps_up_with_the_units_and_takes_them_in_any_order(
+    drive_bag, weights, reference, tmp_path, monkeypatch
+):
+    import job.drive_job as drive_job
+    from ingest import open_drive
+    from job.finish import merge_outputs
+    from job.side_messages import SideMessages
+
+    enet, lanenet = weights
+    config = JobConfig(
+        inputs=(drive_bag,), out_dir=tmp_path / "job", unit_frames=UNIT_FRAMES, progress="quiet",
+        inference=InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, threads=1),
+    )  # fmt: skip
+    written: list[tuple[int, int]] = []  # (rows landed, rows merged) after each unit
+    land, finish = drive_job.DriveJob.land, drive_job.DriveJob.finish
+
+    def measured_land(self, done):
+        land(self, done)
+        written.append((self.manifest.rows(), self.merge.merge.rows_written))
+
+    def stop_before_the_finish(self, *args, **kwargs):
+        raise KeyboardInterrupt  # every part landed and kept, as after a kill
+
+    monkeypatch.setattr(drive_job.DriveJob, "land", measured_land)
+    monkeypatch.setattr(drive_job.DriveJob, "finish", stop_before_the_finish)
+    with pytest.raises(KeyboardInterrupt):
+        run_job(config)
+    assert len(written) == UNITS
+    total = len(reference[1].rows)
+    for landed, merged in written[:-1]:
+        # what is not merged yet is at most a unit of each of the two topics: the merge keeps up
+        assert merged <= landed and landed - merged <= 2 * UNIT_FRAMES, written
+    assert total - written[-2][1] <= 2 * UNIT_FRAMES  # what the last unit left to merge
+
+    # the same parts taken in backwards give the same outputs: a row waits for every part before it
+    monkeypatch.setattr(drive_job.DriveJob, "finish", finish)
+    parts = sorted((out := config.out_dir / ".parts").glob("*.json"))
+    from job.manifest import UnitDone
+    from job.merge import Part
+    from job.workdir import part_paths
+
+    landed = [UnitDone.load(p) for p in parts]
+    backwards = [Part(d, *part_paths(config.out_dir, d.number)) for d in reversed(landed)]
+    drive = open_drive(list(config.inputs), config.ingest)
+    try:
+        merged = tmp_path / "backwards"
+        merged.mkdir()
+        merge_outputs(merged, backwards, config, drive.topics, SideMessages.from_drive(drive))
+    finally:
+        drive.close()
+    assert out.is_dir()
+    assert_same_outputs(job_outputs(merged), reference[1])
