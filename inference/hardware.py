@@ -37,6 +37,24 @@ def resolve_device(name: str) -> str:
     return name
 
 
+#: The CPU flags (Linux ``/proc/cpuinfo``) of units that compute bf16: AVX-512 BF16 and AMX.
+BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
+
+
+def cpu_has_bf16(cpuinfo: str | None = None) -> bool:
+    """Whether the CPU has bf16 units (``BF16_FLAGS``), from ``/proc/cpuinfo`` (or the given text of
+    it); without one, bf16 is emulated in fp32 and is no faster. Unknown (no ``/proc``): assumed not."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return False
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            return bool(BF16_FLAGS & set(line.partition(":")[2].split()))
+    return False
+
+
 def available_cores() -> int:
     """CPU cores this process may run on (its affinity mask, not the machine's count)."""
     try:
@@ -78,6 +96,18 @@ class Placement:
     precision: str
     threads: int
     batch_size: int
+    #: The precision asked for, where another one runs (bf16 on a CPU without bf16 units runs fp32).
+    asked_precision: str | None = None
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the user should be told about the placement (one line each)."""
+        if self.asked_precision is None:
+            return []
+        return [
+            f"--precision {self.asked_precision} runs {self.precision} here: this CPU has no bf16 units "
+            "(AVX-512 BF16 or AMX), where bf16 would be emulated and no faster"
+        ]
 
     @property
     def exact(self) -> bool:
@@ -94,8 +124,11 @@ class Placement:
             raise ConfigError("the openvino runtime runs on the CPU here; use --runtime torch with cuda.")
         if config.precision == "fp16" and device != "cuda":
             raise ConfigError("fp16: half precision is only offered on CUDA; on the CPU use fp32 or bf16.")
+        precision, asked = config.precision, None
+        if precision == "bf16" and device == "cpu" and not cpu_has_bf16():
+            precision, asked = "fp32", "bf16"
         threads = set_threads(config.threads) if runtime == "torch" else config.threads or available_cores()
         batch = config.batch_size
         if batch is None:
             batch = openvino_streams(threads) if runtime == "openvino" else 8 if device == "cuda" else 1
-        return cls(device, runtime, config.precision, threads, batch)
+        return cls(device, runtime, precision, threads, batch, asked)

@@ -148,7 +148,8 @@ class NetworkRunner:
     @property
     def warnings(self) -> list[str]:
         """What the user should be told about how the networks were opened (``Network.warnings``)."""
-        return list(dict.fromkeys([*self.segmenter.warnings, *self.lane_detector.warnings]))
+        found = [*self.placement.warnings, *self.segmenter.warnings, *self.lane_detector.warnings]
+        return list(dict.fromkeys(found))
 
     @property
     def device(self) -> str:

@@ -130,6 +130,8 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
     timing = run.get("timing") or {}
     device = run.get("device") or {}
     mode = " · ".join(str(device[k]) for k in ("name", "runtime", "precision") if device.get(k))
+    if device.get("precision_asked"):
+        mode += f" ({device['precision_asked']} asked: this CPU has no bf16 units)"
     cards = [
         ("frames read", _num(summary.frames_read), ""),
         ("processed", _num(summary.frames_ok), ""),
