@@ -203,7 +203,15 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
             print(f"{style.prog}: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
                   "generated once into the cache)", file=sys.stderr)  # fmt: skip
         args.paths = [str(demo_drive())]
+        # the README's first command, run again: the demo's job in --out is continued, or found done
+        args.resume = args.resume or _holds_a_job(Path(args.out))
     return _run(parser, args, style)
+
+
+def _holds_a_job(out: Path) -> bool:
+    from job.manifest import PROGRESS_JSON
+
+    return (out / PROGRESS_JSON).is_file()
 
 
 def _rerun_main(argv: list[str], style: CommandStyle) -> int:

@@ -54,3 +54,13 @@ def test_demo_finds_the_road_and_the_lanes(demo_out):
         f"select avg(has_map::int), avg(lanenet_lanes) from '{demo_out / 'frames.parquet'}'"
     ).fetchall()
     assert has_map == 1.0 and lanes >= 1.0
+
+
+def test_the_readme_command_run_again_finds_its_job_done(demo_out):
+    before = {p.name: p.read_bytes() for p in demo_out.iterdir() if p.is_file()}
+    env = {**os.environ, "ROADCONF_CACHE": str(demo_out.parent / "cache")}
+    run = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--out", str(demo_out)],
+                         capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "is complete already; nothing was done" in run.stdout + run.stderr
+    assert {p.name: p.read_bytes() for p in demo_out.iterdir() if p.is_file()} == before
