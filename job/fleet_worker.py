@@ -20,6 +20,7 @@ from ingest.errors import InputChangedError
 from job.config import JobConfig
 from job.identity import describe_input
 from job.manifest import UnitDone
+from job.memory import keep_freed_heap
 from job.units import UnitProcessor, open_runner
 
 #: Drives a worker keeps open (a fleet's units come drive after drive, a few at a time).
@@ -42,6 +43,7 @@ def _runner_key(config: JobConfig) -> tuple:
 def _runner(config: JobConfig) -> Any:
     key = _runner_key(config)
     if key not in _runners:
+        keep_freed_heap()  # whatever the worker's environment says (Dask's nanny: trim at every free)
         while _runners:  # one set of networks per worker: another fleet's settings replace them
             _runners.popitem()[1].close()
         _runners[key] = open_runner(config)

@@ -32,3 +32,20 @@ def give_back() -> None:
     pa.default_memory_pool().release_unused()
     with contextlib.suppress(OSError, AttributeError, TypeError):
         ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
+
+
+#: glibc's ``mallopt`` parameter for the heap's trim threshold.
+_M_TRIM_THRESHOLD = -1
+#: The trim threshold of a fleet's worker: freed heap is kept for reuse up to this much.
+WORKER_TRIM_THRESHOLD = 1 << 30
+
+
+def keep_freed_heap(threshold: int = WORKER_TRIM_THRESHOLD) -> bool:
+    """Let glibc keep up to ``threshold`` bytes of freed heap for reuse instead of trimming at every
+    free: Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which made a fleet's units
+    ~10 % slower than the same units in a job's own process (benchmarks/RESULTS.md). Returns whether it
+    took (glibc only)."""
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(_M_TRIM_THRESHOLD, int(threshold)))
+    return False
