@@ -46,13 +46,23 @@ class DriveMerge:
 
     def __init__(self, config: JobConfig, slots: Sequence[Slot], topics: Sequence[str]) -> None:
         self.config, self.out_dir = config, Path(config.out_dir)
-        drive = open_drive(list(config.inputs), config.ingest)
-        try:
-            side = SideMessages.from_drive(drive)
-        finally:
-            drive.close()
-        self.merge = OutputsMerge(self.out_dir, slots, config, topics, side)
+        self.slots, self.topics = list(slots), list(topics)
+        self._merge: OutputsMerge | None = None
         self.count = 0  # units taken in
+
+    @property
+    def merge(self) -> OutputsMerge:
+        """The merge, opened by the first unit only: an actor Dask made again after its worker died is
+        never sent unit 0, so it never opens (or truncates) the files the actor made in its place
+        writes."""
+        if self._merge is None:
+            drive = open_drive(list(self.config.inputs), self.config.ingest)
+            try:
+                side = SideMessages.from_drive(drive)
+            finally:
+                drive.close()
+            self._merge = OutputsMerge(self.out_dir, self.slots, self.config, self.topics, side)
+        return self._merge
 
     def add(self, done: UnitDone, position: int) -> int:
         """Take in the ``position``-th unit sent (from 0); the rows written so far."""
@@ -83,7 +93,8 @@ class DriveMerge:
             raise ReportsError(f"finishing {self.out_dir} failed: {exc.strerror or exc}") from None
 
     def abort(self) -> None:
-        self.merge.abort()
+        if self._merge is not None:
+            self._merge.abort()
 
 
 class RemoteMerge:
