@@ -16,7 +16,7 @@ unit, and from those the size of cluster the client could drive.
    once).
 
     .venv/bin/python benchmarks/bench_fleet_scale.py [--shared ../shared] [--drives 2] [--frames 300]
-        [--workers 8] [--json F]
+        [--workers 8] [--fleets 1x2,2x1] [--skip-client] [--skip-throughput] [--json F]
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def _finishes(out: Path) -> list[float]:
     ]
 
 
-def throughput(shared: Path, tmp: Path, drives: int, frames: int) -> dict:
+def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[tuple[int, int]]) -> dict:
     folder = _drives(shared, tmp / "drives", drives, frames, (512, 288))
     models = shared / "models"
     inference = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
@@ -78,7 +78,7 @@ def throughput(shared: Path, tmp: Path, drives: int, frames: int) -> dict:
     results["loop"] = {"wall_s": round(wall, 1), "frames_per_s": round(total / wall, 3),
                        "finish_s_per_drive": _finishes(tmp / "loop")}  # fmt: skip
     print(json.dumps({"loop": results["loop"]}), flush=True)
-    for workers, threads in ((1, 2), (2, 1)):
+    for workers, threads in fleets:
         out = tmp / f"fleet{workers}x{threads}"
         config = FleetConfig(drives=folder, out_dir=out, job=job, workers=workers, threads_per_worker=threads)
         t0 = time.perf_counter()
@@ -153,17 +153,22 @@ def main() -> None:
     ap.add_argument("--drives", type=int, default=2)
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--workers", type=int, default=8)
+    ap.add_argument("--fleets", default="1x2,2x1", help="the fleets measured: WORKERSxTHREADS, ...")
     ap.add_argument("--skip-throughput", action="store_true")
+    ap.add_argument("--skip-client", action="store_true")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     shared = args.shared.resolve()
     results: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
-        results["client"] = client_cost(shared, Path(tmp) / "c", args.workers)
-        print(json.dumps({"client": results["client"]}), flush=True)
+        if not args.skip_client:
+            results["client"] = client_cost(shared, Path(tmp) / "c", args.workers)
+            print(json.dumps({"client": results["client"]}), flush=True)
         if not args.skip_throughput:
-            results["throughput"] = throughput(shared, Path(tmp) / "t", args.drives, args.frames)
-            results["estimate"] = estimate(results["throughput"], results["client"])
+            fleets = [tuple(int(n) for n in f.split("x")) for f in args.fleets.split(",")]
+            results["throughput"] = throughput(shared, Path(tmp) / "t", args.drives, args.frames, fleets)
+            if "client" in results:
+                results["estimate"] = estimate(results["throughput"], results["client"])
     print(json.dumps(results, indent=1))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")

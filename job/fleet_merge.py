@@ -22,6 +22,7 @@ from ingest import IngestError, open_drive
 from job.config import JobConfig
 from job.finish import OutputsMerge, finish_outputs
 from job.manifest import UnitDone
+from job.memory import give_back
 from job.merge import Part, Slot
 from job.result import JobError
 from job.side_messages import SideMessages
@@ -77,6 +78,7 @@ class DriveMerge:
             self.merge.abort()
             raise
         self.count += 1
+        give_back()  # what the merge freed, back before the next unit (as a single job's merge does)
         return self.merge.merge.rows_written
 
     def finish(

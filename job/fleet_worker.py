@@ -20,7 +20,7 @@ from ingest.errors import InputChangedError
 from job.config import JobConfig
 from job.identity import describe_input
 from job.manifest import UnitDone
-from job.memory import keep_freed_heap
+from job.memory import give_back, keep_freed_heap
 from job.units import UnitProcessor, open_runner
 
 #: Drives a worker keeps open (a fleet's units come drive after drive, a few at a time).
@@ -85,4 +85,7 @@ def run_unit_task(
     """Process unit ``number`` (``unit``) of the drive ``config`` describes into its part files;
     ``inputs``: the drive's inputs as the client described them (``job.identity.describe_input``)."""
     processor = _processor(replace(config, progress="quiet"), inputs)
-    return processor.run_unit(number, unit, Path(config.out_dir))
+    try:
+        return processor.run_unit(number, unit, Path(config.out_dir))
+    finally:
+        give_back()  # what the unit freed, back before the next: the worker's peak stays flat

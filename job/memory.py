@@ -34,18 +34,28 @@ def give_back() -> None:
         ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
 
 
-#: glibc's ``mallopt`` parameter for the heap's trim threshold.
-_M_TRIM_THRESHOLD = -1
-#: The trim threshold of a fleet's worker: freed heap is kept for reuse up to this much.
-WORKER_TRIM_THRESHOLD = 1 << 30
+#: glibc's ``mallopt`` parameters: the heap's trim threshold, and the size from which a block is mapped
+#: on its own (``mmap``) rather than taken from the heap.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: A fleet's worker: blocks up to this size come from the heap (glibc's own ceiling for its dynamic
+#: threshold on 64-bit systems; a 1280x720 frame is 2.8 MB)...
+WORKER_MMAP_THRESHOLD = 32 << 20
+#: ... and freed heap is kept for reuse up to this much (glibc's own dynamic rule: twice the former;
+#: the worker gives what it freed back after each unit, as a job's own process does).
+WORKER_TRIM_THRESHOLD = 2 * WORKER_MMAP_THRESHOLD
 
 
-def keep_freed_heap(threshold: int = WORKER_TRIM_THRESHOLD) -> bool:
-    """Let glibc keep up to ``threshold`` bytes of freed heap for reuse instead of trimming at every
-    free: Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which made a fleet's units
-    ~10 % slower than the same units in a job's own process (benchmarks/RESULTS.md). Returns whether it
-    took (glibc only)."""
+def keep_freed_heap(
+    mmap_threshold: int = WORKER_MMAP_THRESHOLD, trim_threshold: int = WORKER_TRIM_THRESHOLD
+) -> bool:
+    """Let glibc serve a frame's buffers from the heap and keep what is freed for reuse, as it does by
+    default in a job's own process. Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``,
+    and any such variable also turns off glibc's dynamic mmap threshold: every block over 128 KiB (an
+    image, a mask, a map) was then mapped and unmapped on its own, its pages faulted in afresh each
+    time, and a fleet's units ran ~20 % slower than the same units in a job's own process
+    (benchmarks/RESULTS.md). Returns whether it took (glibc only)."""
     with contextlib.suppress(OSError, AttributeError, TypeError):
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return bool(libc.mallopt(_M_TRIM_THRESHOLD, int(threshold)))
+        mapped = libc.mallopt(_M_MMAP_THRESHOLD, int(mmap_threshold))
+        return bool(libc.mallopt(_M_TRIM_THRESHOLD, int(trim_threshold))) and bool(mapped)
     return False

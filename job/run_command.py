@@ -251,9 +251,7 @@ def _run(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -
         style.fail(_flagged(exc))
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume "
-              "to continue", file=sys.stderr)  # fmt: skip
-        return EXIT_INTERRUPTED
+        return _kept(args, style)
     return _ended(result, args, style)
 
 
@@ -270,6 +268,13 @@ def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
         print(f"{style.prog}: interrupted; the outputs are incomplete", file=sys.stderr)
         return EXIT_INTERRUPTED
     return _ended(result, args, style)
+
+
+def _kept(args: argparse.Namespace, style: CommandStyle) -> int:
+    """What a job or a fleet interrupted says: its work is kept, ``--resume`` continues it."""
+    print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume to continue",
+          file=sys.stderr)  # fmt: skip
+    return EXIT_INTERRUPTED
 
 
 def _ended(result: Any, args: argparse.Namespace, style: CommandStyle) -> int:
@@ -301,9 +306,7 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
         style.fail(_flagged(exc))
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume to "
-              "continue", file=sys.stderr)  # fmt: skip
-        return EXIT_INTERRUPTED
+        return _kept(args, style)
     frames = sum(r["frames_total"] or 0 for r in result.rows)
     if not args.quiet:
         cluster = result.cluster

@@ -4,9 +4,9 @@
 when it was recorded, in the frame's ``frame_id``, so Foxglove's Image and 3D panels know the camera)
 and, per GPS topic, the same topic name carrying ``foxglove.LocationFix`` (the Map panel shows the
 route). ``SideMessages`` holds them for the merge (``job.merge``), which writes each frame's calibration
-after its row's messages and each fix by its record time: read from the drive (``from_drive``, from
-``ingest.side_topics``, checked), or, for a fusion re-run, which reads no drive, copied from the job it
-reads (``copied_from``).
+after its row's messages and each fix by its record time: read from the drive (``DriveSideMessages``,
+from ``ingest.side_topics``, checked), or, for a fusion re-run, which reads no drive, copied from the
+job it reads (``CopiedSideMessages``).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ from reports.mcap_writer import SCHEMA_KINDS
 @dataclass
 class SideMessages:
     """A drive's calibration and GPS messages (see the module docstring), what was read of them
-    (``counts``, for run.json), the image topics with a calibration and the GPS topics."""
+    (``counts``, for run.json), the image topics with a calibration and the GPS topics. Made by
+    ``from_drive`` (``DriveSideMessages``) or ``copied_from`` (``CopiedSideMessages``)."""
 
     #: The row columns ``calibration`` reads.
     COLUMNS: ClassVar[tuple[str, ...]] = (
@@ -44,14 +45,33 @@ class SideMessages:
     )  # fmt: skip
 
     fixes: list[Message] = field(default_factory=list)
-    calibrations: Mapping[tuple[str, str], CalibrationTimeline] = field(default_factory=dict)
-    copied: Mapping[tuple[str, int, int], Message] = field(default_factory=dict)
     counts: dict[str, Any] = field(default_factory=dict)
     calibrated: set[str] = field(default_factory=set)
     gps: list[str] = field(default_factory=list)
 
+    @staticmethod
+    def from_drive(drive: Drive) -> DriveSideMessages:
+        """A drive's own: its calibration timelines and GPS fixes, read and checked."""
+        return DriveSideMessages.read(drive)
+
+    @staticmethod
+    def copied_from(mcap: Path | None, counts: Mapping[str, Any]) -> CopiedSideMessages:
+        """The calibration and GPS messages of a finished job's MCAP, as they are."""
+        return CopiedSideMessages.read(mcap, counts)
+
+    def calibration(self, row: Mapping[str, Any]) -> Message | None:
+        """The calibration message of a row (``COLUMNS``), or None: not processed, or no calibration."""
+        raise NotImplementedError
+
+
+@dataclass
+class DriveSideMessages(SideMessages):
+    """Read from the drive: each frame's calibration is made from the timeline of its camera."""
+
+    calibrations: Mapping[tuple[str, str], CalibrationTimeline] = field(default_factory=dict)
+
     @classmethod
-    def from_drive(cls, drive: Drive) -> SideMessages:
+    def read(cls, drive: Drive) -> DriveSideMessages:
         calibrations, calibration_counts = drive.calibrations()
         found, fix_counts = drive.gps_fixes()
         fixes = [
@@ -61,13 +81,33 @@ class SideMessages:
             for n, f in enumerate(found)
         ]
         counts = {"calibrations": calibration_counts.as_json(), "gps_fixes": fix_counts.as_json()}
-        return cls(
-            fixes, calibrations, {}, counts, {t for _, t in calibrations}, sorted({f.topic for f in found})
+        calibrated = {t for _, t in calibrations}
+        return cls(fixes, counts, calibrated, sorted({f.topic for f in found}), calibrations)
+
+    def calibration(self, row: Mapping[str, Any]) -> Message | None:
+        if row["status"] != "ok":
+            return None
+        timeline = self.calibrations.get((row["source"], row["topic"]))
+        if timeline is None:
+            return None
+        ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
+        calibration = timeline.at(row["log_time_ns"])  # the one in force when it was recorded
+        frame_id = row["frame_id"] or frame_id_for(row["topic"])
+        data = camera_calibration(ns, frame_id, calibration).SerializeToString()
+        return Message(
+            row["topic"] + CALIBRATION_SUFFIX, CALIBRATION, ns, ns, message_sequence(row["frame_index"]), data
         )
 
+
+@dataclass
+class CopiedSideMessages(SideMessages):
+    """Copied from a finished job's MCAP (a fusion re-run reads no drive): each frame's calibration is
+    the message the job wrote for it, found by topic, sequence and time."""
+
+    copied: Mapping[tuple[str, int, int], Message] = field(default_factory=dict)
+
     @classmethod
-    def copied_from(cls, mcap: Path | None, counts: Mapping[str, Any]) -> SideMessages:
-        """The calibration and GPS messages of a finished job's MCAP, as they are."""
+    def read(cls, mcap: Path | None, counts: Mapping[str, Any]) -> CopiedSideMessages:
         side = cls(counts=dict(counts))
         if mcap is None:
             return side
@@ -97,18 +137,8 @@ class SideMessages:
         return side
 
     def calibration(self, row: Mapping[str, Any]) -> Message | None:
-        """The calibration message of a row (``COLUMNS``), or None: not processed, or no calibration."""
         if row["status"] != "ok":
             return None
         ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
-        seq = message_sequence(row["frame_index"])
-        topic = row["topic"] + CALIBRATION_SUFFIX
-        if self.copied:
-            return self.copied.get((topic, seq, ns))
-        timeline = self.calibrations.get((row["source"], row["topic"]))
-        if timeline is None:
-            return None
-        calibration = timeline.at(row["log_time_ns"])  # the one in force when it was recorded
-        frame_id = row["frame_id"] or frame_id_for(row["topic"])
-        data = camera_calibration(ns, frame_id, calibration).SerializeToString()
-        return Message(topic, CALIBRATION, ns, ns, seq, data)
+        key = (row["topic"] + CALIBRATION_SUFFIX, message_sequence(row["frame_index"]), ns)
+        return self.copied.get(key)

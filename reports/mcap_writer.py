@@ -29,7 +29,6 @@ from mcap.writer import CompressionType, Writer
 from reports.config import ReportsConfig
 from reports.encoding import ANNOTATIONS, CALIBRATION, IMAGE, LOCATION, STATS, Message, frame_messages
 from reports.errors import ReportsError
-from reports.layout import PARTIAL_SUFFIX
 from reports.mcap_messages import STATS_JSON_SCHEMA, STATS_SCHEMA_NAME
 from reports.partial_file import PartialFile
 from reports.protobuf_schemas import file_descriptor_set
@@ -64,12 +63,10 @@ class McapAnnotatedWriter(PartialFile):
 
     def __init__(self, path: Path | str, config: ReportsConfig | None = None) -> None:
         self.config = config or ReportsConfig()
-        self.path = Path(path)
-        self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         #: Messages written per output topic.
         self.message_counts: Counter[str] = Counter()
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._begin(path)
             self._stream: IO[bytes] | None = open(self.partial_path, "wb")  # noqa: SIM115 (closed in _finish)
         except OSError as exc:
             raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
@@ -162,4 +159,3 @@ class McapAnnotatedWriter(PartialFile):
             if not stream.closed:
                 with contextlib.suppress(OSError):  # already failing: the first error is reported
                     stream.close()
-

@@ -18,7 +18,6 @@ import pyarrow.parquet as pq
 from reports.config import ReportsConfig
 from reports.encoding import frame_row
 from reports.errors import ReportsError
-from reports.layout import PARTIAL_SUFFIX
 from reports.parquet_schema import FRAMES_SCHEMA, SCALAR_COLUMNS
 from reports.partial_file import PartialFile
 from reports.records import FrameRecord
@@ -36,8 +35,6 @@ class ParquetFramesWriter(PartialFile):
 
     def __init__(self, path: Path | str, config: ReportsConfig | None = None, drive: str = "") -> None:
         self.config = config or ReportsConfig()
-        self.path = Path(path)
-        self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self.rows_written = 0
         #: The ``drive`` column of every row written with ``write``/``write_row``.
         self.drive = display_text(drive)
@@ -45,7 +42,7 @@ class ParquetFramesWriter(PartialFile):
         codec = self.config.parquet_compression
         compression = {name: (codec if name in SCALAR_COLUMNS else "none") for name in FRAMES_SCHEMA.names}
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._begin(path)
             self._writer: pq.ParquetWriter | None = pq.ParquetWriter(
                 self.partial_path,
                 FRAMES_SCHEMA,
@@ -108,4 +105,3 @@ class ParquetFramesWriter(PartialFile):
                 writer.close()
             except (OSError, pa.ArrowException) as exc:
                 raise ReportsError(f"cannot write {self.partial_path}: {exc}") from exc
-

@@ -9,16 +9,26 @@ from typing import Self
 
 from reports.durable import replace_durably
 from reports.errors import ReportsError
+from reports.layout import PARTIAL_SUFFIX
 
 
 class PartialFile:
     """Base of the output writers: ``close`` finishes and renames, ``abort`` finishes and keeps ``.partial``.
 
-    Subclasses set ``path`` and ``partial_path`` and implement ``_is_open`` and ``_finish``.
+    Subclasses call ``_begin`` before they open ``partial_path`` and implement ``_is_open`` and ``_finish``.
     """
 
     path: Path
     partial_path: Path
+
+    def _begin(self, path: Path | str) -> None:
+        """Name the file, and make the ``.partial`` one new: a writer left over with it open (a fleet's
+        merge made again elsewhere while the old one still ran) goes on writing into the file it
+        opened, unlinked, never into this one."""
+        self.path = Path(path)
+        self.partial_path = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.partial_path.unlink(missing_ok=True)
 
     def _is_open(self) -> bool:
         raise NotImplementedError

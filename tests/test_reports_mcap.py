@@ -249,6 +249,23 @@ def test_partial_until_closed_and_errors_are_one_sentence(tmp_path, drive):
         McapAnnotatedWriter(tmp_path / "f" / "a.mcap")
 
 
+def test_a_writer_left_over_with_the_partial_open_never_writes_into_its_successor(tmp_path, drive):
+    # A fleet's merge made again on another worker while the old one still runs: both on one path.
+    path = tmp_path / "a.mcap"
+    old = McapAnnotatedWriter(path, ReportsConfig(mcap_chunk_bytes=1024))
+    old.write(drive[0])
+    new = McapAnnotatedWriter(path, ReportsConfig(mcap_chunk_bytes=1024))
+    for rec in drive[:3]:
+        new.write(rec)
+    for rec in drive[:6]:  # the old one goes on writing, then finishes its own (unlinked) file
+        old.write(rec)
+    old.abort()
+    new.close()
+    summary, messages = _read_all(path)
+    assert summary.statistics.message_count == len(messages) == 3 * 5
+    assert not old.partial_path.exists()  # the old writer's file went with its last handle
+
+
 def test_frame_ids_are_sanitised():
     assert frame_id_for("/camera/front/image_raw") == "camera/front/image_raw"
     assert frame_id_for(HOSTILE_TOPIC).isascii()
