@@ -6,9 +6,11 @@ unit, and from those the size of cluster the client could drive.
    every core to the one job) against a fleet of 1 worker x 2 threads and of 2 workers x 1 thread on a
    local cluster; frames/s of each, and per drive the finish after its last unit (its merge's end,
    run.json, the report: on a worker).
-2. ``client``: many small units (the real checkpoints cut to 64x32, frames 128x72, one frame a unit)
-   on a local cluster of W workers: the client process's CPU seconds (user + system, over the fleet's
-   run, every thread of it: Dask's client included) per unit landed.
+2. ``client``: many small units (the real checkpoints cut to 64x32, frames 128x72, units of one frame
+   and of three) on a cluster started with Dask's own tools (``dask scheduler``, ``dask worker
+   --nworkers W``: the scheduler out of the client's process): the client process's CPU seconds
+   (user + system, every thread of it: Dask's client included) over each fleet's run; from the two,
+   the marginal cost of a unit and the cost of a drive (opening it, its finish's bookkeeping).
 3. The estimate, for an hour of two cameras (108,000 frames) on 10 and on 100 of these machines: each
    machine's frames/s (the best fleet of 1.), the client's load (units/s x its cost per unit), the
    cluster size at which the client would be busy all the time, and what the shared file system must
@@ -22,8 +24,12 @@ unit, and from those the size of cluster the client could drive.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import resource
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -98,29 +104,63 @@ def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[t
     return results
 
 
+def _dask_cluster(tmp: Path, workers: int) -> tuple[Path, list[subprocess.Popen]]:
+    """``dask scheduler`` and ``dask worker --nworkers W``, as a user starts a cluster: the scheduler
+    in a process of its own, so that the client process's CPU is the client's alone."""
+    dask = Path(sys.executable).parent / "dask"
+    address = tmp / "scheduler.json"
+    log = open(tmp / "dask.log", "ab")  # noqa: SIM115 (the processes' output, kept with them)
+    start = {"stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
+    scheduler = subprocess.Popen([str(dask), "scheduler", "--scheduler-file", str(address), "--port", "0",
+                                  "--no-dashboard"], **start)  # fmt: skip
+    while not address.exists():
+        time.sleep(0.1)
+    worker = subprocess.Popen([str(dask), "worker", "--scheduler-file", str(address), "--nworkers",
+                               str(workers), "--nthreads", "1", "--no-dashboard"], **start)  # fmt: skip
+    return address, [worker, scheduler]
+
+
 def client_cost(shared: Path, tmp: Path, workers: int, drives: int = 4, frames: int = 60) -> dict:
+    """The client process's CPU per unit landed, at units of 1 and of 3 frames (per-drive costs apart:
+    the difference over the difference in units is one unit's marginal cost)."""
+    from distributed import Client
+
     folder = _drives(shared, tmp / "small", drives, frames, (128, 72))
     enet, lanenet = small_checkpoints(shared, tmp, size=(64, 32))
     inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1)
     job = JobConfig(inputs=(), out_dir=tmp / "x", inference=inference, progress="quiet", unit_frames=1)
-    from distributed import Client, LocalCluster
-
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster):  # fmt: skip
-        where = {"scheduler": cluster.scheduler_address, "threads_per_worker": 1}
-        config = FleetConfig(drives=folder, out_dir=tmp / "client", job=job, **where)
-        run_fleet(replace(config, out_dir=tmp / "warm"))  # the workers' networks loaded
-        cpu0, t0 = _cpu_s(), time.perf_counter()
-        result = run_fleet(config)
-        cpu, wall = _cpu_s() - cpu0, time.perf_counter() - t0
-    units = sum(r["units"] or 0 for r in result.rows)
+    address, processes = _dask_cluster(tmp, workers)
+    runs = {}
+    try:
+        with Client(scheduler_file=str(address)) as client:
+            client.wait_for_workers(workers, timeout=120)
+        config = FleetConfig(drives=folder, out_dir=tmp / "warm", job=job, scheduler=str(address),
+                             threads_per_worker=1)  # fmt: skip
+        run_fleet(config)  # the workers' networks loaded
+        for unit_frames in (1, 3):
+            out = tmp / f"client{unit_frames}"
+            sized = replace(config, out_dir=out, job=replace(job, unit_frames=unit_frames))
+            cpu0, t0 = _cpu_s(), time.perf_counter()
+            result = run_fleet(sized)
+            cpu, wall = _cpu_s() - cpu0, time.perf_counter() - t0
+            units = sum(r["units"] or 0 for r in result.rows)
+            runs[unit_frames] = {"units": units, "wall_s": round(wall, 2), "client_cpu_s": round(cpu, 3),
+                                 "client_cpu_ms_per_unit": round(1000 * cpu / units, 2),
+                                 "units_per_s": round(units / wall, 1)}  # fmt: skip
+    finally:
+        for process in processes:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=30)
+    one, three = runs[1], runs[3]
+    marginal = (one["client_cpu_s"] - three["client_cpu_s"]) / (one["units"] - three["units"])
+    per_drive = (one["client_cpu_s"] - marginal * one["units"]) / drives
     return {
         "workers": workers,
-        "units": units,
-        "wall_s": round(wall, 2),
-        "client_cpu_s": round(cpu, 2),
-        "client_cpu_ms_per_unit": round(1000 * cpu / units, 2),
-        "units_per_s": round(units / wall, 1),
+        "drives": drives,
+        "runs_by_unit_frames": runs,
+        "client_cpu_ms_per_unit": round(1000 * marginal, 2),
+        "client_cpu_s_per_drive": round(per_drive, 3),
     }
 
 

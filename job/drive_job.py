@@ -164,10 +164,11 @@ class DriveJob:
         """The numbers of the units not done yet, in order."""
         return [n for n in range(len(self.units)) if n not in self.manifest.done]
 
-    def land(self, done: UnitDone) -> None:
-        """A unit's parts are in place: its record beside them, and it is listed in ``progress.json``
-        (both saved before returning); then the merge takes it in (when it runs in this process)."""
-        land_unit(self.out_dir, self.manifest, done)
+    def land(self, done: UnitDone, save: bool = True) -> None:
+        """A unit's parts and record are in place: it is listed in ``progress.json`` (saved before
+        returning, or with ``save=False`` by the caller: a fleet's client saves once for the units that
+        land together); then the merge takes it in (when it runs in this process)."""
+        land_unit(self.out_dir, self.manifest, done, save)
         if self.merge is not None:
             t0 = time.perf_counter()
             self.merge.add(self.part(done.number))

@@ -94,6 +94,10 @@ class FleetResult:
         return [r for r in self.rows if r["outcome"] == STOPPED]
 
 
+#: Most units listed with one save of their drive's ``progress.json`` (those that landed together).
+LAND_AT_ONCE = 64
+
+
 class _Cluster:
     """A Dask client on a local cluster of our own, or on an existing one (``FleetConfig.scheduler``)."""
 
@@ -295,17 +299,27 @@ class _Fleet:
         while pending:
             stop.check()
             try:
-                future = landed.get(timeout=WAIT_NOTE_S)
+                together = [landed.get(timeout=WAIT_NOTE_S)]
             except queue.Empty:
                 self._say_why_waiting(progress)
                 continue
-            if future not in pending:
-                continue
-            pending.discard(future)
+            with contextlib.suppress(queue.Empty):  # and those that landed meanwhile: saved at once
+                while len(together) < LAND_AT_ONCE:
+                    together.append(landed.get_nowait())
             open_drives = len(self.jobs)
-            if not self._landed(future, *futures[future], futures, progress):
-                pending.add(future)  # its result was lost with a killed worker: computed again
-                future.add_done_callback(landed.put)
+            touched: dict[str, None] = {}
+            for future in together:
+                if future not in pending:
+                    continue
+                pending.discard(future)
+                name = futures[future][0]
+                if not self._landed(future, *futures[future], futures, progress):
+                    pending.add(future)  # its result was lost with a killed worker: computed again
+                    future.add_done_callback(landed.put)
+                elif name in self.jobs:
+                    touched[name] = None
+            for name in touched:
+                self._listed(name, progress)
             if len(self.jobs) < open_drives:  # a drive ended: a stopped one's units are cancelled
                 pending = {f for f in pending if futures[f][0] in self.jobs}  # once a drive, not once a unit
 
@@ -336,18 +350,27 @@ class _Fleet:
                 if n == name:
                     other.cancel()
             return True
-        job = self.jobs[name]
-        job.land(done)
+        self.jobs[name].land(done, save=False)  # saved with the units that landed with it (``_listed``)
         try:
             self.merges[name].add(done)
         except (*MERGE_ERRORS, OSError) as exc:
             self.fail(name, f"its merge failed: {_sentence(exc)}")
             return True
+        progress.update(done.rows)
+        return True
+
+    def _listed(self, name: str, progress: Progress) -> None:
+        """Save the drive's ``progress.json`` with the units that landed (one write for those that
+        landed together), then finish it if that was its last."""
+        job = self.jobs[name]
+        try:
+            job.manifest.save(job.out_dir)
+        except OSError as exc:
+            self.fail(name, f"its progress could not be saved: {exc.strerror or exc}")
+            return
         if len(job.manifest.done) == len(job.units):  # its last unit (a count: constant per unit)
             self.finish(name)
             progress.set_note(f"{len(self.rows)}/{self.total_drives} drives done")
-        progress.update(done.rows)
-        return True
 
     def finish(self, name: str) -> None:
         """Finish a drive whose units have all landed (its merge's end, run.json and report on a worker);

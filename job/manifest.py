@@ -23,11 +23,12 @@ and the report are written, just before the parts are removed.
 
 from __future__ import annotations
 
+import bisect
 import json
 from collections import Counter
-from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -103,24 +104,46 @@ class UnitDone:
             raise ManifestError(f"its record {Path(path).name} is damaged ({exc})") from None
 
 
-def _ranges(numbers: Iterable[int]) -> list[list[int]]:
-    """Sorted numbers as half-open ``[first, end]`` ranges of consecutive ones."""
-    ranges: list[list[int]] = []
-    for n in sorted(numbers):
-        if ranges and ranges[-1][1] == n:
-            ranges[-1][1] = n + 1
-        else:
-            ranges.append([n, n + 1])
-    return ranges
+def _add_to_ranges(ranges: list[list[int]], n: int) -> None:
+    """Add ``n`` (not in them) to sorted half-open ranges, joining its neighbours."""
+    i = bisect.bisect_right(ranges, n, key=lambda r: r[0])  # ranges[i - 1] starts at or before n
+    joins_left = i > 0 and ranges[i - 1][1] == n
+    joins_right = i < len(ranges) and ranges[i][0] == n + 1
+    if joins_left and joins_right:
+        ranges[i - 1][1] = ranges.pop(i)[1]
+    elif joins_left:
+        ranges[i - 1][1] = n + 1
+    elif joins_right:
+        ranges[i][0] = n
+    else:
+        ranges.insert(i, [n, n + 1])
 
 
-def _totals(units: Iterable[UnitDone]) -> dict[str, Any]:
-    counts: Counter[str] = Counter()
-    rows = messages = capped = 0
-    for unit in units:
-        counts.update(unit.status_counts)
-        rows, messages, capped = rows + unit.rows, messages + unit.messages, capped + unit.cluster_capped
-    return {"rows": rows, "messages": messages, "cluster_capped": capped, "status_counts": dict(counts)}
+class _Tally:
+    """The totals and ranges of a job's landed units, kept up to date as units are listed (``done`` only
+    grows, in landing order), so that saving ``progress.json`` after each unit costs the same at the
+    thousandth unit as at the first: a fleet's client saves one per unit landed."""
+
+    def __init__(self) -> None:
+        self.seen = 0
+        self.counts: Counter[str] = Counter()
+        self.rows = self.messages = self.capped = 0
+        self.ranges: list[list[int]] = []
+
+    def catch_up(self, done: dict[int, UnitDone]) -> _Tally:
+        if self.seen > len(done):  # not as it grew: start again
+            self.__init__()
+        for unit in islice(done.values(), self.seen, None):
+            self.counts.update(unit.status_counts)
+            self.rows, self.messages = self.rows + unit.rows, self.messages + unit.messages
+            self.capped += unit.cluster_capped
+            _add_to_ranges(self.ranges, unit.number)
+        self.seen = len(done)
+        return self
+
+    def totals(self) -> dict[str, Any]:
+        return {"rows": self.rows, "messages": self.messages, "cluster_capped": self.capped,
+                "status_counts": dict(self.counts)}  # fmt: skip
 
 
 def now_iso() -> str:
@@ -143,6 +166,7 @@ class JobManifest:
     complete: bool = False
     totals: dict[str, Any] = field(default_factory=dict)
     listed: list[int] = field(default_factory=list)
+    _tally: _Tally = field(default_factory=_Tally, repr=False, compare=False)
 
     def begin_session(self, started_at: float | None = None) -> None:
         """A new session of the job, started at ``started_at`` (epoch s; default now): its start-up is the
@@ -172,6 +196,9 @@ class JobManifest:
     def unit_landed(self, done: UnitDone) -> None:
         """List a unit whose parts and record are in place, and count its frames and processing time in
         the current session."""
+        if done.number in self.done:  # landed again (a lost result computed twice): counted afresh
+            self._tally = _Tally()
+            del self.done[done.number]
         self.done[done.number] = done
         session = self.sessions[-1]
         session["frames"] = session.get("frames", 0) + done.rows
@@ -193,7 +220,7 @@ class JobManifest:
 
     def current_totals(self) -> dict[str, Any]:
         """Rows, messages, mean-shift caps and rows by status of the units landed."""
-        return self.totals if self.complete and not self.done else _totals(self.done.values())
+        return self.totals if self.complete and not self.done else self._tally.catch_up(self.done).totals()
 
     def rows(self) -> int:
         return int(self.current_totals()["rows"])
@@ -202,13 +229,13 @@ class JobManifest:
         return dict(self.current_totals()["status_counts"])
 
     def to_json(self) -> dict[str, Any]:
-        numbers = range(self.units_total) if self.complete else self.done
+        done = [[0, self.units_total]] if self.complete else self._tally.catch_up(self.done).ranges
         return {
             "format": FORMAT,
             "fingerprint": self.fingerprint,
             "units_total": self.units_total,
             "complete": self.complete,
-            "done": _ranges(numbers),
+            "done": [list(r) for r in done] if self.units_total else [],
             "totals": self.current_totals(),
             "sessions": self.sessions,
         }

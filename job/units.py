@@ -3,8 +3,8 @@
 A ``UnitProcessor`` holds what turning units into parts needs, whatever process it runs in (the job's
 own, or a fleet's worker): the drive, the networks, the algorithms taking part, the batch pipeline
 (the networks a batch ahead) and the CPU stages (``job.cpu_stages``). ``run_unit`` writes the unit's
-parts under their ``.partial`` names, renames them into place when complete, and describes the unit
-(``UnitDone``); on any failure its unfinished files are deleted and the error raised.
+parts under their ``.partial`` names, renames them into place when complete, and writes its record
+(``UnitDone``) beside them; on any failure its unfinished files are deleted and the error raised.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from job.cpu_stages import CpuStages
 from job.frames import BatchPipeline
 from job.manifest import UnitDone
 from job.result import JobError
-from job.workdir import part_names, part_paths, parts_dir
+from job.workdir import part_names, part_paths, parts_dir, unit_record_path
 from reports.outputs import DriveOutputs
 from reports.records import FrameRecord
 
@@ -98,7 +98,7 @@ class UnitProcessor:
             outputs.discard()
             raise
         frames_path, mcap_path = part_paths(out_dir, number)
-        return UnitDone(
+        done = UnitDone(
             number=number,
             source=unit.source,
             topic=unit.topic,
@@ -114,6 +114,8 @@ class UnitProcessor:
             warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
             seconds=round(time.perf_counter() - t0, 3),
         )
+        done.save(unit_record_path(out_dir, number))  # here, where it ran: a fleet's client only lists it
+        return done
 
     def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
         """Hand the records to the CPU stages and write what they finished (a batch at a time: where a

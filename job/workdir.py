@@ -54,11 +54,12 @@ def unit_record_path(out_dir: Path | str, number: int) -> Path:
     return parts_dir(out_dir) / f"{number:05d}.json"
 
 
-def land_unit(out_dir: Path | str, manifest: JobManifest, done: UnitDone) -> None:
-    """A unit's parts are in place: write its record beside them, then list it in ``progress.json``."""
-    done.save(unit_record_path(out_dir, done.number))
+def land_unit(out_dir: Path | str, manifest: JobManifest, done: UnitDone, save: bool = True) -> None:
+    """A unit's parts and its record are in place (``job.units``): list it in ``progress.json`` (saved
+    now, or with ``save=False`` by the caller with the next units that land at once)."""
     manifest.unit_landed(done)
-    manifest.save(out_dir)
+    if save:
+        manifest.save(out_dir)
 
 
 def part_problem(out_dir: Path | str, unit: UnitDone) -> str | None:
