@@ -44,7 +44,7 @@ session = json.loads((out / "progress.json").read_text())["sessions"][-1]
 run = json.loads((out / "run.json").read_text())
 print(json.dumps({{"rows": result.total, "wall_s": wall, "finish_s": session["finish_s"],
                   "merge_s": session.get("merge_s"), "report_s": session.get("report_s"),
-                  "streamed_s": session.get("streamed_s"), "timing": run["timing"]}}))
+                  "streamed_merge_s": session.get("streamed_merge_s"), "timing": run["timing"]}}))
 """
 
 

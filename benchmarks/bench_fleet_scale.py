@@ -69,6 +69,14 @@ def _finishes(out: Path) -> list[float]:
     ]
 
 
+def _merge_ms_per_frame(out: Path) -> float:
+    """The streaming merge's milliseconds a frame in the single jobs under ``out`` (their sessions'
+    ``streamed_merge_s``): how fast one drive's merge, serial in one process, takes frames in."""
+    sessions = [json.loads(p.read_text())["sessions"][-1] for p in sorted(out.glob("*/progress.json"))]
+    merged = sum(s.get("streamed_merge_s") or 0.0 for s in sessions)
+    return round(1000 * merged / sum(s["frames"] for s in sessions), 3)
+
+
 def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[tuple[int, int]]) -> dict:
     folder = _drives(shared, tmp / "drives", drives, frames, (512, 288))
     models = shared / "models"
@@ -82,7 +90,8 @@ def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[t
         run_job(replace(job, inputs=(bag,), out_dir=tmp / "loop" / bag.stem, drive=bag.stem))
     wall = time.perf_counter() - t0
     results["loop"] = {"wall_s": round(wall, 1), "frames_per_s": round(total / wall, 3),
-                       "finish_s_per_drive": _finishes(tmp / "loop")}  # fmt: skip
+                       "finish_s_per_drive": _finishes(tmp / "loop"),
+                       "merge_ms_per_frame": _merge_ms_per_frame(tmp / "loop")}  # fmt: skip
     print(json.dumps({"loop": results["loop"]}), flush=True)
     for workers, threads in fleets:
         out = tmp / f"fleet{workers}x{threads}"
@@ -172,12 +181,18 @@ def estimate(through: dict, client: dict, unit_frames: int = 64) -> dict:
     limit = unit_s / cost  # machines whose units keep the client busy all the time
     finish = max(max(best["finish_s_per_drive"] or [0.0]), 0.0)
     per_frame = through["output_bytes_per_frame"]
+    # one drive's merge is serial (one actor): it takes frames in no faster than this
+    merge_rate = 1000 / through["loop"]["merge_ms_per_frame"]
     out = {"per_machine_frames_per_s": per_machine, "client_s_per_unit": cost,
-           "machines_at_which_the_client_is_busy_all_the_time": round(limit)}  # fmt: skip
+           "machines_at_which_the_client_is_busy_all_the_time": round(limit),
+           "one_drive_merge_frames_per_s": round(merge_rate, 1),
+           "machines_one_drive_s_merge_keeps_up_with": round(merge_rate / per_machine)}  # fmt: skip
     for machines in (10, 100):
         processing = HOUR_TWO_CAMERAS / (machines * per_machine)
+        merged = HOUR_TWO_CAMERAS / merge_rate  # the hour as one drive: its merge the limit past that
         out[f"{machines}_machines"] = {
             "hours": round((processing + finish) / 3600, 3),
+            "hours_as_one_drive": round((max(processing, merged) + finish) / 3600, 3),
             "client_busy_share": round(machines / limit, 4),
             "finish_after_last_unit_s": finish,
             # parts written then read by the merge (about the outputs' size), the outputs written once
