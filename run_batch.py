@@ -32,4 +32,6 @@ def main(argv: list[str] | None = None, style: Any = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from ingest.command import exit_now
+
+    exit_now(main())

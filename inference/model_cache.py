@@ -32,11 +32,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import openvino as ov
-
 from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
+from inference.openvino_import import ov
 from ingest.cache import cache_dir
 
 #: The modules whose source decides the converted graph: a change to any rebuilds the cache.

@@ -19,12 +19,12 @@ import weakref
 from pathlib import Path
 
 import numpy as np
-import openvino as ov
 
 from inference.errors import ConfigError, InferenceError
 from inference.hardware import Placement, openvino_streams
 from inference.model_cache import check_kernels, openvino_model, record_kernels
 from inference.network import BatchOutputs, Network, Pending
+from inference.openvino_import import ov
 
 PRECISION_HINTS = {"fp32": "f32", "bf16": "bf16"}
 

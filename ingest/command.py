@@ -10,7 +10,10 @@ The ``roadconf`` tool's subcommands all follow these statuses; the older module 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
+import logging
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,6 +44,18 @@ EXIT_STATUSES = (
     "input or checkpoint: the message says why); 4 stopped part way, resumable; 5 some drives of a "
     "fleet failed; 130 interrupted"
 )
+
+
+def exit_now(status: int) -> None:
+    """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
+    teardown: every output is closed and on the disk by then, and tearing down the runtimes' objects
+    (OpenVINO, torch, their thread pools) took 0.3-0.4 s after the job had finished
+    (benchmarks/RESULTS.md). For the entry points only; ``main`` functions return their status."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``): nothing to flush to
+            stream.flush()
+    os._exit(status)
 
 
 @dataclass(frozen=True, slots=True)

@@ -113,5 +113,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
 
 
+def console() -> None:
+    """The ``roadconf`` console script: ``main``, then a quick exit (``ingest.command.exit_now``)."""
+    from ingest.command import exit_now
+
+    exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
