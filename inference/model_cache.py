@@ -222,6 +222,11 @@ def _readable_entry(folder: Path, key: str, sha256: str) -> Path | None:
     return None
 
 
+#: What rebuilding an entry in this process said, by entry, for each later use in the process to say
+#: too (a job describes its networks, then loads them on another thread: both tell the job).
+_rebuilt: dict[Path, tuple[str, ...]] = {}
+
+
 def openvino_model(path: Path | str, arch: str) -> CachedModel:
     """The OpenVINO model of a checkpoint, built on first use and again whenever its entry does not
     prove sound (raises ``CheckpointError`` for a file that is not a checkpoint of ``arch``)."""
@@ -234,9 +239,12 @@ def openvino_model(path: Path | str, arch: str) -> CachedModel:
     if dest is None:
         dest = folder / key
         problem = entry_problem(dest, sha256)
-        if problem is not None:
+        if problem is None:
+            notes.extend(_rebuilt.get(dest, ()))
+        else:
             if problem != "it is not there":
                 notes.append(f"the cached model of {path.name} was built again: {problem}")
+                _rebuilt[dest] = (notes[-1],)
             shutil.rmtree(dest, ignore_errors=True)
             _build(path, arch, dest)
             problem = entry_problem(dest, sha256)

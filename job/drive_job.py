@@ -24,33 +24,30 @@ merge in a worker's process (``job.fleet_merge``).
 from __future__ import annotations
 
 import contextlib
+import importlib
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
-from inference.runner import NetworkRunner
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from ingest.info import what_it_holds
 from job import stop
 from job.config import JobConfig
-from job.finish import FinishOutputs, OutputsMerge, finish_outputs, run_record
 from job.identity import JobIdentity, identify_job
 from job.lock import FolderLock
 from job.manifest import JobManifest, UnitDone
 from job.memory import give_back, use_system_allocator
-from job.merge import Part, Slot
+from job.networks_loading import NetworksLoading
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
-from job.side_messages import SideMessages
 from job.timing import job_timing, parse_time
-from job.units import UnitProcessor, open_algorithms, open_runner
+from job.units import UnitProcessor, open_algorithms
 from job.workdir import (
     check_new_out_dir,
     land_unit,
@@ -61,6 +58,10 @@ from job.workdir import (
     starts_fresh,
     unlock_out_dir,
 )
+
+if TYPE_CHECKING:  # the merge's modules are imported when the merge opens (while the networks load)
+    from job.finish import FinishOutputs, OutputsMerge
+    from job.merge import Part, Slot
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
@@ -180,14 +181,21 @@ class DriveJob:
 
     def part(self, number: int) -> Part:
         """A landed unit and its files."""
+        from job.merge import Part
+
         return Part(self.manifest.done[number], *part_paths(self.out_dir, number))
 
     def slots(self) -> list[Slot]:
         """Where each unit's rows go in the merge."""
+        from job.merge import Slot
+
         return [Slot(n, u.source, u.topic, u.start) for n, u in enumerate(self.units)]
 
     def start_merge(self) -> None:
         """Open the merge of the outputs in this process and take in the units landed before (a resume's)."""
+        from job.finish import OutputsMerge
+        from job.side_messages import SideMessages
+
         side = SideMessages.from_drive(self.drive)
         self.side_topics = side.counts
         self.merge = OutputsMerge(self.out_dir, self.slots(), self.config, self.drive.topics, side)
@@ -227,6 +235,8 @@ class DriveJob:
         if self.merge is None:  # every unit had landed when this process came to the drive
             self.start_merge()
         assert self.merge is not None
+        from job.finish import finish_outputs
+
         merge, self.merge = self.merge, None
         return finish_outputs(merge, info, self.config.reports), self.side_topics
 
@@ -237,6 +247,8 @@ class DriveJob:
         for p in parts:
             counts.update(p.unit.status_counts)
         now = datetime.now(UTC)
+        from job.finish import run_record
+
         return run_record(
             out_dir=self.out_dir, config=self.config, inputs=self.identity.inputs, topics=self.drive.topics,
             checkpoints=self.identity.checkpoints, libraries=self.identity.libraries,
@@ -378,20 +390,19 @@ def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None
     process's start, so that run.json's whole-job figures include start-up."""
     started_at = time.time() if started_at is None else started_at
     use_system_allocator()
-    runners: list[NetworkRunner] = []
-
-    def networks() -> tuple[Mapping[str, ModelInfo], Placement]:
-        try:
-            runners.append(open_runner(config))
-        except InferenceError as exc:  # a bad checkpoint, a missing device, a failed compile
-            raise JobError(str(exc)) from exc
-        return runners[0].models, runners[0].placement
-
-    job, notes = open_drive_job(config, networks, resume=resume, started_at=started_at)
+    loading = NetworksLoading(config)  # compiled on a thread while the job gets ready
     try:
+        job, notes = open_drive_job(config, loading.describe, resume=resume, started_at=started_at)
+    except BaseException:
+        loading.close()
+        raise
+    try:
+        importlib.import_module("job.finish")  # the merge's modules, imported while the networks load
+
         callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
-        job.processor = UnitProcessor(config, job.drive, runners[0], **callbacks)
+        job.processor = UnitProcessor(config, job.drive, loading.runner(), **callbacks)
         return job.run(notes)
     finally:
+        loading.close()
         job.progress.close()
         job.close()

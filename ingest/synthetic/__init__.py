@@ -13,39 +13,32 @@ an independent scene. Everything is a pure function of its arguments. ``python -
 OUT.bag --frames N --seed S`` writes a drive from the command line.
 """
 
-from ingest.synthetic import classes
-from ingest.synthetic.bag import WrittenDrive, write_drive
-from ingest.synthetic.config import DEFAULT_CONFIG, SyntheticConfig
-from ingest.synthetic.errors import SyntheticError
-from ingest.synthetic.layout import DriveSpec, drive_scene, drive_spec, random_scene, scene_at
-from ingest.synthetic.mosaic import bayer_mosaic
-from ingest.synthetic.render import SyntheticFrame, render_frame
-from ingest.synthetic.scene import Building, Camera, Light, Pole, Road, SceneParams, Tree, Vehicle
-from ingest.synthetic.truth import ABSENT, h_samples_for
+from __future__ import annotations
 
-__all__ = [
-    "ABSENT",
-    "DEFAULT_CONFIG",
-    "Building",
-    "Camera",
-    "DriveSpec",
-    "Light",
-    "Pole",
-    "Road",
-    "SceneParams",
-    "SyntheticConfig",
-    "SyntheticError",
-    "SyntheticFrame",
-    "Tree",
-    "Vehicle",
-    "WrittenDrive",
-    "bayer_mosaic",
-    "classes",
-    "drive_scene",
-    "drive_spec",
-    "h_samples_for",
-    "random_scene",
-    "render_frame",
-    "scene_at",
-    "write_drive",
-]
+import importlib
+from typing import Any
+
+#: Where each public name lives; imported when first used, so that a job that only asks whether its
+#: inputs are the demo drive (``ingest.synthetic.demo``) does not load the generator.
+_WHERE = {
+    **dict.fromkeys(("ABSENT", "h_samples_for"), "ingest.synthetic.truth"),
+    **dict.fromkeys(("DEFAULT_CONFIG", "SyntheticConfig"), "ingest.synthetic.config"),
+    **dict.fromkeys(("Building", "Camera", "Light", "Pole", "Road", "SceneParams", "Tree", "Vehicle"),
+                    "ingest.synthetic.scene"),
+    **dict.fromkeys(("DriveSpec", "drive_scene", "drive_spec", "random_scene", "scene_at"),
+                    "ingest.synthetic.layout"),
+    **dict.fromkeys(("SyntheticFrame", "render_frame"), "ingest.synthetic.render"),
+    **dict.fromkeys(("WrittenDrive", "write_drive"), "ingest.synthetic.bag"),
+    "SyntheticError": "ingest.synthetic.errors",
+    "bayer_mosaic": "ingest.synthetic.mosaic",
+}  # fmt: skip
+
+__all__ = sorted([*_WHERE, "classes"])
+
+
+def __getattr__(name: str) -> Any:
+    if name == "classes":
+        return importlib.import_module("ingest.synthetic.classes")
+    if name not in _WHERE:
+        raise AttributeError(f"module 'ingest.synthetic' has no attribute {name!r}")
+    return getattr(importlib.import_module(_WHERE[name]), name)

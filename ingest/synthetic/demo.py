@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from ingest.cache import cache_dir
-from ingest.synthetic.bag import write_drive
 
 DEMO_SEED = 7
 DEMO_FRAMES = 45  # 3 s at the Flea3's 15 fps
@@ -20,6 +19,8 @@ def demo_drive(directory: Path | None = None) -> Path:
     directory = directory or cache_dir()
     path = directory / f"{DEMO_DRIVE_PREFIX}{DEMO_SEED}_{DEMO_FRAMES}f_{DEMO_SIZE[0]}x{DEMO_SIZE[1]}.bag"
     if not path.is_file():
+        from ingest.synthetic.bag import write_drive  # the generator, only when the drive is made
+
         directory.mkdir(parents=True, exist_ok=True)
         write_drive(path, DEMO_FRAMES, DEMO_SEED, DEMO_SIZE)
     return path
