@@ -2,7 +2,8 @@
 the drive's GPS fixes (``sensor_msgs/NavSatFix``), as plain values for the outputs, checked.
 
 A camera's calibration comes from the ``camera_info`` topic next to its image topic (``/ns/image_raw``
-and ``/ns/camera_info``, as ROS camera drivers name them). Every message of it is read, and each frame
+and ``/ns/camera_info``, as ROS camera drivers name them; ``/ns/image_raw/compressed``, image_transport's,
+has ``/ns/camera_info`` too). Every message of it is read, and each frame
 gets the calibration in force at its record time (``CalibrationTimeline.at``): a camera recalibrated
 mid-drive is described as it was. GPS fixes come from every ``NavSatFix`` topic of the drive.
 
@@ -107,8 +108,17 @@ class CalibrationTimeline:
         return self.calibrations[max(i, 0)]
 
 
+#: image_transport's transports: a transported topic is its base topic plus one of these
+#: (``/x/image_raw/compressed`` is ``/x/image_raw`` as JPEG or PNG).
+TRANSPORTS = ("compressed", "compressedDepth", "theora", "ffmpeg", "h264", "zstd")
+
+
 def calibration_topic(image_topic: str) -> str:
-    """``/x/image_raw`` -> ``/x/camera_info``."""
+    """The ``camera_info`` beside an image topic, as ROS camera drivers and image_transport name it:
+    ``/x/image_raw`` and ``/x/image_raw/compressed`` -> ``/x/camera_info``."""
+    base, _, last = image_topic.rstrip("/").rpartition("/")
+    if last in TRANSPORTS and base:
+        image_topic = base
     return image_topic.rsplit("/", 1)[0] + "/camera_info"
 
 

@@ -334,10 +334,11 @@ def camera_info_records(
     focal: float = 800.0,
     d: np.ndarray | None = None,
     k: np.ndarray | None = None,
+    topic: str | None = None,
 ) -> list[RawRecord]:
     """``sensor_msgs/CameraInfo`` beside an image topic (``/ns/camera_info``), one per frame time, of a
     camera of focal length ``focal`` (``d`` and ``k`` replace the distortion and the intrinsics: a
-    hostile driver's)."""
+    hostile driver's; ``topic`` another topic than the image topic's sibling)."""
     store = _store(ros1)
     info = store.types["sensor_msgs/msg/CameraInfo"]
     roi = store.types["sensor_msgs/msg/RegionOfInterest"](
@@ -349,7 +350,7 @@ def camera_info_records(
     d = np.zeros(5) if d is None else d
     fields = {"D": d, "K": k, "R": np.eye(3).ravel(), "P": p} if ros1 else {
         "d": d, "k": k, "r": np.eye(3).ravel(), "p": p}  # fmt: skip
-    topic = image_topic.rsplit("/", 1)[0] + "/camera_info"
+    topic = topic or image_topic.rsplit("/", 1)[0] + "/camera_info"
     out = []
     for t in times_ns:
         msg = info(header=_header(t, frame_id, ros1), height=h, width=w, distortion_model="plumb_bob",

@@ -21,6 +21,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from mcap.reader import make_reader
 
+from ingest.side_topics import calibration_topic
 from reports.parquet_reader import scalar_batches
 from reports.report_data import choose_samples
 from reports.route import read_fixes, route_of
@@ -204,3 +205,32 @@ def test_an_image_folder_lands_on_its_own_day_not_in_1970(shared, tmp_path) -> N
     first_file = (folder / "0.jpg").stat().st_mtime_ns
     assert times["mtime"] == [first_file + i * 100_000_000 for i in range(3)]  # 10 frames/s by default
     assert times["given"][0] == 1_797_499_800 * 10**9
+
+
+def test_calibration_topic_follows_image_transport_names():
+    assert calibration_topic("/front/image_raw") == "/front/camera_info"
+    assert calibration_topic("/front/image_raw/compressed") == "/front/camera_info"  # image_transport's
+    assert calibration_topic("/ns/cam/image_rect/theora") == "/ns/cam/camera_info"
+    assert calibration_topic("/compressed") == "/camera_info"  # a topic named so, not a transport
+
+
+def test_a_bag_of_compressed_images_gets_its_camera_calibration(shared, tmp_path) -> None:
+    # the most common recording: /x/image_raw/compressed beside /x/camera_info
+    frames = tusimple_clip(shared, (320, 180))[:6]
+    topic = "/front/image_raw/compressed"
+    stream = ImageStream(topic, frames, "jpeg", frame_id="front_optical")
+    info = camera_info_records(topic, default_stamps(6), (320, 180), ros1=True, frame_id="front_optical",
+                               topic="/front/camera_info")  # fmt: skip
+    bag = write_ros1_bag(tmp_path / "drive.bag", stream, extra=info)
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    out = tmp_path / "out"
+    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(bag), "--out", str(out), "--quiet",
+                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
+                   timeout=600)  # fmt: skip
+    with open(out / "annotated.mcap", "rb") as f:
+        found = [CameraCalibration.FromString(m.data) for _, c, m in make_reader(f).iter_messages()
+                 if c.topic == topic + "/calibration"]  # fmt: skip
+    assert len(found) == 6 and {c.frame_id for c in found} == {"front_optical"}
+    assert (found[0].width, found[0].height) == (320, 180)
+    run = json.loads((out / "run.json").read_text())
+    assert run["side_topics"]["calibrations"] == {"read": 6, "used": 6, "left_out": {}}

@@ -22,6 +22,7 @@ import numpy as np
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
+from ingest.side_topics import calibration_topic
 from ingest.synthetic.config import DEFAULT_CONFIG, SyntheticConfig
 from ingest.synthetic.errors import SyntheticError
 from ingest.synthetic.layout import drive_scene
@@ -59,11 +60,6 @@ def frame_name(index: int) -> str:
 def stamps(frames: int, fps: float, start_ns: int) -> list[int]:
     """Header stamps of ``frames`` frames at ``fps`` (no drift: each is rounded from the start)."""
     return [start_ns + round(i * 1e9 / fps) for i in range(frames)]
-
-
-def info_topic_for(image_topic: str) -> str:
-    """``/x/image_raw`` -> ``/x/camera_info``, as ROS camera drivers name them."""
-    return image_topic.rsplit("/", 1)[0] + "/camera_info"
 
 
 def _header(stamp_ns: int, frame_id: str, seq: int) -> Any:
@@ -158,7 +154,7 @@ def write_drive(
     fps = config.fps if fps is None else fps
     topic = config.image_topic if topic is None else topic
     size = _check(path, n_frames, size, fps, topic, overwrite)
-    info_topic = info_topic or info_topic_for(topic)
+    info_topic = info_topic or calibration_topic(topic)
     config = replace(config, fps=fps)
     truth = Path(truth_dir) if truth_dir is not None else None
     if truth is not None:
