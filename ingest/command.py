@@ -17,7 +17,7 @@ import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 #: Exit statuses of every ``roadconf`` subcommand (and of ``run_batch.py``).
 EXIT_OK = 0
@@ -104,7 +104,14 @@ class CommandParser(argparse.ArgumentParser):
             if flag in known or (self.allow_abbrev and sum(k.startswith(flag) for k in known) == 1):
                 continue
             close = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
-            self.error(f"unknown flag {flag}" + (f"; did you mean {close[0]}?" if close else "; see --help"))
+            self.error(f"unknown flag {flag}" + (f"; did you mean {close[0]}?" if close else ""))
 
     def format_help(self) -> str:
         return super().format_help().replace("``", "")
+
+    def error(self, message: str) -> NoReturn:
+        """A usage error: its one sentence and where the usage is, not the usage itself (a dozen lines
+        before the sentence that matters)."""
+        if "--help" not in message:
+            message = f"{message.rstrip('.')} (see {self.prog} --help)"
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
