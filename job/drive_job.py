@@ -155,10 +155,10 @@ class DriveJob:
             raise error from exc
         finally:
             self.processor.close()
-        timing = job_timing(manifest.sessions, manifest.rows())
-        return JobResult(
-            self.out_dir, manifest.status_counts(), time.time() - self.started_at, files, len(self.units),
-            reused, timing=timing,
+        timing = job_timing(manifest.sessions, manifest.status_counts().get("ok", 0))
+        return JobResult(  # its time run.json's: the terminal says what run.json and the report say
+            self.out_dir, manifest.status_counts(), timing["whole_s"], files, len(self.units), reused,
+            timing=timing,
         )  # fmt: skip
 
     def todo(self) -> list[int]:
@@ -254,7 +254,7 @@ class DriveJob:
             checkpoints=self.identity.checkpoints, libraries=self.identity.libraries,
             device=self.identity.device, algorithms=self.identity.algorithms,
             started=parse_time(self.manifest.first_started, now), finished=now, status_counts=counts,
-            timing=job_timing(self.manifest.sessions, sum(counts.values()), now),
+            timing=job_timing(self.manifest.sessions, counts.get("ok", 0), now),
             warnings=[*open_warnings, *(w for p in parts for w in p.unit.warnings)],
             side_topics=self.side_topics,
             extra={

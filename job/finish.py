@@ -152,7 +152,7 @@ def run_record(
             "side_topics": dict(side_topics),
             "outputs": _outputs(out_dir),
             "timing": dict(timing),
-            "frames_per_s": round(ok / whole, 3) if whole > 0 else None,
+            "frames_per_s": round(ok / whole, 3) if whole > 0 and ok else None,  # none processed: no rate
             "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,
             **(extra or {}),
         },

@@ -24,10 +24,12 @@ def parse_time(text: str | None, default: datetime) -> datetime:
 
 
 def job_timing(
-    sessions: Sequence[Mapping[str, Any]], frames: int, now: datetime | None = None
+    sessions: Sequence[Mapping[str, Any]], processed: int, now: datetime | None = None
 ) -> dict[str, Any]:
     """The timing block of ``run.json``: a session that has not ended counts to ``now`` when it is the
-    current one, and a killed one to its last landed unit."""
+    current one, and a killed one to its last landed unit. ``processed``: the frames processed (``ok``):
+    ``frames_per_s`` is theirs over the whole time (as run.json's own), and with none there is no rate
+    at all (a drive whose every frame failed has no speed to report)."""
     now = now or datetime.now(UTC)
     whole = 0.0
     for i, s in enumerate(sessions):
@@ -50,6 +52,6 @@ def job_timing(
         "finish_s": round(max(whole - startup - steady_s, 0.0), 3) if len(sessions) == 1 else None,
         "frames_processed": int(total("frames")),
         "warmup_frames": int(total("warmup_frames")),
-        "steady_frames_per_s": round(steady_frames / steady_s, 3) if steady_s > 0 else None,
-        "frames_per_s": round(frames / whole, 3) if whole > 0 else None,
+        "steady_frames_per_s": round(steady_frames / steady_s, 3) if steady_s > 0 and processed else None,
+        "frames_per_s": round(processed / whole, 3) if whole > 0 and processed else None,
     }

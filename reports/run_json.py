@@ -12,7 +12,7 @@ Layout of ``run.json`` (``build_run_info``)::
      "device": {...},
      "started": ISO-8601 UTC, "finished": ISO-8601 UTC, "wall_s",
      "frames": {"total", "ok", "failed", "by_status": {"ok": n, "<error kind>": n}},
-     "frames_per_s": ok frames / wall_s, "frames_considered_per_s": total / wall_s,
+     "frames_per_s": ok frames / wall_s (null with none), "frames_considered_per_s": total / wall_s,
      "outputs": {"frames.parquet": {"bytes", "rows"}, "annotated.mcap": {"bytes", "messages"}},
      ...extra}
 
@@ -109,7 +109,7 @@ def build_run_info(
         "finished": finished.isoformat(),
         "wall_s": round(wall_s, 3),
         "frames": {"total": total, "ok": ok, "failed": total - ok, "by_status": dict(status_counts)},
-        "frames_per_s": round(ok / wall_s, 3) if wall_s > 0 else None,
+        "frames_per_s": round(ok / wall_s, 3) if wall_s > 0 and ok else None,
         "frames_considered_per_s": round(total / wall_s, 3) if wall_s > 0 else None,
     }
     if extra:

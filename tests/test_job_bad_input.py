@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -240,10 +241,17 @@ def test_a_job_whose_every_frame_fails_exits_1(tmp_path, clip, weights, capsys):
         records.append(RawRecord("/cam", IMAGE, serialize(msg, IMAGE, ros1=True), stamp))
     bag = write_ros1_bag(tmp_path / "bad.bag", [], extra=records)
     out = tmp_path / "out"
-    code, _, err = _main(capsys, bag, "--out", out, weights=weights)
+    code, said, err = _main(capsys, bag, "--out", out, weights=weights)
     assert code == run_batch.EXIT_ALL_FAILED
     assert "all 3 frames failed" in one_sentence(err)
-    assert json.loads((out / "run.json").read_text())["frames"]["by_status"] == {"bad_encoding": 3}
+    run = json.loads((out / "run.json").read_text())
+    assert run["frames"]["by_status"] == {"bad_encoding": 3}
+    # no frame processed, no speed: not on the terminal, not in run.json, not in the report
+    assert "frames/s" not in said
+    assert run["frames_per_s"] is None and run["timing"]["frames_per_s"] is None
+    assert run["timing"]["steady_frames_per_s"] is None
+    assert "frames / s</div>" in (page := (out / "report.html").read_text())
+    assert re.search(r'<div class="v">[0-9.]+</div><div class="k">steady frames / s', page) is None
 
 
 # -- hostile names --------------------------------------------------------------------------------------
