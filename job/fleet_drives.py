@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ingest.file_sources import VIDEO_SUFFIXES
+from ingest.file_sources import VIDEO_SUFFIXES, image_files
 from job.manifest import PROGRESS_JSON
 from reports.layout import DRIVES_PARQUET, FLEET_HTML, FLEET_JSON
 
@@ -153,6 +153,11 @@ def find_drives(
         drives, skipped = _from_manifest(source), []
     else:
         raise FleetDrivesError(f"the fleet's drives {source} do not exist (a folder of drives or a manifest)")
+    if not drives and source.is_dir() and image_files(source):
+        raise FleetDrivesError(
+            f"{source} is one drive (a folder of images), not a folder of drives: process it without "
+            "--fleet, or give --fleet the folder that holds it"
+        )
     if not drives:
         raise FleetDrivesError(f"{source} holds no drive (a bag, .mcap, video or folder of them)")
     names = [d.name for d in drives if not d.problem]

@@ -27,7 +27,7 @@ from job.identity import difference
 from job.lock import LOCK_NAME, FolderBusy, FolderLock
 from job.manifest import PROGRESS_JSON, JobManifest, ManifestError, UnitDone
 from job.result import JobError
-from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, PARTIAL_SUFFIX
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, PARTIAL_SUFFIX, REPORT_HTML
 
 PARTS_DIR = ".parts"
 
@@ -166,11 +166,24 @@ def check_new_out_dir(out_dir: Path) -> None:
     """Refuse an ``out_dir`` that already holds files, rather than overwrite a job (creates nothing)."""
     if _names(out_dir):
         if (out_dir / PROGRESS_JSON).is_file():
+            if _finished(out_dir):
+                raise JobError(
+                    f"the output directory {out_dir} holds a finished job (its report: "
+                    f"{out_dir / REPORT_HTML}); choose a new --out (--resume leaves it as it is)"
+                )
             raise JobError(
                 f"the output directory {out_dir} is not empty: it holds a job already; rerun with "
                 "--resume to continue or finish it, or choose a new --out"
             )
         raise JobError(f"the output directory {out_dir} is not empty; choose a new --out")
+
+
+def _finished(out_dir: Path) -> bool:
+    """Whether ``out_dir``'s ``progress.json`` says its job is complete (unreadable: it is not)."""
+    try:
+        return JobManifest.load(out_dir).complete
+    except ManifestError:
+        return False
 
 
 def prepare_out_dir(out_dir: Path) -> None:

@@ -31,3 +31,38 @@ def test_a_missing_argument_and_a_bad_value_are_one_sentence_each(tmp_path):
     assert bad.returncode == 2
     said = "run_batch.py: error: --threads must be at least 1, got 0 (see run_batch.py --help)\n"
     assert bad.stderr == said
+
+
+def test_a_finished_job_is_refused_as_finished_with_where_its_report_is(tmp_path, shared):
+    import shutil
+
+    from tests.job_support import small_checkpoints
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    clip = shared / "frames/tusimple/clip_0601_1494452927854312215"
+    for i in range(1, 3):
+        shutil.copy(clip / f"{i}.jpg", folder / f"{i}.jpg")
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    args = (str(folder), "--out", str(tmp_path / "out"), "--quiet", "--enet-weights", str(enet),
+            "--lanenet-weights", str(lanenet))  # fmt: skip
+    assert _run(*args).returncode == 0
+    again = _run(*args)
+    assert again.returncode == 3
+    assert f"holds a finished job (its report: {tmp_path / 'out' / 'report.html'})" in again.stderr
+    assert "continue or finish it" not in again.stderr
+
+
+def test_fleet_on_a_folder_of_images_says_it_is_one_drive(tmp_path):
+    import pytest
+
+    from job.fleet_drives import FleetDrivesError, find_drives
+
+    (tmp_path / "1.jpg").write_bytes(b"\xff\xd8\xff")
+    one = "is one drive \\(a folder of images\\), not a folder of drives"
+    with pytest.raises(FleetDrivesError, match=one):
+        find_drives(tmp_path)
+    (tmp_path / "1.jpg").unlink()
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(FleetDrivesError, match="holds no drive"):
+        find_drives(tmp_path)
