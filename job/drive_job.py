@@ -353,7 +353,7 @@ def open_drive_job(
     try:
         drive = open_drive(list(config.inputs), config.ingest)
     except IngestError as exc:
-        raise JobError(str(exc)) from exc
+        raise JobError(str(exc) + _fleet_hint(config.inputs)) from exc
     except (OSError, ValueError) as exc:  # a path the system refuses (too long, a NUL byte)
         raise JobError(f"its inputs cannot be opened: {exc}") from exc
     lock = None
@@ -380,6 +380,23 @@ def open_drive_job(
         raise
     job.lock = lock
     return job, notes
+
+
+def _fleet_hint(inputs: Sequence[Path]) -> str:
+    """What to add when an input that is not a drive is a folder of drives: ``--fleet`` takes those."""
+    from job.fleet_drives import FleetDrivesError, find_drives
+
+    for path in inputs:
+        if not Path(path).is_dir():
+            continue
+        try:
+            drives, _ = find_drives(path)
+        except (FleetDrivesError, OSError):
+            continue
+        if len(drives) > 1:
+            names = ", ".join(d.name for d in drives[:3]) + (" …" if len(drives) > 3 else "")
+            return f" It is a folder of {len(drives)} drives ({names}): --fleet {path} processes each."
+    return ""
 
 
 def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None = None) -> JobResult:

@@ -66,3 +66,14 @@ def test_fleet_on_a_folder_of_images_says_it_is_one_drive(tmp_path):
     (tmp_path / "notes.txt").write_text("x")
     with pytest.raises(FleetDrivesError, match="holds no drive"):
         find_drives(tmp_path)
+
+
+def test_a_folder_of_drives_given_as_one_input_is_pointed_to_fleet(tmp_path):
+    for name in ("monday", "tuesday"):
+        (tmp_path / "drives" / name).mkdir(parents=True)
+        (tmp_path / "drives" / name / "1.jpg").write_bytes(b"\xff\xd8\xff")
+    run = _run(str(tmp_path / "drives"), "--out", str(tmp_path / "out"))
+    assert run.returncode == 3
+    assert run.stderr.count("\n") == 1  # one message
+    hint = f"It is a folder of 2 drives (monday, tuesday): --fleet {tmp_path / 'drives'} processes each"
+    assert hint in run.stderr
