@@ -43,12 +43,22 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         f"  {prog} export-onnx enet.pth enet.onnx --size 1024x512",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    info = sub.add_parser("info", help="what a checkpoint holds")
+    info = sub.add_parser("info", help="what a checkpoint holds",
+                          epilog=f"examples:\n  {prog} info lanenet.pth\n  {prog} info enet.pth")  # fmt: skip
     info.add_argument("checkpoint")
-    convert = sub.add_parser("convert", help="write a checkpoint in the roadconf/v1 format")
+    convert = sub.add_parser(
+        "convert",
+        help="write a checkpoint in the roadconf/v1 format",
+        epilog=f"examples:\n  {prog} convert lanenet_tusimple.pth lanenet_v1.pth",
+    )
     convert.add_argument("checkpoint")
     convert.add_argument("out")
-    export = sub.add_parser("export-onnx", help="export to ONNX (and check it with onnxruntime)")
+    export = sub.add_parser(
+        "export-onnx",
+        help="export to ONNX (and check it with onnxruntime)",
+        epilog=f"examples:\n  {prog} export-onnx enet.pth enet.onnx --size 1024x512\n"
+        f"  {prog} export-onnx lanenet.pth lanenet.onnx --check frame1.jpg frame2.jpg",
+    )
     export.add_argument("checkpoint")
     export.add_argument("out")
     export.add_argument(

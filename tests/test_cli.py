@@ -172,3 +172,15 @@ def test_info_reads_like_ros2_bag_info_on_the_real_bags(shared) -> None:
 def test_the_old_entry_points_keep_their_statuses(shared) -> None:
     old = subprocess.run([sys.executable, "-m", "ingest", "/no/such.bag"], capture_output=True, text=True)
     assert old.returncode == 2 and old.stderr.startswith("error: ")
+
+
+@pytest.mark.parametrize("command", [
+    ("run",), ("rerun",), ("info",), ("synth",), ("eval", "tusimple"), ("eval", "cityscapes"),
+    ("checkpoint", "info"), ("checkpoint", "convert"), ("checkpoint", "export-onnx"),
+    ("train", "enet"), ("train", "lanenet"), ("train", "demo"),
+])  # fmt: skip
+def test_every_command_s_help_ends_with_examples_of_itself(command):
+    run = roadconf(*command, "--help")
+    assert run.returncode == 0, run.stderr
+    examples = run.stdout.split("examples:\n", 1)[1]
+    assert f"roadconf {' '.join(command)} " in examples.splitlines()[0] + " "

@@ -49,7 +49,12 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         f"lanenet.pth\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
     )
     sub = parser.add_subparsers(dest="benchmark", required=True)
-    city = sub.add_parser("cityscapes", help="per-class IoU and mIoU over the 19 train ids")
+    city = sub.add_parser(
+        "cityscapes",
+        help="per-class IoU and mIoU over the 19 train ids",
+        epilog=f"examples:\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json\n"
+        f"  {prog} cityscapes --root cityscapes/ --weights enet.pth --limit 50 --save-predictions preds/",
+    )
     city.add_argument("--root", type=Path, required=True, help="folder with leftImg8bit/ and gtFine/")
     city.add_argument("--split", default="val", help="sub-folder of leftImg8bit/ and gtFine/ (val)")
     city.add_argument(
@@ -59,7 +64,12 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         help="write each prediction as a label-id PNG (for cityscapesscripts)",
     )
     _common(city, None)
-    lanes = sub.add_parser("tusimple", help="accuracy, FP and FN of TuSimple's lane benchmark")
+    lanes = sub.add_parser(
+        "tusimple",
+        help="accuracy, FP and FN of TuSimple's lane benchmark",
+        epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
+        f"lanenet.pth\n  {prog} tusimple --labels test_label.json --predictions submission.json",
+    )
     lanes.add_argument(
         "--labels", type=Path, nargs="+", required=True, help="TuSimple label JSON-lines file(s)"
     )

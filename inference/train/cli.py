@@ -66,7 +66,9 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     d = DEFAULTS
-    enet = sub.add_parser("enet", help="ENet on a Cityscapes-layout folder")
+    enet = sub.add_parser("enet", help="ENet on a Cityscapes-layout folder",
+                          epilog=f"examples:\n  {prog} enet --data cityscapes/ --out runs/enet\n"
+                          f"  {prog} enet --data cityscapes/ --out runs/enet --resume")  # fmt: skip
     _common(enet)
     enet.add_argument(
         "--split", default=d["split"], help="split of leftImg8bit/ and gtFine/ (default %(default)s)"
@@ -85,7 +87,11 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
         "--rotation", type=float, default=d["rotation_deg"], help="+- degrees (default %(default)s)"
     )
     enet.add_argument("--no-class-weights", action="store_true", help="plain cross-entropy, no 1/ln(c + p)")
-    lane = sub.add_parser("lanenet", help="LaneNet on a TuSimple-layout folder")
+    lane = sub.add_parser(
+        "lanenet",
+        help="LaneNet on a TuSimple-layout folder",
+        epilog=f"examples:\n  {prog} lanenet --data tusimple/ --out runs/lanenet",
+    )
     _common(lane)
     lane.add_argument(
         "--thickness-720",
@@ -100,7 +106,11 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     lane.add_argument("--dim", type=float, nargs=2, metavar=("MIN", "MAX"), default=d["dim_range"])
     lane.add_argument("--delta-v", type=float, default=d["delta_v"], help="default %(default)s")
     lane.add_argument("--delta-d", type=float, default=d["delta_d"], help="default %(default)s")
-    demo = sub.add_parser("demo", help="the demo checkpoints, trained on generated scenes")
+    demo = sub.add_parser(
+        "demo",
+        help="the demo checkpoints, trained on generated scenes",
+        epilog=f"examples:\n  {prog} demo\n  {prog} demo --out /tmp/demo_weights",
+    )
     demo.add_argument("--out", type=Path, default=Path("inference/demo_weights"), help="default %(default)s")
     demo.add_argument(
         "--frames", type=int, default=360, help="scenes in the training pool (default %(default)s)"
