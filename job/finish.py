@@ -9,6 +9,7 @@ and GPS fixes from the drive, a re-run copies them from the job it reads (``job.
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from job.config import JobConfig
+from job.identity import PROJECT, project_version
 from job.memory import give_back
 from job.merge import OutputMerge, Part, Slot
 from job.result import JobError
@@ -41,6 +43,7 @@ class OutputsMerge:
         side: SideMessages,
     ) -> None:
         self.out_dir, self.topics, self.side = Path(out_dir), list(topics), side
+        self.drive = config.drive_name
         self.files = {"frames": self.out_dir / FRAMES_PARQUET, "mcap": self.out_dir / ANNOTATED_MCAP}
         self.merge = OutputMerge(
             slots,
@@ -70,8 +73,35 @@ class OutputsMerge:
         layout = layout_json(self.topics, self.side.calibrated, self.side.gps)
         return {**self.files, "layout": write_bytes_durably(self.out_dir / FOXGLOVE_LAYOUT, layout)}
 
+    def describe(self, info: Mapping[str, Any]) -> None:
+        """The job in the MCAP itself: a ``Metadata`` record (``JOB_METADATA``) of ``mcap_metadata(info)``."""
+        self.merge.mcap.add_metadata(JOB_METADATA, mcap_metadata(self.drive, info))
+
     def abort(self) -> None:
         self.merge.abort()
+
+
+#: The name of the annotated MCAP's ``Metadata`` record of the job.
+JOB_METADATA = "roadconf.job"
+
+
+def mcap_metadata(drive: str, info: Mapping[str, Any]) -> dict[str, str]:
+    """What a reviewer opening the MCAP should see of the job (strings, as MCAP metadata holds; the
+    nested ones as JSON): the drive, its inputs, the settings, the checkpoints with their sha256, the
+    device and the libraries' versions. Nothing that changes from one run of the same job to the next."""
+    as_json = lambda value: json.dumps(value, sort_keys=True, allow_nan=False)  # noqa: E731
+    checkpoints = info.get("checkpoints") or {}
+    data = {
+        "drive": drive,
+        "program": f"{PROJECT} {project_version()}",
+        "inputs": as_json([i.get("path") for i in info.get("inputs") or ()]),
+        "settings": as_json(info.get("settings") or {}),
+        "device": as_json(info.get("device") or {}),
+        "libraries": as_json(info.get("libraries") or {}),
+    }
+    for name, described in checkpoints.items():
+        data[f"checkpoint.{name}"] = f"{described.get('path')} sha256:{described.get('sha256')}"
+    return data
 
 
 #: A drive's part of its finish, wherever its merge runs: given run.json's content, the outputs in
@@ -84,6 +114,7 @@ def finish_outputs(merge: OutputsMerge, info: dict[str, Any], reports: ReportsCo
     counts) and the report built from them; on a failure no ``run.json`` is left (only a finished job
     has one) and the merge's unfinished files are deleted."""
     try:
+        merge.describe(info)
         files = merge.close()
     except BaseException:
         merge.abort()

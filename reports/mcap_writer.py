@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import IO
@@ -35,6 +35,9 @@ from reports.protobuf_schemas import file_descriptor_set
 from reports.records import FrameRecord
 
 LIBRARY = f"atlascar-roadconf (reports.mcap_writer), {mcap_writer_module.LIBRARY_IDENTIFIER}"
+#: The header's profile: this program's files (Foxglove's protobuf and JSON-schema messages, no ROS
+#: message definitions, so neither the "ros1" nor the "ros2" profile).
+PROFILE = "roadconf"
 _COMPRESSION = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
 #: The kind of message each schema of the file carries (how ``write_message`` is told which it adds).
@@ -75,7 +78,7 @@ class McapAnnotatedWriter(PartialFile):
             chunk_size=self.config.mcap_chunk_bytes,
             compression=_COMPRESSION[self.config.mcap_compression],
         )
-        self._writer.start(profile="", library=LIBRARY)
+        self._writer.start(profile=PROFILE, library=LIBRARY)
         self._image_schema = self._writer.register_schema(
             name=CompressedImage.DESCRIPTOR.full_name,
             encoding="protobuf",
@@ -134,6 +137,15 @@ class McapAnnotatedWriter(PartialFile):
         self.message_counts[topic] += 1
         lo, hi = self.time_range or (log_time, log_time)
         self.time_range = (min(lo, log_time), max(hi, log_time))
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """A ``Metadata`` record (``mcap info`` and Foxglove show it): ``name`` and its string pairs."""
+        if self._stream is None:
+            raise ReportsError(f"{self.path} is already closed")
+        try:
+            self._writer.add_metadata(name, dict(data))
+        except OSError as exc:
+            raise ReportsError(f"cannot write {self.partial_path}: {exc.strerror or exc}") from exc
 
     def write(self, record: FrameRecord) -> None:
         """Add the frame's messages (``reports.encoding.frame_messages`` says which)."""

@@ -234,3 +234,21 @@ def test_a_bag_of_compressed_images_gets_its_camera_calibration(shared, tmp_path
     assert (found[0].width, found[0].height) == (320, 180)
     run = json.loads((out / "run.json").read_text())
     assert run["side_topics"]["calibrations"] == {"read": 6, "used": 6, "left_out": {}}
+
+
+def test_the_mcap_says_which_job_made_it(drive_with_gps) -> None:
+    # a Metadata record (what `mcap info` and Foxglove show) of the job, and a profile in the header
+    out, bag, _ = drive_with_gps
+    run = json.loads((out / "run.json").read_text())
+    with open(out / "annotated.mcap", "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        records = list(reader.iter_metadata())
+    assert header.profile == "roadconf"
+    (job,) = [m.metadata for m in records if m.name == "roadconf.job"]
+    assert job["drive"] == "drive" and json.loads(job["inputs"]) == [str(bag)]
+    for name in ("enet", "lanenet"):
+        described = run["checkpoints"][name]
+        assert job[f"checkpoint.{name}"] == f"{described['path']} sha256:{described['sha256']}"
+    assert json.loads(job["settings"]) == run["settings"]
+    assert json.loads(job["libraries"])["mcap"] == run["libraries"]["mcap"]
