@@ -184,3 +184,13 @@ def test_every_command_s_help_ends_with_examples_of_itself(command):
     assert run.returncode == 0, run.stderr
     examples = run.stdout.split("examples:\n", 1)[1]
     assert f"roadconf {' '.join(command)} " in examples.splitlines()[0] + " "
+
+
+def test_synth_says_the_seed_and_how_long_the_drive_lasts_and_logs_a_line_a_frame(tmp_path):
+    run = roadconf("synth", tmp_path / "d.bag", "--frames", "3", "--size", "128x72")
+    assert run.returncode == 0, run.stderr
+    assert run.stderr == "frame 1/3\nframe 2/3\nframe 3/3\n"  # off a terminal: no \r running together
+    lasts = 2 / 15  # three frames at 15 fps
+    assert f"seed 0, lasting {lasts:.3f} s; written in " in run.stdout
+    info = roadconf("info", tmp_path / "d.bag")
+    assert f"{lasts:.3f} s" in info.stdout

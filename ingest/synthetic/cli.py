@@ -50,9 +50,15 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
 
     started = time.perf_counter()
 
+    live = sys.stderr.isatty()  # a line rewritten in place on a terminal; a line a frame elsewhere (a log)
+
     def progress(index: int, _frame) -> None:
-        if not args.quiet:
+        if args.quiet:
+            return
+        if live:
             print(f"\rframe {index + 1}/{args.frames}", end="", file=sys.stderr, flush=True)
+        else:
+            print(f"frame {index + 1}/{args.frames}", file=sys.stderr, flush=True)
 
     try:
         written = write_drive(
@@ -70,13 +76,15 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         style.fail(err)
         return style.bad_input
     finally:
-        if not args.quiet:
+        if not args.quiet and live:
             print(file=sys.stderr)
     seconds = time.perf_counter() - started
     width, height = written.size
+    stamps = written.stamps_ns
+    lasts = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else 0.0  # what `roadconf info` says it lasts
     print(
         f"{written.path}: {written.frames} frames {width}x{height} bayer_rggb8 on {written.image_topic} "
-        f"(+ {written.info_topic}), drive {args.seed}, {seconds:.1f} s"
+        f"(+ {written.info_topic}), seed {args.seed}, lasting {lasts:.3f} s; written in {seconds:.1f} s"
     )
     if written.truth_dir is not None:
         print(f"ground truth in {written.truth_dir}")
