@@ -126,6 +126,17 @@ class BagSource(Source):
         return decode_message(msg, raw.msgtype, max_pixels)
 
 
+def _storage_of(reader: Any, ros1: bool) -> tuple[str, str]:
+    """A bag's storage id and serialization format (``Source.storage_id``, ``Source.serialization``)."""
+    if ros1:
+        return "rosbag v2.0", "ros1"
+    storage = reader.storage
+    kinds = {Sqlite3Reader: "sqlite3", McapReader: "mcap"}
+    found = [kinds.get(type(item), type(item).__name__) for item in getattr(storage, "storages", [storage])]
+    formats = {getattr(c.ext, "serialization_format", "") for c in reader.connections} - {""}
+    return ", ".join(dict.fromkeys(found)), ", ".join(sorted(formats)) or "cdr"
+
+
 class RosbagsSource(BagSource):
     """A bag read with a ``rosbags`` reader; one open reader is kept and lent, others opened on demand."""
 
@@ -142,6 +153,7 @@ class RosbagsSource(BagSource):
             [(c.topic, c.msgtype, c.msgdef.format, c.msgdef.data, c.msgcount) for c in reader.connections],
         )
         self.start_ns = reader.start_time if reader.message_count else 0
+        self.storage_id, self.serialization = _storage_of(reader, ros1)
         folder = Path(path)
         self.watch(sorted(f for f in folder.iterdir() if f.is_file()) if folder.is_dir() else [folder])
 

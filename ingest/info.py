@@ -68,6 +68,8 @@ def source_lines(drive: Drive, path: str) -> list[str]:
         f"Files:        {os.fsdecode(path)}",
         f"Size:         {_bytes(_size(Path(path)))}",
         f"Kind:         {drive.source_kind(path)}",
+        *([f"Storage id:   {src.storage_id}"] if src.storage_id else []),
+        *([f"Serialization: {src.serialization}"] if src.serialization else []),
         f"Duration:     {span / 1e9:.3f} s",
         f"Start:        {_time(start, src.absolute_clock or src.start_ns > 0)}",
         f"End:          {_time(end, src.absolute_clock or src.start_ns > 0)}",

@@ -106,6 +106,11 @@ class Source(ABC):
     warnings: list[str]
     recovered: int | None = None
     """Messages recovered from an unindexed (truncated) bag, ``None`` for intact inputs."""
+    storage_id: str | None = None
+    """A bag's storage (``sqlite3`` or ``mcap`` for ROS2, as ``ros2 bag info`` says it; ``rosbag v2.0``
+    for ROS1); ``None`` for what is not a bag."""
+    serialization: str | None = None
+    """How a bag's messages are serialized (``cdr`` for ROS2, ``ros1``); ``None`` for what is not a bag."""
 
     def __init__(self) -> None:
         self.warnings = []

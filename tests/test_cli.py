@@ -194,3 +194,20 @@ def test_synth_says_the_seed_and_how_long_the_drive_lasts_and_logs_a_line_a_fram
     assert f"seed 0, lasting {lasts:.3f} s; written in " in run.stdout
     info = roadconf("info", tmp_path / "d.bag")
     assert f"{lasts:.3f} s" in info.stdout
+
+
+def test_info_says_a_bag_s_storage_id_and_serialization_as_ros2_bag_info_does(shared, tmp_path):
+    from tests.bagmaker import ImageStream, tusimple_clip, write_mcap, write_ros1_bag, write_ros2_bag
+
+    clip = tusimple_clip(shared, (64, 36))[:2]
+    stream = ImageStream("/cam/image_raw", clip, "bgr8")
+    bags = [
+        ("sqlite3", "cdr", write_ros2_bag(tmp_path / "sqlite", stream, storage="sqlite3")),
+        ("mcap", "cdr", write_ros2_bag(tmp_path / "mcapdir", stream, storage="mcap")),
+        ("mcap", "cdr", write_mcap(tmp_path / "plain.mcap", stream)),
+        ("rosbag v2.0", "ros1", write_ros1_bag(tmp_path / "a.bag", stream)),
+    ]
+    for storage, serialization, bag in bags:
+        lines = roadconf("info", bag).stdout.splitlines()
+        assert f"Storage id:   {storage}" in lines, (bag, lines)
+        assert f"Serialization: {serialization}" in lines, (bag, lines)
