@@ -37,6 +37,13 @@ def image_files(folder: Path) -> list[Path]:
     return sorted(files, key=lambda p: natural_key(p.name))
 
 
+def left_out_files(folder: Path) -> list[str]:
+    """The names of the files in an image folder that are not images by their names (a labels file,
+    notes): left out of the drive, and said so (``ImageFilesSource.warnings``)."""
+    names = [p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")]
+    return sorted((n for n in names if Path(n).suffix.lower() not in IMAGE_SUFFIXES), key=natural_key)
+
+
 class ImageFilesSource(Source):
     """A folder of images (sorted by name) or one image file, on the pseudo-topic ``/images``."""
 
@@ -50,6 +57,12 @@ class ImageFilesSource(Source):
         self.other_topics = {}
         self._period_ns = 1e9 / fps
         self._states = [file_state(f) for f in self.files]  # an image file read later must be this one
+        others = left_out_files(Path(path)) if kind == "folder" else []
+        if others:
+            shown = ", ".join(others[:3]) + (" …" if len(others) > 3 else "")
+            self.warnings.append(
+                f"{len(others)} file(s) of {path} are not images by their names and are left out: {shown}"
+            )
 
     def changed(self, raw: RawMessage | None = None) -> str | None:
         if self.kind == "folder" and not os.path.isdir(self.path):

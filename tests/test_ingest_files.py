@@ -26,6 +26,15 @@ def test_a_tusimple_clip_folder_in_frame_order(shared):
         assert (frame.encoding, frame.width, frame.height, frame.source) == ("jpeg", 1280, 720, str(folder))
 
 
+def test_files_not_named_as_images_are_left_out_and_said(shared):
+    folder = shared / TUSIMPLE_CLIP  # its 20 frames and TuSimple's label.json
+    with open_drive([folder]) as drive:
+        assert drive.count() == 20
+        assert drive.warnings == [
+            f"1 file(s) of {folder} are not images by their names and are left out: label.json"
+        ]
+
+
 def test_folder_window_and_stride_use_the_folder_clock(shared):
     folder = shared / TUSIMPLE_CLIP
     config = IngestConfig(start_s=0.5, end_s=1.5, every=3, folder_fps=20.0)
