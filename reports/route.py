@@ -55,7 +55,8 @@ def read_fixes(mcap: Path) -> np.ndarray:
 
 def route_of(fixes: np.ndarray, batches: Iterable[pa.RecordBatch]) -> Route | None:
     """The frames of ``batches`` (``stamp_ns``, ``log_time_ns``, ``status``, ``confidence_mean``) placed on
-    the route by linear interpolation in time; None without two fixes."""
+    the route by linear interpolation in time; None without two fixes, or without a processed frame in
+    their span (a map of no frame is empty axes: no map at all)."""
     if len(fixes) < 2:
         return None
     lat, lon, conf = [], [], []
@@ -70,4 +71,6 @@ def route_of(fixes: np.ndarray, batches: Iterable[pa.RecordBatch]) -> Route | No
         lat.append(np.interp(t[keep], fixes[:, 0], fixes[:, 1]))
         lon.append(np.interp(t[keep], fixes[:, 0], fixes[:, 2]))
         conf.append(c[keep])
+    if not any(len(c) for c in conf):
+        return None
     return Route(np.concatenate(lat), np.concatenate(lon), np.concatenate(conf), len(fixes))

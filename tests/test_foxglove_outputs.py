@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -179,6 +180,18 @@ def test_the_report_draws_the_route_by_confidence(drive_with_gps, tmp_path) -> N
                                                                          "confidence_mean")))  # fmt: skip
     assert on_route is not None and on_route.latitude.size > 0
     assert fixes[:, 1].min() <= on_route.latitude.min() <= on_route.latitude.max() <= fixes[:, 1].max()
+
+
+def test_gps_fixes_outside_every_processed_frame_draw_no_route() -> None:
+    # two fixes, both before the drive's frames: no frame on the route, no empty axes at 0, 0
+    fixes = np.array([[1e9, 40.63, -8.65], [2e9, 40.64, -8.66]])
+    batch = pa.RecordBatch.from_pydict({"stamp_ns": [5_000_000_000, 6_000_000_000], "log_time_ns": [0, 0],
+                                        "status": ["ok", "ok"], "confidence_mean": [0.5, 0.6]})  # fmt: skip
+    assert route_of(fixes, [batch]) is None
+    inside = pa.RecordBatch.from_pydict({"stamp_ns": [1_500_000_000], "log_time_ns": [0], "status": ["ok"],
+                                         "confidence_mean": [0.5]})  # fmt: skip
+    on_route = route_of(fixes, [inside])
+    assert on_route is not None and on_route.latitude.tolist() == pytest.approx([40.635])
 
 
 def test_a_drive_without_gps_has_no_route_section(demo) -> None:
