@@ -257,6 +257,13 @@ def _linked(picture: Picture) -> str:
     return f'<a href="{esc(picture.link)}" target="_blank" title="the full-size frame">{image}</a>'
 
 
+def _which(samples: Sequence[Picture]) -> str:
+    """What the sample frames are: the worst first when there are any, else typical ones."""
+    if any(p.tag != "typical" for p in samples):
+        return "the worst first (over the lane limit, then without a map), then typical ones"
+    return "typical ones, spread over the drive (none over the lane limit or without a map)"
+
+
 def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None, algorithms: str = "") -> str:
     figures = "".join(
         f'<figure>{_linked(p)}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
@@ -264,14 +271,15 @@ def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None, 
         for p in samples
     )
     legend = (
-        f'<p class="key">road confidence C: 0 {_img(key, "key")} 1 (black: 0, no algorithm says road)</p>'
+        f'<p class="key">road confidence C: 0 {_img(key, "key")} 1 (where C is 0, no algorithm says road: '
+        "the frame is shown as it is)</p>"
         if key is not None
         else ""
     )
     body = f'<div class="strip">{figures}</div>' if figures else ""
     note_html = f'<p class="note">{esc(note)}</p>' if note else ""
     return (
-        '<section id="samples"><h2>Sample frames (worst first) with their overlays</h2>'
+        f'<section id="samples"><h2>Sample frames with their overlays: {esc(_which(samples))}</h2>'
         f"<p>Input frame with the road confidence map blended over it and each algorithm's regions: "
         f"{algorithms}; click a frame for its full size.</p>{legend}{note_html}{body}</section>"
     )

@@ -265,3 +265,18 @@ def test_the_mcap_says_which_job_made_it(drive_with_gps) -> None:
         assert job[f"checkpoint.{name}"] == f"{described['path']} sha256:{described['sha256']}"
     assert json.loads(job["settings"]) == run["settings"]
     assert json.loads(job["libraries"])["mcap"] == run["libraries"]["mcap"]
+
+
+def test_the_sample_frames_heading_and_colour_key_say_what_the_pictures_show(demo, tmp_path) -> None:
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
+                       (demo / "report.html").as_uri()).stdout  # fmt: skip
+    section = dom.split('id="samples"', 1)[1].split("</section>")[0]
+    tags = re.findall(r'<span class="tag[^"]*">([^<]+)</span>', section)
+    assert tags, "no sample frame"
+    if set(tags) == {"typical"}:  # the demo: no frame over the lane limit or without a map
+        assert "Sample frames with their overlays: typical ones, spread over the drive" in dom
+    else:
+        assert "Sample frames with their overlays: the worst first" in dom
+    assert "worst first) with" not in dom
+    assert "where C is 0, no algorithm says road: the frame is shown as it is" in dom
+    assert "black: 0" not in dom
