@@ -232,7 +232,8 @@ def _timing(summary: DriveSummary, plot: Picture) -> str:
         "<table><tr><th>stage</th><th>frames</th><th>mean ms</th><th>median ms</th><th>p95 ms</th>"
         f"<th>total s</th><th>share of stage time</th></tr>{rows}</table>"
         if rows
-        else "<p>No timings were recorded.</p>"
+        else "<p>No timings beyond the warm-up batch's: every frame timed was in it (a drive of a frame or "
+        "two), or none was processed.</p>"
     )
     note = (
         "<p>Per frame, the warm-up batch (each session's first through the networks, which pays the "
@@ -240,7 +241,8 @@ def _timing(summary: DriveSummary, plot: Picture) -> str:
         "networks and two frames run at once: their times are each frame's latency, overlapping, not "
         "shares of the wall time (run.json's timing has the frames per second).</p>"
     )
-    return f'<section id="timing"><h2>Processing time per stage</h2>{note}{table}{_img(plot)}</section>'
+    chart = _img(plot) if rows else ""  # no bar to draw: no empty chart
+    return f'<section id="timing"><h2>Processing time per stage</h2>{note}{table}{chart}</section>'
 
 
 def _warmup(summary: DriveSummary) -> str:

@@ -280,3 +280,21 @@ def test_the_sample_frames_heading_and_colour_key_say_what_the_pictures_show(dem
     assert "worst first) with" not in dom
     assert "where C is 0, no algorithm says road: the frame is shown as it is" in dom
     assert "black: 0" not in dom
+
+
+def test_a_one_frame_drive_s_report_has_no_empty_timing_chart(shared, tmp_path) -> None:
+    import shutil
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    shutil.copy(shared / "frames/tusimple/clip_0601_1494452927854312215/1.jpg", folder / "1.jpg")
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    out = tmp_path / "out"
+    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
+                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
+                   timeout=600)  # fmt: skip
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
+                       (out / "report.html").as_uri()).stdout  # fmt: skip
+    timing = dom.split('id="timing"', 1)[1].split("</section>")[0]
+    assert "No timings beyond the warm-up batch's" in timing
+    assert "<img" not in timing
