@@ -91,7 +91,9 @@ def render_overlay(messages: FrameMessages, alpha: float = 0.45) -> np.ndarray |
             if len(pts) == 0:
                 continue
             closed = ann.type == PointsAnnotation.LINE_LOOP
-            thickness = max(1, round(ann.thickness or 2))
+            # as thick as drawn for the MCAP, but never more than a 320th of the picture: on a thumbnail
+            # of a small frame the outlines would cover it
+            thickness = max(1, round(min(ann.thickness or 2, max(w, h) / 320)))
             poly = np.rint(pts).astype(np.int32).reshape(-1, 1, 2)
             cv2.polylines(out, [poly], closed, _bgr(ann.outline_color), thickness, cv2.LINE_AA)
     return out

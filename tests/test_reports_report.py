@@ -195,3 +195,24 @@ def test_report_of_a_drive_with_no_processed_frame(tmp_path, drive):
     DriveOutputs(tmp_path / "empty").close()
     html = build_report(tmp_path / "empty").read_text(encoding="utf-8")
     assert _parse(html).sections == list(SECTIONS) and "No frame failed." in html
+
+
+def test_overlay_outlines_scale_with_the_picture():
+    from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+    from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+
+    from reports.samples import FrameMessages, render_overlay
+
+    def bright_rows(width: int, height: int, thickness: float) -> int:
+        ann = ImageAnnotations()
+        line = ann.points.add()
+        line.type = PointsAnnotation.LINE_STRIP
+        line.points.add(x=2.0, y=height // 2)
+        line.points.add(x=width - 3.0, y=height // 2)
+        line.outline_color.r = line.outline_color.g = line.outline_color.b = line.outline_color.a = 1.0
+        line.thickness = thickness
+        out = render_overlay(FrameMessages(np.zeros((height, width, 3), np.uint8), None, ann))
+        return int((out[:, width // 2, 1] > 128).sum())
+
+    assert bright_rows(123, 124, 2.0) == 1  # a 123x124 frame: a one-pixel outline, not one that covers it
+    assert bright_rows(1280, 720, 3.2) >= 3  # a full-size frame keeps the MCAP's width
