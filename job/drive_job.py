@@ -65,7 +65,7 @@ if TYPE_CHECKING:  # the merge's modules are imported when the merge opens (whil
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
-from reports.report import prepare_plotting
+from reports.report import prepare_plotting, restamp_report
 from reports.run_json import read_run_json, write_run_json
 
 
@@ -221,7 +221,9 @@ class DriveJob:
         try:
             manifest.sessions[-1]["finish_s"] = round(time.perf_counter() - t0, 3)
             manifest.end_session("complete")  # the report's time counted too
-            write_run_json(out_dir / RUN_JSON, self._run_info(parts, open_warnings))
+            final = self._run_info(parts, open_warnings)
+            write_run_json(out_dir / RUN_JSON, final)
+            restamp_report(out_dir, final)  # the report says what run.json says
         except BaseException:
             files["run"].unlink(missing_ok=True)  # only a finished job has a run.json
             raise

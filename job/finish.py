@@ -183,7 +183,8 @@ def run_record(
             "side_topics": dict(side_topics),
             "outputs": _outputs(out_dir),
             "timing": dict(timing),
-            "frames_per_s": round(ok / whole, 3) if whole > 0 and ok else None,  # none processed: no rate
+            # the timing's own where it has one (one figure, wherever it is shown); none processed: no rate
+            "frames_per_s": timing.get("frames_per_s", round(ok / whole, 3) if whole > 0 and ok else None),
             "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,
             **(extra or {}),
         },

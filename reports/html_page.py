@@ -125,13 +125,49 @@ def _algorithms_key(summary: DriveSummary) -> str:
     return ", ".join(parts)
 
 
-def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
+#: Around the summary's cards that come from run.json's figures of time: written again from the final
+#: run.json once the report is drawn (``run_figures_restamped``), so the page says what run.json and
+#: the terminal say, its own drawing included.
+RUN_FIGURES = ("<!--run-figures-->", "<!--/run-figures-->")
+
+
+def _cells(cards: Sequence[tuple[str, str, str]]) -> str:
+    return "".join(
+        f'<div class="card {cls}"><div class="v">{v}</div><div class="k">{esc(k)}</div></div>'
+        for k, v, cls in cards
+    )
+
+
+def run_figures(run: Mapping[str, Any] | None) -> str:
+    """The summary's cards of run.json's figures of time, between their markers (``RUN_FIGURES``)."""
     run = run or {}
     timing = run.get("timing") or {}
     device = run.get("device") or {}
     mode = " · ".join(str(device[k]) for k in ("name", "runtime", "precision") if device.get(k))
     if device.get("precision_asked"):
         mode += f" ({device['precision_asked']} asked: this CPU has no bf16 units)"
+    whole = timing.get("whole_s", run.get("wall_s"))
+    cards = [
+        ("steady frames / s", _num(timing.get("steady_frames_per_s"), "{:.2f}"), ""),
+        ("whole job frames / s", _num(run.get("frames_per_s"), "{:.2f}"), ""),
+        ("start-up", _num(timing.get("startup_s"), "{:.1f} s"), ""),
+        ("wall time", _num(whole, "{:.1f} s"), ""),
+        ("device · runtime · precision", esc(mode or "–"), ""),
+    ]
+    return f"{RUN_FIGURES[0]}{_cells(cards)}{RUN_FIGURES[1]}"
+
+
+def run_figures_restamped(page: str, run: Mapping[str, Any]) -> str:
+    """``page`` with its cards of run.json's figures made from ``run`` (the page as it was, if it has
+    none: a report of an older version)."""
+    start, end = page.find(RUN_FIGURES[0]), page.find(RUN_FIGURES[1])
+    if start < 0 or end < start:
+        return page
+    return page[:start] + run_figures(run) + page[end + len(RUN_FIGURES[1]) :]
+
+
+def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
+    run = run or {}
     cards = [
         ("frames read", _num(summary.frames_read), ""),
         ("processed", _num(summary.frames_ok), ""),
@@ -143,16 +179,8 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
             esc(_pct(summary.share_over_lane_limit)),
             "",
         ),
-        ("steady frames / s", _num(timing.get("steady_frames_per_s"), "{:.2f}"), ""),
-        ("whole job frames / s", _num(run.get("frames_per_s"), "{:.2f}"), ""),
-        ("start-up", _num(timing.get("startup_s"), "{:.1f} s"), ""),
-        ("wall time", _num(run.get("wall_s"), "{:.1f} s"), ""),
-        ("device · runtime · precision", esc(mode or "–"), ""),
     ]
-    cells = "".join(
-        f'<div class="card {cls}"><div class="v">{v}</div><div class="k">{esc(k)}</div></div>'
-        for k, v, cls in cards
-    )
+    cells = _cells(cards) + run_figures(run)
     topics = "".join(f"<li><code>{esc(t)}</code></li>" for t in summary.topics)
     sources = "".join(f"<li><code>{esc(s)}</code></li>" for s in summary.sources)
     return (

@@ -10,8 +10,10 @@ without ``run.json`` or ``annotated.mcap`` the page says what is missing and sho
 from __future__ import annotations
 
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -19,7 +21,7 @@ import pyarrow as pa
 from reports.config import ReportsConfig
 from reports.durable import write_bytes_durably
 from reports.errors import OutputReadError, ReportsError
-from reports.html_page import Picture, render_page
+from reports.html_page import Picture, render_page, run_figures_restamped
 from reports.image_codec import colorize_confidence, encode_jpeg, encode_png
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, REPORT_HTML, RUN_JSON
 from reports.parquet_reader import scalar_batches
@@ -185,3 +187,17 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     except OSError as exc:
         raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
     return html_path
+
+
+def restamp_report(out_dir: Path | str, run: Mapping[str, Any]) -> None:
+    """``report.html``'s figures of time made again from the final run.json (``run``): the report is drawn
+    before the job's clock stops, and then says what run.json and the terminal say."""
+    path = Path(out_dir) / REPORT_HTML
+    try:
+        page = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return
+    try:
+        write_bytes_durably(path, run_figures_restamped(page, run).encode("utf-8"))
+    except OSError as exc:
+        raise ReportsError(f"cannot write the report into {out_dir}: {exc.strerror or exc}") from exc

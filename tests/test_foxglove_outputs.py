@@ -298,3 +298,32 @@ def test_a_one_frame_drive_s_report_has_no_empty_timing_chart(shared, tmp_path) 
     timing = dom.split('id="timing"', 1)[1].split("</section>")[0]
     assert "No timings beyond the warm-up batch's" in timing
     assert "<img" not in timing
+
+
+def test_the_terminal_run_json_and_the_report_give_the_same_times(shared, tmp_path) -> None:
+    import shutil
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    clip = shared / "frames/tusimple/clip_0601_1494452927854312215"
+    for i in range(1, 9):
+        shutil.copy(clip / f"{i}.jpg", folder / f"{i}.jpg")
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    out = tmp_path / "out"
+    said = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out),
+                           "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True,
+                          cwd=ROOT, timeout=600, capture_output=True, text=True).stdout  # fmt: skip
+    run = json.loads((out / "run.json").read_text())
+    timing = run["timing"]
+    assert f"8 frames (8 ok) in {timing['whole_s']:.1f} s" in said
+    assert (f"start-up {timing['startup_s']:.1f} s, steady {timing['steady_frames_per_s']:.2f} frames/s, "
+            f"whole job {run['frames_per_s']:.2f} frames/s") in said  # fmt: skip
+    assert run["frames_per_s"] == timing["frames_per_s"]
+    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
+                       (out / "report.html").as_uri()).stdout  # fmt: skip
+    found = re.findall(r'<div class="v">([^<]*)</div><div class="k">([^<]*)</div>', dom)
+    cards = {k: v for v, k in found}
+    assert cards["steady frames / s"] == f"{timing['steady_frames_per_s']:.2f}"
+    assert cards["whole job frames / s"] == f"{run['frames_per_s']:.2f}"
+    assert cards["start-up"] == f"{timing['startup_s']:.1f} s"
+    assert cards["wall time"] == f"{timing['whole_s']:.1f} s"
