@@ -199,6 +199,10 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
     if not args.paths:
         from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
 
+        busy = _busy(Path(args.out))  # said now, not after making the demo drive (~20 s the first time)
+        if busy:
+            style.fail(busy)
+            return EXIT_CANNOT_RUN
         if not args.quiet:
             print(f"{style.prog}: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
                   "generated once into the cache)", file=sys.stderr)  # fmt: skip
@@ -206,6 +210,20 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
         # the README's first command, run again: the demo's job in --out is continued, or found done
         args.resume = args.resume or _holds_a_job(Path(args.out))
     return _run(parser, args, style)
+
+
+def _busy(out: Path) -> str | None:
+    """Why ``out`` cannot be used now (another process holds it), or None."""
+    from job import JobError
+    from job.workdir import lock_out_dir, unlock_out_dir
+
+    if not out.is_dir():
+        return None
+    try:
+        unlock_out_dir(lock_out_dir(out))
+    except JobError as exc:
+        return str(exc)
+    return None
 
 
 def _holds_a_job(out: Path) -> bool:

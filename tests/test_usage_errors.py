@@ -77,3 +77,19 @@ def test_a_folder_of_drives_given_as_one_input_is_pointed_to_fleet(tmp_path):
     assert run.stderr.count("\n") == 1  # one message
     hint = f"It is a folder of 2 drives (monday, tuesday): --fleet {tmp_path / 'drives'} processes each"
     assert hint in run.stderr
+
+
+def test_the_demo_on_a_folder_in_use_is_refused_before_the_demo_drive_is_made(tmp_path):
+    import os
+
+    from job.lock import FolderLock
+
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    out.mkdir()
+    with FolderLock(out):  # a job of this folder running in another process (this one)
+        run = subprocess.run([sys.executable, "run_batch.py", "--out", str(out), "--resume"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120,
+                             env={**os.environ, "ROADCONF_CACHE": str(cache)})  # fmt: skip
+    assert run.returncode == 3
+    assert f"is in use by process {os.getpid()}" in run.stderr and "demo drive" not in run.stderr
+    assert not list(cache.glob("**/*.bag"))  # refused before making the demo drive
