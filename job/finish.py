@@ -28,6 +28,7 @@ from reports.foxglove_layout import layout_json
 from reports.layout import ANNOTATED_MCAP, FOXGLOVE_LAYOUT, FRAMES_PARQUET, RUN_JSON
 from reports.report import build_report
 from reports.run_json import build_run_info, describe_outputs, write_run_json
+from reports.text import display_text
 
 
 class OutputsMerge:
@@ -101,7 +102,7 @@ def mcap_metadata(drive: str, info: Mapping[str, Any]) -> dict[str, str]:
     }
     for name, described in checkpoints.items():
         data[f"checkpoint.{name}"] = f"{described.get('path')} sha256:{described.get('sha256')}"
-    return data
+    return {display_text(k): display_text(v) for k, v in data.items()}  # a path that is not UTF-8
 
 
 #: A drive's part of its finish, wherever its merge runs: given run.json's content, the outputs in
