@@ -37,11 +37,12 @@ def give_back() -> None:
 #: glibc's ``mallopt`` parameters: the heap's trim threshold, and the size from which a block is mapped
 #: on its own (``mmap``) rather than taken from the heap.
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-#: A fleet's worker: blocks up to this size come from the heap (glibc's own ceiling for its dynamic
-#: threshold on 64-bit systems; a 1280x720 frame is 2.8 MB)...
-WORKER_MMAP_THRESHOLD = 32 << 20
+#: A fleet's worker: blocks up to this size come from the heap (a 1280x720 frame is 2.8 MB, a
+#: 512x288 one 0.44 MB)...
+WORKER_MMAP_THRESHOLD = 4 << 20
 #: ... and freed heap is kept for reuse up to this much (glibc's own dynamic rule: twice the former;
-#: the worker gives what it freed back after each unit, as a job's own process does).
+#: more lets the worker's peak creep up with the units it has done, `tests/test_fleet.py`). The worker
+#: gives what it freed back after each unit too, as a job's own process does.
 WORKER_TRIM_THRESHOLD = 2 * WORKER_MMAP_THRESHOLD
 
 

@@ -168,7 +168,7 @@ def check_new_out_dir(out_dir: Path) -> None:
         if (out_dir / PROGRESS_JSON).is_file():
             if _finished(out_dir):
                 raise JobError(
-                    f"the output directory {out_dir} holds a finished job (its report: "
+                    f"the output directory {out_dir} is not empty: it holds a finished job (its report: "
                     f"{out_dir / REPORT_HTML}); choose a new --out (--resume leaves it as it is)"
                 )
             raise JobError(
