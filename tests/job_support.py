@@ -11,6 +11,7 @@ inside ``T/stats``), which differ from run to run by nature.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, replace
@@ -59,6 +60,18 @@ def run_cli(*args: Any, timeout: float = 300) -> subprocess.CompletedProcess:
         timeout=timeout,
         cwd=ROOT,
     )
+
+
+#: The shared real TuSimple clip (20 frames, 1280x720, and its label.json).
+TUSIMPLE_CLIP_DIR = "frames/tusimple/clip_0601_1494452927854312215"
+
+
+def clip_folder(shared: Path, folder: Path, frames: int) -> Path:
+    """An image folder of the shared clip's first ``frames`` frames (1.jpg ...), made in ``folder``."""
+    folder.mkdir(parents=True)
+    for i in range(1, frames + 1):
+        shutil.copy(shared / TUSIMPLE_CLIP_DIR / f"{i}.jpg", folder / f"{i}.jpg")
+    return folder
 
 
 #: ``run_batch.main`` with the command line's arguments, after making call ``n`` of one function run an

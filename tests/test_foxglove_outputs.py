@@ -35,7 +35,7 @@ from tests.bagmaker import (
     write_ros1_bag,
 )
 from tests.externals import read_mcap_with_node, run_chromium
-from tests.job_support import small_checkpoints
+from tests.job_support import clip_folder, run_cli, small_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -220,6 +220,15 @@ def test_an_image_folder_lands_on_its_own_day_not_in_1970(shared, tmp_path) -> N
     assert times["given"][0] == 1_797_499_800 * 10**9
 
 
+def _small_job(shared: Path, tmp_path: Path, drive: Path, *extra: str) -> subprocess.CompletedProcess:
+    """``run_batch.py DRIVE --out TMP/out EXTRA`` with the real checkpoints cut small, finished."""
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    run = run_cli(drive, "--out", tmp_path / "out", "--enet-weights", enet, "--lanenet-weights", lanenet,
+                  *extra, timeout=600)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    return run
+
+
 def test_calibration_topic_follows_image_transport_names():
     assert calibration_topic("/front/image_raw") == "/front/camera_info"
     assert calibration_topic("/front/image_raw/compressed") == "/front/camera_info"  # image_transport's
@@ -235,11 +244,8 @@ def test_a_bag_of_compressed_images_gets_its_camera_calibration(shared, tmp_path
     info = camera_info_records(topic, default_stamps(6), (320, 180), ros1=True, frame_id="front_optical",
                                topic="/front/camera_info")  # fmt: skip
     bag = write_ros1_bag(tmp_path / "drive.bag", stream, extra=info)
-    enet, lanenet = small_checkpoints(shared, tmp_path)
+    _small_job(shared, tmp_path, bag, "--quiet")
     out = tmp_path / "out"
-    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(bag), "--out", str(out), "--quiet",
-                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
-                   timeout=600)  # fmt: skip
     with open(out / "annotated.mcap", "rb") as f:
         found = [CameraCalibration.FromString(m.data) for _, c, m in make_reader(f).iter_messages()
                  if c.topic == topic + "/calibration"]  # fmt: skip
@@ -283,16 +289,8 @@ def test_the_sample_frames_heading_and_colour_key_say_what_the_pictures_show(dem
 
 
 def test_a_one_frame_drive_s_report_has_no_empty_timing_chart(shared, tmp_path) -> None:
-    import shutil
-
-    folder = tmp_path / "frames"
-    folder.mkdir()
-    shutil.copy(shared / "frames/tusimple/clip_0601_1494452927854312215/1.jpg", folder / "1.jpg")
-    enet, lanenet = small_checkpoints(shared, tmp_path)
+    _small_job(shared, tmp_path, clip_folder(shared, tmp_path / "frames", 1), "--quiet")
     out = tmp_path / "out"
-    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
-                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
-                   timeout=600)  # fmt: skip
     dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
                        (out / "report.html").as_uri()).stdout  # fmt: skip
     timing = dom.split('id="timing"', 1)[1].split("</section>")[0]
@@ -301,18 +299,8 @@ def test_a_one_frame_drive_s_report_has_no_empty_timing_chart(shared, tmp_path) 
 
 
 def test_the_terminal_run_json_and_the_report_give_the_same_times(shared, tmp_path) -> None:
-    import shutil
-
-    folder = tmp_path / "frames"
-    folder.mkdir()
-    clip = shared / "frames/tusimple/clip_0601_1494452927854312215"
-    for i in range(1, 9):
-        shutil.copy(clip / f"{i}.jpg", folder / f"{i}.jpg")
-    enet, lanenet = small_checkpoints(shared, tmp_path)
     out = tmp_path / "out"
-    said = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out),
-                           "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True,
-                          cwd=ROOT, timeout=600, capture_output=True, text=True).stdout  # fmt: skip
+    said = _small_job(shared, tmp_path, clip_folder(shared, tmp_path / "frames", 8)).stdout
     run = json.loads((out / "run.json").read_text())
     timing = run["timing"]
     assert f"8 frames (8 ok) in {timing['whole_s']:.1f} s" in said

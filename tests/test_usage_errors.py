@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import pytest
 
-
-def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "run_batch.py", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+from tests.job_support import ROOT, clip_folder, run_cli, small_checkpoints
 
 
 def test_a_mistyped_flag_is_one_sentence_that_points_to_help(tmp_path):
-    run = _run("drive.bag", "--out", str(tmp_path / "o"), "--treads", "2")
+    run = run_cli("drive.bag", "--out", str(tmp_path / "o"), "--treads", "2")
     assert run.returncode == 2
     assert run.stderr == (
         "run_batch.py: error: unknown flag --treads; did you mean --threads? (see run_batch.py --help)\n"
@@ -24,38 +21,28 @@ def test_a_mistyped_flag_is_one_sentence_that_points_to_help(tmp_path):
 
 
 def test_a_missing_argument_and_a_bad_value_are_one_sentence_each(tmp_path):
-    missing = _run("drive.bag")
+    missing = run_cli("drive.bag")
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1
     assert "--out" in missing.stderr and missing.stderr.endswith("(see run_batch.py --help)\n")
-    bad = _run("drive.bag", "--out", str(tmp_path / "o"), "--threads", "0")
+    bad = run_cli("drive.bag", "--out", str(tmp_path / "o"), "--threads", "0")
     assert bad.returncode == 2
     said = "run_batch.py: error: --threads must be at least 1, got 0 (see run_batch.py --help)\n"
     assert bad.stderr == said
 
 
 def test_a_finished_job_is_refused_as_finished_with_where_its_report_is(tmp_path, shared):
-    import shutil
-
-    from tests.job_support import small_checkpoints
-
-    folder = tmp_path / "frames"
-    folder.mkdir()
-    clip = shared / "frames/tusimple/clip_0601_1494452927854312215"
-    for i in range(1, 3):
-        shutil.copy(clip / f"{i}.jpg", folder / f"{i}.jpg")
+    folder = clip_folder(shared, tmp_path / "frames", 2)
     enet, lanenet = small_checkpoints(shared, tmp_path)
     args = (str(folder), "--out", str(tmp_path / "out"), "--quiet", "--enet-weights", str(enet),
             "--lanenet-weights", str(lanenet))  # fmt: skip
-    assert _run(*args).returncode == 0
-    again = _run(*args)
+    assert run_cli(*args).returncode == 0
+    again = run_cli(*args)
     assert again.returncode == 3
     assert f"holds a finished job (its report: {tmp_path / 'out' / 'report.html'})" in again.stderr
     assert "continue or finish it" not in again.stderr
 
 
 def test_fleet_on_a_folder_of_images_says_it_is_one_drive(tmp_path):
-    import pytest
-
     from job.fleet_drives import FleetDrivesError, find_drives
 
     (tmp_path / "1.jpg").write_bytes(b"\xff\xd8\xff")
@@ -72,7 +59,7 @@ def test_a_folder_of_drives_given_as_one_input_is_pointed_to_fleet(tmp_path):
     for name in ("monday", "tuesday"):
         (tmp_path / "drives" / name).mkdir(parents=True)
         (tmp_path / "drives" / name / "1.jpg").write_bytes(b"\xff\xd8\xff")
-    run = _run(str(tmp_path / "drives"), "--out", str(tmp_path / "out"))
+    run = run_cli(str(tmp_path / "drives"), "--out", str(tmp_path / "out"))
     assert run.returncode == 3
     assert run.stderr.count("\n") == 1  # one message
     hint = f"It is a folder of 2 drives (monday, tuesday): --fleet {tmp_path / 'drives'} processes each"
@@ -80,8 +67,6 @@ def test_a_folder_of_drives_given_as_one_input_is_pointed_to_fleet(tmp_path):
 
 
 def test_the_demo_on_a_folder_in_use_is_refused_before_the_demo_drive_is_made(tmp_path):
-    import os
-
     from job.lock import FolderLock
 
     out, cache = tmp_path / "out", tmp_path / "cache"
