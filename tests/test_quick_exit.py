@@ -24,7 +24,11 @@ def test_openvino_is_imported_with_its_telemetry_off_unless_the_user_says_otherw
         "print(sorted(t.name for t in threading.enumerate() if 'telemetry' in t.name))"
     )
     assert _python(code).stdout.strip() == "[]"
-    assert "openvino_telemetry" in _python(code, OPENVINO_TELEMETRY_OPTOUT="0").stdout  # their choice kept
+    # Whether telemetry then starts its threads depends on the machine (a consent file, CI), so what is
+    # asserted of a user's own setting is that it is kept, not what OpenVINO does with it.
+    kept = "import os, inference.openvino_runtime; print(os.environ['OPENVINO_TELEMETRY_OPTOUT'])"
+    assert _python(kept).stdout.strip() == "1"
+    assert _python(kept, OPENVINO_TELEMETRY_OPTOUT="0").stdout.strip() == "0"
 
 
 def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
