@@ -65,6 +65,10 @@ class JobConfig:
     )
 
     def __post_init__(self) -> None:
+        # Absolute, as every record, the stats topic and run.json name the inputs: a path as typed
+        # ("../shared/drive.bag") means nothing to a reader elsewhere, or to a --resume from another folder.
+        # Not normalised: "a/../b" is not "b" when a is a symlink.
+        object.__setattr__(self, "inputs", tuple(Path(p).absolute() for p in self.inputs))
         if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
             message = f"unit_frames must be at least 1, got {self.unit_frames}"
             raise named(JobConfigError(message), "unit_frames")

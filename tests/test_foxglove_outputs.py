@@ -315,3 +315,21 @@ def test_the_terminal_run_json_and_the_report_give_the_same_times(shared, tmp_pa
     assert cards["whole job frames / s"] == f"{run['frames_per_s']:.2f}"
     assert cards["start-up"] == f"{timing['startup_s']:.1f} s"
     assert cards["wall time"] == f"{timing['whole_s']:.1f} s"
+
+
+def test_the_records_name_the_input_by_its_absolute_path_whatever_was_typed(shared, tmp_path) -> None:
+    # a reader of the MCAP or the Parquet elsewhere cannot resolve "frames" or "../shared/..."
+    clip_folder(shared, tmp_path / "frames", 2)
+    enet, lanenet = small_checkpoints(shared, tmp_path)
+    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "frames", "--out", "out", "--quiet",
+                           "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    absolute = str(tmp_path / "frames")
+    assert set(pq.read_table(tmp_path / "out" / "frames.parquet").column("source").to_pylist()) == {absolute}
+    with open(tmp_path / "out" / "annotated.mcap", "rb") as f:
+        reader = make_reader(f)
+        stats = [json.loads(m.data) for _, c, m in reader.iter_messages() if c.topic.endswith("/stats")]
+        (job,) = [m.metadata for m in reader.iter_metadata() if m.name == "roadconf.job"]
+    assert len(stats) == 2 and {s["source"] for s in stats} == {absolute}
+    assert json.loads(job["inputs"]) == [absolute]
