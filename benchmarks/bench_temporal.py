@@ -73,7 +73,7 @@ def _switches(frames_fits, frames_ids, size) -> int:
         for fit, i in zip(fits, ids, strict=True):
             if not prev_fits:
                 continue
-            d = [curve_distance(fit, p, height) for p in prev_fits]
+            d = [curve_distance(fit, p, (width, height)) for p in prev_fits]
             k = int(np.argmin(d))
             switches += d[k] < 0.03 * width and prev_ids[k] != i
     return switches

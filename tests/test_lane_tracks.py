@@ -63,6 +63,20 @@ def test_a_jump_beyond_the_gate_is_a_new_track_and_two_lines_never_share_an_id()
     assert len(set(ids)) == 2 and 0 in ids
 
 
+def _side_exit(bend: float) -> LineFit:
+    """A far-right line from (900, 300) that leaves the image through its right side at row 420,
+    bending by ``bend``: how much its end tangent, extended to the bottom, swings from frame to frame."""
+    a = (1279 - 900 - bend * 120**2) / 120
+    return LineFit((900 - a * 300 + bend * 300**2, a - 2 * bend * 300, bend), 300.0, 420.0)
+
+
+def test_a_line_leaving_through_the_image_side_keeps_its_id_whatever_its_extension() -> None:
+    # the real clip_0601_1494453683523055480's road edge got 8 ids over 20 frames when compared over the
+    # image's lower half, which such a line does not reach: its curve there is its extension
+    frames = [[_line(300), _line(800, 0.4), _side_exit(0.004 if t % 2 else -0.004)] for t in range(10)]
+    assert {tuple(ids) for ids in _track(frames)} == {(0, 1, 2)}
+
+
 def test_the_temporal_map_blends_and_restarts_at_a_gap() -> None:
     alpha, period = 0.5, 50_000_000
     ones, zeros = np.ones((4, 4), np.float32), np.zeros((4, 4), np.float32)
