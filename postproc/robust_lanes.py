@@ -7,7 +7,10 @@ cross and the vehicle's own lane may get none. Here a cluster holding several li
 (``inference.lane_split``), each line gets a robust fit x(y) (``lane_fit``), lines are ordered by their
 x at the bottom row, and the lane between two adjacent lines covers, on every row both lines span and
 where the left one is left of the right one, the pixels from the left curve (included) to the right
-curve (excluded): adjacent lanes share a boundary and never a pixel, and no two lanes cross.
+curve (excluded): adjacent lanes share a boundary and never a pixel, and no two lanes cross. A line
+that leaves the image through its side (a lane line beside the ego lane, on a wide road) bounds its
+lane along that side down to the image's bottom, where the road goes on: the lane does not stop in a
+flat cut at the row the line left the picture.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from postproc.region import outline_of
 
 #: Points of each side of a lane's outline at most (the outline is for drawing).
 _OUTLINE_POINTS = 24
+#: How near (a share of the width, and of the height) a line's last row must come to a side of the
+#: image, and stop above its bottom, for the line to leave the image through that side.
+_SIDE_MARGIN = 0.02
 
 
 def robust_lines(cleaned: np.ndarray, degree: int = 2) -> tuple[list[LaneLine], list[LineFit]]:
@@ -89,17 +95,45 @@ def _middle(fits: Sequence[LineFit], left: int, row: float) -> float:
     return float(fits[left].x_at(row) + fits[left + 1].x_at(row)) / 2
 
 
+def side_exit(fit: LineFit, shape: tuple[int, int]) -> float | None:
+    """Where a line that leaves the image through its left or right side goes on: x = 0 or the image's
+    width below its last row; None for a line that reaches the bottom or ends inside the image."""
+    height, width = shape
+    if fit.bottom >= height - 1 - _SIDE_MARGIN * height:
+        return None
+    x = float(fit.x_at(fit.bottom))
+    if x <= _SIDE_MARGIN * width:
+        return 0.0
+    if x >= (1 - _SIDE_MARGIN) * width - 1:
+        return float(width)
+    return None
+
+
+def _line_x(fit: LineFit, rows: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """x of a lane's boundary at ``rows``: the line's curve, and below a line that leaves the image
+    through its side, that side (the lane goes on along it to the image's bottom)."""
+    xs = fit.x_at(rows)
+    side = side_exit(fit, shape)
+    if side is not None:
+        xs = np.where(rows > fit.bottom, side, xs)
+    return xs
+
+
+def _lowest_row(fit: LineFit, shape: tuple[int, int]) -> int:
+    return shape[0] - 1 if side_exit(fit, shape) is not None else int(np.floor(fit.bottom))
+
+
 def _lanes(fits: Sequence[LineFit], shape: tuple[int, int]) -> list[LanePolygon]:
     height, width = shape
     columns = np.arange(width, dtype=np.float64)[None, :]
     polygons = []
     for index, (left, right) in enumerate(itertools.pairwise(fits)):
         top = max(int(np.ceil(left.top)), int(np.ceil(right.top)), 0)
-        bottom = min(int(np.floor(left.bottom)), int(np.floor(right.bottom)), height - 1)
+        bottom = min(_lowest_row(left, shape), _lowest_row(right, shape), height - 1)
         if bottom - top < 1:
             continue
         rows = np.arange(top, bottom + 1)
-        xl, xr = left.x_at(rows), right.x_at(rows)
+        xl, xr = _line_x(left, rows, shape), _line_x(right, rows, shape)
         span = _longest_run(xr - xl >= 1.0)
         if span is None:
             continue

@@ -19,6 +19,7 @@ from inference.evaluation.tusimple_files import read_labels
 from inference.lane_split import split_lines
 from postproc import PostprocConfig, lanenet_lanes
 from postproc.lane_fit import LineFit, fit_line
+from postproc.robust_lanes import curved_polygons, side_exit
 
 CLIPS = ("frames/tusimple/clip_0601_1494452927854312215", "more/tusimple/clip_0601_1494453683523055480")
 
@@ -118,6 +119,35 @@ def test_robust_lanes_never_overlap_and_follow_the_order_of_their_lines(real_ins
         paper_total = sum(p.mask.astype(np.int32) for p in paper.polygons)
         paper_overlaps += int(np.any(np.asarray(paper_total) > 1))
     assert paper_overlaps > 0  # the paper's four-corner polygons do overlap on these frames
+
+
+def test_a_lane_whose_line_leaves_through_the_image_side_goes_on_along_that_side() -> None:
+    shape = (256, 512)
+    left = LineFit((250.0 - 0.9 * 80, 0.9), 80.0, 255.0)  # from (250, 80) to the bottom row
+    right = LineFit((260.0 - 1.9 * 80, 1.9), 80.0, 212.0)  # leaves through the right side at row 212
+    (lane,) = curved_polygons([left, right], shape)
+    assert side_exit(right, shape) == 512 and side_exit(left, shape) is None
+    assert lane.mask[255].any(), "the lane stops in a flat cut where its right line left the picture"
+    assert np.flatnonzero(lane.mask[255])[-1] == 511
+    assert np.flatnonzero(lane.mask[255])[0] == np.ceil(left.x_at(255.0))
+    assert lane.mask[213:].any(axis=1).all()
+
+
+def test_on_the_real_clips_no_lane_stops_where_its_line_leaves_the_picture(real_instances) -> None:
+    reaching = 0
+    for inst in real_instances:
+        robust = lanenet_lanes(inst, PostprocConfig(lane_method="robust"))
+        height = inst.shape[0]
+        for lane in robust.polygons:
+            left, right = robust.fits[lane.left], robust.fits[lane.right]
+            # one line leaves through its own side, the other reaches the bottom: the lane goes as far down
+            if side_exit(left, inst.shape) == 0 and right.bottom >= height - 3:
+                assert lane.mask[int(right.bottom)].any()
+                reaching += 1
+            elif side_exit(right, inst.shape) == inst.shape[1] and left.bottom >= height - 3:
+                assert lane.mask[int(left.bottom)].any()
+                reaching += 1
+    assert reaching >= 40  # both clips' lanes beside the ego lane, in (nearly) every frame
 
 
 def test_a_cluster_holding_two_lines_is_split_and_one_line_is_kept_whole() -> None:
