@@ -10,6 +10,7 @@ import pytest
 
 from inference.evaluation.config import EvaluationConfig
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.tables import tusimple_table
 from inference.evaluation.tusimple import (
     FAILED,
     TusimpleLabel,
@@ -142,6 +143,21 @@ def test_score_predictions_averages_over_labelled_frames() -> None:
     untimed = score_predictions(preds, labels, UNTIMED)
     assert (untimed.accuracy, untimed.fp, untimed.fn) == pytest.approx(((1 + 0.5) / 2, 0.0, 0.25))
     assert json.loads(json.dumps(result.to_dict()))["frames"][1]["over_time"] is True
+
+
+def test_the_table_gives_the_score_with_and_without_the_run_time_rule_and_the_frames_over_time() -> None:
+    # the rule makes the headline depend on the machine's load: both scores, always, and the count
+    labels = [_label("a.jpg", [vertical(300)]), _label("b.jpg", [vertical(300)])]
+    for slow_ms, over in ((10.0, 0), (300.0, 1)):
+        preds = [TusimplePrediction("a.jpg", (tuple(vertical(300)),), slow_ms),
+                 TusimplePrediction("b.jpg", (tuple(vertical(300)),), 10.0)]  # fmt: skip
+        table = tusimple_table(
+            score_predictions(preds, labels), "t", score_predictions(preds, labels, UNTIMED)
+        )
+        assert f"{over} of 2 frame(s) took over 200 ms" in table
+        timed = 1.0 - 0.5 * over
+        assert f"TuSimple (run time <= 200 ms): accuracy {timed:.4f}" in table
+        assert "TuSimple (no run-time limit): accuracy 1.0000" in table
 
 
 def test_score_predictions_refuses_an_incomplete_submission() -> None:

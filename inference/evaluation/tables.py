@@ -51,14 +51,16 @@ def tusimple_table(result: TusimpleResult, title: str, untimed: TusimpleResult |
         f"TuSimple ({rule}): accuracy {result.accuracy:.4f}  FP {result.fp:.4f}  FN {result.fn:.4f}"
         f"  over {result.n_frames} frame(s)"
     )
-    if limit is not None and result.n_over_time:
+    if limit is not None:
+        # the rule makes the headline depend on the machine's load: both are printed, always
         lines.append(
-            f"  {result.n_over_time} frame(s) took over {limit:g} ms and score accuracy 0, FP 0, FN 1 "
-            "as the official benchmark scores them"
-        )
+            f"  {result.n_over_time} of {result.n_frames} frame(s) took over {limit:g} ms"
+            + (" and score accuracy 0, FP 0, FN 1 as the official benchmark scores them"
+               if result.n_over_time else "")
+        )  # fmt: skip
         if untimed is not None:
             lines.append(
-                f"ignoring run time:  accuracy {untimed.accuracy:.4f}  FP {untimed.fp:.4f}  "
+                f"TuSimple (no run-time limit): accuracy {untimed.accuracy:.4f}  FP {untimed.fp:.4f}  "
                 f"FN {untimed.fn:.4f}"
             )
     if result.n_errors:
