@@ -63,7 +63,7 @@ SUBCOMMANDS: dict[str, tuple[str, Main]] = {
     "run": ("process drives (or a --fleet of them) into confidence maps, Parquet, MCAP and a report", _run),
     "rerun": ("FROM_DIR --out DIR: re-run lanes and fusion from a finished job's stored masks", _rerun),
     "info": ("what a drive holds: duration, topics, counts, frequencies, image sizes", _info),
-    "eval": ("benchmark a network: TuSimple lanes (LaneNet) or Cityscapes mIoU (ENet)", _eval),
+    "eval": ("benchmark a network: TuSimple or CULane lanes (LaneNet), Cityscapes mIoU (ENet)", _eval),
     "train": ("train ENet or LaneNet, or remake the demo checkpoints", _train),
     "synth": ("write a synthetic drive with exact truth as a ROS1 bag", _synth),
     "checkpoint": ("inspect, convert or export (ONNX) a checkpoint", _checkpoint),

@@ -1,4 +1,4 @@
-"""``python -m inference.evaluation {cityscapes,tusimple}``: run a network on a benchmark folder,
+"""``python -m inference.evaluation {cityscapes,tusimple,culane}``: run a network on a benchmark folder,
 print the table, optionally write it as JSON. Bad input is one sentence on stderr and exit 1."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from pathlib import Path
 from inference.config import InferenceConfig
 from inference.errors import InferenceError
 from inference.evaluation.config import EvaluationConfig
+from inference.evaluation.culane import CulaneSettings
 from inference.evaluation.errors import EvaluationError
 from ingest.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 
@@ -44,7 +45,7 @@ LEGACY = CommandStyle("python -m inference.evaluation", "error: ",
 def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
     parser = CommandParser(
         prog=prog,
-        description="Benchmark the networks: Cityscapes mIoU (ENet) or TuSimple lanes (LaneNet).",
+        description="Benchmark the networks: Cityscapes mIoU (ENet), TuSimple or CULane lanes (LaneNet).",
         epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
         f"lanenet.pth\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
     )
@@ -112,6 +113,34 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         "default); paper: every cluster is one line",
     )
     _common(lanes, 1)  # the run time TuSimple scores is per frame: no batching
+    culane = sub.add_parser(
+        "culane",
+        help="precision, recall and F1 of CULane's lane benchmark",
+        epilog=f"examples:\n  {prog} culane --list list/test.txt --root CULane/ --weights lanenet.pth "
+        f"--json f1.json\n  {prog} culane --list list/test.txt --root CULane/ --predictions preds/",
+    )
+    culane.add_argument("--list", type=Path, required=True, help="CULane list file: image paths under --root")
+    culane.add_argument("--root", type=Path, required=True, help="folder the list's paths start from")
+    culane.add_argument(
+        "--predictions",
+        type=Path,
+        metavar="DIR",
+        help="score the .lines.txt under DIR instead of running LaneNet",
+    )
+    culane.add_argument(
+        "--save-predictions", type=Path, metavar="DIR", help="write LaneNet's lanes as .lines.txt under DIR"
+    )
+    culane_defaults = CulaneSettings()
+    culane.add_argument("--width", type=_positive_int, default=culane_defaults.width,
+                        help="lane width in pixels at 1640x590 (30, CULane's)")  # fmt: skip
+    culane.add_argument("--iou", type=float, default=culane_defaults.iou_threshold,
+                        help="IoU a prediction needs to be a true positive (0.5, CULane's)")  # fmt: skip
+    culane.add_argument("--max-lanes", type=int, default=defaults.max_lanes,
+                        help="keep at most this many clusters, the largest (4; 0 = all)")  # fmt: skip
+    culane.add_argument("--lane-method", default=defaults.lane_method, choices=("robust", "paper"),
+                        help="robust: a cluster holding several lines is split first; paper: a cluster "
+                        "is a line")  # fmt: skip
+    _common(culane, 1)
     return parser
 
 
@@ -214,12 +243,42 @@ def run_tusimple(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_culane(args: argparse.Namespace) -> int:
+    from inference.evaluation.culane_files import read_list
+    from inference.evaluation.culane_run import evaluate_list
+    from inference.evaluation.tables import culane_table
+
+    if not 0.0 < args.iou <= 1.0:
+        raise EvaluationError(f"--iou must be in (0, 1], got {args.iou:g}.")
+    settings = CulaneSettings(width=args.width, iou_threshold=args.iou)
+    config = EvaluationConfig(max_lanes=args.max_lanes or None, lane_method=args.lane_method)
+    images = read_list(args.list)[: args.limit]
+    model = None
+    if args.predictions is not None:
+        source = f"predictions in {args.predictions}"
+    else:
+        from inference.evaluation.predict import LaneModel
+
+        model = LaneModel(_inference_config(args, "lanenet_weights"))
+        source = f"LaneNet {model.info.path.name} on {model.device}, {args.lane_method} lanes"
+    result = evaluate_list(
+        images, args.root, model, config, settings, predictions=args.predictions,
+        save_predictions=args.save_predictions, progress=_progress(args, "images"),
+    )  # fmt: skip
+    print(culane_table(result, f"CULane: {source}"))
+    _write_json(args.json, {**result.to_dict(), "source": source, "lane_method": args.lane_method})
+    return 0
+
+
+_RUNS = {"cityscapes": run_cityscapes, "tusimple": run_tusimple, "culane": run_culane}
+
+
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
     """Entry point; returns the exit status (0 done, ``style.bad_input`` bad input (1 as
     ``python -m inference.evaluation``, 3 as ``roadconf eval``), 2 bad arguments, 130 interrupted)."""
     args = build_parser(style.prog).parse_args(argv)
     try:
-        return run_cityscapes(args) if args.benchmark == "cityscapes" else run_tusimple(args)
+        return _RUNS[args.benchmark](args)
     except InferenceError as exc:
         style.fail(exc)
         return style.bad_input

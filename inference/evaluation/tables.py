@@ -8,6 +8,7 @@ import numpy as np
 
 from inference.evaluation.cityscapes import CityscapesResult
 from inference.evaluation.cityscapes_labels import CLASS_NAMES
+from inference.evaluation.culane import CulaneResult
 from inference.evaluation.tusimple import TusimpleResult
 
 
@@ -65,4 +66,28 @@ def tusimple_table(result: TusimpleResult, title: str, untimed: TusimpleResult |
             )
     if result.n_errors:
         lines.append(f"  {result.n_errors} frame(s) could not be predicted (scored as failed)")
+    return "\n".join(lines)
+
+
+def culane_table(result: CulaneResult, title: str) -> str:
+    """One row per frame, then CULane's precision / recall / F1 over the scored frames."""
+    width = max([len("frame"), *(len(f.image) for f in result.frames)])
+    lines = [title, f"{'frame':<{width}}  {'TP':>3} {'FP':>3} {'FN':>3}  pred/label  IoU of the pairs"]
+    for f in result.frames:
+        if not f.scored:
+            lines.append(f"{f.image:<{width}}  not scored: {f.error}")
+            continue
+        c = f.counts
+        ious = " ".join(f"{iou:.2f}" for iou in f.ious)
+        note = f"  error: {f.error}" if f.error else ""
+        lines.append(f"{f.image:<{width}}  {c.tp:>3} {c.fp:>3} {c.fn:>3}  "
+                     f"{f'{f.n_predicted}/{f.n_labels}':>10}  {ious}{note}")  # fmt: skip
+    c, s = result.counts, result.settings
+    scored = sum(1 for f in result.frames if f.scored)
+    lines.append(
+        f"CULane ({s.width} px lines at 1640x590, IoU >= {s.iou_threshold:g}): precision {c.precision:.4f}  "
+        f"recall {c.recall:.4f}  F1 {c.f1:.4f}  (TP {c.tp}, FP {c.fp}, FN {c.fn}) over {scored} frame(s)"
+    )
+    if result.n_errors:
+        lines.append(f"  {result.n_errors} frame(s) had an error (see above)")
     return "\n".join(lines)
