@@ -175,7 +175,8 @@ def test_the_old_entry_points_keep_their_statuses(shared) -> None:
 
 
 @pytest.mark.parametrize("command", [
-    ("run",), ("rerun",), ("info",), ("synth",), ("eval", "tusimple"), ("eval", "culane"), ("eval", "cityscapes"),
+    ("run",), ("rerun",), ("info",), ("synth",),
+    ("eval", "tusimple"), ("eval", "culane"), ("eval", "cityscapes"),
     ("checkpoint", "info"), ("checkpoint", "convert"), ("checkpoint", "export-onnx"),
     ("train", "enet"), ("train", "lanenet"), ("train", "demo"),
 ])  # fmt: skip
