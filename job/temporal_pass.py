@@ -17,8 +17,10 @@ import numpy as np
 import pyarrow as pa
 
 from fusion.config import FusionConfig
+from fusion.registry import safe_lane_source
 from fusion.temporal import TemporalState, blend
 from postproc.config import PostprocConfig
+from postproc.lane_count import CountState, hold_count
 from postproc.lane_fit import LineFit
 from postproc.robust_lanes import fit_strip
 from postproc.tracks import TrackState, track_lines
@@ -36,7 +38,7 @@ from reports.mcap_messages import (
 )
 
 _READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status",
-         "frame_id", "line_fit", "line_rows", "confidence_png")  # fmt: skip
+         "frame_id", "line_fit", "line_rows", "confidence_png", "algorithm_regions")  # fmt: skip
 
 
 def _fits(coefficients: list | None, rows: list | None) -> list[LineFit]:
@@ -51,12 +53,15 @@ class TemporalPass:
         self.postproc, self.fusion, self.reports = postproc, fusion, reports
         self._tracks: dict[tuple[str, str], TrackState] = {}
         self._maps: dict[tuple[str, str], TemporalState] = {}
+        self._counts: dict[tuple[str, str], CountState] = {}
+        self._lane_source = safe_lane_source(fusion.algorithms)
 
     def apply(self, table: pa.Table, messages: bool = False) -> Any:
-        """``table`` (rows of ``FRAMES_SCHEMA``) with ``lane_track_ids``, ``confidence_temporal_png`` and
-        ``confidence_temporal_mean`` computed; with ``messages``, (that table, each row's messages)."""
+        """``table`` (rows of ``FRAMES_SCHEMA``) with ``TEMPORAL_COLUMNS`` computed; with ``messages``,
+        (that table, each row's messages)."""
         columns = {name: table.column(name).to_pylist() for name in _READ}
         ids: list[list[int] | None] = []
+        held: list[int | None] = []
         pngs: list[bytes | None] = []
         means: list[float | None] = []
         written: list[list[Message]] = []
@@ -64,17 +69,31 @@ class TemporalPass:
             row = {name: values[k] for name, values in columns.items()}
             track_ids, png, mean, row_messages = self._row(row, messages)
             ids.append(track_ids)
+            held.append(self._held(row) if track_ids is not None else None)
             pngs.append(png)
             means.append(mean)
             written.append(row_messages)
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),
+            ("lanes_held", held, pa.int32()),
             ("confidence_temporal_png", pngs, pa.binary()),
             ("confidence_temporal_mean", means, pa.float64()),
         ):
             out = out.set_column(out.schema.get_field_index(name), name, pa.array(values, kind))
         return (out, written) if messages else out
+
+    def _held(self, row: dict) -> int | None:
+        """The lane source's lane count of an ok row, with hysteresis (``postproc.lane_count``)."""
+        counts = dict(row["algorithm_regions"] or ())
+        if self._lane_source not in counts:
+            return None
+        key = (row["source"], row["topic"])
+        frames = self.postproc.track_max_missed + 1
+        value, self._counts[key] = hold_count(
+            self._counts.get(key, CountState()), counts[self._lane_source], frames
+        )
+        return value
 
     def _row(self, row: dict, messages: bool) -> tuple[list[int] | None, bytes | None, float | None, list]:
         if row["status"] != "ok" or row["confidence_png"] is None:

@@ -245,7 +245,7 @@ def stats_json(rec: FrameRecord) -> bytes:
             )
         ]
     dropped = ("region_source", "region_area", "region_solidity", "region_weight", "source_bytes",
-               "lane_track_ids", "confidence_temporal_mean")  # fmt: skip
+               "lane_track_ids", "lanes_held", "confidence_temporal_mean")  # fmt: skip
     for name in dropped:  # the regions as a list below; a path's bytes stay the Parquet's, and the
         del row[name]  # temporal pass's results are T/lane_tracks and T/confidence_temporal
     for name in ("algorithm_regions", "agreement_iou"):  # the Parquet's maps, as JSON objects

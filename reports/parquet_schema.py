@@ -33,13 +33,14 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `line_fit` | list\<list\<double\>\> | per lane line, left to right: the coefficients [c0, c1, c2] of its robust fit x = c0 + c1·y + c2·y², in pixels of the input image |
 | `line_rows` | list\<list\<double\>\> | per lane line: [top, bottom], the rows of the input image it covers (the fit holds there) |
 | `lane_track_ids` | list\<int32\> | per lane line, same order: its track id, the same from frame to frame while the line is seen (per source and topic, from 0) |
+| `lanes_held` | int32 | the lane source's lane count with hysteresis: a lane missing from a frame or two while its line's track lives on is still counted; a new count is taken once it has lasted `track_max_missed + 1` frames in a row (per source and topic) |
 | `confidence_temporal_png` | binary | PNG uint8, round(255 × C_T), the temporally fused map C_T(t) = α·C_M(t) + (1 − α)·C_T(t−1) of the frame's source and topic |
 | `confidence_temporal_mean` | double | mean of C_T over the map |
 | `cluster_capped` | bool | the lane pixels exceeded the mean-shift point cap: a seeded sample was clustered and the rest assigned to the nearest mode |
 | `warm_up` | bool | the frame was in its session's first batch through the networks, whose times include the runtime's one-off set-up (the report's stage times leave it out) |
 | `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion; on OpenVINO, where two frames and both networks run at once, `t_enet_ms`/`t_lanenet_ms` are each frame's latency (overlapping, not shares of the wall time) |
 
-The last three are the temporal pass's, computed in the order of the frames once every unit of work
+The last four are the temporal pass's, computed in the order of the frames once every unit of work
 has landed (so they depend neither on how the drive was cut into units nor on a kill and resume).
 Rows whose `status` is not `ok` have nulls in every result column (masks, counts, region lists,
 confidence statistics and flags); their timings are kept where a stage ran. A stage that did not run
@@ -54,8 +55,8 @@ import pyarrow as pa
 from reports.records import STAGES
 
 #: 2: the drive and warm_up columns; 3: source_bytes; 4: ego_lane, line_fit, line_rows and the
-#: temporal pass's columns; 5: algorithm_regions and the algorithms' agreement.
-SCHEMA_VERSION = "5"
+#: temporal pass's columns; 5: algorithm_regions and the algorithms' agreement; 6: lanes_held.
+SCHEMA_VERSION = "6"
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -66,7 +67,9 @@ PNG_COLUMNS: dict[str, str] = {
 }
 
 #: The temporal pass's columns (``job.temporal_pass``): null in the parts, filled as they are merged.
-TEMPORAL_COLUMNS: tuple[str, ...] = ("lane_track_ids", "confidence_temporal_png", "confidence_temporal_mean")
+TEMPORAL_COLUMNS: tuple[str, ...] = (
+    "lane_track_ids", "lanes_held", "confidence_temporal_png", "confidence_temporal_mean",
+)  # fmt: skip
 
 TIMING_COLUMNS: tuple[str, ...] = tuple(f"t_{stage}_ms" for stage in STAGES)
 #: The columns that say how a run went rather than what a frame holds: its times, and whether it was
@@ -108,6 +111,7 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
         pa.field("line_fit", pa.list_(pa.list_(pa.float64()))),
         pa.field("line_rows", pa.list_(pa.list_(pa.float64()))),
         pa.field("lane_track_ids", pa.list_(pa.int32())),
+        pa.field("lanes_held", pa.int32()),
         pa.field("confidence_temporal_png", pa.binary()),
         pa.field("confidence_temporal_mean", pa.float64()),
         pa.field("cluster_capped", pa.bool_()),

@@ -67,6 +67,7 @@ def scalar_row(rec: FrameRecord) -> dict[str, Any]:
         "line_fit": [list(c) for c in rec.line_fit] if ok else None,
         "line_rows": [list(r) for r in rec.line_rows] if ok else None,
         "lane_track_ids": None,  # the temporal pass's, once the drive's units have landed
+        "lanes_held": None,
         "confidence_temporal_mean": None,
         "cluster_capped": bool(rec.cluster_capped) if ok else None,
         "warm_up": bool(rec.warm_up),

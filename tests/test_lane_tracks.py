@@ -18,6 +18,7 @@ from fusion.errors import FusionConfigError
 from fusion.temporal import TemporalState, blend
 from postproc.config import PostprocConfig
 from postproc.errors import PostprocConfigError
+from postproc.lane_count import CountState, hold_count
 from postproc.lane_fit import LineFit
 from postproc.tracks import TrackState, track_lines
 from reports.parquet_schema import RUN_COLUMNS, TEMPORAL_COLUMNS
@@ -77,6 +78,22 @@ def test_a_line_leaving_through_the_image_side_keeps_its_id_whatever_its_extensi
     assert {tuple(ids) for ids in _track(frames)} == {(0, 1, 2)}
 
 
+def _held(counts: list[int], frames: int) -> list[int]:
+    state, out = CountState(), []
+    for count in counts:
+        value, state = hold_count(state, count, frames)
+        out.append(value)
+    return out
+
+
+def test_the_lane_count_holds_through_a_missing_lane_and_takes_a_change_that_lasts() -> None:
+    frames = CONFIG.track_max_missed + 1  # as long as a track outlives its line
+    assert _held([3, 3, 2, 3, 3, 4, 3, 2, 2, 3], frames) == [3] * 10  # one-frame or two-frame dips
+    assert _held([3, 3, 2, 2, 2, 2, 2], frames) == [3, 3, 3, 3, 3, 2, 2]  # taken at its 4th frame
+    assert _held([3, 2, 4, 2, 4, 2], 2) == [3] * 6  # a streak is of one count, in a row
+    assert _held([3, 2, 4, 1], 1) == [3, 2, 4, 1]  # 1: no hysteresis
+
+
 def test_the_temporal_map_blends_and_restarts_at_a_gap() -> None:
     alpha, period = 0.5, 50_000_000
     ones, zeros = np.ones((4, 4), np.float32), np.zeros((4, 4), np.float32)
@@ -125,6 +142,8 @@ def test_the_temporal_columns_do_not_depend_on_the_units_of_work(demo_jobs) -> N
     rows = a.select([*TEMPORAL_COLUMNS, "status", "lanenet_lines", "confidence_mean"]).to_pylist()
     ok = [r for r in rows if r["status"] == "ok"]
     assert ok and all(len(r["lane_track_ids"]) == r["lanenet_lines"] for r in ok)
+    assert all(isinstance(r["lanes_held"], int) for r in ok)
+    assert not any(r["lanes_held"] is not None for r in a.to_pylist() if r["status"] != "ok")
     ids = [i for r in ok for i in r["lane_track_ids"]]
     lived = Counter(ids)
     assert max(lived.values()) >= 10  # a line kept its id over many frames

@@ -66,7 +66,7 @@ def test_schema_has_the_required_columns_and_types(written):
     assert schema.remove_metadata().equals(FRAMES_SCHEMA.remove_metadata())
     # 2: the warm_up column; 3: source_bytes; 4: ego_lane, line fits, tracks and the temporal map;
     # 5: regions per algorithm and the algorithms' agreement
-    assert schema.metadata[b"roadconf.schema_version"] == b"5"
+    assert schema.metadata[b"roadconf.schema_version"] == b"6"
 
 
 def test_one_row_per_record_in_order_and_in_row_groups(written, drive):
