@@ -65,17 +65,14 @@ class _Chain:
 
 def _runs(instances: np.ndarray) -> tuple[np.ndarray, ...]:
     """Every horizontal run of one non-zero id: (row, start, stop, id) arrays, rows ascending."""
-    height, width = instances.shape
-    padded = np.zeros((height, width + 2), np.int64)
-    padded[:, 1:-1] = instances
-    change = np.diff(padded, axis=1) != 0
-    rows, cols = np.nonzero(change)  # boundaries: a run of id v starts where v begins, ends where it stops
-    values = padded[rows, cols + 1]
-    starts = values != 0
-    # each boundary that starts a run is followed (same row) by the one that ends it
-    start_idx = np.nonzero(starts)[0]
-    stops = cols[start_idx + 1]
-    return rows[start_idx], cols[start_idx], stops, values[start_idx]
+    lit = instances != 0
+    first = lit.copy()  # a run starts where its id differs from the pixel on its left
+    first[:, 1:] &= instances[:, 1:] != instances[:, :-1]
+    last = lit  # and ends where it differs from the pixel on its right
+    last[:, :-1] &= instances[:, :-1] != instances[:, 1:]
+    rows, starts = np.nonzero(first)
+    _, ends = np.nonzero(last)  # row-major both: the k-th end closes the k-th start
+    return rows, starts, ends + 1, instances[rows, starts]
 
 
 def _row_spans(

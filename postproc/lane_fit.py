@@ -73,11 +73,20 @@ def _weighted_fit(rows: np.ndarray, means: np.ndarray, weights: np.ndarray, degr
     return plain
 
 
+def _row_means(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The distinct rows of a line's pixels, ascending, with the mean x and the pixel count of each."""
+    if np.issubdtype(ys.dtype, np.integer) and ys.size and ys.min() >= 0:  # pixel rows: no sort needed
+        counts = np.bincount(ys)
+        rows = np.flatnonzero(counts)
+        return rows, np.bincount(ys, weights=xs)[rows] / counts[rows], counts[rows]
+    rows, inverse, counts = np.unique(ys, return_inverse=True, return_counts=True)
+    return rows, np.bincount(inverse, weights=xs) / counts, counts
+
+
 def fit_line(xs: np.ndarray, ys: np.ndarray, degree: int = 2) -> LineFit:
     """The robust fit of one line's pixels (see the module docstring); the degree drops for a line of
     few rows (linear under 8 distinct rows, constant for one)."""
-    rows, inverse, counts = np.unique(ys, return_inverse=True, return_counts=True)
-    means = np.bincount(inverse, weights=np.asarray(xs, np.float64)) / counts
+    rows, means, counts = _row_means(np.asarray(xs, np.float64), np.asarray(ys))
     degree = min(degree, 1 if rows.size < 8 else degree, rows.size - 1)
     top, bottom = float(rows[0]), float(rows[-1])
     if degree <= 0:
