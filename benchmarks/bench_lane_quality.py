@@ -14,7 +14,8 @@ same instance maps. Per method:
   changes between consecutive frames, of the frame's count and of ``lanes_held`` (the hysteresis);
 - the cost at 1280x720: the job run over clip A three times (60 frames, default settings) gives the
   steady frame time from run.json; against it, ``lanenet_lanes`` (robust) and the tracks with the held
-  count, per frame, on the job's own instance maps (medians of three passes).
+  count, per frame, on the job's own instance maps, alternating with the paper's lanes (medians of
+  five passes).
 
 Usage: python benchmarks/bench_lane_quality.py [--shared ../shared] [--skip-cost]
 """
@@ -239,24 +240,30 @@ def cost(shared: Path) -> None:
         cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
         for b in table.column("lanenet_instances_png").to_pylist()
     ]
-    config = PostprocConfig()
-    lanes_ms, tracks_ms = [], []
-    for _ in range(3):
+    config, paper = PostprocConfig(), PostprocConfig(lane_method="paper")
+    lanes_ms, paper_ms, tracks_ms = [], [], []
+    for _ in range(5):  # the two methods alternate, so that the machine's noise falls on both
         t0 = time.perf_counter()
-        results = [lanenet_lanes(inst, config) for inst in instances]
+        for inst in instances:
+            lanenet_lanes(inst, paper)
         t1 = time.perf_counter()
+        results = [lanenet_lanes(inst, config) for inst in instances]
+        t2 = time.perf_counter()
         state, counts = TrackState(), CountState()
         for inst, result in zip(instances, results, strict=True):
             fits = [f.scaled(1280 / inst.shape[1], 720 / inst.shape[0]) for f in result.fits]
             _, state = track_lines(state, fits, (1280, 720), config)
             _, counts = hold_count(counts, len(result.polygons), config.track_max_missed + 1)
-        t2 = time.perf_counter()
-        lanes_ms.append(1e3 * (t1 - t0) / len(instances))
-        tracks_ms.append(1e3 * (t2 - t1) / len(instances))
-    lanes, tracks = statistics.median(lanes_ms), statistics.median(tracks_ms)
+        t3 = time.perf_counter()
+        paper_ms.append(1e3 * (t1 - t0) / len(instances))
+        lanes_ms.append(1e3 * (t2 - t1) / len(instances))
+        tracks_ms.append(1e3 * (t3 - t2) / len(instances))
+    lanes, tracks, base = (statistics.median(v) for v in (lanes_ms, tracks_ms, paper_ms))
     print(
-        f"cost at 1280x720: steady frame {frame_ms:.1f} ms; robust lanes {lanes:.2f} ms, tracks and held "
-        f"count {tracks:.3f} ms: together {100 * (lanes + tracks) / frame_ms:.1f} % of a frame"
+        f"cost at 1280x720: steady frame {frame_ms:.1f} ms; robust lanes {lanes:.2f} ms (the paper's "
+        f"{base:.2f}), tracks and held count {tracks:.3f} ms: together "
+        f"{100 * (lanes + tracks) / frame_ms:.1f} % of a frame, "
+        f"{100 * (lanes - base + tracks) / frame_ms:.1f} % beyond the paper's lanes"
     )
 
 
