@@ -23,6 +23,20 @@ class JobConfigError(ValueError):
     """A job setting that makes no sense (the command line reports it as a usage error)."""
 
 
+def _absolute(path: Path) -> Path:
+    """``path`` made absolute against the working folder, the ``..`` it starts with climbed (the working
+    folder is a real path, so that is exact); any other ``..`` is kept, as ``a/../b`` is not ``b`` when
+    ``a`` is a symlink."""
+    if path.is_absolute():
+        return path
+    parts = path.parts
+    up = next((i for i, part in enumerate(parts) if part != ".."), len(parts))
+    base = Path.cwd()
+    for _ in range(up):
+        base = base.parent
+    return base.joinpath(*parts[up:])
+
+
 @dataclass(frozen=True, slots=True)
 class JobConfig:
     """A batch job: which drive, where its outputs go, and every stage's settings.
@@ -67,8 +81,7 @@ class JobConfig:
     def __post_init__(self) -> None:
         # Absolute, as every record, the stats topic and run.json name the inputs: a path as typed
         # ("../shared/drive.bag") means nothing to a reader elsewhere, or to a --resume from another folder.
-        # Not normalised: "a/../b" is not "b" when a is a symlink.
-        object.__setattr__(self, "inputs", tuple(Path(p).absolute() for p in self.inputs))
+        object.__setattr__(self, "inputs", tuple(_absolute(Path(p)) for p in self.inputs))
         if isinstance(self.unit_frames, bool) or self.unit_frames < 1:
             message = f"unit_frames must be at least 1, got {self.unit_frames}"
             raise named(JobConfigError(message), "unit_frames")

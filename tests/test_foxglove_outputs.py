@@ -318,12 +318,13 @@ def test_the_terminal_run_json_and_the_report_give_the_same_times(shared, tmp_pa
 
 
 def test_the_records_name_the_input_by_its_absolute_path_whatever_was_typed(shared, tmp_path) -> None:
-    # a reader of the MCAP or the Parquet elsewhere cannot resolve "frames" or "../shared/..."
+    # a reader of the MCAP or the Parquet elsewhere cannot resolve "../frames" (nor read "/x/work/../frames")
     clip_folder(shared, tmp_path / "frames", 2)
     enet, lanenet = small_checkpoints(shared, tmp_path)
-    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "frames", "--out", "out", "--quiet",
-                           "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=600)  # fmt: skip
+    (tmp_path / "work").mkdir()
+    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "../frames", "--out", "../out",
+                           "--quiet", "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)],
+                          cwd=tmp_path / "work", capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
     absolute = str(tmp_path / "frames")
     assert set(pq.read_table(tmp_path / "out" / "frames.parquet").column("source").to_pylist()) == {absolute}
