@@ -40,8 +40,9 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `warm_up` | bool | the frame was in its session's first batch through the networks, whose times include the runtime's one-off set-up (the report's stage times leave it out) |
 | `t_decode_ms` … `t_fusion_ms` | double | milliseconds per stage: decode, preprocess, enet, lanenet, cluster, postproc, fusion; on OpenVINO, where two frames and both networks run at once, `t_enet_ms`/`t_lanenet_ms` are each frame's latency (overlapping, not shares of the wall time) |
 
-The last four are the temporal pass's, computed in the order of the frames once every unit of work
-has landed (so they depend neither on how the drive was cut into units nor on a kill and resume).
+`lane_track_ids`, `lanes_held` and the two `confidence_temporal_*` columns are the temporal pass's,
+computed in the order of the frames once every unit of work has landed (so they depend neither on how
+the drive was cut into units nor on a kill and resume).
 Rows whose `status` is not `ok` have nulls in every result column (masks, counts, region lists,
 confidence statistics and flags); their timings are kept where a stage ran. A stage that did not run
 has a null timing. The masks decode with `cv2.imdecode(..., cv2.IMREAD_UNCHANGED)` or with
