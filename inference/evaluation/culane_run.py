@@ -27,7 +27,7 @@ from inference.evaluation.culane import (
     Lane,
     score_frame,
 )
-from inference.evaluation.culane_files import lines_path, read_lanes
+from inference.evaluation.culane_files import lines_path, read_lanes, write_lanes
 from inference.evaluation.errors import EvaluationError
 from inference.evaluation.lanes_to_tusimple import NO_POINT, instances_to_lanes
 from inference.evaluation.predict import LaneModel
@@ -53,12 +53,6 @@ def instances_to_culane(
     return out
 
 
-def _scored(image: str, predicted: list[Lane], labels: list[Lane], size: tuple[int, int],
-            settings: CulaneSettings) -> CulaneFrame:  # fmt: skip
-    counts, ious = score_frame(predicted, labels, size, settings)
-    return CulaneFrame(image, counts, tuple(ious), len(predicted), len(labels))
-
-
 def _labels(root: Path, image: str) -> list[Lane] | str:
     try:
         return read_lanes(lines_path(root / image))
@@ -66,8 +60,9 @@ def _labels(root: Path, image: str) -> list[Lane] | str:
         return str(exc)
 
 
-def _unscored(image: str, why: str) -> CulaneFrame:
-    return CulaneFrame(image, CulaneCounts(), error=why, scored=False)
+def _failed(image: str, labels: list[Lane], why: str) -> CulaneFrame:
+    """A frame with labels and no prediction: every label lane a false negative."""
+    return CulaneFrame(image, CulaneCounts(0, 0, len(labels)), n_labels=len(labels), error=why)
 
 
 def evaluate_list(
@@ -83,8 +78,6 @@ def evaluate_list(
 ) -> CulaneResult:
     """Score every listed image: LaneNet's lanes (``model``), or the ``.lines.txt`` under ``predictions``
     laid out as the dataset; with ``save_predictions``, LaneNet's lanes are written there so."""
-    from inference.evaluation.culane_files import write_lanes
-
     settings = settings or CulaneSettings()
     if not root.is_dir():
         raise EvaluationError(f"{root} is not a folder.")
@@ -97,37 +90,42 @@ def evaluate_list(
         model.warm_up()
     frames: list[CulaneFrame] = []
     for done, image in enumerate(images, start=1):
-        labels = _labels(root, image)
-        if isinstance(labels, str):
-            frames.append(_unscored(image, labels))
-            continue
-        picture = cv2.imread(str(root / image), cv2.IMREAD_COLOR)
-        if picture is None:
-            why = f"{root / image} is missing or not a readable image"
-            frames.append(
-                CulaneFrame(image, CulaneCounts(0, 0, len(labels)), n_labels=len(labels), error=why)
-            )
-            continue
-        size = (int(picture.shape[1]), int(picture.shape[0]))
-        if predictions is not None:
-            try:
-                predicted = read_lanes(lines_path(predictions / image))
-            except EvaluationError as exc:
-                frames.append(CulaneFrame(image, CulaneCounts(0, 0, len(labels)), n_labels=len(labels),
-                                          error=str(exc)))  # fmt: skip
-                continue
-        else:
-            assert model is not None
-            try:
-                (out,) = model.predict([picture])
-            except InferenceError as exc:
-                frames.append(CulaneFrame(image, CulaneCounts(0, 0, len(labels)), n_labels=len(labels),
-                                          error=str(exc)))  # fmt: skip
-                continue
-            predicted = instances_to_culane(out.instances, size, config)
-            if save_predictions is not None:
-                write_lanes(lines_path(save_predictions / image), predicted)
-        frames.append(_scored(image, predicted, labels, size, settings))
+        frames.append(_frame(image, root, model, config, settings, predictions, save_predictions))
         if progress is not None:
             progress(done, len(images))
     return CulaneResult(tuple(frames), settings)
+
+
+def _frame(
+    image: str,
+    root: Path,
+    model: LaneModel | None,
+    config: EvaluationConfig,
+    settings: CulaneSettings,
+    predictions: Path | None,
+    save_predictions: Path | None,
+) -> CulaneFrame:
+    """One listed image, scored (or why it could not be)."""
+    labels = _labels(root, image)
+    if isinstance(labels, str):
+        return CulaneFrame(image, CulaneCounts(), error=labels, scored=False)
+    picture = cv2.imread(str(root / image), cv2.IMREAD_COLOR)
+    if picture is None:
+        return _failed(image, labels, f"{root / image} is missing or not a readable image")
+    size = (int(picture.shape[1]), int(picture.shape[0]))
+    if predictions is not None:
+        try:
+            predicted = read_lanes(lines_path(predictions / image))
+        except EvaluationError as exc:
+            return _failed(image, labels, str(exc))
+    else:
+        assert model is not None
+        try:
+            (out,) = model.predict([picture])
+        except InferenceError as exc:
+            return _failed(image, labels, str(exc))
+        predicted = instances_to_culane(out.instances, size, config)
+        if save_predictions is not None:
+            write_lanes(lines_path(save_predictions / image), predicted)
+    counts, ious = score_frame(predicted, labels, size, settings)
+    return CulaneFrame(image, counts, tuple(ious), len(predicted), len(labels))
