@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from inference.evaluation.culane import CULANE_SIZE, CulaneCounts, CulaneSettings, draw_lane, score_frame
+from inference.evaluation.config import CulaneSettings
+from inference.evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
 from inference.evaluation.culane_files import read_lanes, read_list, write_lanes
 from inference.evaluation.errors import EvaluationError
 
@@ -47,6 +48,13 @@ def test_a_prediction_is_a_true_positive_at_iou_one_half_and_matches_one_label_a
     wide = CulaneSettings(width=60)
     assert score_frame([_vertical(815)], label)[0] == CulaneCounts(0, 1, 1)  # 15 / 45
     assert score_frame([_vertical(815)], label, settings=wide)[0] == CulaneCounts(1, 0, 0)  # 45 / 75
+
+
+def test_culane_settings_that_make_no_sense_are_one_sentence() -> None:
+    with pytest.raises(EvaluationError, match="width must be at least 1 pixel"):
+        CulaneSettings(width=0)
+    with pytest.raises(EvaluationError, match=r"IoU threshold must be in \(0, 1\], got 1.5"):
+        CulaneSettings(iou_threshold=1.5)
 
 
 def test_precision_recall_and_f1_add_up_over_frames() -> None:

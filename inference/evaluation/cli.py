@@ -12,8 +12,7 @@ from pathlib import Path
 
 from inference.config import InferenceConfig
 from inference.errors import InferenceError
-from inference.evaluation.config import EvaluationConfig
-from inference.evaluation.culane import CulaneSettings
+from inference.evaluation.config import CulaneSettings, EvaluationConfig
 from inference.evaluation.errors import EvaluationError
 from ingest.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 
@@ -248,8 +247,6 @@ def run_culane(args: argparse.Namespace) -> int:
     from inference.evaluation.culane_run import evaluate_list
     from inference.evaluation.tables import culane_table
 
-    if not 0.0 < args.iou <= 1.0:
-        raise EvaluationError(f"--iou must be in (0, 1], got {args.iou:g}.")
     settings = CulaneSettings(width=args.width, iou_threshold=args.iou)
     config = EvaluationConfig(max_lanes=args.max_lanes or None, lane_method=args.lane_method)
     images = read_list(args.list)[: args.limit]

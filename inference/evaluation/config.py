@@ -59,3 +59,19 @@ class EvaluationConfig:
             raise EvaluationError(f"lane_method must be robust or paper, got {self.lane_method!r}.")
         if not 0 <= self.fit_degree <= 5:
             raise EvaluationError(f"fit_degree must be between 0 and 5, got {self.fit_degree}.")
+
+
+@dataclass(frozen=True, slots=True)
+class CulaneSettings:
+    """How CULane's benchmark compares lanes (``inference.evaluation.culane``): the width in pixels each
+    lane is drawn with at 1640×590 (30) and the IoU a prediction needs to be a true positive (0.5), as
+    the CULane authors define them."""
+
+    width: int = 30
+    iou_threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.width < 1:
+            raise EvaluationError(f"the CULane lane width must be at least 1 pixel, got {self.width}.")
+        if not 0.0 < self.iou_threshold <= 1.0:
+            raise EvaluationError(f"the CULane IoU threshold must be in (0, 1], got {self.iou_threshold:g}.")

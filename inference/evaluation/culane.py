@@ -20,20 +20,14 @@ import numpy as np
 from scipy.interpolate import splev, splprep
 from scipy.optimize import linear_sum_assignment
 
+from inference.evaluation.config import CulaneSettings
+
 #: CULane's frame size (width, height): lanes are drawn and compared at it.
 CULANE_SIZE = (1640, 590)
 #: Points interpolated between two points of a lane before it is drawn.
 _STEPS_BETWEEN = 50
 
 Lane = Sequence[tuple[float, float]]
-
-
-@dataclass(frozen=True, slots=True)
-class CulaneSettings:
-    """How lanes are compared: line width in pixels at 1640×590, the IoU a match needs."""
-
-    width: int = 30
-    iou_threshold: float = 0.5
 
 
 @dataclass(frozen=True, slots=True)

@@ -17,13 +17,12 @@ import cv2
 import numpy as np
 
 from inference.errors import InferenceError
-from inference.evaluation.config import EvaluationConfig
+from inference.evaluation.config import CulaneSettings, EvaluationConfig
 from inference.evaluation.culane import (
     CULANE_SIZE,
     CulaneCounts,
     CulaneFrame,
     CulaneResult,
-    CulaneSettings,
     Lane,
     score_frame,
 )

@@ -1,15 +1,18 @@
-"""Plain-text tables of the two benchmarks, for the terminal."""
+"""Plain-text tables of the benchmarks (Cityscapes, TuSimple, CULane), for the terminal."""
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from inference.evaluation.cityscapes import CityscapesResult
 from inference.evaluation.cityscapes_labels import CLASS_NAMES
-from inference.evaluation.culane import CulaneResult
 from inference.evaluation.tusimple import TusimpleResult
+
+if TYPE_CHECKING:  # scoring CULane needs scipy and cv2: not imported to print a TuSimple table
+    from inference.evaluation.culane import CulaneResult
 
 
 def _score(value: float) -> str:
