@@ -46,7 +46,8 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         prog=prog,
         description="Benchmark the networks: Cityscapes mIoU (ENet), TuSimple or CULane lanes (LaneNet).",
         epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
-        f"lanenet.pth\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
+        f"lanenet.pth\n  {prog} culane --list list/test.txt --root CULane/ --weights lanenet.pth\n"
+        f"  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
     )
     sub = parser.add_subparsers(dest="benchmark", required=True)
     city = sub.add_parser(
