@@ -11,6 +11,7 @@ inside ``T/stats``), which differ from run to run by nature.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -49,6 +50,18 @@ def all_lanes_checkpoint(shared: Path, folder: Path, size: tuple[int, int] = (51
         head[:, 1] = magnitude
     meta = replace(loaded.meta, preprocessing=replace(loaded.meta.preprocessing, input_size=size))
     return save_checkpoint(folder / "lanenet_all_lanes.pth", loaded.model, meta)
+
+
+#: The installed ``roadconf`` console script, beside this interpreter.
+ROADCONF = Path(sys.executable).with_name("roadconf")
+
+
+def roadconf(*args: object, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``roadconf ARGS`` as the user runs it."""
+    return subprocess.run(
+        [str(ROADCONF), *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+        env={**os.environ, **(env or {})},
+    )  # fmt: skip
 
 
 def run_cli(*args: Any, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -6,25 +6,16 @@ and ``info`` on the real bags."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.job_support import small_checkpoints
+from tests.job_support import roadconf, small_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
-ROADCONF = Path(sys.executable).with_name("roadconf")
 DUCKIE = "bags/duckietown_compressed.bag"
-
-
-def roadconf(*args: object, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [str(ROADCONF), *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
-        env={**os.environ, **(env or {})},
-    )  # fmt: skip
 
 
 def _one_error(run: subprocess.CompletedProcess, prefix: str) -> str:

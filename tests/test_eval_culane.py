@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +14,8 @@ from inference.evaluation.config import CulaneSettings
 from inference.evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
 from inference.evaluation.culane_files import read_lanes, read_list, write_lanes
 from inference.evaluation.errors import EvaluationError
+from tests.job_support import roadconf
 
-ROOT = Path(__file__).resolve().parents[1]
 CULANE = "frames/more/culane"
 
 
@@ -75,15 +73,12 @@ def test_the_list_and_lane_files_are_read_as_culane_writes_them(tmp_path) -> Non
     (tmp_path / "bad.lines.txt").write_text("1 2 3\n")
     with pytest.raises(EvaluationError, match="line 1 is not x y pairs"):
         read_lanes(tmp_path / "bad.lines.txt")
+    (tmp_path / "latin.lines.txt").write_bytes(b"1 590 \xe9 580\n")  # not UTF-8: one sentence, no traceback
+    with pytest.raises(EvaluationError, match="cannot be read as text"):
+        read_lanes(tmp_path / "latin.lines.txt")
     (tmp_path / "up.txt").write_text("../secret.jpg\n")
     with pytest.raises(EvaluationError, match="outside the dataset root"):
         read_list(tmp_path / "up.txt")
-
-
-def _roadconf(*args: object) -> subprocess.CompletedProcess:
-    code = "import sys; from job.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=600)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +102,7 @@ def test_roadconf_eval_culane_scores_lanenet_on_the_real_frames(
 ) -> None:
     root, listed = culane_root
     out = tmp_path / "f1.json"
-    done = _roadconf("eval", "culane", "--list", listed, "--root", root, "--weights",
+    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--weights",
                      shared / "models/lanenet_tusimple.pth", "--lane-method", method, "--json", out,
                      "--threads", 2, "--quiet", "--save-predictions", tmp_path / "preds")  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -122,7 +117,7 @@ def test_roadconf_eval_culane_scores_lanenet_on_the_real_frames(
     assert sum(f["n_predicted_lanes"] for f in result["frames"]) == tp + fp
     assert f"F1 {result['f1']:.4f}" in done.stdout
     # what it saved scores the same, as a submission folder
-    again = _roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", tmp_path / "preds",
+    again = roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", tmp_path / "preds",
                       "--json", tmp_path / "again.json")  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert json.loads((tmp_path / "again.json").read_text())["f1"] == pytest.approx(result["f1"], abs=1e-9)
@@ -130,20 +125,20 @@ def test_roadconf_eval_culane_scores_lanenet_on_the_real_frames(
 
 def test_the_labels_scored_as_predictions_are_perfect_and_bad_input_is_one_sentence(culane_root, tmp_path):
     root, listed = culane_root
-    done = _roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", root)
+    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", root)
     assert done.returncode == 0, done.stderr
     assert "precision 1.0000  recall 1.0000  F1 1.0000  (TP 7, FP 0, FN 0)" in done.stdout
     # a listed image that is missing is a frame with its error, its label lanes false negatives
     partial = tmp_path / "partial.txt"
     partial.write_text(listed.read_text() + "/driver_100_30frame/clip.MP4/gone.jpg\n")
     (root / "driver_100_30frame/clip.MP4/gone.lines.txt").write_text("1 590 2 580\n")
-    done = _roadconf("eval", "culane", "--list", partial, "--root", root, "--predictions", root,
+    done = roadconf("eval", "culane", "--list", partial, "--root", root, "--predictions", root,
                      "--json", tmp_path / "p.json")  # fmt: skip
     assert done.returncode == 0, done.stderr
     result = json.loads((tmp_path / "p.json").read_text())
     assert (result["tp"], result["fn"], result["n_errors"]) == (7, 1, 1)
     assert "gone.jpg is missing or not a readable image" in done.stdout
     # a root where none of the list is: one sentence and exit 3
-    wrong = _roadconf("eval", "culane", "--list", listed, "--root", tmp_path, "--predictions", root)
+    wrong = roadconf("eval", "culane", "--list", listed, "--root", tmp_path, "--predictions", root)
     assert wrong.returncode == 3 and "Traceback" not in wrong.stderr
     assert len(wrong.stderr.strip().splitlines()) == 1 and "none of the 2 listed images" in wrong.stderr

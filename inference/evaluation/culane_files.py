@@ -10,18 +10,13 @@ from pathlib import Path, PurePosixPath
 
 from inference.evaluation.culane import Lane
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.text_files import read_text
 
 
 def read_list(path: Path) -> list[str]:
     """The image paths of a CULane list file, relative to the dataset root ('/' prefix dropped)."""
-    if not path.is_file():
-        raise EvaluationError(f"{path} does not exist or is not a file.")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EvaluationError(f"{path} cannot be read as text ({type(exc).__name__}).") from None
     images = []
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
         if not line.strip():
             continue
         image = line.split()[0].lstrip("/")
@@ -43,7 +38,7 @@ def read_lanes(path: Path) -> list[Lane]:
     if not path.is_file():
         raise EvaluationError(f"no lane file {path}.")
     lanes: list[Lane] = []
-    for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
         if not line.strip():
             continue
         try:

@@ -11,16 +11,12 @@ from collections.abc import Sequence
 from pathlib import Path, PurePosixPath
 
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.text_files import read_text
 from inference.evaluation.tusimple import TusimpleLabel, TusimplePrediction
 
 
 def _json_lines(path: Path) -> list[tuple[int, dict[str, object]]]:
-    if not path.is_file():
-        raise EvaluationError(f"{path} does not exist or is not a file.")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EvaluationError(f"{path} cannot be read as text ({type(exc).__name__}).") from None
+    text = read_text(path)
     rows: list[tuple[int, dict[str, object]]] = []
     for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
