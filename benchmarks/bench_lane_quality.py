@@ -26,11 +26,8 @@ import argparse
 import itertools
 import json
 import os
-import shutil
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -40,8 +37,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import pyarrow.parquet as pq  # noqa: E402
 
+from benchmarks.clip_job import clip_job, instance_maps  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
 from inference.evaluation.config import EvaluationConfig  # noqa: E402
 from inference.evaluation.culane import CulaneCounts, score_frame  # noqa: E402
@@ -76,14 +73,14 @@ def _frames(shared: Path) -> dict[str, list[Path]]:
     return {**clips, "small": small, "culane": sorted((shared / CULANE).glob("*.jpg"))}
 
 
-def _tusimple(maps, paths, label_file: Path, method: str, pixel_thresh: float, name_of) -> tuple:
+def _tusimple(maps, sizes, names, label_file: Path, method: str, pixel_thresh: float) -> tuple:
+    """TuSimple's scores of the labelled frames among ``names`` (their labels' ``raw_file``)."""
     labels = read_labels([label_file])
-    by_name = {name_of(p): (m, p) for m, p in zip(maps, paths, strict=True)}
+    by_name = {name: (m, size) for name, m, size in zip(names, maps, sizes, strict=True)}
     config = EvaluationConfig(lane_method=method, max_run_time_ms=None, pixel_thresh=pixel_thresh)
     predictions = []
     for label in labels:
-        inst, path = by_name[label.raw_file]
-        size = cv2.imread(str(path)).shape[1::-1]
+        inst, size = by_name[label.raw_file]
         lanes = instances_to_lanes(inst, size, label.h_samples, config)
         predictions.append(TusimplePrediction(label.raw_file, tuple(map(tuple, lanes)), 1.0))
     score = score_predictions(predictions, labels, config)
@@ -150,39 +147,26 @@ def _clip_stats(maps, method: str) -> dict[str, float]:
 
 def quality(shared: Path, model: LaneModel) -> None:
     frames = _frames(shared)
-    maps = {
-        name: [out.instances for out in model.predict([cv2.imread(str(p)) for p in paths])]
-        for name, paths in frames.items()
-    }
+    images = {name: [cv2.imread(str(p)) for p in paths] for name, paths in frames.items()}
+    sizes = {name: [image.shape[1::-1] for image in group] for name, group in images.items()}
+    maps = {name: [out.instances for out in model.predict(group)] for name, group in images.items()}
+    names = {"small": [p.relative_to(shared / SMALL).as_posix() for p in frames["small"]]}
+    for i, clip in enumerate(CLIPS):  # a clip's label names its frame 20; the other frames have none
+        labelled = json.loads((shared / clip / "label.json").read_text())["raw_file"]
+        names[f"clip{i}"] = [labelled if p.stem == "20" else str(p) for p in frames[f"clip{i}"]]
     for method in METHODS:
         print(f"== {method}")
         for i, clip in enumerate(CLIPS):
-            acc, fp, fn, n = _tusimple(
-                maps[f"clip{i}"],
-                frames[f"clip{i}"],
-                shared / clip / "label.json",
-                method,
-                20.0,
-                lambda p: (
-                    json.loads((p.parent / "label.json").read_text())["raw_file"]
-                    if p.stem == "20"
-                    else str(p)
-                ),
-            )
+            key = f"clip{i}"
+            label_file = shared / clip / "label.json"
+            acc, fp, fn, _ = _tusimple(maps[key], sizes[key], names[key], label_file, method, 20.0)
             print(f"TuSimple {Path(clip).name} (frame 20): accuracy {acc:.4f} FP {fp:.4f} FN {fn:.4f}")
-        acc, fp, fn, n = _tusimple(
-            maps["small"],
-            frames["small"],
-            shared / SMALL / "label_data.json",
-            method,
-            8.0,
-            lambda p: p.relative_to(shared / SMALL).as_posix(),
-        )
+        label_file = shared / SMALL / "label_data.json"
+        acc, fp, fn, n = _tusimple(maps["small"], sizes["small"], names["small"], label_file, method, 8.0)
         print(f"TuSimple 512x288 ({n} frames, 8 px): accuracy {acc:.4f} FP {fp:.4f} FN {fn:.4f}")
         config = EvaluationConfig(lane_method=method)
         total = CulaneCounts()
-        for inst, path in zip(maps["culane"], frames["culane"], strict=True):
-            size = cv2.imread(str(path)).shape[1::-1]
+        for inst, path, size in zip(maps["culane"], frames["culane"], sizes["culane"], strict=True):
             counts, _ = score_frame(
                 instances_to_culane(inst, size, config), read_lanes(path.with_suffix(".lines.txt")), size
             )
@@ -211,35 +195,8 @@ def quality(shared: Path, model: LaneModel) -> None:
 
 
 def cost(shared: Path) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "clip"
-        folder.mkdir()
-        paths = sorted((shared / CLIPS[0]).glob("*.jpg"), key=lambda p: int(p.stem))
-        for rep in range(3):
-            for p in paths:
-                shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
-        out = Path(tmp) / "out"
-        subprocess.run(
-            [
-                sys.executable,
-                str(ROOT / "run_batch.py"),
-                str(folder),
-                "--out",
-                str(out),
-                "--quiet",
-                "--enet-weights",
-                str(shared / "models/enet_cityscapes.pth"),
-                "--lanenet-weights",
-                str(shared / "models/lanenet_tusimple.pth"),
-            ],
-            check=True,
-        )
-        frame_ms = 1000.0 / json.loads((out / "run.json").read_text())["timing"]["steady_frames_per_s"]
-        table = pq.read_table(out / "frames.parquet", columns=["lanenet_instances_png"])
-    instances = [
-        cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
-        for b in table.column("lanenet_instances_png").to_pylist()
-    ]
+    frame_ms, table = clip_job(shared)
+    instances = instance_maps(table)
     config, paper = PostprocConfig(), PostprocConfig(lane_method="paper")
     lanes_ms, paper_ms, tracks_ms = [], [], []
     for _ in range(5):  # the two methods alternate, so that the machine's noise falls on both

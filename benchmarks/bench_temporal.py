@@ -23,13 +23,9 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import os
-import shutil
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -39,8 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import pyarrow.parquet as pq  # noqa: E402
-
+from benchmarks.clip_job import clip_job, instance_maps  # noqa: E402
 from fusion import fuse_frame, paper_algorithms  # noqa: E402
 from fusion.config import DEFAULT_FUSION  # noqa: E402
 from fusion.temporal import TemporalState, blend  # noqa: E402
@@ -174,41 +169,22 @@ def synthetic_damage(frames: int) -> None:
 
 
 def cost(shared: Path) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "clip"
-        folder.mkdir()
-        paths = sorted((shared / CLIPS[0]).glob("*.jpg"), key=lambda p: int(p.stem))
-        for rep in range(3):
-            for p in paths:
-                shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
-        out = Path(tmp) / "out"
-        subprocess.run(
-            [sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
-             "--enet-weights", str(shared / "models/enet_cityscapes.pth"),
-             "--lanenet-weights", str(shared / "models/lanenet_tusimple.pth")],
-            check=True,
-        )  # fmt: skip
-        run = json.loads((out / "run.json").read_text())
-        frame_ms = 1000.0 / run["timing"]["steady_frames_per_s"]
-        table = pq.read_table(out / "frames.parquet")
-        instances = [
-            cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
-            for b in table.column("lanenet_instances_png").to_pylist()
-        ]
-        lanes = {"paper": [], "robust": []}
-        for _ in range(3):
-            for method in lanes:
-                config = PostprocConfig(lane_method=method)
-                t0 = time.perf_counter()
-                for inst in instances:
-                    lanenet_lanes(inst, config)
-                lanes[method].append(1e3 * (time.perf_counter() - t0) / len(instances))
-        passes = []
-        for _ in range(3):
-            temporal = TemporalPass(PostprocConfig(), DEFAULT_FUSION, ReportsConfig())
+    frame_ms, table = clip_job(shared)
+    instances = instance_maps(table)
+    lanes = {"paper": [], "robust": []}
+    for _ in range(3):
+        for method in lanes:
+            config = PostprocConfig(lane_method=method)
             t0 = time.perf_counter()
-            temporal.apply(table, messages=True)
-            passes.append(1e3 * (time.perf_counter() - t0) / table.num_rows)
+            for inst in instances:
+                lanenet_lanes(inst, config)
+            lanes[method].append(1e3 * (time.perf_counter() - t0) / len(instances))
+    passes = []
+    for _ in range(3):
+        temporal = TemporalPass(PostprocConfig(), DEFAULT_FUSION, ReportsConfig())
+        t0 = time.perf_counter()
+        temporal.apply(table, messages=True)
+        passes.append(1e3 * (time.perf_counter() - t0) / table.num_rows)
     extra = statistics.median(lanes["robust"]) - statistics.median(lanes["paper"])
     temporal_ms = statistics.median(passes)
     paper, robust = statistics.median(lanes["paper"]), statistics.median(lanes["robust"])

@@ -1,0 +1,45 @@
+"""The job the lane benchmarks weigh their steps against: the real TuSimple clip three times over (60
+frames at 1280x720) through ``run_batch.py`` with the real checkpoints and default settings."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+ROOT = Path(__file__).resolve().parents[1]
+CLIP = "frames/tusimple/clip_0601_1494452927854312215"
+
+
+def clip_job(shared: Path) -> tuple[float, pa.Table]:
+    """The job's steady frame time in ms (its run.json) and its ``frames.parquet``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "clip"
+        folder.mkdir()
+        paths = sorted((shared / CLIP).glob("*.jpg"), key=lambda p: int(p.stem))
+        for rep in range(3):
+            for p in paths:
+                shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
+        out = Path(tmp) / "out"
+        subprocess.run(
+            [sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
+             "--enet-weights", str(shared / "models/enet_cityscapes.pth"),
+             "--lanenet-weights", str(shared / "models/lanenet_tusimple.pth")],
+            check=True,
+        )  # fmt: skip
+        run = json.loads((out / "run.json").read_text())
+        return 1000.0 / run["timing"]["steady_frames_per_s"], pq.read_table(out / "frames.parquet")
+
+
+def instance_maps(table: pa.Table) -> list[np.ndarray]:
+    """LaneNet's instance map of every row of the job's table."""
+    return [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
+            for b in table.column("lanenet_instances_png").to_pylist()]  # fmt: skip
