@@ -109,31 +109,28 @@ def side_exit(fit: LineFit, shape: tuple[int, int]) -> float | None:
     return None
 
 
-def _line_x(fit: LineFit, rows: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+def _line_x(fit: LineFit, side: float | None, rows: np.ndarray) -> np.ndarray:
     """x of a lane's boundary at ``rows``: the line's curve, and below a line that leaves the image
-    through its side, that side (the lane goes on along it to the image's bottom)."""
+    through its ``side`` (``side_exit``), that side (the lane goes on along it to the image's bottom)."""
     xs = fit.x_at(rows)
-    side = side_exit(fit, shape)
-    if side is not None:
-        xs = np.where(rows > fit.bottom, side, xs)
-    return xs
-
-
-def _lowest_row(fit: LineFit, shape: tuple[int, int]) -> int:
-    return shape[0] - 1 if side_exit(fit, shape) is not None else int(np.floor(fit.bottom))
+    return xs if side is None else np.where(rows > fit.bottom, side, xs)
 
 
 def _lanes(fits: Sequence[LineFit], shape: tuple[int, int]) -> list[LanePolygon]:
     height, width = shape
     columns = np.arange(width, dtype=np.float64)[None, :]
+    sides = [side_exit(fit, shape) for fit in fits]
+    # the lowest row of each line's boundary: the image's bottom below a line that leaves through a side
+    lowest = [height - 1 if side is not None else int(np.floor(f.bottom))
+              for f, side in zip(fits, sides, strict=True)]  # fmt: skip
     polygons = []
     for index, (left, right) in enumerate(itertools.pairwise(fits)):
         top = max(int(np.ceil(left.top)), int(np.ceil(right.top)), 0)
-        bottom = min(_lowest_row(left, shape), _lowest_row(right, shape), height - 1)
+        bottom = min(lowest[index], lowest[index + 1], height - 1)
         if bottom - top < 1:
             continue
         rows = np.arange(top, bottom + 1)
-        xl, xr = _line_x(left, rows, shape), _line_x(right, rows, shape)
+        xl, xr = _line_x(left, sides[index], rows), _line_x(right, sides[index + 1], rows)
         span = _longest_run(xr - xl >= 1.0)
         if span is None:
             continue

@@ -51,7 +51,7 @@ _MIN_SHARED = 0.08
 
 def _distances(a: Sequence[LineFit], b: Sequence[LineFit], size: tuple[int, int]) -> np.ndarray:
     """(len(a), len(b)) mean |x_a(y) - x_b(y)| over the rows each pair both covers inside a ``size``
-    (width, height) image; ``inf`` for a pair that shares too little."""
+    (width, height) image; ``inf`` for a pair that shares too little. Both ``a`` and ``b`` non-empty."""
     width, height = size
     tops = np.maximum.outer([f.top for f in a], [f.top for f in b])
     bottoms = np.minimum.outer([f.bottom for f in a], [f.bottom for f in b])
@@ -59,8 +59,8 @@ def _distances(a: Sequence[LineFit], b: Sequence[LineFit], size: tuple[int, int]
     tops = np.maximum(tops, 0.0)
     u = np.linspace(0.0, 1.0, _SAMPLES)
     rows = tops[..., None] + (bottoms - tops)[..., None] * u  # (A, B, S)
-    xa = np.stack([fit.x_at(rows[i]) for i, fit in enumerate(a)]) if a else np.zeros(rows.shape)
-    xb = np.stack([fit.x_at(rows[:, j]) for j, fit in enumerate(b)], axis=1) if b else np.zeros(rows.shape)
+    xa = np.stack([fit.x_at(rows[i]) for i, fit in enumerate(a)])
+    xb = np.stack([fit.x_at(rows[:, j]) for j, fit in enumerate(b)], axis=1)
     inside = (xa >= 0) & (xa <= width - 1) & (xb >= 0) & (xb <= width - 1)
     counted = inside.sum(axis=2)
     gap = np.where(inside, np.abs(xa - xb), 0.0).sum(axis=2) / np.maximum(counted, 1)

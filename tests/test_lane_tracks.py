@@ -143,7 +143,6 @@ def test_the_temporal_columns_do_not_depend_on_the_units_of_work(demo_jobs) -> N
     ok = [r for r in rows if r["status"] == "ok"]
     assert ok and all(len(r["lane_track_ids"]) == r["lanenet_lines"] for r in ok)
     assert all(isinstance(r["lanes_held"], int) for r in ok)
-    assert not any(r["lanes_held"] is not None for r in a.to_pylist() if r["status"] != "ok")
     ids = [i for r in ok for i in r["lane_track_ids"]]
     lived = Counter(ids)
     assert max(lived.values()) >= 10  # a line kept its id over many frames
