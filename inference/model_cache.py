@@ -35,7 +35,7 @@ from typing import Any
 from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
-from inference.openvino_import import ov
+from inference.openvino_import import convert_model, ov
 from ingest.cache import cache_dir
 
 #: The modules whose source decides the converted graph: a change to any rebuilds the cache.
@@ -121,7 +121,7 @@ def _build(path: Path, arch: str, dest: Path) -> None:
     head = HEADS[arch](loaded.model).eval()
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the tracer's notes on our shape checks: constant here
-        model = ov.convert_model(head, example_input=torch.zeros(1, 3, height, width))
+        model = convert_model(head, example_input=torch.zeros(1, 3, height, width))
     ppp = PrePostProcessor(model)
     ppp.input().tensor().set_element_type(ov.Type.u8).set_layout(ov.Layout("NHWC")).set_color_format(
         ColorFormat.BGR
@@ -230,7 +230,18 @@ _rebuilt: dict[Path, tuple[str, ...]] = {}
 def openvino_model(path: Path | str, arch: str) -> CachedModel:
     """The OpenVINO model of a checkpoint, built on first use and again whenever its entry does not
     prove sound (raises ``CheckpointError`` for a file that is not a checkpoint of ``arch``)."""
-    path = Path(path)
+    cached = _cached_model(Path(path), arch, build=True)
+    assert cached is not None
+    return cached
+
+
+def openvino_model_if_cached(path: Path | str, arch: str) -> CachedModel | None:
+    """``openvino_model`` where its entry is already sound in the cache, else ``None`` (nothing built:
+    what a job may do before it has checked its inputs)."""
+    return _cached_model(Path(path), arch, build=False)
+
+
+def _cached_model(path: Path, arch: str, build: bool) -> CachedModel | None:
     sha256, size, fmt = _read_checkpoint_identity(path)
     key = model_key(sha256, arch)
     folder, cache_warning = _models_dir()
@@ -241,6 +252,8 @@ def openvino_model(path: Path | str, arch: str) -> CachedModel:
         problem = entry_problem(dest, sha256)
         if problem is None:
             notes.extend(_rebuilt.get(dest, ()))
+        elif not build:
+            return None
         else:
             if problem != "it is not there":
                 notes.append(f"the cached model of {path.name} was built again: {problem}")

@@ -32,7 +32,7 @@ _WHERE = {
     "decode_image_file": "ingest.decode",
     "decode_raw": "ingest.decode",
     "Drive": "ingest.drive",
-    "drive_name": "ingest.drive",
+    "drive_name": "ingest.naming",
     "open_drive": "ingest.drive",
     "COMPRESSED_FORMATS": "ingest.encodings",
     "RAW_ENCODINGS": "ingest.encodings",

@@ -17,9 +17,7 @@ from collections.abc import Sequence
 
 from ingest.command import EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 from ingest.config import IngestConfig
-from ingest.drive import open_drive
 from ingest.errors import IngestConfigError, IngestError
-from ingest.info import drive_lines
 from ingest.settings import add_settings, flags_of, given, naming
 
 #: The settings' section of this command: the ingest stage's alone.
@@ -40,6 +38,9 @@ def add_inputs(parser: argparse.ArgumentParser, optional: bool = False) -> None:
 
 
 def _summary(paths: Sequence[str], config: IngestConfig, decode: bool) -> int:
+    from ingest.drive import open_drive  # here: every command's parser imports this module
+    from ingest.info import drive_lines
+
     with open_drive(paths, config) as drive:
         print("\n".join(drive_lines(drive)))
         if decode:

@@ -288,13 +288,6 @@ def _identity(path: Path) -> object:
     return (st.st_dev, st.st_ino)
 
 
-def drive_name(paths: Sequence[str | Path]) -> str:
-    """A drive's name from its inputs: the first one's name without its extension (``campus.bag`` is
-    ``campus``, a ROS2 bag or image folder its folder's name)."""
-    first = Path(paths[0]) if paths else Path("drive")
-    return first.name if first.is_dir() else first.stem
-
-
 def open_drive(paths: Sequence[str | Path] | str | Path, config: IngestConfig | None = None) -> Drive:
     """Open the inputs of one drive, checking each now; raises ``IngestError`` with one clear sentence."""
     if isinstance(paths, str | Path):

@@ -401,15 +401,22 @@ def _fleet_hint(inputs: Sequence[Path]) -> str:
     return ""
 
 
-def run_job(config: JobConfig, *, resume: bool = False, started_at: float | None = None) -> JobResult:
+def run_job(
+    config: JobConfig,
+    *,
+    resume: bool = False,
+    started_at: float | None = None,
+    loading: NetworksLoading | None = None,
+) -> JobResult:
     """Run the whole job (or continue it, with ``resume``); raises ``JobError`` with one sentence when it
     cannot run, and ``JobStopped`` when it stopped part way and can be resumed.
 
     ``started_at`` (epoch s, default now) is when the job's clock starts: the command line passes its
-    process's start, so that run.json's whole-job figures include start-up."""
+    process's start, so that run.json's whole-job figures include start-up. ``loading``: the job's
+    networks, if its caller began loading them (``NetworksLoading.start_early``); the job closes it."""
     started_at = time.time() if started_at is None else started_at
     use_system_allocator()
-    loading = NetworksLoading(config)  # compiled on a thread while the job gets ready
+    loading = loading or NetworksLoading(config)  # compiled on a thread while the job gets ready
     try:
         job, notes = open_drive_job(config, loading.describe, resume=resume, started_at=started_at)
     except BaseException:

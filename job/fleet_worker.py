@@ -21,7 +21,8 @@ from job.config import JobConfig
 from job.identity import describe_input
 from job.manifest import UnitDone
 from job.memory import give_back, keep_freed_heap
-from job.units import UnitProcessor, open_runner
+from job.networks_loading import open_runner
+from job.units import UnitProcessor
 
 #: Drives a worker keeps open (a fleet's units come drive after drive, a few at a time).
 OPEN_DRIVES = 2

@@ -1,10 +1,15 @@
 """A single job's networks, loaded on a thread of their own while the job gets ready.
 
-Once the inputs and the output directory check out, the networks are described at once (the
-checkpoints' metadata, from the model cache: what the job's fingerprint needs; a cold cache is built
-here first) and compiled on a thread while this one goes on preparing the job (its identity, the
-output directory, the merge's modules and files); the units wait for them (``runner``). OpenVINO
-compiles with the GIL released, so the two overlap: start-up is the longer of them, not their sum.
+The load starts as early as it can without doing anything a refused job would have to undo: as soon
+as the command line is parsed (``start_early``), when the runtime is OpenVINO and both models are
+already sound in the model cache, so that compiling them overlaps the job's own imports and checks.
+Otherwise it starts once the inputs and the output directory check out: the networks are described
+(the checkpoints' metadata, from the model cache: what the job's fingerprint needs; a cold cache is
+built here first) and compiled on a thread while this one goes on preparing the job (its identity,
+the output directory, the merge's modules and files). Either way a checkpoint's error is said when
+the job asks for the networks (``describe``), after its inputs' own, and the units wait for them
+(``runner``). OpenVINO compiles with the GIL released, so the two overlap: start-up is the longer of
+them, not their sum.
 """
 
 from __future__ import annotations
@@ -16,34 +21,79 @@ from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from inference.runner import NetworkRunner
-from inference.runtimes import describe_network
 from job.config import JobConfig
 from job.result import JobError
-from job.units import open_runner
+
+#: The checkpoints of a job's networks, by name, as its ``InferenceConfig`` names their fields.
+_WEIGHTS = {"enet": "enet_weights", "lanenet": "lanenet_weights"}
+
+
+def open_runner(config: JobConfig) -> NetworkRunner:
+    """The networks of a job (raises ``InferenceError`` with one sentence)."""
+    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
 
 
 class NetworksLoading:
-    """``describe()`` starts the load and returns what the fingerprint needs; ``runner()`` waits for the
-    networks; ``close()`` releases them if no one took them (a job that stopped before its units)."""
+    """``start_early()`` may begin the load at once; ``describe()`` begins it otherwise and returns what
+    the fingerprint needs; ``runner()`` waits for the networks; ``close()`` releases them if no one took
+    them (a job that stopped before its units)."""
 
     def __init__(self, config: JobConfig) -> None:
         self.config = config
         self._thread: threading.Thread | None = None
+        self._described = threading.Event()
+        self._description: tuple[Mapping[str, ModelInfo], Placement] | None = None
         self._runner: NetworkRunner | None = None
         self._error: BaseException | None = None
         self._taken = False
 
+    def start_early(self) -> None:
+        """Begin describing and compiling now, on the thread, if the models need no building (a warm
+        OpenVINO cache); ``describe`` does the rest either way."""
+        self._thread = threading.Thread(target=self._early, name="networks-loading", daemon=False)
+        self._thread.start()
+
+    def _early(self) -> None:
+        try:
+            from inference.model_cache import openvino_model_if_cached
+
+            placement = Placement.resolve(self.config.inference)
+            if placement.runtime != "openvino":
+                return
+            models = {}
+            for arch, field in _WEIGHTS.items():
+                cached = openvino_model_if_cached(getattr(self.config.inference, field), arch)
+                if cached is None:  # a cold cache is built once the job has checked its inputs
+                    return
+                models[arch] = cached.info
+            self._description = models, placement
+        except BaseException as exc:  # said by ``describe()``, after the inputs' own errors
+            self._error = exc
+            return
+        finally:
+            self._described.set()
+        self._load()
+
     def describe(self) -> tuple[Mapping[str, ModelInfo], Placement]:
-        """The networks' checkpoints and placement (``open_drive_job``'s ``networks``); the load begins."""
+        """The networks' checkpoints and placement (``open_drive_job``'s ``networks``); the load begins
+        unless it began early."""
+        if self._thread is not None:
+            self._described.wait()
+            self._raise_error()
+            if self._description is not None:
+                return self._description
+            self._thread.join()  # early, it found a model to build: that is done as before
         inference = self.config.inference
         try:
+            from inference.runtimes import describe_network
+
             placement = Placement.resolve(inference)
             if placement.runtime != "openvino":  # torch reads each checkpoint once: described when loaded
                 runner = self._load_now()
                 return runner.models, runner.placement
             models = {
-                "enet": describe_network(inference.enet_weights, "enet", placement),
-                "lanenet": describe_network(inference.lanenet_weights, "lanenet", placement),
+                arch: describe_network(getattr(inference, field), arch, placement)
+                for arch, field in _WEIGHTS.items()
             }
         except InferenceError as exc:  # a bad checkpoint, a missing device
             raise JobError(str(exc)) from exc
@@ -61,14 +111,17 @@ class NetworksLoading:
         except BaseException as exc:  # said by ``runner()``, in the job's thread
             self._error = exc
 
+    def _raise_error(self) -> None:
+        if isinstance(self._error, InferenceError):  # a bad checkpoint, a failed compile
+            raise JobError(str(self._error)) from self._error
+        if self._error is not None:
+            raise self._error
+
     def runner(self) -> NetworkRunner:
         """The networks, once loaded (raises ``JobError`` with one sentence when they could not be)."""
         if self._thread is not None:
             self._thread.join()
-        if isinstance(self._error, InferenceError):  # a failed compile
-            raise JobError(str(self._error)) from self._error
-        if self._error is not None:
-            raise self._error
+        self._raise_error()
         assert self._runner is not None, "describe() first"
         self._taken = True
         return self._runner

@@ -256,12 +256,19 @@ def _flagged(exc: BaseException) -> str:
 
 
 def _run(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
-    from job import JobError, JobStopped, run_job
     from job.clock import process_start
+    from job.networks_loading import NetworksLoading
 
     config = _job_config(parser, args, args.paths)
+    loading = NetworksLoading(config)
+    loading.start_early()  # compiling overlaps the job's imports, where the model cache is warm
     try:
-        result = run_job(config, resume=args.resume, started_at=process_start())
+        from job import JobError, JobStopped, run_job
+    except BaseException:
+        loading.close()
+        raise
+    try:
+        result = run_job(config, resume=args.resume, started_at=process_start(), loading=loading)
     except JobStopped as exc:
         style.fail(exc)
         return EXIT_STOPPED

@@ -42,11 +42,6 @@ def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame]
         yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
 
 
-def open_runner(config: JobConfig) -> NetworkRunner:
-    """The networks of a job (raises ``InferenceError`` with one sentence)."""
-    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
-
-
 def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
     """The job's algorithms, in its order (``fusion.registry``); a plug-in that does not load is one
     sentence (``JobError``)."""

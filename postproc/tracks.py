@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
+from postproc.assignment import least_cost_assignment
 from postproc.config import PostprocConfig
 from postproc.lane_fit import LineFit
 
@@ -84,7 +84,7 @@ def track_lines(
     matched: set[int] = set()
     if state.tracks and fits:
         cost = _distances([t.fit for t in state.tracks], fits, size)
-        rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e9))
+        rows, cols = least_cost_assignment(np.where(cost <= gate, cost, 1e9))
         for r, c in zip(rows, cols, strict=True):
             if cost[r, c] <= gate:
                 ids[c] = state.tracks[r].track_id

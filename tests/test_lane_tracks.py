@@ -173,3 +173,29 @@ def test_the_rerun_fusion_recomputes_lanes_tracks_and_the_temporal_map(demo_jobs
     assert not paper.column("confidence_png").equals(original.column("confidence_png"))
     assert not paper.column("confidence_temporal_png").equals(original.column("confidence_temporal_png"))
     assert not (tmp_path / "robust" / ".parts").exists()
+
+
+def test_the_least_cost_assignment_is_scipys():
+    """The tracks' own assignment pairs as ``scipy.optimize.linear_sum_assignment`` does: the same least
+    total cost and number of pairs, rows ascending, on tall, wide, tied and gated matrices."""
+    from scipy.optimize import linear_sum_assignment
+
+    from postproc.assignment import least_cost_assignment
+
+    rng = np.random.default_rng(7)
+    for k in range(3000):
+        n, m = (int(v) for v in rng.integers(1, 9, 2))
+        cost = rng.random((n, m)) * 100
+        if k % 3 == 0:
+            cost = np.round(cost / 20)  # ties
+        if k % 5 == 0:
+            cost = np.where(rng.random((n, m)) < 0.4, 1e9, cost)  # gated pairs, as the tracks pass them
+        want_rows, want_cols = linear_sum_assignment(cost)
+        rows, cols = least_cost_assignment(cost)
+        assert len(rows) == len(want_rows) == min(n, m)
+        assert list(rows) == sorted(set(rows)) and len(set(cols)) == len(cols)
+        assert cost[rows, cols].sum() == pytest.approx(cost[want_rows, want_cols].sum())
+    assert [len(a) for a in least_cost_assignment(np.zeros((0, 3)))] == [0, 0]
+    with pytest.raises(ValueError, match="finite"):
+        least_cost_assignment(np.array([[np.inf, 1.0]]))
+

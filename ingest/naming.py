@@ -1,0 +1,13 @@
+"""A drive's name, from its inputs alone: what a job's settings need before any input is opened."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def drive_name(paths: Sequence[str | Path]) -> str:
+    """A drive's name from its inputs: the first one's name without its extension (``campus.bag`` is
+    ``campus``, a ROS2 bag or image folder its folder's name)."""
+    first = Path(paths[0]) if paths else Path("drive")
+    return first.name if first.is_dir() else first.stem

@@ -1,0 +1,105 @@
+"""Start-up (issue 23): the networks begin compiling before the job's own checks where that builds
+nothing (a warm model cache), a refused job still says its inputs' problem first, and what a run does
+not need is not imported (OpenVINO's model converter, scipy)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import run_batch
+from inference.config import InferenceConfig
+from job.config import JobConfig
+from job.networks_loading import NetworksLoading
+from tests.job_support import one_sentence, small_checkpoints
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def weights(shared, tmp_path_factory) -> tuple[Path, Path]:
+    return small_checkpoints(shared, tmp_path_factory.mktemp("weights"), size=(64, 32))
+
+
+def _config(tmp_path: Path, weights: tuple[Path, Path]) -> JobConfig:
+    frames = tmp_path / "frames"
+    frames.mkdir(exist_ok=True)
+    cv2.imwrite(str(frames / "1.png"), np.full((36, 64, 3), 90, np.uint8))
+    inference = InferenceConfig(enet_weights=weights[0], lanenet_weights=weights[1], device="cpu", threads=1)
+    return JobConfig(inputs=(frames,), out_dir=tmp_path / "out", inference=inference)
+
+
+def _entries(cache: Path) -> list[str]:
+    models = cache / "models"
+    return sorted(p.name for p in models.iterdir() if not p.name.startswith(".")) if models.is_dir() else []
+
+
+def test_an_early_start_builds_nothing_and_compiles_from_a_warm_cache(tmp_path, weights, monkeypatch):
+    monkeypatch.setenv("ROADCONF_CACHE", str(tmp_path / "cache"))
+    config = _config(tmp_path, weights)
+    cold = NetworksLoading(config)
+    cold.start_early()
+    cold.close()  # waits for the early thread: with nothing in the cache it builds nothing
+    assert _entries(tmp_path / "cache") == []
+    cold = NetworksLoading(config)
+    cold.start_early()
+    models, placement = cold.describe()  # as the job asks: now the entries are built
+    assert len(_entries(tmp_path / "cache")) == 2
+    cold.close()
+
+    warm = NetworksLoading(config)
+    warm.start_early()
+    early_models, early_placement = warm.describe()
+    assert (early_models, early_placement) == (models, placement)
+    runner = warm.runner()
+    assert runner.models == dict(models) and runner.batch_size == placement.batch_size
+    (out,) = runner.run([np.full((36, 64, 3), 90, np.uint8)])
+    assert out.enet_road.shape == (32, 64)
+    runner.close()
+    warm.close()
+
+
+def test_a_refused_input_is_said_before_a_bad_checkpoint_loading_early(tmp_path, weights, capsys):
+    missing = tmp_path / "no-such-drive.bag"
+    code = run_batch.main([str(missing), "--out", str(tmp_path / "out"), "--threads", "1",
+                           "--enet-weights", str(tmp_path / "no-such-enet.pth"),
+                           "--lanenet-weights", str(weights[1])])  # fmt: skip
+    line = one_sentence(capsys.readouterr().err)
+    assert code == run_batch.EXIT_CANNOT_RUN
+    assert "no-such-drive.bag" in line and "no-such-enet" not in line
+
+
+def test_a_bad_checkpoint_found_early_is_one_sentence_once_the_inputs_check_out(tmp_path, weights, capsys):
+    config = _config(tmp_path, weights)
+    code = run_batch.main([str(config.inputs[0]), "--out", str(tmp_path / "out"), "--threads", "1",
+                           "--enet-weights", str(tmp_path / "no-such-enet.pth"),
+                           "--lanenet-weights", str(weights[1])])  # fmt: skip
+    line = one_sentence(capsys.readouterr().err)
+    assert code == run_batch.EXIT_CANNOT_RUN
+    assert "no-such-enet.pth does not exist" in line
+
+
+def _imports(code: str) -> str:
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    return done.stdout.strip()
+
+
+def test_the_runtime_is_imported_without_openvinos_converter_until_a_model_is_built():
+    code = (
+        "import sys, inference.openvino_runtime as r; print('openvino.tools.ovc' in sys.modules, "
+        "hasattr(r.ov, 'Core')); from inference.openvino_import import convert_model; "
+        "import openvino.tools.ovc as ovc; print(callable(ovc.convert_model))"
+    )
+    assert _imports(code).splitlines() == ["False True", "True"]
+
+
+def test_a_job_imports_no_scipy():
+    """scipy.optimize alone is half a second of start-up: the job's modules, the merge's and the
+    temporal pass's included, do not import scipy."""
+    code = "import sys, job.drive_job, job.finish, job.temporal_pass; print('scipy' in sys.modules)"
+    assert _imports(code) == "False"
