@@ -10,6 +10,7 @@ The pass fills the Parquet's ``TEMPORAL_COLUMNS`` and gives each row's ``T/confi
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import cv2
@@ -19,6 +20,7 @@ import pyarrow as pa
 from fusion.config import FusionConfig
 from fusion.registry import safe_lane_source
 from fusion.temporal import TemporalState, blend
+from inference.hardware import available_cores
 from postproc.config import PostprocConfig
 from postproc.lane_count import CountState, hold_count
 from postproc.lane_fit import LineFit
@@ -41,8 +43,18 @@ _READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "
          "frame_id", "line_fit", "line_rows", "confidence_png", "algorithm_regions")  # fmt: skip
 
 
-def _fits(coefficients: list | None, rows: list | None) -> list[LineFit]:
-    return [LineFit(tuple(c), r[0], r[1]) for c, r in zip(coefficients or [], rows or [], strict=True)]
+def _row_fits(row: dict) -> list[LineFit]:
+    coefficients, rows = row["line_fit"] or [], row["line_rows"] or []
+    return [LineFit(tuple(c), r[0], r[1]) for c, r in zip(coefficients, rows, strict=True)]
+
+
+def _mapped(row: dict) -> bool:
+    """Whether a row has a map to carry on (an ok row's)."""
+    return row["status"] == "ok" and row["confidence_png"] is not None
+
+
+def _decode(png: bytes) -> np.ndarray:
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
 class TemporalPass:
@@ -58,26 +70,39 @@ class TemporalPass:
 
     def apply(self, table: pa.Table, messages: bool = False) -> Any:
         """``table`` (rows of ``FRAMES_SCHEMA``) with ``TEMPORAL_COLUMNS`` computed; with ``messages``,
-        (that table, each row's messages)."""
+        (that table, each row's messages).
+
+        The states go row after row; the maps' PNGs are decoded and encoded on a few threads beside
+        (OpenCV does it without the GIL), which is most of the pass's time at a job's finish."""
         columns = {name: table.column(name).to_pylist() for name in _READ}
+        rows = [{name: values[k] for name, values in columns.items()} for k in range(table.num_rows)]
         ids: list[list[int] | None] = []
         held: list[int | None] = []
-        pngs: list[bytes | None] = []
+        pngs: list[Future[bytes] | None] = []
         means: list[float | None] = []
-        written: list[list[Message]] = []
-        for k in range(table.num_rows):
-            row = {name: values[k] for name, values in columns.items()}
-            track_ids, png, mean, row_messages = self._row(row, messages)
-            ids.append(track_ids)
-            held.append(self._held(row) if track_ids is not None else None)
-            pngs.append(png)
-            means.append(mean)
-            written.append(row_messages)
+        with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
+            maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in rows]
+            for row, grey in zip(rows, maps, strict=True):
+                track_ids, temporal = self._row(row, grey.result() if grey is not None else None)
+                ids.append(track_ids)
+                held.append(self._held(row) if track_ids is not None else None)
+                if temporal is None:
+                    pngs.append(None)
+                    means.append(None)
+                    continue
+                u8 = confidence_to_u8(temporal)
+                pngs.append(pool.submit(encode_png, u8, self.reports.png_compression))
+                means.append(float(temporal.mean(dtype=np.float64)))
+            encoded = [png.result() if png is not None else None for png in pngs]
+        written: list[list[Message]] = [[] for _ in rows]
+        for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
+            if messages and png is not None and track_ids is not None:
+                written[k] = self._messages(row, png, track_ids)
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),
             ("lanes_held", held, pa.int32()),
-            ("confidence_temporal_png", pngs, pa.binary()),
+            ("confidence_temporal_png", encoded, pa.binary()),
             ("confidence_temporal_mean", means, pa.float64()),
         ):
             out = out.set_column(out.schema.get_field_index(name), name, pa.array(values, kind))
@@ -95,31 +120,26 @@ class TemporalPass:
         )
         return value
 
-    def _row(self, row: dict, messages: bool) -> tuple[list[int] | None, bytes | None, float | None, list]:
-        if row["status"] != "ok" or row["confidence_png"] is None:
-            return None, None, None, []
+    def _row(self, row: dict, grey: np.ndarray | None) -> tuple[list[int] | None, np.ndarray | None]:
+        """An ok row's track ids and temporal map (from its decoded map ``grey``), the states moved on."""
+        if grey is None:
+            return None, None
         key = (row["source"], row["topic"])
-        fits = _fits(row["line_fit"], row["line_rows"])
-        grey = cv2.imdecode(np.frombuffer(row["confidence_png"], np.uint8), cv2.IMREAD_UNCHANGED)
         size = (int(row["width"]), int(row["height"]))
         track_ids, self._tracks[key] = track_lines(
-            self._tracks.get(key, TrackState()), fits, size, self.postproc
+            self._tracks.get(key, TrackState()), _row_fits(row), size, self.postproc
         )
-        ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
         temporal, self._maps[key] = blend(
             self._maps.get(key, TemporalState()),
             grey.astype(np.float32) / 255.0,
-            ns,
+            message_time_ns(row["stamp_ns"], row["log_time_ns"]),
             self.fusion.temporal_alpha,
             self.fusion.temporal_reset_periods,
         )
-        png = encode_png(confidence_to_u8(temporal), self.reports.png_compression)
-        written = self._messages(row, ns, png, fits, track_ids) if messages else []
-        return track_ids, png, float(temporal.mean(dtype=np.float64)), written
+        return track_ids, temporal
 
-    def _messages(
-        self, row: dict, ns: int, png: bytes, fits: list[LineFit], track_ids: list[int]
-    ) -> list[Message]:
+    def _messages(self, row: dict, png: bytes, track_ids: list[int]) -> list[Message]:
+        ns, fits = message_time_ns(row["stamp_ns"], row["log_time_ns"]), _row_fits(row)
         topic, seq = row["topic"], message_sequence(row["frame_index"])
         frame_id = row["frame_id"] or frame_id_for(topic)
         colour = colormapped_png(png, self.reports.confidence_colormap)

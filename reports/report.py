@@ -34,14 +34,17 @@ _warming: list[threading.Thread] = []
 
 
 def _warm_up_plots() -> None:
+    import pyarrow.compute  # noqa: F401  (a table's cast imports it: the merge's last row group)
+
     from reports import plots
 
     plots.warm_up()
 
 
 def prepare_plotting() -> None:
-    """Import and warm up the plotting (matplotlib, its fonts) on a background thread, once: a job
-    that waits on its networks does it for free, and its report is then ready sooner. Not a daemon:
+    """Import and warm up what the finish uses (matplotlib, its fonts; ``pyarrow.compute``) on a
+    background thread, once: a job that waits on its networks does it for free, and its merge and
+    report are then done sooner. Not a daemon:
     a process that ends early (a job stopped, interrupted) waits for it rather than exiting while the
     thread is inside matplotlib's C++ code, which aborts the process."""
     if not _warming:
