@@ -87,7 +87,8 @@ class EnetRoad:
 class LanenetLanes:
     """LaneNet's road representation: the lane polygons between its sorted lines, left to right (the
     lines drawn as their pixels' row means by the paper's method, as their fitted curves by the
-    robust one)."""
+    robust one, which also keeps outer lanes that the frame's ``enet_road``, where it has one, sees
+    none of as road out: ``postproc.off_road_lanes``)."""
 
     config: PostprocConfig = DEFAULT_POSTPROC
     name: str = LANENET
@@ -101,7 +102,8 @@ class LanenetLanes:
     legacy_columns: ClassVar[dict[str, str]] = {"lines": "lanenet_lines", "regions": "lanenet_lanes"}
 
     def detect(self, inputs: Mapping[str, Any]) -> Detection:
-        lanes = lanenet_lanes(inputs["lanenet_instances"], self.config)
+        road = inputs.get("enet_road")  # the robust method keeps lanes ENet sees none of out
+        lanes = lanenet_lanes(inputs["lanenet_instances"], self.config, road)
         regions = lanes.regions(self.name)
         if self.config.lane_method == "paper":
             strips = [line.row_strip() for line in lanes.lines]

@@ -16,6 +16,10 @@ LANE_METHODS: tuple[str, ...] = get_args(LaneMethod)
 _FUSES = ("run", "fleet", "rerun")
 
 
+#: The robust method judges lanes by ENet's road only where ENet sees the frame's road: one of its
+#: lanes at least this share road (``postproc.off_road_lanes``).
+SEES_THE_ROAD = 0.5
+
 @dataclass(frozen=True, slots=True)
 class PostprocConfig:
     """How the networks' raw masks are cleaned before they become road regions and lane lines.
@@ -37,6 +41,8 @@ class PostprocConfig:
       holding several lines, fits each line x(y), orders lines at the bottom row and builds lanes
       that follow both curves and never cross (``postproc.robust_lanes``).
     - ``lane_fit_degree = 2``: degree of every line's robust fit x(y) (both methods fit lines).
+    - ``off_road_share = 0.05``: in the robust method, an outer lane of which ENet calls less than this
+      share road is not a lane (``postproc.off_road_lanes``; 0: every lane kept).
     - ``track_gate = 0.05``, ``track_max_missed = 3``: lane tracks (``postproc.tracks``): the farthest
       a line may be from a track's curve to continue it, as a fraction of the image's width (64 px at
       1280), and the frames a track lives on unseen.
@@ -55,6 +61,7 @@ class PostprocConfig:
         "exactly: lines by centroid, four-corner polygons)",
     )
     lane_fit_degree: int = 2
+    off_road_share: float = 0.05
     track_gate: float = 0.05
     track_max_missed: int = 3
 
@@ -67,6 +74,7 @@ class PostprocConfig:
             ("connectivity", self.connectivity in (4, 8), "must be 4 or 8"),
             ("max_lanes", self.max_lanes >= 0, "must be >= 0"),
             ("lane_method", self.lane_method in LANE_METHODS, f"must be one of {', '.join(LANE_METHODS)}"),
+            ("off_road_share", 0 <= self.off_road_share < SEES_THE_ROAD, f"must be in [0, {SEES_THE_ROAD})"),
             ("track_gate", 0 < self.track_gate <= 1, "must be in (0, 1]"),
             ("track_max_missed", self.track_max_missed >= 0, "must be >= 0"),
             ("lane_fit_degree", 0 <= self.lane_fit_degree <= 3, "must be 0 to 3"),

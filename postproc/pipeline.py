@@ -16,6 +16,7 @@ from postproc.masks import (
     remove_small_blobs,
     remove_small_instance_blobs,
 )
+from postproc.off_road_lanes import keep_on_road
 from postproc.polygons import LanePolygon, lane_polygons
 from postproc.region import Region, road_regions
 from postproc.robust_lanes import curved_polygons, robust_lines
@@ -64,10 +65,14 @@ class LaneResult:
         return [polygon.to_region(source) for polygon in self.polygons]
 
 
-def lanenet_lanes(instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC) -> LaneResult:
+def lanenet_lanes(
+    instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC, road: np.ndarray | None = None
+) -> LaneResult:
     """Clean LaneNet's instance map, find its lines left to right and build the lane polygons, by
     ``config.lane_method``: ``"paper"`` (centroid order, four-corner polygons, exactly the paper's)
-    or ``"robust"`` (``postproc.robust_lanes``). Both fit every line, for its columns and tracking."""
+    or ``"robust"`` (``postproc.robust_lanes``; given ENet's ``road``, outer lanes it sees none of as
+    road are dropped with the lines beyond them, ``postproc.off_road_lanes``). Both fit every line,
+    for its columns and tracking."""
     cleaned = clean_instances(instances, config)
     if config.lane_method == "paper":
         lines = sort_lines(cleaned)
@@ -76,5 +81,8 @@ def lanenet_lanes(instances: np.ndarray, config: PostprocConfig = DEFAULT_POSTPR
     else:
         lines, fits = robust_lines(cleaned, config.lane_fit_degree)
         polygons = curved_polygons(fits, cleaned.shape)
+        if road is not None and polygons:
+            kept, polygons = keep_on_road(len(lines), polygons, as_road_mask(road), config.off_road_share)
+            lines, fits = [lines[k] for k in kept], [fits[k] for k in kept]
     ego = ego_lane([(fits[p.left], fits[p.right]) for p in polygons], cleaned.shape)
     return LaneResult(instances=cleaned, lines=lines, polygons=polygons, fits=fits, ego=ego)

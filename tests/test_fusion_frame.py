@@ -89,7 +89,7 @@ def test_the_map_is_the_sum_of_its_weighted_regions(frames):
     fused = fuse_frame(_inputs(road, instances))
     expected = np.zeros((256, 512), np.float32)
     enet = enet_regions(road)
-    lanes = lanenet_lanes(instances).regions()
+    lanes = lanenet_lanes(instances, road=road).regions()  # the robust method judges lanes by ENet's road
     for regions in (enet, lanes):
         layer = np.zeros_like(expected)
         for region in regions:
