@@ -7,7 +7,9 @@ same instance maps. Per method:
 - TuSimple accuracy / FP / FN (``eval tusimple``'s own lanes, no run-time rule) on the clips' labelled
   frame 20 and on the ten 512x288 frames (pixel threshold scaled by 0.4, as their labels are);
 - CULane precision / recall / F1 (``eval culane``'s rules) on its two frames;
-- the job's lanes (``lanenet_lanes``): lanes per frame, frames over the lane limit (``--max-lanes``);
+- the job's lanes (``lanenet_lanes`` on the job's two networks' outputs, ENet's road judging the robust
+  method's outer lanes), on these frames and the three Aveiro frames: lanes per frame, frames over
+  the lane limit (``--max-lanes``), and the lanes the robust method kept out as off the road;
 - on the clips, in frame order: id switches per 100 frames among lines seen in five or more consecutive
   frames (a line is followed from frame to frame when its curve stays within 3 % of the width of one
   line of the frame before; a switch is such a continuation under another track id), and lane-count
@@ -48,6 +50,7 @@ from inference.evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E
 from inference.evaluation.predict import LaneModel  # noqa: E402
 from inference.evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
 from inference.evaluation.tusimple_files import read_labels  # noqa: E402
+from inference.runner import NetworkRunner  # noqa: E402
 from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
 from postproc.lane_count import CountState, hold_count  # noqa: E402
 from postproc.tracks import TrackState, curve_distance, track_lines  # noqa: E402
@@ -58,6 +61,7 @@ CLIPS = (
 )
 SMALL = "frames/more/tusimple/small_512x288"
 CULANE = "frames/more/culane"
+AVEIRO = ("frames/aveiro/aveiro_street.jpg", "frames/more/aveiro")
 METHODS = ("paper", "robust")
 
 
@@ -70,7 +74,8 @@ def _frames(shared: Path) -> dict[str, list[Path]]:
         for line in (shared / SMALL / "label_data.json").read_text().splitlines()
         if line.strip()
     ]
-    return {**clips, "small": small, "culane": sorted((shared / CULANE).glob("*.jpg"))}
+    aveiro = [shared / AVEIRO[0], *sorted((shared / AVEIRO[1]).glob("*.jpg"))]
+    return {**clips, "small": small, "culane": sorted((shared / CULANE).glob("*.jpg")), "aveiro": aveiro}
 
 
 def _tusimple(maps, sizes, names, label_file: Path, method: str, pixel_thresh: float) -> tuple:
@@ -122,13 +127,13 @@ def _switches(frames_fits, frames_ids, size, min_run: int = 5) -> int:
     return count
 
 
-def _clip_stats(maps, method: str) -> dict[str, float]:
+def _clip_stats(outputs, method: str) -> dict[str, float]:
     config = PostprocConfig(lane_method=method)
     size = (1280, 720)
     state, counts_state = TrackState(), CountState()
     fits_per_frame, ids_per_frame, counts, held = [], [], [], []
-    for inst in maps:
-        result = lanenet_lanes(inst, config)
+    for inst, road in outputs:
+        result = lanenet_lanes(inst, config, road)
         fits = [f.scaled(size[0] / inst.shape[1], size[1] / inst.shape[0]) for f in result.fits]
         ids, state = track_lines(state, fits, size, config)
         value, counts_state = hold_count(counts_state, len(result.polygons), config.track_max_missed + 1)
@@ -141,15 +146,18 @@ def _clip_stats(maps, method: str) -> dict[str, float]:
         "ids": len({i for ids in ids_per_frame for i in ids}),
         "changes": sum(a != b for a, b in itertools.pairwise(counts)),
         "held_changes": sum(a != b for a, b in itertools.pairwise(held)),
-        "frames": len(maps),
+        "frames": len(outputs),
     }
 
 
-def quality(shared: Path, model: LaneModel) -> None:
+def quality(shared: Path, model: LaneModel, runner: NetworkRunner) -> None:
     frames = _frames(shared)
     images = {name: [cv2.imread(str(p)) for p in paths] for name, paths in frames.items()}
     sizes = {name: [image.shape[1::-1] for image in group] for name, group in images.items()}
     maps = {name: [out.instances for out in model.predict(group)] for name, group in images.items()}
+    job = {}  # what the job's lanes are made of: both networks' outputs
+    for name, group in images.items():
+        job[name] = [(out.lanenet_instances, out.enet_road) for out in runner.run(group)]
     names = {"small": [p.relative_to(shared / SMALL).as_posix() for p in frames["small"]]}
     for i, clip in enumerate(CLIPS):  # a clip's label names its frame 20; the other frames have none
         labelled = json.loads((shared / clip / "label.json").read_text())["raw_file"]
@@ -176,14 +184,16 @@ def quality(shared: Path, model: LaneModel) -> None:
             f"recall {total.recall:.4f} F1 {total.f1:.4f} (TP {total.tp}, FP {total.fp}, FN {total.fn})"
         )
         post = PostprocConfig(lane_method=method)
-        for name in ("clip0", "clip1", "small"):
-            lanes = [len(lanenet_lanes(m, post).polygons) for m in maps[name]]
+        for name in ("clip0", "clip1", "small", "aveiro"):
+            lanes = [len(lanenet_lanes(inst, post, road).polygons) for inst, road in job[name]]
+            unjudged = [len(lanenet_lanes(inst, post).polygons) for inst, _ in job[name]]
             over = sum(n > post.max_lanes for n in lanes)
             print(
                 f"{name}: {statistics.mean(lanes):.2f} lanes/frame, {over} of {len(lanes)} frames over the "
-                f"lane limit ({post.max_lanes})"
+                f"lane limit ({post.max_lanes}); {sum(unjudged) - sum(lanes)} of {sum(unjudged)} lanes off "
+                "the road kept out"
             )
-        stats = [_clip_stats(maps[f"clip{i}"], method) for i in range(len(CLIPS))]
+        stats = [_clip_stats(job[f"clip{i}"], method) for i in range(len(CLIPS))]
         frames_n = sum(s["frames"] for s in stats)
         switches = sum(s["switches"] for s in stats)
         print(
@@ -196,7 +206,7 @@ def quality(shared: Path, model: LaneModel) -> None:
 
 def cost(shared: Path) -> None:
     frame_ms, table = clip_job(shared)
-    instances = instance_maps(table)
+    instances, roads = instance_maps(table), instance_maps(table, "enet_road_png")
     config, paper = PostprocConfig(), PostprocConfig(lane_method="paper")
     lanes_ms, paper_ms, tracks_ms = [], [], []
     for _ in range(5):  # the two methods alternate, so that the machine's noise falls on both
@@ -204,7 +214,7 @@ def cost(shared: Path) -> None:
         for inst in instances:
             lanenet_lanes(inst, paper)
         t1 = time.perf_counter()
-        results = [lanenet_lanes(inst, config) for inst in instances]
+        results = [lanenet_lanes(inst, config, road) for inst, road in zip(instances, roads, strict=True)]
         t2 = time.perf_counter()
         state, counts = TrackState(), CountState()
         for inst, result in zip(instances, results, strict=True):
@@ -233,8 +243,14 @@ def main() -> int:
     )
     parser.add_argument("--skip-cost", action="store_true")
     args = parser.parse_args()
-    weights = args.shared / "models/lanenet_tusimple.pth"
-    quality(args.shared, LaneModel(InferenceConfig(lanenet_weights=weights, device="cpu")))
+    models = args.shared / "models"
+    config = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
+                             lanenet_weights=models / "lanenet_tusimple.pth", device="cpu")  # fmt: skip
+    runner = NetworkRunner(config)
+    try:
+        quality(args.shared, LaneModel(config), runner)
+    finally:
+        runner.close()
     if not args.skip_cost:
         cost(args.shared)
     return 0

@@ -39,7 +39,8 @@ def clip_job(shared: Path) -> tuple[float, pa.Table]:
         return 1000.0 / run["timing"]["steady_frames_per_s"], pq.read_table(out / "frames.parquet")
 
 
-def instance_maps(table: pa.Table) -> list[np.ndarray]:
-    """LaneNet's instance map of every row of the job's table."""
+def instance_maps(table: pa.Table, column: str = "lanenet_instances_png") -> list[np.ndarray]:
+    """LaneNet's instance map of every row of the job's table (or another of its PNG maps: ENet's
+    road, ``enet_road_png``)."""
     return [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
-            for b in table.column("lanenet_instances_png").to_pylist()]  # fmt: skip
+            for b in table.column(column).to_pylist()]  # fmt: skip
