@@ -206,7 +206,8 @@ def quality(shared: Path, model: LaneModel, runner: NetworkRunner) -> None:
 
 def cost(shared: Path) -> None:
     frame_ms, table = clip_job(shared)
-    instances, roads = instance_maps(table), instance_maps(table, "enet_road_png")
+    instances = instance_maps(table)
+    roads = [png > 0 for png in instance_maps(table, "enet_road_png")]  # a 1-bit PNG reads back as 0/255
     config, paper = PostprocConfig(), PostprocConfig(lane_method="paper")
     lanes_ms, paper_ms, tracks_ms = [], [], []
     for _ in range(5):  # the two methods alternate, so that the machine's noise falls on both

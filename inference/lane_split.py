@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from inference.pixels import nonzero_pixels
+
 
 @dataclass(frozen=True, slots=True)
 class SplitSettings:
@@ -70,8 +72,8 @@ def _runs(instances: np.ndarray) -> tuple[np.ndarray, ...]:
     first[:, 1:] &= instances[:, 1:] != instances[:, :-1]
     last = lit  # and ends where it differs from the pixel on its right
     last[:, :-1] &= instances[:, :-1] != instances[:, 1:]
-    rows, starts = np.nonzero(first)
-    _, ends = np.nonzero(last)  # row-major both: the k-th end closes the k-th start
+    rows, starts = nonzero_pixels(first)
+    _, ends = nonzero_pixels(last)  # row-major both: the k-th end closes the k-th start
     return rows, starts, ends + 1, instances[rows, starts]
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from inference.errors import InferenceError
+from inference.pixels import flat_nonzero
 
 #: Instance ids are uint8 with 0 = background, so at most this many clusters fit.
 MAX_CLUSTERS = 255
@@ -403,7 +404,7 @@ def cluster_lane_pixels(
     bandwidth = _check_bandwidth(bandwidth)
     emb, mask = _check_lane_inputs(embedding, lane_mask)
     instances = np.zeros(mask.shape, dtype=np.uint8)
-    flat = np.flatnonzero(mask)  # row-major, the order of emb[:, mask] in the original code
+    flat = flat_nonzero(mask)  # row-major, the order of emb[:, mask] in the original code
     n = int(flat.size)
     if n == 0:
         return ClusterResult(instances, 0, 0, False, np.zeros((0, emb.shape[0]), dtype=np.float32))

@@ -73,6 +73,17 @@ def _weighted_fit(rows: np.ndarray, means: np.ndarray, weights: np.ndarray, degr
     return plain
 
 
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array without NaNs, to the last bit, without its generic overhead
+    (the fit's scale is two medians a round, of a hundred values)."""
+    n = values.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(values, k)[k])
+    low, high = np.partition(values, (k - 1, k))[k - 1 : k + 1]
+    return float((low + high) / 2)
+
+
 def _row_means(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The distinct rows of a line's pixels, ascending, with the mean x and the pixel count of each."""
     if np.issubdtype(ys.dtype, np.integer) and ys.size and ys.min() >= 0:  # pixel rows: no sort needed
@@ -96,7 +107,7 @@ def fit_line(xs: np.ndarray, ys: np.ndarray, degree: int = 2) -> LineFit:
     coefficients = _weighted_fit(rows, means, base, degree)
     for _ in range(_IRLS_ROUNDS):
         residuals = means - _horner(coefficients, rows)
-        scale = 1.4826 * np.median(np.abs(residuals - np.median(residuals)))
+        scale = 1.4826 * _median(np.abs(residuals - _median(residuals)))
         if scale < 1e-6:
             break
         u = residuals / (_TUKEY_C * max(scale, 0.5))

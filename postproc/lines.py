@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from inference.pixels import nonzero_pixels
 from postproc.masks import check_instance_map
 
 
@@ -60,7 +61,7 @@ def _line(instance_id: int, xs: np.ndarray, ys: np.ndarray) -> LaneLine:
 def sort_lines(instances: np.ndarray) -> list[LaneLine]:
     """Every instance id present in ``instances`` (uint8, 0 = none) as a ``LaneLine``, left to right."""
     instances = check_instance_map(instances)
-    ys, xs = np.nonzero(instances)
+    ys, xs = nonzero_pixels(instances)
     if ys.size == 0:
         return []
     ids = instances[ys, xs]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from inference.pixels import nonzero_pixels
 from postproc.errors import PostprocInputError
 
 # -- checks ---------------------------------------------------------------------------------------------
@@ -129,7 +130,7 @@ def remove_small_instance_blobs(
     """
     instances = check_instance_map(instances)
     out = instances.copy()
-    ys, xs = np.nonzero(instances)
+    ys, xs = nonzero_pixels(instances)
     ids = instances[ys, xs]
     for instance_id in np.unique(ids):
         member_ys, member_xs = ys[ids == instance_id], xs[ids == instance_id]

@@ -146,3 +146,18 @@ def test_bad_masks_raise_one_clear_sentence(call, match):
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(PostprocConfigError):
         PostprocConfig(**kwargs)
+
+
+def test_the_nonzero_pixels_are_numpys_in_its_order():
+    """``inference.pixels`` (OpenCV's scan) gives what ``np.nonzero`` and ``np.flatnonzero`` give, in
+    the same row-major order and dtype, for lane maps, bool masks, empty and full ones."""
+    from inference.pixels import flat_nonzero, nonzero_pixels
+
+    rng = np.random.default_rng(3)
+    maps = [np.where(rng.random((256, 512)) < 0.05, rng.integers(1, 6, (256, 512)), 0).astype(np.uint8),
+            rng.random((90, 17)) < 0.3, np.zeros((4, 9), np.uint8), np.ones((3, 5), bool)]  # fmt: skip
+    maps.append(maps[0][::2, 1::3])  # not contiguous
+    for mask in maps:
+        for want, got in zip(np.nonzero(mask), nonzero_pixels(mask), strict=True):
+            assert got.dtype == np.int64 and np.array_equal(got, want)
+        assert np.array_equal(flat_nonzero(mask), np.flatnonzero(mask))
