@@ -59,7 +59,5 @@ def keep_on_road(
         return list(range(n_lines)), list(polygons)
     low = polygons[first].left if first > 0 else 0
     high = polygons[stop - 1].right if stop < len(polygons) else n_lines - 1
-    kept = [
-        LanePolygon(left=p.left - low, vertices=p.vertices, mask=p.mask) for p in polygons[first:stop]
-    ]
+    kept = [LanePolygon(left=p.left - low, vertices=p.vertices, mask=p.mask) for p in polygons[first:stop]]
     return list(range(low, high + 1)), kept

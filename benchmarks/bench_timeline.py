@@ -1,0 +1,121 @@
+"""Where a job's seconds go outside the steady frames: a timeline of one ``run_batch.py`` process.
+
+Runs ``run_batch.py ARGS`` in this process with the job's milestones wrapped as their modules are
+first imported (so that nothing is imported earlier than the job itself would), and prints, in seconds
+from the process's start (``job.clock``): the networks' compile, the first batch submitted to the
+networks and answered, the first frames written, the last unit's end, its merge, the finish and the
+exit. Pass ``--tree DIR`` to time another checkout's code (its own modules first on the path), so
+that two commits can be compared side by side in one run.
+
+Usage: python benchmarks/bench_timeline.py [--tree DIR] -- INPUT --out OUT [run_batch.py flags]
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.abc
+import importlib.machinery
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+EVENTS: list[tuple[float, str, str]] = []
+_T0 = 0.0
+
+
+def _note(what: str) -> None:
+    EVENTS.append((time.time() - _T0, threading.current_thread().name, what))
+
+
+def _wrap(owner: Any, name: str, label: str, times: int = 1) -> None:
+    """Note the first ``times`` calls of ``owner.name``: when each began and ended."""
+    original = getattr(owner, name)
+    calls = [0]
+
+    @functools.wraps(original)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        calls[0] += 1
+        noted = calls[0] <= times
+        if noted:
+            _note(f"{label} begins")
+        try:
+            return original(*args, **kwargs)
+        finally:
+            if noted:
+                _note(f"{label} ends")
+
+    setattr(owner, name, wrapped)
+
+
+MILESTONES: dict[str, Callable[[Any], None]] = {
+    "job.networks_loading": lambda m: _wrap(m, "open_runner", "networks' compile"),
+    "inference.openvino_runtime": lambda m: (
+        _wrap(m.OpenVINONetwork, "_submit", "first batch submitted"),
+        _wrap(m._Requests, "result", "first batch's networks", 1),
+    ),
+    "job.drive_job": lambda m: (
+        _wrap(m.DriveJob, "warmed_up", "first frames written"),
+        _wrap(m.DriveJob, "land", "a unit's merge", 10**9),
+        _wrap(m.DriveJob, "finish", "finish"),
+    ),
+    "job.units": lambda m: _wrap(m.UnitProcessor, "run_unit", "a unit", 10**9),
+}
+
+
+class _Milestones(importlib.abc.MetaPathFinder):
+    """Wraps a module's milestones as soon as the module has run."""
+
+    def find_spec(self, name: str, path: Any, target: Any = None) -> Any:
+        if name not in MILESTONES:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None:
+            return None
+        run = spec.loader.exec_module
+
+        def exec_module(module: Any) -> None:
+            run(module)
+            MILESTONES[name](module)
+
+        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+def _report() -> None:
+    kept: dict[str, float] = {}
+    for at, thread, what in EVENTS:
+        if what.startswith(("a unit ", "a unit's merge ")):
+            kept[what] = at  # the last unit's and the last merge's
+            continue
+        print(f"{at:8.3f} s  {what} ({thread})", file=sys.stderr)
+    for what, at in kept.items():
+        print(f"{at:8.3f} s  the last of: {what}", file=sys.stderr)
+
+
+def main() -> None:
+    global _T0
+    argv = sys.argv[1:]
+    tree = Path(__file__).resolve().parents[1]
+    if argv[:1] == ["--tree"]:
+        tree, argv = Path(argv[1]).resolve(), argv[2:]
+    if argv[:1] == ["--"]:
+        argv = argv[1:]
+    sys.path.insert(0, str(tree))
+    from job.clock import process_start
+
+    _T0 = process_start()
+    sys.meta_path.insert(0, _Milestones())
+    import run_batch
+    from ingest.command import exit_now
+
+    code = run_batch.main(argv)
+    _note(f"exit {code}")
+    _report()
+    exit_now(code)
+
+
+if __name__ == "__main__":
+    main()
