@@ -39,6 +39,9 @@ from reports.mcap_messages import (
     track_annotations,
 )
 
+#: Rows whose maps are decoded and encoded ahead at once (what the pass holds, whatever the table's size).
+_ROWS_IN_FLIGHT = 32
+
 _READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status",
          "frame_id", "line_fit", "line_rows", "confidence_png", "algorithm_regions")  # fmt: skip
 
@@ -78,22 +81,25 @@ class TemporalPass:
         rows = [{name: values[k] for name, values in columns.items()} for k in range(table.num_rows)]
         ids: list[list[int] | None] = []
         held: list[int | None] = []
-        pngs: list[Future[bytes] | None] = []
         means: list[float | None] = []
+        encoded: list[bytes | None] = []
         with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
-            maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in rows]
-            for row, grey in zip(rows, maps, strict=True):
-                track_ids, temporal = self._row(row, grey.result() if grey is not None else None)
-                ids.append(track_ids)
-                held.append(self._held(row) if track_ids is not None else None)
-                if temporal is None:
-                    pngs.append(None)
-                    means.append(None)
-                    continue
-                u8 = confidence_to_u8(temporal)
-                pngs.append(pool.submit(encode_png, u8, self.reports.png_compression))
-                means.append(float(temporal.mean(dtype=np.float64)))
-            encoded = [png.result() if png is not None else None for png in pngs]
+            for start in range(0, len(rows), _ROWS_IN_FLIGHT):  # a bounded number of maps held at once
+                chunk = rows[start : start + _ROWS_IN_FLIGHT]
+                maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in chunk]
+                pngs: list[Future[bytes] | None] = []
+                for row, grey in zip(chunk, maps, strict=True):
+                    track_ids, temporal = self._row(row, grey.result() if grey is not None else None)
+                    ids.append(track_ids)
+                    held.append(self._held(row) if track_ids is not None else None)
+                    if temporal is None:
+                        pngs.append(None)
+                        means.append(None)
+                        continue
+                    u8 = confidence_to_u8(temporal)
+                    pngs.append(pool.submit(encode_png, u8, self.reports.png_compression))
+                    means.append(float(temporal.mean(dtype=np.float64)))
+                encoded += [png.result() if png is not None else None for png in pngs]
         written: list[list[Message]] = [[] for _ in rows]
         for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
             if messages and png is not None and track_ids is not None:
