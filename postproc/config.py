@@ -20,6 +20,7 @@ _FUSES = ("run", "fleet", "rerun")
 #: lanes at least this share road (``postproc.off_road_lanes``).
 SEES_THE_ROAD = 0.5
 
+
 @dataclass(frozen=True, slots=True)
 class PostprocConfig:
     """How the networks' raw masks are cleaned before they become road regions and lane lines.

@@ -44,9 +44,9 @@ def _warm_up_plots() -> None:
 def prepare_plotting() -> None:
     """Import and warm up what the finish uses (matplotlib, its fonts; ``pyarrow.compute``) on a
     background thread, once: a job that waits on its networks does it for free, and its merge and
-    report are then done sooner. Not a daemon:
-    a process that ends early (a job stopped, interrupted) waits for it rather than exiting while the
-    thread is inside matplotlib's C++ code, which aborts the process."""
+    report are then done sooner. Not a daemon: a process that ends early (a job stopped, interrupted)
+    waits for it rather than exiting while the thread is inside matplotlib's C++ code, which aborts
+    the process."""
     if not _warming:
         _warming.append(threading.Thread(target=_warm_up_plots, name="report-warm-up", daemon=False))
         _warming[0].start()
