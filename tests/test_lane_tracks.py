@@ -21,6 +21,7 @@ from postproc.errors import PostprocConfigError
 from postproc.lane_count import CountState, hold_count
 from postproc.lane_fit import LineFit
 from postproc.tracks import TrackState, track_lines
+from reports.config import ReportsConfig
 from reports.parquet_schema import RUN_COLUMNS, TEMPORAL_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -148,6 +149,17 @@ def test_the_temporal_columns_do_not_depend_on_the_units_of_work(demo_jobs) -> N
     assert max(lived.values()) >= 10  # a line kept its id over many frames
     assert any(r["confidence_temporal_mean"] != pytest.approx(r["confidence_mean"]) for r in ok[1:])
     assert ok[0]["confidence_temporal_mean"] == pytest.approx(ok[0]["confidence_mean"], abs=2e-3)
+
+
+def test_the_temporal_pass_gives_the_same_rows_whole_or_in_batches(demo_jobs) -> None:
+    """The pass works a bounded number of rows ahead on threads: a whole drive's table at once (more
+    rows than it holds ahead) gives what the merge's batches of 16 gave, in the Parquet."""
+    from job.temporal_pass import TemporalPass
+
+    stored = pq.read_table(demo_jobs[0] / "frames.parquet")
+    assert stored.num_rows > 32
+    whole = TemporalPass(CONFIG, FusionConfig(), ReportsConfig()).apply(stored)
+    assert whole.select(list(TEMPORAL_COLUMNS)).equals(stored.select(list(TEMPORAL_COLUMNS)))
 
 
 def test_the_mcap_holds_the_temporal_map_and_the_tracks_in_log_time_order(demo_jobs) -> None:
