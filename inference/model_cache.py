@@ -1,5 +1,5 @@
-"""Networks built for the OpenVINO runtime once per checkpoint and kept on disk, so that a job starts in
-a second and without torch.
+"""Networks built for the OpenVINO runtime once per checkpoint and kept on disk, so that a job has its
+networks within a second of its start, and without torch.
 
 A model is converted from the torch model (``openvino.convert_model``, which needs torch) with the
 frame's pre-processing built in: uint8 BGR pixels (N, H, W, 3) in, colour order and normalisation

@@ -17,6 +17,7 @@ its row in ``drives.parquet`` with the one sentence why; the others complete.
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import logging
 import queue
@@ -164,19 +165,35 @@ def _connect(scheduler: str, timeout_s: float) -> Any:
 
     address = _scheduler_address(scheduler)
     made: dict[str, Any] = {}
+    settled = threading.Lock()  # the client, or the caller's giving up on it: whichever comes first
 
     def connect() -> None:
         try:
-            made["client"] = Client(address, timeout=timeout_s, set_as_default=False)
+            client = Client(address, timeout=timeout_s, set_as_default=False)
         except BaseException as exc:
-            made["error"] = exc
+            made["error"] = type(exc).__name__
+            client = None
+        if client is None:
+            # The Client that failed is garbage held in a cycle by its traceback: finalized here, at
+            # once. Left to a later collection, its __del__ (Client.close) can run inside distributed's
+            # own LoopRunner lock as another Client starts, and that deadlocks (seen in the tests).
+            gc.collect()
+            return
+        with settled:
+            late = made.get("given_up", False)
+            if not late:
+                made["client"] = client
+        if late:  # the caller has said the scheduler does not answer: nobody else will close it
+            client.close()
 
     thread = threading.Thread(target=connect, name="roadconf-connect", daemon=True)
     thread.start()
     thread.join(timeout_s + 5.0)
+    with settled:
+        made["given_up"] = "client" not in made
     if "client" in made:
         return made["client"]
-    why = "no answer" if thread.is_alive() else type(made.get("error")).__name__
+    why = "no answer" if thread.is_alive() else made.get("error", "no answer")
     raise FleetError(
         f"the Dask scheduler {scheduler} does not answer as one ({why} within {timeout_s:g} s); start it "
         "(`dask scheduler`), or leave --scheduler out to run on a local cluster"

@@ -7,6 +7,7 @@ bookkeeping against a single job's.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shutil
@@ -376,11 +377,14 @@ def test_scheduler_values_that_are_not_a_scheduler_are_one_sentence(weights, tmp
     web = ThreadingHTTPServer(("127.0.0.1", 0), SimpleHTTPRequestHandler)
     threading.Thread(target=web.serve_forever, daemon=True).start()
     garbage = socket.create_server(("127.0.0.1", 0))
+    answered: list[socket.socket] = []
 
     def answer_garbage() -> None:
-        while True:
-            conn, _ = garbage.accept()
-            conn.sendall(b"\xff" * 64 + b"\x07" * 4096)
+        with contextlib.suppress(OSError):  # the server shut at the end
+            while True:
+                conn, _ = garbage.accept()
+                answered.append(conn)
+                conn.sendall(b"\xff" * 64 + b"\x07" * 4096)
 
     threading.Thread(target=answer_garbage, daemon=True).start()
     assert "does not answer as one" in fleet(f"tcp://127.0.0.1:{web.server_address[1]}")
@@ -392,7 +396,10 @@ def test_scheduler_values_that_are_not_a_scheduler_are_one_sentence(weights, tmp
     with FolderLock(tmp_path / "busy"):
         assert "is in use by process" in fleet("tcp://127.0.0.1:1", out="busy")
     web.shutdown()
+    garbage.shutdown(socket.SHUT_RDWR)  # wakes the accept; the clients left waiting on garbage see it end
     garbage.close()
+    for conn in answered:
+        conn.close()
 
 
 def test_a_scheduler_with_no_workers_is_said_every_wait(clip, weights, tmp_path, monkeypatch, capsys):
