@@ -154,7 +154,8 @@ def quality(shared: Path, model: LaneModel, runner: NetworkRunner) -> None:
     frames = _frames(shared)
     images = {name: [cv2.imread(str(p)) for p in paths] for name, paths in frames.items()}
     sizes = {name: [image.shape[1::-1] for image in group] for name, group in images.items()}
-    maps = {name: [out.instances for out in model.predict(group)] for name, group in images.items()}
+    scored = [name for name in images if name != "aveiro"]  # the Aveiro frames have no lane labels
+    maps = {name: [out.instances for out in model.predict(images[name])] for name in scored}
     job = {}  # what the job's lanes are made of: both networks' outputs
     for name, group in images.items():
         job[name] = [(out.lanenet_instances, out.enet_road) for out in runner.run(group)]

@@ -1,6 +1,6 @@
 """The coordinates of a mask's non-zero pixels, in row-major order, as ``np.nonzero`` gives them.
 
-OpenCV's scan is an order of magnitude quicker than NumPy's on a sparse 2-D map (30 µs against 570 µs
+OpenCV's scan is an order of magnitude quicker than NumPy's on a sparse 2-D map (42 µs against 560 µs
 for a 512x256 lane map on an AVX2 EPYC, benchmarks/RESULTS.md), and every frame asks several times.
 """
 

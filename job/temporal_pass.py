@@ -83,13 +83,16 @@ class TemporalPass:
         held: list[int | None] = []
         means: list[float | None] = []
         encoded: list[bytes | None] = []
+        fits = [_row_fits(row) for row in rows]  # for the tracks and for the messages
         with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
             for start in range(0, len(rows), _ROWS_IN_FLIGHT):  # a bounded number of maps held at once
                 chunk = rows[start : start + _ROWS_IN_FLIGHT]
                 maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in chunk]
                 pngs: list[Future[bytes] | None] = []
-                for row, grey in zip(chunk, maps, strict=True):
-                    track_ids, temporal = self._row(row, grey.result() if grey is not None else None)
+                chunk_fits = fits[start : start + _ROWS_IN_FLIGHT]
+                for row, row_fits, grey in zip(chunk, chunk_fits, maps, strict=True):
+                    decoded = grey.result() if grey is not None else None
+                    track_ids, temporal = self._row(row, row_fits, decoded)
                     ids.append(track_ids)
                     held.append(self._held(row) if track_ids is not None else None)
                     if temporal is None:
@@ -103,7 +106,7 @@ class TemporalPass:
         written: list[list[Message]] = [[] for _ in rows]
         for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
             if messages and png is not None and track_ids is not None:
-                written[k] = self._messages(row, png, track_ids)
+                written[k] = self._messages(row, png, fits[k], track_ids)
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),
@@ -126,14 +129,17 @@ class TemporalPass:
         )
         return value
 
-    def _row(self, row: dict, grey: np.ndarray | None) -> tuple[list[int] | None, np.ndarray | None]:
-        """An ok row's track ids and temporal map (from its decoded map ``grey``), the states moved on."""
+    def _row(
+        self, row: dict, fits: list[LineFit], grey: np.ndarray | None
+    ) -> tuple[list[int] | None, np.ndarray | None]:
+        """An ok row's track ids and temporal map (from its lines' ``fits`` and its decoded map ``grey``),
+        the states moved on."""
         if grey is None:
             return None, None
         key = (row["source"], row["topic"])
         size = (int(row["width"]), int(row["height"]))
         track_ids, self._tracks[key] = track_lines(
-            self._tracks.get(key, TrackState()), _row_fits(row), size, self.postproc
+            self._tracks.get(key, TrackState()), fits, size, self.postproc
         )
         temporal, self._maps[key] = blend(
             self._maps.get(key, TemporalState()),
@@ -144,8 +150,8 @@ class TemporalPass:
         )
         return track_ids, temporal
 
-    def _messages(self, row: dict, png: bytes, track_ids: list[int]) -> list[Message]:
-        ns, fits = message_time_ns(row["stamp_ns"], row["log_time_ns"]), _row_fits(row)
+    def _messages(self, row: dict, png: bytes, fits: list[LineFit], track_ids: list[int]) -> list[Message]:
+        ns = message_time_ns(row["stamp_ns"], row["log_time_ns"])
         topic, seq = row["topic"], message_sequence(row["frame_index"])
         frame_id = row["frame_id"] or frame_id_for(topic)
         colour = colormapped_png(png, self.reports.confidence_colormap)
