@@ -52,8 +52,8 @@ def keep_on_road(
     n_lines: int, polygons: Sequence[LanePolygon], road: np.ndarray, min_share: float
 ) -> tuple[list[int], list[LanePolygon]]:
     """Of ``n_lines`` lines and their lanes, the indices of the lines kept and the lanes kept (their
-    ``left`` renumbered among those lines): the outer lanes off the road dropped and, on a side where
-    one was, every line beyond the outermost lane kept."""
+    ``left`` renumbered among those lines). The outer lanes off the road are dropped and, on a side
+    where one was, so is every line beyond the outermost lane left."""
     first, stop = on_road_span(polygons, road, min_share)
     if (first, stop) == (0, len(polygons)):
         return list(range(n_lines)), list(polygons)
