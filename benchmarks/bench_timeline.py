@@ -51,7 +51,11 @@ def _wrap(owner: Any, name: str, label: str, times: int = 1) -> None:
 
 
 MILESTONES: dict[str, Callable[[Any], None]] = {
-    "job.networks_loading": lambda m: _wrap(m, "open_runner", "networks' compile"),
+    "job.networks_loading": lambda m: (
+        _wrap(m.NetworksLoading, "start_early", "command line parsed: the early load"),
+        _wrap(m, "open_runner", "networks' compile"),
+        _wrap(m.NetworksLoading, "runner", "the job waits for the networks"),
+    ),
     "inference.openvino_runtime": lambda m: (
         _wrap(m.OpenVINONetwork, "_submit", "first batch submitted"),
         _wrap(m._Requests, "result", "first batch's networks", 1),

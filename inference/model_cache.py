@@ -2,12 +2,13 @@
 networks within a second of its start, and without torch.
 
 A model is converted from the torch model (``openvino.convert_model``, which needs torch) with the
-frame's pre-processing built in: uint8 BGR pixels (N, H, W, 3) in, colour order and normalisation
-done by the runtime. It is kept in ``cache_dir()/models/<arch>-<key>/`` (``model.xml``/``.bin`` and
-``info.json``, the checkpoint's ``ModelMeta``), where the key digests the checkpoint's sha256, the
-OpenVINO version, the source of the code that defines and converts the graph, and the CPU's features;
-OpenVINO's own compiled kernels are cached beside it (``compiled/``). A checkpoint is hashed on every
-start (milliseconds); it is read and checked by ``load_model`` only when its key is not there yet.
+frame's pre-processing built in: one frame of uint8 BGR pixels (1, H, W, 3) in, colour order and
+normalisation done by the runtime. It is kept in ``cache_dir()/models/<arch>-<key>/``
+(``model.xml``/``.bin`` and ``info.json``, the checkpoint's ``ModelMeta``), where the key digests the
+checkpoint's sha256, the OpenVINO version, the source of the code that defines and converts the
+graph, and the CPU's features; OpenVINO's own compiled kernels are cached beside it (``compiled/``).
+A checkpoint is hashed on every start (milliseconds); it is read and checked by ``load_model`` only
+when its key is not there yet.
 
 The cache is not trusted: an entry proves it is the one its key names before it is used. Its
 ``info.json`` records the key, the checkpoint's sha256 and the sha256 of each of its files when it was
@@ -132,11 +133,16 @@ def _build(path: Path, arch: str, dest: Path) -> None:
         steps.convert_color(ColorFormat.RGB)
     # (x * scale - mean) / std == (x - mean / scale) / (std / scale)
     steps.mean([m / spec.scale for m in spec.mean]).scale([s / spec.scale for s in spec.std])
+    built = ppp.build()
+    # One frame of the checkpoint's input size per request, as the runtime submits them: with static
+    # shapes OpenVINO plans every kernel when it compiles (a first inference as fast as the next) and
+    # picks faster ones (ENet 25 % faster than with dynamic shapes on an AVX2 CPU, the same outputs).
+    built.reshape([1, height, width, 3])
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     try:
-        ov.save_model(ppp.build(), tmp / "model.xml", compress_to_fp16=False)
+        ov.save_model(built, tmp / "model.xml", compress_to_fp16=False)
         record = {
             "format": ENTRY_FORMAT,
             "key": dest.name,

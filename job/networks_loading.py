@@ -52,6 +52,9 @@ class NetworksLoading:
         OpenVINO cache); ``describe`` does the rest either way."""
         self._thread = threading.Thread(target=self._early, name="networks-loading", daemon=False)
         self._thread.start()
+        # Until the compile begins the loading thread needs the GIL (imports, the cache's check), and
+        # it is the start-up's longer path: this thread's own imports wait, then overlap the compile.
+        self._described.wait()
 
     def _early(self) -> None:
         try:
@@ -66,6 +69,8 @@ class NetworksLoading:
                 if cached is None:  # a cold cache is built once the job has checked its inputs
                     return
                 models[arch] = cached.info
+            import inference.openvino_runtime  # noqa: F401  (what the compile imports: before the job's own)
+
             self._description = models, placement
         except BaseException as exc:  # said by ``describe()``, after the inputs' own errors
             self._error = exc

@@ -111,6 +111,18 @@ def test_the_model_cache_builds_once_and_rebuilds_a_damaged_entry(shared, tmp_pa
     assert cache.model_key(first.info.sha256, "enet") != key  # a runtime update rebuilds
 
 
+def test_a_cached_model_takes_one_frame_of_the_checkpoint_s_input_size(shared):
+    """Static shapes: OpenVINO plans every kernel when it compiles, not at the first inference."""
+    import inference.model_cache as cache
+
+    for arch, name in (("enet", "enet_cityscapes.pth"), ("lanenet", "lanenet_tusimple.pth")):
+        cached = cache.openvino_model(shared / "models" / name, arch)
+        width, height = cached.info.meta.preprocessing.input_size
+        model = cache.ov.Core().read_model(cached.xml)
+        assert [tuple(i.get_shape()) for i in model.inputs] == [(1, height, width, 3)]
+        assert all(o.get_partial_shape().is_static for o in model.outputs)
+
+
 CHECK_NO_TORCH = """
 import json, sys
 sys.path.insert(0, {root!r})
