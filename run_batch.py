@@ -32,6 +32,6 @@ def main(argv: list[str] | None = None, style: Any = None) -> int:
 
 
 if __name__ == "__main__":
-    from ingest.command import exit_now
+    from ingest.command import run_then_exit
 
-    exit_now(main())
+    run_then_exit(main)

@@ -113,12 +113,17 @@ def main() -> None:
     _T0 = process_start()
     sys.meta_path.insert(0, _Milestones())
     import run_batch
-    from ingest.command import exit_now
+    from ingest import command
 
-    code = run_batch.main(argv)
-    _note(f"exit {code}")
-    _report()
-    exit_now(code)
+    def job() -> int:
+        code = run_batch.main(argv)
+        _note(f"exit {code}")
+        _report()
+        return code
+
+    if hasattr(command, "run_then_exit"):  # as run_batch.py runs it
+        command.run_then_exit(job)
+    command.exit_now(job())  # a checkout from before it
 
 
 if __name__ == "__main__":

@@ -21,12 +21,14 @@ import functools
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from importlib import metadata
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fusion.algorithms import Detection, EnetRoad, LanenetLanes, RoadAlgorithm
 from fusion.errors import FusionConfigError
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
+
+if TYPE_CHECKING:
+    from importlib import metadata
 
 ALGORITHMS_GROUP = "roadconf.algorithms"
 #: The paper's two, the default list.
@@ -124,6 +126,8 @@ def lane_source(names: Sequence[str]) -> str | None:
 
 
 def _plug_ins() -> dict[str, metadata.EntryPoint]:
+    from importlib import metadata  # only for a name that is not built in: 25 ms of a job's start
+
     found = {}
     for ep in metadata.entry_points(group=ALGORITHMS_GROUP):
         if ep.name not in BUILT_IN:
@@ -202,6 +206,8 @@ def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, 
     """What an algorithm's results were computed by, for run.json: its network's checkpoint (sha256)
     for a network's algorithm, its version otherwise (the project's for a built-in one, its
     distribution's for a plug-in)."""
+    from importlib import metadata
+
     name = algorithm.name
     out: dict[str, Any] = {"name": name, "label": describe(algorithm).label, "needs": list(algorithm.needs)}
     network = getattr(algorithm, "network", None)

@@ -13,7 +13,6 @@ Third-party rules register through the entry-point group ``roadconf.fusion_rules
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -58,6 +57,8 @@ _plugged: dict[str, FusionRule] = {}
 
 
 def _plug_ins() -> dict[str, object]:
+    from importlib.metadata import entry_points  # only for a rule that is not built in
+
     return {ep.name: ep for ep in entry_points(group=RULES_GROUP) if ep.name not in BUILT_IN_RULES}
 
 

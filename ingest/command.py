@@ -15,7 +15,7 @@ import difflib
 import logging
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
@@ -46,7 +46,28 @@ EXIT_STATUSES = (
 )
 
 
-def exit_now(status: int) -> None:
+#: What ``leave_to_exit`` keeps alive until ``exit_now``; whether an entry point said it ends so.
+_left_to_exit: list[object] = []
+_ends_with_exit_now = [False]
+
+
+def run_then_exit(main: Callable[[], int]) -> NoReturn:
+    """An entry point: ``main()``, then ``exit_now`` with its status; meanwhile ``leave_to_exit`` keeps
+    what the process holds to the end instead of tearing it down."""
+    _ends_with_exit_now[0] = True
+    exit_now(main())
+
+
+def leave_to_exit(resource: object) -> bool:
+    """Keep ``resource`` (a job's networks) untouched until ``exit_now`` ends the process, when an entry
+    point runs so (``run_then_exit``): releasing it would be time nobody waits for (OpenVINO's compiled
+    models take 70-80 ms to tear down, holding the GIL). ``False``: the caller releases it now."""
+    if _ends_with_exit_now[0]:
+        _left_to_exit.append(resource)
+    return _ends_with_exit_now[0]
+
+
+def exit_now(status: int) -> NoReturn:
     """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
     teardown: every output is closed and on the disk by then, and tearing down the runtimes' objects
     (OpenVINO, torch, their thread pools) took 0.3-0.4 s after the job had finished

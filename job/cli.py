@@ -114,10 +114,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def console() -> None:
-    """The ``roadconf`` console script: ``main``, then a quick exit (``ingest.command.exit_now``)."""
-    from ingest.command import exit_now
+    """The ``roadconf`` console script: ``main``, then a quick exit (``ingest.command.run_then_exit``)."""
+    from ingest.command import run_then_exit
 
-    exit_now(main())
+    run_then_exit(main)
 
 
 if __name__ == "__main__":

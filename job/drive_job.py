@@ -141,7 +141,10 @@ class DriveJob:
             for number in self.todo():
                 stop.check()
                 self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
-            self.processor.close()  # the networks' memory freed: the finish's peak stays under theirs
+            # The networks are released once the outputs are in place, not before (their teardown
+            # holds the GIL for 70-80 ms), or left to a command's exit: the finish's peak memory is
+            # theirs and the merge's, flat over the drive (tests/test_job_memory.py).
+            self.processor.close(networks=False)
             files = self.finish(open_warnings)
         except KeyboardInterrupt:
             self._save_quietly("interrupted")

@@ -20,6 +20,7 @@ from fusion.registry import build_algorithms
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
+from ingest.command import leave_to_exit
 from job import stop
 from job.config import JobConfig
 from job.cpu_stages import CpuStages
@@ -74,6 +75,7 @@ class UnitProcessor:
         self.cpu_stages = CpuStages(self.algorithms, config.fusion, config.reports, workers)
         self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
         self._warmed_up = False
+        self._networks_left = False
 
     def run_unit(self, number: int, unit: WorkUnit, out_dir: Path) -> UnitDone:
         """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``."""
@@ -129,7 +131,11 @@ class UnitProcessor:
         if self._on_frames is not None:
             self._on_frames(written)
 
-    def close(self) -> None:
-        """Stop the CPU stages' workers and wait for any batch a failure left in flight."""
+    def close(self, networks: bool = True) -> None:
+        """Stop the CPU stages' workers and, with ``networks``, release the networks (waiting for any
+        batch a failure left in flight), unless the process is about to end (``leave_to_exit``)."""
         self.cpu_stages.close()
-        self.runner.close()
+        if networks and not self._networks_left:
+            self._networks_left = leave_to_exit(self.runner)
+            if not self._networks_left:
+                self.runner.close()
