@@ -39,3 +39,39 @@ def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
     done = _python(code)
     assert done.returncode == 4
     assert done.stdout == "x" * 1_000_000 + "\n" and done.stderr == "said\n"
+
+
+LEFT_TO_EXIT = """
+import sys
+sys.path.insert(0, {root!r})
+import run_batch
+from inference import openvino_runtime
+from ingest import command
+
+def main():
+    status = run_batch.main([{folder!r}, "--out", {out!r}, "--quiet"])
+    print("networks still open:", len(openvino_runtime._open_networks), flush=True)
+    return status
+
+{call}
+"""
+
+
+def test_a_command_leaves_its_networks_to_the_exit_and_a_library_call_releases_them(shared, tmp_path):
+    import shutil
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for n in (1, 2, 3):
+        shutil.copy(shared / "frames" / "tusimple" / "clip_0601_1494452927854312215" / f"{n}.jpg", folder)
+    said = {}
+    for call in ("command.run_then_exit(main)", "sys.exit(main())"):
+        out = tmp_path / call[:7]
+        code = LEFT_TO_EXIT.format(root=str(ROOT), folder=str(folder), out=str(out), call=call)
+        done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                              timeout=300)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        said[call] = done.stdout.strip().splitlines()[-1]
+    # run_batch.py's own way: the outputs are in place, the process ends without tearing them down
+    assert said["command.run_then_exit(main)"] == "networks still open: 2"
+    assert said["sys.exit(main())"] == "networks still open: 0"  # a caller that goes on gets them back
