@@ -8,7 +8,6 @@ from pathlib import Path
 from types import TracebackType
 
 from ingest.accounting import account_frames
-from ingest.bag_source import open_ros1, open_ros2
 from ingest.config import IngestConfig
 from ingest.detect import detect_kind
 from ingest.errors import IngestError
@@ -25,10 +24,10 @@ def open_source(path: Path, config: IngestConfig) -> Source:
     """The source for one input path, of the kind its content shows; raises ``IngestError``."""
     kind = detect_kind(path)
     name = str(path)
-    if kind == "ros1":
-        return open_ros1(name)
-    if kind in ("ros2", "mcap"):
-        return open_ros2(name, kind)
+    if kind in ("ros1", "ros2", "mcap"):
+        from ingest.bag_source import open_ros1, open_ros2  # the bag readers: for bags only (0.1 s)
+
+        return open_ros1(name) if kind == "ros1" else open_ros2(name, kind)
     if kind == "folder":
         files = image_files(path)
         return ImageFilesSource(name, files, config.folder_fps, "folder", start_time_ns(files[:1], config))

@@ -11,10 +11,9 @@ everything else. Frames come out in the order they went in.
 
 from __future__ import annotations
 
-import multiprocessing
 from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future
 from dataclasses import replace
 
 from fusion import RoadAlgorithm
@@ -35,6 +34,13 @@ def _one_thread_each() -> None:
     threadpool_limits(1)
 
 
+def _worker_pool(workers: int) -> Executor:
+    import multiprocessing  # only for workers: none on the CPU by default
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), initializer=_one_thread_each)
+
+
 class CpuStages:
     """``submit(record)``, then ``ready()``: the finished frames, in order, as they are done."""
 
@@ -50,11 +56,7 @@ class CpuStages:
         self._need_pixels = any("image" in a.needs for a in self.algorithms)
         self._done: deque[Finished] = deque()
         self._futures: deque[Future[EncodedFrame]] = deque()
-        self._pool = (
-            ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), initializer=_one_thread_each)
-            if workers
-            else None
-        )
+        self._pool = _worker_pool(workers) if workers else None
 
     def submit(self, record: FrameRecord) -> None:
         if self._pool is None:

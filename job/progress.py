@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
-from tqdm import tqdm
+
+def _bar(total: int, stream: TextIO) -> Any:
+    from tqdm import tqdm  # a terminal's bar only
+
+    return tqdm(total=total, unit="frame", file=stream, dynamic_ncols=True, smoothing=0.1)
 
 
 class Progress:
@@ -21,11 +25,7 @@ class Progress:
         #: What else to say with the count (a fleet's drives done), kept on the bar and in log lines.
         self.note = ""
         self._start = self._last = time.monotonic()
-        self._bar = (
-            tqdm(total=total, unit="frame", file=self.stream, dynamic_ncols=True, smoothing=0.1)
-            if mode == "bar"
-            else None
-        )
+        self._bar = _bar(total, self.stream) if mode == "bar" else None
 
     def update(self, n: int = 1) -> None:
         self.done += n

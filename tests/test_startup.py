@@ -4,6 +4,7 @@ not need is not imported (OpenVINO's model converter, scipy)."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -103,3 +104,23 @@ def test_a_job_imports_no_scipy():
     temporal pass's included, do not import scipy."""
     code = "import sys, job.drive_job, job.finish, job.temporal_pass; print('scipy' in sys.modules)"
     assert _imports(code) == "False"
+
+
+WHAT_A_FOLDER_JOB_IMPORTS = """
+import sys
+sys.path.insert(0, {root!r})
+import run_batch
+status = run_batch.main([{folder!r}, "--out", {out!r}, "--quiet"])
+print(status, *(name in sys.modules for name in ("rosbags", "multiprocessing", "tqdm")))
+"""
+
+
+def test_a_job_on_an_image_folder_imports_no_bag_reader_no_worker_pool_and_no_bar(shared, tmp_path):
+    """What a run does not need it does not import: the bag readers for an image folder, the worker
+    processes' pool where there are none (the CPU's default), the terminal's bar when quiet."""
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for n in (1, 2):
+        shutil.copy(shared / "frames" / "tusimple" / "clip_0601_1494452927854312215" / f"{n}.jpg", folder)
+    code = WHAT_A_FOLDER_JOB_IMPORTS.format(root=str(ROOT), folder=str(folder), out=str(tmp_path / "out"))
+    assert _imports(code).splitlines()[-1] == "0 False False False"
