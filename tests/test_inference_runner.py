@@ -166,3 +166,21 @@ def test_class_map_is_the_argmax_with_first_maximum_on_ties() -> None:
     logits = torch.randint(0, 3, (2, 19, 16, 32)).float()  # many ties
     np.testing.assert_array_equal(class_map(logits).numpy(), logits.argmax(dim=1).numpy())
     assert class_map(logits).dtype == torch.uint8
+
+
+def test_the_kept_float16_embedding_is_numpys_rounding_to_the_bit(shared):
+    """``as_float16`` (OpenCV's conversion) gives ``astype(np.float16)``'s bits: on a real embedding, on
+    float32 values of every exponent and sign, infinities and zeros, and on tiny arrays."""
+    from inference.runner import as_float16
+
+    expected = shared / "models" / "expected" / "aveiro_street.lanenet_512x256_embedding_f16.npy"
+    real = np.load(expected).astype(np.float32) * np.float32(1.0001)  # off the float16 grid
+    rng = np.random.default_rng(7)
+    spread = (rng.standard_normal((64, 4096)) * np.exp(rng.uniform(-25, 13, (64, 4096)))).astype(np.float32)
+    spread[0, :6] = [np.inf, -np.inf, 0.0, -0.0, 65520.0, 6e-8]
+    for values in (real, spread, spread[:3, :5], spread[0, :3], spread[:4, :1]):
+        halved = as_float16(values)
+        assert halved.dtype == np.float16 and halved.shape == values.shape
+        with np.errstate(over="ignore"):  # 65520 rounds to infinity, as it should
+            numpys = values.astype(np.float16)
+        assert np.array_equal(halved.view(np.uint16), numpys.view(np.uint16))
