@@ -69,18 +69,20 @@ class OpenVINONetwork(Network):
         while len(self._free) < n:  # more in flight than two batches: one more request
             self._free.append(self.compiled.create_infer_request())
         requests = [self._free.pop() for _ in range(n)]
-        self._in_flight.extend(requests)
+        self._in_flight.extend((request, pixels) for request in requests)
         for request, frame in zip(requests, pixels, strict=True):
-            request.start_async({0: frame[None]})
+            # OpenVINO reads the frame where it is (no copy): ``_in_flight`` holds the pixels until
+            # the request is collected or the network closed, whatever becomes of the batch
+            request.start_async({0: frame[None]}, share_inputs=True)
         return _Requests(self, requests, pixels, preprocess_ms)
 
     def _release(self, requests: list) -> None:
-        self._in_flight = [r for r in self._in_flight if all(r is not q for q in requests)]
+        self._in_flight = [(r, p) for r, p in self._in_flight if all(r is not q for q in requests)]
         self._free.extend(requests)
 
     def close(self) -> None:
         """Wait for the requests in flight, then release the requests and the compiled model."""
-        for request in self._in_flight:
+        for request, _pixels in self._in_flight:
             with contextlib.suppress(RuntimeError):  # a failed request is not running: all we need
                 request.wait()
         self._in_flight, self._free = [], []

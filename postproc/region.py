@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from postproc.masks import check_bool_mask
+from postproc.masks import check_bool_mask, labelled_components
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -54,7 +54,7 @@ def road_regions(
     ``road_regions(remove_small_blobs(m, t))`` and ``road_regions(m, min_pixels=t)`` are the same.
     """
     mask = check_bool_mask(mask, "road mask")
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=connectivity)
+    labels, stats = labelled_components(mask.view(np.uint8), connectivity)
     areas = stats[1:, cv2.CC_STAT_AREA]
     regions = []
     for label in np.argsort(-areas, kind="stable") + 1:

@@ -161,3 +161,26 @@ def test_the_nonzero_pixels_are_numpys_in_its_order():
         for want, got in zip(np.nonzero(mask), nonzero_pixels(mask), strict=True):
             assert got.dtype == np.int64 and np.array_equal(got, want)
         assert np.array_equal(flat_nonzero(mask), np.flatnonzero(mask))
+
+
+def test_the_labelling_numbers_regions_as_opencvs_default_does(shared):
+    """``labelled_components`` (BBDT for 8-connectivity, the faster scan) gives the labels and stats of
+    ``cv2.connectedComponentsWithStats``: on every class of the two expected ENet maps and on noise."""
+    import cv2
+
+    from postproc.masks import labelled_components
+
+    masks = []
+    for png in sorted((shared / "models" / "expected").glob("*.enet_1024x512_trainids.png")):
+        trainids = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+        masks += [(trainids == k).astype(np.uint8) for k in np.unique(trainids)]
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        height, width = rng.integers(1, 60, 2)
+        masks.append((rng.random((height, width)) < rng.uniform(0.05, 0.95)).astype(np.uint8))
+    assert len(masks) > 420
+    for mask in masks:
+        for connectivity in (4, 8):
+            _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=connectivity)
+            ours = labelled_components(mask, connectivity)
+            assert np.array_equal(ours[0], labels) and np.array_equal(ours[1], stats)
