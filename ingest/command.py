@@ -1,6 +1,7 @@
-"""What every command of the project shares: its exit statuses (the one table), its error prefix, and an
-argument parser that names a mistyped flag with the closest real one. (Messages name the flags typed
-through the settings' declarations, ``ingest.settings``.)
+"""What every command of the project shares: its exit statuses (the one table), its error prefix, an
+argument parser that names a mistyped flag with the closest real one (messages name the flags typed
+through the settings' declarations, ``ingest.settings``), and how its process ends: at once, once its
+outputs are on the disk (``run_then_exit``, ``exit_now``).
 
 The ``roadconf`` tool's subcommands all follow these statuses; the older module entry points
 (``python -m ingest``, ``python -m inference.evaluation`` …) keep the bad-input status they always had
