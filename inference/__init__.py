@@ -9,7 +9,7 @@
 - ``inference.lanes`` / ``inference.meanshift``: lane clustering; ``evaluation/``, ``train/``.
 
 Only the light names are imported here: a CPU job on the OpenVINO runtime never imports torch once
-its networks are built, which keeps its networks ready within a second of its start (0.65-0.8 s on
+its networks are built, which keeps its networks ready within a second of its start (0.77-0.88 s on
 2 AVX2 cores, benchmarks/RESULTS.md).
 """
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from inference.errors import ConfigError, InferenceError
 from inference.hardware import Placement, openvino_streams
-from inference.model_cache import check_kernels, openvino_model, record_kernels
+from inference.model_cache import CachedModel, check_kernels, openvino_model, record_kernels
 from inference.network import BatchOutputs, Network, Pending
 from inference.openvino_import import ov
 
@@ -32,10 +32,14 @@ PRECISION_HINTS = {"fp32": "f32", "bf16": "bf16"}
 class OpenVINONetwork(Network):
     """A checkpoint's cached OpenVINO model compiled for the CPU (see the module docstring)."""
 
-    def __init__(self, path: Path, arch: str, placement: Placement) -> None:
+    def __init__(
+        self, path: Path, arch: str, placement: Placement, cached: CachedModel | None = None
+    ) -> None:
+        """``cached``: the checkpoint's entry, where the caller has just found it sound (not checked
+        twice); otherwise it is looked up (and built) here."""
         if placement.precision not in PRECISION_HINTS:
             raise ConfigError(f"the openvino runtime runs fp32 or bf16, not {placement.precision}.")
-        cached = openvino_model(path, arch)
+        cached = cached or openvino_model(path, arch)
         self.info = cached.info
         self.placement = placement
         self.warnings = cached.warnings

@@ -10,8 +10,9 @@ previous batch's clustering, post-processing and fusion. ``run``/``run_frames`` 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -26,6 +27,9 @@ from inference.preprocess import check_image
 from inference.runtimes import open_network
 from ingest import status
 from ingest.frame import Frame
+
+if TYPE_CHECKING:
+    from inference.model_cache import CachedModel
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,18 +129,27 @@ class NetworkRunner:
 
     ``horizon_fraction``: the share of LaneNet's rows, from the top, whose lane pixels are not clustered
     (the batch job passes ``PostprocConfig.horizon_fraction``, which clears the same rows afterwards).
+    ``cached``: the networks' OpenVINO model-cache entries by name, where the caller has just checked
+    them (``job.networks_loading``), so that they are not read and hashed again.
     """
 
     def __init__(
-        self, config: InferenceConfig | None = None, *, horizon_fraction: float = DEFAULT_HORIZON_FRACTION
+        self,
+        config: InferenceConfig | None = None,
+        *,
+        horizon_fraction: float = DEFAULT_HORIZON_FRACTION,
+        cached: Mapping[str, CachedModel] | None = None,
     ) -> None:
         self.config = config = config or InferenceConfig()
         if not 0.0 <= horizon_fraction < 1.0:
             raise ConfigError(f"horizon_fraction must be in [0, 1), got {horizon_fraction}.")
         self.placement = Placement.resolve(config)
-        self.segmenter: Network = open_network(config.enet_weights, "enet", self.placement, config.compile)
+        cached = cached or {}
+        self.segmenter: Network = open_network(
+            config.enet_weights, "enet", self.placement, config.compile, cached.get("enet")
+        )
         self.lane_detector: Network = open_network(
-            config.lanenet_weights, "lanenet", self.placement, config.compile
+            config.lanenet_weights, "lanenet", self.placement, config.compile, cached.get("lanenet")
         )
         self.road_class = self.enet.meta.class_index("road")
         self.horizon_rows = round(horizon_fraction * self.lanenet.meta.preprocessing.input_size[1])

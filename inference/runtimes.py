@@ -10,10 +10,14 @@ what ``open_network`` would open, without opening it (a fleet's client).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from inference.network import Network
+
+if TYPE_CHECKING:
+    from inference.model_cache import CachedModel
 
 
 def describe_network(path: Path | str, arch: str, placement: Placement) -> ModelInfo:
@@ -28,13 +32,20 @@ def describe_network(path: Path | str, arch: str, placement: Placement) -> Model
     return load_model(path, arch=arch).info
 
 
-def open_network(path: Path | str, arch: str, placement: Placement, compile: bool = False) -> Network:
+def open_network(
+    path: Path | str,
+    arch: str,
+    placement: Placement,
+    compile: bool = False,
+    cached: CachedModel | None = None,
+) -> Network:
     """The checkpoint at ``path`` (of architecture ``arch``) on ``placement``'s runtime; a compiled torch
-    network is compiled now (warmed up), so that a failing compiler is one sentence up front."""
+    network is compiled now (warmed up), so that a failing compiler is one sentence up front.
+    ``cached``: its OpenVINO model-cache entry, where the caller has it already (checked once)."""
     if placement.runtime == "openvino":
         from inference.openvino_runtime import OpenVINONetwork
 
-        network: Network = OpenVINONetwork(Path(path), arch, placement)
+        network: Network = OpenVINONetwork(Path(path), arch, placement, cached)
     else:
         from inference.torch_runtime import TorchNetwork
 

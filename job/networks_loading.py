@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from inference.errors import InferenceError
 from inference.hardware import Placement
@@ -24,13 +25,17 @@ from inference.runner import NetworkRunner
 from job.config import JobConfig
 from job.result import JobError
 
+if TYPE_CHECKING:
+    from inference.model_cache import CachedModel
+
 #: The checkpoints of a job's networks, by name, as its ``InferenceConfig`` names their fields.
 _WEIGHTS = {"enet": "enet_weights", "lanenet": "lanenet_weights"}
 
 
-def open_runner(config: JobConfig) -> NetworkRunner:
-    """The networks of a job (raises ``InferenceError`` with one sentence)."""
-    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction)
+def open_runner(config: JobConfig, cached: Mapping[str, CachedModel] | None = None) -> NetworkRunner:
+    """The networks of a job (raises ``InferenceError`` with one sentence); ``cached``: their OpenVINO
+    model-cache entries, where they were just checked."""
+    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction, cached=cached)
 
 
 class NetworksLoading:
@@ -43,6 +48,8 @@ class NetworksLoading:
         self._thread: threading.Thread | None = None
         self._described = threading.Event()
         self._description: tuple[Mapping[str, ModelInfo], Placement] | None = None
+        #: The model-cache entries checked for the description: the compile uses them as they are.
+        self._cached: dict[str, CachedModel] = {}
         self._runner: NetworkRunner | None = None
         self._error: BaseException | None = None
         self._taken = False
@@ -63,15 +70,15 @@ class NetworksLoading:
             placement = Placement.resolve(self.config.inference)
             if placement.runtime != "openvino":
                 return
-            models = {}
             for arch, field in _WEIGHTS.items():
                 cached = openvino_model_if_cached(getattr(self.config.inference, field), arch)
                 if cached is None:  # a cold cache is built once the job has checked its inputs
+                    self._cached = {}
                     return
-                models[arch] = cached.info
+                self._cached[arch] = cached
             import inference.openvino_runtime  # noqa: F401  (what the compile imports: before the job's own)
 
-            self._description = models, placement
+            self._description = {arch: c.info for arch, c in self._cached.items()}, placement
         except BaseException as exc:  # said by ``describe()``, after the inputs' own errors
             self._error = exc
             return
@@ -90,16 +97,14 @@ class NetworksLoading:
             self._thread.join()  # early, it found a model to build: that is done as before
         inference = self.config.inference
         try:
-            from inference.runtimes import describe_network
-
             placement = Placement.resolve(inference)
             if placement.runtime != "openvino":  # torch reads each checkpoint once: described when loaded
                 runner = self._load_now()
                 return runner.models, runner.placement
-            models = {
-                arch: describe_network(getattr(inference, field), arch, placement)
-                for arch, field in _WEIGHTS.items()
-            }
+            from inference.model_cache import openvino_model  # builds a cold cache's entry
+
+            self._cached = {arch: openvino_model(getattr(inference, f), arch) for arch, f in _WEIGHTS.items()}
+            models = {arch: cached.info for arch, cached in self._cached.items()}
         except InferenceError as exc:  # a bad checkpoint, a missing device
             raise JobError(str(exc)) from exc
         self._thread = threading.Thread(target=self._load, name="networks-loading", daemon=False)
@@ -107,7 +112,7 @@ class NetworksLoading:
         return models, placement
 
     def _load_now(self) -> NetworkRunner:
-        self._runner = open_runner(self.config)
+        self._runner = open_runner(self.config, self._cached)
         return self._runner
 
     def _load(self) -> None:

@@ -124,3 +124,29 @@ def test_a_job_on_an_image_folder_imports_no_bag_reader_no_worker_pool_and_no_ba
         shutil.copy(shared / "frames" / "tusimple" / "clip_0601_1494452927854312215" / f"{n}.jpg", folder)
     code = WHAT_A_FOLDER_JOB_IMPORTS.format(root=str(ROOT), folder=str(folder), out=str(tmp_path / "out"))
     assert _imports(code).splitlines()[-1] == "0 False False False"
+
+
+def test_each_model_cache_entry_is_checked_once_per_load_warm_or_cold(tmp_path, weights, monkeypatch):
+    """The entries the description checked (their files hashed) are the ones compiled: not read again."""
+    import inference.model_cache as cache
+
+    monkeypatch.setenv("ROADCONF_CACHE", str(tmp_path / "cache"))
+    checked: list[str] = []
+    real = cache._cached_model
+
+    def counted(path: Path, arch: str, build: bool) -> object:
+        checked.append(arch)
+        return real(path, arch, build)
+
+    monkeypatch.setattr(cache, "_cached_model", counted)
+    config = _config(tmp_path, weights)
+    for early in (False, True):  # a cold cache, built through describe(); then the warm one, early
+        checked.clear()
+        loading = NetworksLoading(config)
+        if early:
+            loading.start_early()
+        loading.describe()
+        loading.runner().close()
+        loading.close()
+        assert sorted(checked) == ["enet", "lanenet"]
+    assert len(_entries(tmp_path / "cache")) == 2
