@@ -1,7 +1,8 @@
 """What every command of the project shares: its exit statuses (the one table), its error prefix, an
 argument parser that names a mistyped flag with the closest real one (messages name the flags typed
-through the settings' declarations, ``ingest.settings``), and how its process ends: at once, once its
-outputs are on the disk (``run_then_exit``, ``exit_now``).
+through the settings' declarations, ``ingest.settings``), and how its process starts and ends: with one
+BLAS thread (``ONE_BLAS_THREAD``), and at once, once its outputs are on the disk (``run_then_exit``,
+``exit_now``).
 
 The ``roadconf`` tool's subcommands all follow these statuses; the older module entry points
 (``python -m ingest``, ``python -m inference.evaluation`` …) keep the bad-input status they always had
@@ -52,9 +53,19 @@ _left_to_exit: list[object] = []
 _ends_with_exit_now = [False]
 
 
+#: What a command's process sets before numpy or OpenCV is imported (a user's own value is kept): their
+#: OpenBLAS thread pools to one thread. Each pool's threads spin for ~0.1 s of a core when the library is
+#: loaded and after each call (0.3 CPU-s of a job's start-up on a 2-core CPU, benchmarks/RESULTS.md),
+#: while the networks need both cores; the job's matrices are small, and its mean shift keeps BLAS to
+#: one thread anyway.
+ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def run_then_exit(main: Callable[[], int]) -> NoReturn:
-    """An entry point: ``main()``, then ``exit_now`` with its status; meanwhile ``leave_to_exit`` keeps
-    what the process holds to the end instead of tearing it down."""
+    """An entry point: ``main()`` with ``ONE_BLAS_THREAD``, then ``exit_now`` with its status; meanwhile
+    ``leave_to_exit`` keeps what the process holds to the end instead of tearing it down."""
+    for name, value in ONE_BLAS_THREAD.items():
+        os.environ.setdefault(name, value)
     _ends_with_exit_now[0] = True
     exit_now(main())
 

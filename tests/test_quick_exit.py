@@ -41,6 +41,32 @@ def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
     assert done.stdout == "x" * 1_000_000 + "\n" and done.stderr == "said\n"
 
 
+BLAS_THREADS = """
+import os
+from ingest.command import run_then_exit
+
+def main():
+    import cv2, numpy  # each loads an OpenBLAS, whose pool starts its threads there
+    numpy.ones((64, 64)) @ numpy.ones((64, 64))
+    print(len(os.listdir("/proc/self/task")), os.environ.get("OPENBLAS_NUM_THREADS", "unset"))
+    return 0
+
+run_then_exit(main)
+"""
+
+
+def test_a_command_runs_with_one_blas_thread_unless_the_user_says_otherwise():
+    environ = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    done = subprocess.run([sys.executable, "-c", BLAS_THREADS], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120, env=environ)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["1", "1"]  # the main thread alone: no BLAS pool spinning beside it
+    kept = subprocess.run([sys.executable, "-c", BLAS_THREADS], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120, env={**environ, "OPENBLAS_NUM_THREADS": "2"})  # fmt: skip
+    threads, setting = kept.stdout.split()
+    assert setting == "2" and int(threads) > 1  # the user's own setting is kept: pools of two
+
+
 LEFT_TO_EXIT = """
 import sys
 sys.path.insert(0, {root!r})
