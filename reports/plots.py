@@ -1,5 +1,8 @@
 """The report's plots as PNG bytes, drawn with matplotlib's Agg backend (no display needed).
 
+Figures are made as ``Figure`` objects, never through ``pyplot``: no figure manager and no global state
+shared by the threads that draw (the job warms the plots up on a thread of its own), and less to import.
+
 Topic names come from the input and are drawn with ``parse_math=False`` so a ``$`` in one is just text.
 """
 
@@ -8,11 +11,6 @@ from __future__ import annotations
 import io
 import itertools
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
@@ -36,7 +34,8 @@ def _figure(nrows: int, figsize: tuple[float, float], left: float = 0.85, right:
             top: float = 0.4, bottom: float = 0.55, gap: float = 0.55) -> tuple[Figure, np.ndarray]:
     """A figure of ``nrows`` axes with fixed margins, in inches: drawn in half the time of matplotlib's
     constrained layout, which measures every label first (the report is drawn after the last unit)."""
-    fig, axes = plt.subplots(nrows, 1, figsize=figsize, squeeze=False)
+    fig = Figure(figsize=figsize)
+    axes = fig.subplots(nrows, 1, squeeze=False)
     w, h = figsize
     fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
                         hspace=gap / max((h - top - bottom) / nrows - gap, 0.1))  # fmt: skip
@@ -46,13 +45,13 @@ def _figure(nrows: int, figsize: tuple[float, float], left: float = 0.85, right:
 def _png(fig: Figure, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})  # fast: drawn at the end
-    plt.close(fig)
     return buf.getvalue()
 
 
 def warm_up() -> None:
     """Draw and encode a tiny figure: loads the fonts and the renderer, once per process."""
-    fig, ax = plt.subplots(figsize=(1, 1))
+    fig = Figure(figsize=(1, 1))
+    ax = fig.subplots()
     ax.set_title("0", fontsize=10)
     ax.text(0.5, 0.5, "0", fontsize=8)
     _png(fig, 20)
@@ -164,7 +163,8 @@ def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
 
 def route(route: Route, dpi: int = 100) -> bytes:
     """The route, each frame a dot where it was, coloured by its mean road confidence."""
-    fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
+    fig = Figure(figsize=(6.4, 5.0), layout="constrained")
+    ax = fig.subplots()
     ax.plot(route.longitude, route.latitude, color="0.8", lw=1, zorder=1)
     dots = ax.scatter(route.longitude, route.latitude, c=route.confidence, cmap="turbo", vmin=0, vmax=0.5,
                       s=12, zorder=2)  # fmt: skip
