@@ -5,7 +5,10 @@ first imported (so that nothing is imported earlier than the job itself would), 
 from the process's start (``job.clock``): the networks' compile, the first batch submitted to the
 networks and answered, the first frames written, the last unit's end, its merge, the finish and the
 exit. Pass ``--tree DIR`` to time another checkout's code (its own modules first on the path), so
-that two commits can be compared side by side in one run.
+that two commits can be compared side by side in one run. The tree's modules are byte-compiled first
+and the job is then timed in a process of its own: where Python writes no bytecode itself
+(``PYTHONDONTWRITEBYTECODE``, as on the project's CI machines), a fresh checkout would otherwise compile
+every module again in each run, 0.15-0.25 s of its start-up that the other checkout does not pay.
 
 Usage: python benchmarks/bench_timeline.py [--tree DIR] -- INPUT --out OUT [run_batch.py flags]
 """
@@ -20,7 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 EVENTS: list[tuple[float, str, str]] = []
 _T0 = 0.0
@@ -99,14 +102,41 @@ def _report() -> None:
         print(f"{at:8.3f} s  the last of: {what}", file=sys.stderr)
 
 
+#: The project's packages, as a checkout lays them out.
+PACKAGES = ("ingest", "inference", "postproc", "fusion", "reports", "job")
+
+
+#: Set in the timed process, which this script starts once the tree's bytecode is written.
+_TIMED = "ROADCONF_TIMELINE_TIMED"
+
+
+def _byte_compile_then_time(tree: Path) -> NoReturn:
+    """Write ``tree``'s bytecode where it is missing or stale, then time the job in a process of its own
+    (the job's clock starts with its process: the compiling is not in it)."""
+    import compileall
+    import os
+    import subprocess
+
+    for package in PACKAGES:
+        if (tree / package).is_dir():
+            compileall.compile_dir(tree / package, quiet=1)
+    compileall.compile_file(tree / "run_batch.py", quiet=1)
+    timed = subprocess.run([sys.executable, __file__, *sys.argv[1:]], env={**os.environ, _TIMED: "1"})
+    sys.exit(timed.returncode)
+
+
 def main() -> None:
     global _T0
+    import os
+
     argv = sys.argv[1:]
     tree = Path(__file__).resolve().parents[1]
     if argv[:1] == ["--tree"]:
         tree, argv = Path(argv[1]).resolve(), argv[2:]
     if argv[:1] == ["--"]:
         argv = argv[1:]
+    if os.environ.get(_TIMED) != "1":
+        _byte_compile_then_time(tree)
     sys.path.insert(0, str(tree))
     from job.clock import process_start
 
