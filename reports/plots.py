@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import itertools
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -42,10 +43,11 @@ def _figure(nrows: int, figsize: tuple[float, float], left: float = 0.85, right:
     return fig, axes
 
 
-def _title(ax: Axes, text: str, **kwargs: object) -> None:
+def _title(ax: Axes, text: str, **kwargs: Any) -> None:
     """``text`` over ``ax``, at its top: where matplotlib puts it on axes with no ticks above, without
-    measuring every tick label first to find that out (the same pixels, drawn 5-15 % sooner)."""
-    ax.set_title(text, y=1.0, **kwargs)  # type: ignore[arg-type]
+    measuring every tick label first to find that out (the same pixels; that measuring was 9 % of the
+    plots' drawing)."""
+    ax.set_title(text, y=1.0, **kwargs)
 
 
 def _png(fig: Figure, dpi: int) -> bytes:

@@ -64,7 +64,8 @@ def test_a_command_runs_with_one_blas_thread_unless_the_user_says_otherwise():
     kept = subprocess.run([sys.executable, "-c", BLAS_THREADS], cwd=ROOT, capture_output=True, text=True,
                           timeout=120, env={**environ, "OPENBLAS_NUM_THREADS": "2"})  # fmt: skip
     threads, setting = kept.stdout.split()
-    assert setting == "2" and int(threads) > 1  # the user's own setting is kept: pools of two
+    assert setting == "2"  # the user's own setting is kept: pools of two, where there are two cores
+    assert int(threads) > 1 or os.cpu_count() == 1
 
 
 LEFT_TO_EXIT = """
