@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import importlib.abc
 import importlib.machinery
+import os
 import sys
 import threading
 import time
@@ -114,7 +115,6 @@ def _byte_compile_then_time(tree: Path) -> NoReturn:
     """Write ``tree``'s bytecode where it is missing or stale, then time the job in a process of its own
     (the job's clock starts with its process: the compiling is not in it)."""
     import compileall
-    import os
     import subprocess
 
     for package in PACKAGES:
@@ -127,8 +127,6 @@ def _byte_compile_then_time(tree: Path) -> NoReturn:
 
 def main() -> None:
     global _T0
-    import os
-
     argv = sys.argv[1:]
     tree = Path(__file__).resolve().parents[1]
     if argv[:1] == ["--tree"]:

@@ -12,8 +12,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: What the tests set themselves, left out of the environment they inherit.
+_OWN = ("OPENVINO_TELEMETRY_OPTOUT", "OPENBLAS_NUM_THREADS")
+
+
 def _python(code: str, **env: str) -> subprocess.CompletedProcess:
-    environ = {k: v for k, v in os.environ.items() if k != "OPENVINO_TELEMETRY_OPTOUT"}
+    environ = {k: v for k, v in os.environ.items() if k not in _OWN}
     return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                           timeout=120, env={**environ, **env})  # fmt: skip
 
@@ -56,14 +60,10 @@ run_then_exit(main)
 
 
 def test_a_command_runs_with_one_blas_thread_unless_the_user_says_otherwise():
-    environ = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
-    done = subprocess.run([sys.executable, "-c", BLAS_THREADS], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120, env=environ)  # fmt: skip
+    done = _python(BLAS_THREADS)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["1", "1"]  # the main thread alone: no BLAS pool spinning beside it
-    kept = subprocess.run([sys.executable, "-c", BLAS_THREADS], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120, env={**environ, "OPENBLAS_NUM_THREADS": "2"})  # fmt: skip
-    threads, setting = kept.stdout.split()
+    threads, setting = _python(BLAS_THREADS, OPENBLAS_NUM_THREADS="2").stdout.split()
     assert setting == "2"  # the user's own setting is kept: pools of two, where there are two cores
     assert int(threads) > 1 or os.cpu_count() == 1
 
