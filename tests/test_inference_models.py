@@ -27,6 +27,20 @@ def test_pooling_equals_maxpool2d_and_maxunpool2d(quantise: bool) -> None:
     assert torch.equal(max_unpool2x2(y, indices), ref_unpooled)
 
 
+def test_pooling_takes_maxpool2d_place_in_every_window_of_three_levels() -> None:
+    # Every 2x2 window of values in {-1, 0, 1} (81, side by side, in 3 channels and 2 rows of windows):
+    # each tie between any of the four places goes where MaxPool2d puts it.
+    levels = torch.tensor([-1.0, 0.0, 1.0])
+    windows = torch.cartesian_prod(levels, levels, levels, levels)  # (81, 4): tl, tr, bl, br
+    x = windows.view(81, 2, 2).permute(1, 0, 2).reshape(1, 1, 2, 162).repeat(1, 3, 2, 1)
+    x[:, 1] = -x[:, 1]
+    pooled, indices = max_pool2x2_with_indices(x)
+    ref_pooled, ref_indices = F.max_pool2d(x, 2, stride=2, return_indices=True)
+    assert torch.equal(pooled, ref_pooled) and torch.equal(indices, ref_indices)
+    y = torch.arange(pooled.numel(), dtype=torch.float32).view(pooled.shape) + 1
+    assert torch.equal(max_unpool2x2(y, indices), F.max_unpool2d(y, ref_indices, 2, stride=2))
+
+
 def test_unpool_round_trip_places_values_at_the_maxima() -> None:
     x = torch.zeros(1, 1, 4, 4)
     x[0, 0, 1, 0] = 5.0  # bottom-left of the first window
