@@ -28,9 +28,13 @@ DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 def class_map(logits: torch.Tensor) -> torch.Tensor:
     """Argmax over the class axis as uint8 (first maximum on ties).
 
-    ``max(dim=1).indices`` rather than ``argmax(dim=1)``: same result, but ~4x faster on the CPU for
-    ENet's (N, 19, 512, 1024) logits (argmax over a non-innermost axis takes a slow path).
+    Of two classes (LaneNet's binary branch), whether the second beats the first: the same map, and
+    OpenVINO's TopK for it was 3 % of LaneNet. Otherwise ``max(dim=1).indices`` rather than
+    ``argmax(dim=1)``: same result, but ~4x faster on the CPU for ENet's (N, 19, 512, 1024) logits
+    (argmax over a non-innermost axis takes a slow path).
     """
+    if logits.shape[1] == 2:
+        return (logits[:, 1] > logits[:, 0]).to(torch.uint8)
     return logits.max(dim=1).indices.to(torch.uint8)
 
 

@@ -163,9 +163,10 @@ def test_threads_are_set(shared) -> None:
 def test_class_map_is_the_argmax_with_first_maximum_on_ties() -> None:
     from inference.torch_runtime import class_map
 
-    logits = torch.randint(0, 3, (2, 19, 16, 32)).float()  # many ties
-    np.testing.assert_array_equal(class_map(logits).numpy(), logits.argmax(dim=1).numpy())
-    assert class_map(logits).dtype == torch.uint8
+    for classes in (19, 2):  # ENet's; LaneNet's binary branch (a comparison of its two classes)
+        logits = torch.randint(0, 3, (2, classes, 16, 32)).float()  # many ties
+        np.testing.assert_array_equal(class_map(logits).numpy(), logits.argmax(dim=1).numpy())
+        assert class_map(logits).dtype == torch.uint8
 
 
 def test_the_kept_float16_embedding_is_numpys_rounding_to_the_bit(shared):
