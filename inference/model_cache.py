@@ -2,8 +2,9 @@
 networks within a second of its start, and without torch.
 
 A model is converted from the torch model (``openvino.convert_model``, which needs torch) with the
-frame's pre-processing built in: one frame of uint8 BGR pixels (1, H, W, 3) in, colour order and
-normalisation done by the runtime. It is kept in ``cache_dir()/models/<arch>-<key>/``
+frame's normalisation built in: one frame of uint8 pixels (1, H, W, 3) in, in the checkpoint's colour
+order (the runtime swaps a BGR frame's channels with OpenCV in a tenth of a millisecond, where the
+model's own swap took 3 ms of ENet's frame). It is kept in ``cache_dir()/models/<arch>-<key>/``
 (``model.xml``/``.bin`` and ``info.json``, the checkpoint's ``ModelMeta``), where the key digests the
 checkpoint's sha256, the OpenVINO version, the source of the code that defines and converts the
 graph, and the CPU's features; OpenVINO's own compiled kernels are cached beside it (``compiled/``).
@@ -125,12 +126,10 @@ def _build(path: Path, arch: str, dest: Path) -> None:
         model = convert_model(head, example_input=torch.zeros(1, 3, height, width))
     ppp = PrePostProcessor(model)
     ppp.input().tensor().set_element_type(ov.Type.u8).set_layout(ov.Layout("NHWC")).set_color_format(
-        ColorFormat.BGR
+        ColorFormat.RGB if spec.color_order == "rgb" else ColorFormat.BGR
     )
     ppp.input().model().set_layout(ov.Layout("NCHW"))
     steps = ppp.input().preprocess().convert_element_type(ov.Type.f32)
-    if spec.color_order == "rgb":
-        steps.convert_color(ColorFormat.RGB)
     # (x * scale - mean) / std == (x - mean / scale) / (std / scale)
     steps.mean([m / spec.scale for m in spec.mean]).scale([s / spec.scale for s in spec.std])
     built = ppp.build()

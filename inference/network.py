@@ -88,4 +88,5 @@ class Network(ABC):
 
     @abstractmethod
     def _submit(self, pixels: np.ndarray, preprocess_ms: float) -> Pending:
-        """Start the forward pass of (N, H, W, 3) uint8 BGR pixels at the network's input size."""
+        """Start the forward pass of (N, H, W, 3) uint8 BGR pixels at the network's input size (a batch
+        of the network's own, resized for it: the runtime may change it in place)."""

@@ -3,8 +3,9 @@
 Each network is a compiled model with ``placement.batch_size`` streams (frames in flight, each its own
 inference request); ``submit`` starts one request per frame and returns at once, so the caller's
 other work (the previous batch's clustering and fusion) runs while the networks do. Precision:
-``fp32`` (exact) or ``bf16`` (the CPU's AMX / AVX-512 BF16 units). Pre-processing (colour order,
-normalisation) is part of the model (``inference.model_cache``).
+``fp32`` (exact) or ``bf16`` (the CPU's AMX / AVX-512 BF16 units). Normalisation is part of the
+model (``inference.model_cache``), which takes the checkpoint's colour order: an RGB one's frames have
+their channels swapped here.
 
 ``close`` waits for the requests in flight and releases the compiled model; every network still open
 when the interpreter exits is closed first (``atexit``), so OpenVINO is never torn down by the
@@ -18,6 +19,7 @@ import contextlib
 import weakref
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from inference.errors import ConfigError, InferenceError
@@ -73,6 +75,9 @@ class OpenVINONetwork(Network):
         while len(self._free) < n:  # more in flight than two batches: one more request
             self._free.append(self.compiled.create_infer_request())
         requests = [self._free.pop() for _ in range(n)]
+        if self.spec.color_order == "rgb":  # the batch is this network's own (resized): swap in place
+            for frame in pixels:
+                cv2.cvtColor(frame, cv2.COLOR_BGR2RGB, dst=frame)
         self._in_flight.extend((request, pixels) for request in requests)
         for request, frame in zip(requests, pixels, strict=True):
             # OpenVINO reads the frame where it is (no copy): ``_in_flight`` holds the pixels until
