@@ -103,10 +103,6 @@ def _report() -> None:
         print(f"{at:8.3f} s  the last of: {what}", file=sys.stderr)
 
 
-#: The project's packages, as a checkout lays them out.
-PACKAGES = ("ingest", "inference", "postproc", "fusion", "reports", "job")
-
-
 #: Set in the timed process, which this script starts once the tree's bytecode is written.
 _TIMED = "ROADCONF_TIMELINE_TIMED"
 
@@ -117,9 +113,8 @@ def _byte_compile_then_time(tree: Path) -> NoReturn:
     import compileall
     import subprocess
 
-    for package in PACKAGES:
-        if (tree / package).is_dir():
-            compileall.compile_dir(tree / package, quiet=1)
+    for init in sorted(tree.glob("*/__init__.py")):  # the checkout's packages, whatever they are
+        compileall.compile_dir(init.parent, quiet=1)
     compileall.compile_file(tree / "run_batch.py", quiet=1)
     timed = subprocess.run([sys.executable, __file__, *sys.argv[1:]], env={**os.environ, _TIMED: "1"})
     sys.exit(timed.returncode)
