@@ -27,10 +27,16 @@ def mask_to_u8(mask: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(bool_mask).view(np.uint8)
 
 
+#: The PNG row filter: none. Our PNGs are maps and masks (flat regions, sharp edges), where the default
+#: (libpng tries all five filters on every row) found nothing better: on real frames' 8-bit maps it
+#: encoded in 1.05-1.2 ms against 0.25-0.29 ms with none, and gave files 4-20 % larger.
+PNG_FILTER = cv2.IMWRITE_PNG_FILTER_NONE
+
+
 def encode_png(image: np.ndarray, compression: int = 1, bilevel: bool = False) -> bytes:
     """Lossless PNG of a uint8 2-D (or H×W×3 BGR) array; ``bilevel`` writes a 1-bit PNG of ``image != 0``
     (5x faster and smaller for masks; OpenCV decodes it as 0/255)."""
-    params = [cv2.IMWRITE_PNG_COMPRESSION, compression]
+    params = [cv2.IMWRITE_PNG_COMPRESSION, compression, cv2.IMWRITE_PNG_FILTER, PNG_FILTER]
     if bilevel:
         params += [cv2.IMWRITE_PNG_BILEVEL, 1]
     ok, buf = cv2.imencode(".png", image, params)
