@@ -41,7 +41,8 @@ def _gap(state: TemporalState, time_ns: int, reset_periods: float) -> bool:
 def blend(
     state: TemporalState, confidence: np.ndarray, time_ns: int, alpha: float, reset_periods: float
 ) -> tuple[np.ndarray, TemporalState]:
-    """C_T of a frame with map ``confidence`` (float in [0, 1]) at ``time_ns``, and the state after it."""
+    """C_T of a frame with map ``confidence`` (float in [0, 1]) at ``time_ns`` (read-only: the state's
+    own), and the state after it."""
     current = np.asarray(confidence, np.float32)
     restart = _gap(state, time_ns, reset_periods) or state.confidence.shape != current.shape  # type: ignore[union-attr]
     if restart:
@@ -54,4 +55,6 @@ def blend(
         intervals = (*intervals, time_ns - state.time_ns)[-_PERIODS_KEPT:]
     elif restart:
         intervals = ()
-    return temporal.astype(np.float32), TemporalState(temporal.astype(np.float32), time_ns, intervals)
+    temporal = temporal.astype(np.float32, copy=False)
+    temporal.flags.writeable = False  # the state's own map, returned without a copy: read it only
+    return temporal, TemporalState(temporal, time_ns, intervals)

@@ -60,6 +60,11 @@ def _decode(png: bytes) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
+def _encode(temporal: np.ndarray, compression: int) -> tuple[bytes, float]:
+    """A temporal map's PNG and its mean (numpy and OpenCV without the GIL, on the pass's threads)."""
+    return encode_png(confidence_to_u8(temporal), compression), float(temporal.mean(dtype=np.float64))
+
+
 class TemporalPass:
     """``apply(table)`` on a drive's rows, batch after batch in frame order: the table with the temporal
     columns filled (and, asked for, each row's temporal messages)."""
@@ -75,34 +80,31 @@ class TemporalPass:
         """``table`` (rows of ``FRAMES_SCHEMA``) with ``TEMPORAL_COLUMNS`` computed; with ``messages``,
         (that table, each row's messages).
 
-        The states go row after row; the maps' PNGs are decoded and encoded on a few threads beside
-        (OpenCV does it without the GIL), which is most of the pass's time at a job's finish."""
+        The states go row after row; the maps' PNGs are decoded, and the temporal maps encoded and
+        averaged, on a few threads beside (OpenCV and numpy do it without the GIL): most of the pass's
+        time at a job's finish."""
         columns = {name: table.column(name).to_pylist() for name in _READ}
         rows = [{name: values[k] for name, values in columns.items()} for k in range(table.num_rows)]
         ids: list[list[int] | None] = []
         held: list[int | None] = []
-        means: list[float | None] = []
-        encoded: list[bytes | None] = []
+        done: list[tuple[bytes, float] | None] = []  # each row's temporal PNG and mean
         fits = [_row_fits(row) for row in rows]  # for the tracks and for the messages
         with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
             for start in range(0, len(rows), _ROWS_IN_FLIGHT):  # a bounded number of maps held at once
                 chunk = rows[start : start + _ROWS_IN_FLIGHT]
                 maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in chunk]
-                pngs: list[Future[bytes] | None] = []
+                pngs: list[Future[tuple[bytes, float]] | None] = []
                 chunk_fits = fits[start : start + _ROWS_IN_FLIGHT]
                 for row, row_fits, grey in zip(chunk, chunk_fits, maps, strict=True):
                     decoded = grey.result() if grey is not None else None
                     track_ids, temporal = self._row(row, row_fits, decoded)
                     ids.append(track_ids)
                     held.append(self._held(row) if track_ids is not None else None)
-                    if temporal is None:
-                        pngs.append(None)
-                        means.append(None)
-                        continue
-                    u8 = confidence_to_u8(temporal)
-                    pngs.append(pool.submit(encode_png, u8, self.reports.png_compression))
-                    means.append(float(temporal.mean(dtype=np.float64)))
-                encoded += [png.result() if png is not None else None for png in pngs]
+                    compression = self.reports.png_compression
+                    pngs.append(None if temporal is None else pool.submit(_encode, temporal, compression))
+                done += [png.result() if png is not None else None for png in pngs]
+        encoded = [None if d is None else d[0] for d in done]
+        means = [None if d is None else d[1] for d in done]
         written: list[list[Message]] = [[] for _ in rows]
         for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
             if messages and png is not None and track_ids is not None:
@@ -143,7 +145,7 @@ class TemporalPass:
         )
         temporal, self._maps[key] = blend(
             self._maps.get(key, TemporalState()),
-            grey.astype(np.float32) / 255.0,
+            np.divide(grey, np.float32(255.0), dtype=np.float32),
             message_time_ns(row["stamp_ns"], row["log_time_ns"]),
             self.fusion.temporal_alpha,
             self.fusion.temporal_reset_periods,
