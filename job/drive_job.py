@@ -140,7 +140,8 @@ class DriveJob:
             self.start_merge()
             for number in self.todo():
                 stop.check()
-                self.land(self.processor.run_unit(number, self.units[number], self.out_dir))
+                ahead = self.merge.ahead() if self.merge is not None else None
+                self.land(self.processor.run_unit(number, self.units[number], self.out_dir, ahead))
             # The networks are released once the outputs are in place, not before (their teardown
             # holds the GIL for 70-80 ms), or left to a command's exit: the finish's peak memory is
             # theirs and the merge's, flat over the drive (tests/test_job_memory.py).

@@ -6,11 +6,19 @@ rows): one state per (source, topic), so a new source restarts both. The results
 rows, never on how the drive was cut into units, on a kill and ``--resume``, or on where units ran.
 The pass fills the Parquet's ``TEMPORAL_COLUMNS`` and gives each row's ``T/confidence_temporal`` and
 ``T/lane_tracks`` messages, which the merge writes after the row's own.
+
+In a job's own process, where units run one after the other in the drive's order, a unit's rows are
+also taken through a copy of the pass as its writer writes them (``TemporalPass.ahead``); when the
+merge comes to a row whose values and topic's states are still the ones it was taken with, it uses
+what the row gave then. The last unit's share of the pass is then done by the time it lands: it was
+most of the merge after the last unit (0.14 of 0.2 s for 60 frames at 1280x720).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -60,14 +68,49 @@ def _decode(png: bytes) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
-def _encode(temporal: np.ndarray, compression: int) -> tuple[bytes, float]:
-    """A temporal map's PNG and its mean (numpy and OpenCV without the GIL, on the pass's threads)."""
-    return encode_png(confidence_to_u8(temporal), compression), float(temporal.mean(dtype=np.float64))
+def _mean(temporal: np.ndarray) -> float:
+    return float(temporal.mean(dtype=np.float64))
+
+
+def _result(png: bytes | Future[bytes]) -> bytes:
+    return png.result() if isinstance(png, Future) else png
+
+
+#: A topic's states, in the order ``TemporalPass`` keeps them: its lane tracks, temporal map, lane count.
+_States = tuple[TrackState | None, TemporalState | None, CountState | None]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Done:
+    """One row through the pass ahead of the merge: the values it read, its topic's states before and
+    after it, and what it gave (its temporal columns and messages)."""
+
+    inputs: tuple[Any, ...]
+    before: _States
+    after: _States
+    track_ids: list[int] | None
+    held: int | None
+    png: bytes | None
+    mean: float | None
+    messages: list[Message]
+
+
+def _inputs(row: Mapping[str, Any]) -> tuple[Any, ...]:
+    return tuple(row[name] for name in _READ)
+
+
+def _same(a: _States, b: _States) -> bool:
+    return all(x is y for x, y in zip(a, b, strict=True))
 
 
 class TemporalPass:
     """``apply(table)`` on a drive's rows, batch after batch in frame order: the table with the temporal
-    columns filled (and, asked for, each row's temporal messages)."""
+    columns filled (and, asked for, each row's temporal messages).
+
+    ``ahead()`` takes a unit's rows as they are written, before the unit lands (a job's units in this
+    process, in order): when the merge comes to them, each row whose values and topic's states are
+    still those it was taken with gets what it gave then, and every other row is passed as usual, so
+    the results are the same either way. The pass is then mostly done when the last unit lands."""
 
     def __init__(self, postproc: PostprocConfig, fusion: FusionConfig, reports: ReportsConfig) -> None:
         self.postproc, self.fusion, self.reports = postproc, fusion, reports
@@ -75,40 +118,104 @@ class TemporalPass:
         self._maps: dict[tuple[str, str], TemporalState] = {}
         self._counts: dict[tuple[str, str], CountState] = {}
         self._lane_source = safe_lane_source(fusion.algorithms)
+        #: Rows taken ahead, by (source, topic, frame index), until the merge comes to them.
+        self._ahead: dict[tuple[str, str, int], _Done] = {}
+        #: Rows the merge took as they were passed ahead (for the tests and the benchmarks).
+        self.taken_ahead = 0
+
+    def ahead(self) -> Callable[[Mapping[str, Any]], None]:
+        """A unit's rows (``FRAMES_SCHEMA`` values, in frame order) through a copy of the pass as it is
+        now, kept for ``apply``: start it once the units before have landed."""
+        shadow = TemporalPass(self.postproc, self.fusion, self.reports)
+        shadow._tracks, shadow._maps = dict(self._tracks), dict(self._maps)
+        shadow._counts = dict(self._counts)
+
+        def take(row: Mapping[str, Any]) -> None:
+            key = (row["source"], row["topic"])
+            before = shadow._states(key)
+            fits = _row_fits(row)
+            grey = _decode(row["confidence_png"]) if _mapped(row) else None
+            track_ids, temporal = shadow._row(row, fits, grey)
+            held = shadow._held(row) if track_ids is not None else None
+            compression = self.reports.png_compression
+            png = None if temporal is None else encode_png(confidence_to_u8(temporal), compression)
+            mean = None if temporal is None else _mean(temporal)
+            messages = [] if png is None or track_ids is None else shadow._messages(row, png, fits, track_ids)
+            done = _Done(_inputs(row), before, shadow._states(key), track_ids, held, png, mean, messages)
+            self._ahead[(*key, row["frame_index"])] = done
+
+        return take
+
+    def _states(self, key: tuple[str, str]) -> _States:
+        return self._tracks.get(key), self._maps.get(key), self._counts.get(key)
+
+    def _restore(self, key: tuple[str, str], states: _States) -> None:
+        for kept, state in zip((self._tracks, self._maps, self._counts), states, strict=True):
+            if state is None:
+                kept.pop(key, None)
+            else:
+                kept[key] = state  # type: ignore[assignment]
+
+    def _taken(self, row: dict) -> _Done | None:
+        """The row as it was passed ahead, where its values and its topic's states are still those."""
+        key = (row["source"], row["topic"])
+        done = self._ahead.pop((*key, row["frame_index"]), None)
+        if done is None or not _same(done.before, self._states(key)) or done.inputs != _inputs(row):
+            return None
+        self._restore(key, done.after)
+        self.taken_ahead += 1
+        return done
 
     def apply(self, table: pa.Table, messages: bool = False) -> Any:
         """``table`` (rows of ``FRAMES_SCHEMA``) with ``TEMPORAL_COLUMNS`` computed; with ``messages``,
         (that table, each row's messages).
 
-        The states go row after row; the maps' PNGs are decoded, and the temporal maps encoded and
-        averaged, on a few threads beside (OpenCV and numpy do it without the GIL): most of the pass's
-        time at a job's finish."""
+        The states go row after row; the maps' PNGs are decoded and encoded on a few threads beside
+        (OpenCV does it without the GIL)."""
         columns = {name: table.column(name).to_pylist() for name in _READ}
         rows = [{name: values[k] for name, values in columns.items()} for k in range(table.num_rows)]
         ids: list[list[int] | None] = []
         held: list[int | None] = []
         done: list[tuple[bytes, float] | None] = []  # each row's temporal PNG and mean
+        written: list[list[Message] | None] = []  # None: made once the row's PNG is done
         fits = [_row_fits(row) for row in rows]  # for the tracks and for the messages
         with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
             for start in range(0, len(rows), _ROWS_IN_FLIGHT):  # a bounded number of maps held at once
                 chunk = rows[start : start + _ROWS_IN_FLIGHT]
-                maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in chunk]
-                pngs: list[Future[tuple[bytes, float]] | None] = []
+                ahead = [(r["source"], r["topic"], r["frame_index"]) in self._ahead for r in chunk]
+                maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) and not known else None
+                        for r, known in zip(chunk, ahead, strict=True)]  # fmt: skip
                 chunk_fits = fits[start : start + _ROWS_IN_FLIGHT]
+                pngs: list[tuple[bytes | Future[bytes], float] | None] = []
                 for row, row_fits, grey in zip(chunk, chunk_fits, maps, strict=True):
+                    taken = self._taken(row) if self._ahead else None
+                    if taken is not None:
+                        ids.append(taken.track_ids)
+                        held.append(taken.held)
+                        pngs.append(None if taken.png is None else (taken.png, taken.mean))  # type: ignore[arg-type]
+                        written.append(taken.messages)
+                        continue
                     decoded = grey.result() if grey is not None else None
+                    if decoded is None and _mapped(row):  # passed ahead, but no longer as it was
+                        decoded = _decode(row["confidence_png"])
                     track_ids, temporal = self._row(row, row_fits, decoded)
                     ids.append(track_ids)
                     held.append(self._held(row) if track_ids is not None else None)
-                    compression = self.reports.png_compression
-                    pngs.append(None if temporal is None else pool.submit(_encode, temporal, compression))
-                done += [png.result() if png is not None else None for png in pngs]
-        encoded = [None if d is None else d[0] for d in done]
-        means = [None if d is None else d[1] for d in done]
-        written: list[list[Message]] = [[] for _ in rows]
-        for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
-            if messages and png is not None and track_ids is not None:
-                written[k] = self._messages(row, png, fits[k], track_ids)
+                    written.append(None)
+                    if temporal is None:
+                        pngs.append(None)
+                        continue
+                    u8 = confidence_to_u8(temporal)  # here: on the pool, its scratch grew a fleet worker
+                    pngs.append((pool.submit(encode_png, u8, self.reports.png_compression), _mean(temporal)))
+                for p in pngs:  # the chunk's maps go before the next chunk's are decoded
+                    done.append(None if p is None else (_result(p[0]), p[1]))
+        encoded = [None if d is None else d[0] for d in done]  # type: ignore[index]
+        means = [None if d is None else d[1] for d in done]  # type: ignore[index]
+        if messages:
+            for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
+                if written[k] is None:
+                    ok = png is not None and track_ids is not None
+                    written[k] = self._messages(row, png, fits[k], track_ids) if ok else []  # type: ignore[arg-type]
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),

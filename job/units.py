@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
@@ -77,13 +78,20 @@ class UnitProcessor:
         self._warmed_up = False
         self._networks_left = False
 
-    def run_unit(self, number: int, unit: WorkUnit, out_dir: Path) -> UnitDone:
-        """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``."""
+    def run_unit(
+        self,
+        number: int,
+        unit: WorkUnit,
+        out_dir: Path,
+        on_row: Callable[[Mapping[str, Any]], None] | None = None,
+    ) -> UnitDone:
+        """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``;
+        ``on_row``: given each row's values as it is written (the merge's pass ahead, in a job's process)."""
         t0 = time.perf_counter()
         frames_name, mcap_name = part_names(number)
         warnings_before = list(self.drive.warnings)
         names = {"frames_name": frames_name, "mcap_name": mcap_name, "drive": self.config.drive_name}
-        outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, **names)
+        outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, on_row=on_row, **names)
         batches = self.drive.batches(unit, self.runner.batch_size)
         try:
             with contextlib.closing(batches):  # stops the decode thread on any way out

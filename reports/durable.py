@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 #: errno values that mean "no room to write": the disk is full, or the user's quota is.
@@ -16,15 +17,20 @@ DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
 _DISK_FULL_TEXTS = ("No space left on device", "Disk quota exceeded")
 
 
-def fsync_path(path: Path | str) -> None:
-    """Flush a file's (or directory's) data to the disk; a no-op where the OS cannot (tmpfs is fine)."""
-    flags = os.O_RDONLY | (os.O_DIRECTORY if Path(path).is_dir() else 0)
-    fd = os.open(path, flags)
+def _fsync(fd: int) -> None:
     try:
         os.fsync(fd)
     except OSError as exc:
         if exc.errno not in (errno.EINVAL, errno.ENOTSUP):  # file systems without fsync
             raise
+
+
+def fsync_path(path: Path | str) -> None:
+    """Flush a file's (or directory's) data to the disk; a no-op where the OS cannot (tmpfs is fine)."""
+    flags = os.O_RDONLY | (os.O_DIRECTORY if Path(path).is_dir() else 0)
+    fd = os.open(path, flags)
+    try:
+        _fsync(fd)
     finally:
         os.close(fd)
 
@@ -48,6 +54,30 @@ def write_bytes_durably(path: Path | str, data: bytes) -> Path:
         return replace_durably(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_files_durably(folder: Path | str, files: Mapping[str, bytes]) -> list[Path]:
+    """Write each of ``files`` (name: data) into ``folder`` as ``write_bytes_durably`` writes one, with
+    one sync of the folder for all their renames (a report's 20-odd pictures: half the syncs)."""
+    folder = Path(folder)
+    temporary: list[Path] = []
+    try:
+        for name, data in files.items():
+            temporary.append(folder / f".{name}.{os.getpid()}.tmp")
+            with open(temporary[-1], "wb") as f:
+                f.write(data)
+                f.flush()
+                _fsync(f.fileno())
+        paths = []
+        for tmp, name in zip(temporary, files, strict=True):
+            os.replace(tmp, folder / name)
+            paths.append(folder / name)
+        fsync_path(folder)
+        return paths
+    except BaseException:
+        for tmp in temporary:
+            tmp.unlink(missing_ok=True)
         raise
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 from reports.config import ReportsConfig
-from reports.durable import write_bytes_durably
+from reports.durable import write_bytes_durably, write_files_durably
 from reports.errors import OutputReadError, ReportsError
 from reports.html_page import Picture, render_page, run_figures_restamped
 from reports.image_codec import colorize_confidence, encode_jpeg, encode_png
@@ -205,11 +205,9 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
             for old in out.glob(pattern):
                 old.unlink()
         optional = [p for p in (tracks, route_plot) if p is not None]
-        for picture in (regions, lanes, timing, *optional, key, *samples, *disagreement):
-            write_bytes_durably(out / picture.filename, picture.data)
-        for name, data in full_frames.items():
-            write_bytes_durably(out / name, data)
-        html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))
+        pictures = (regions, lanes, timing, *optional, key, *samples, *disagreement)
+        write_files_durably(out, {**{p.filename: p.data for p in pictures}, **full_frames})
+        html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))  # last: what names them
     except OSError as exc:
         raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
     return html_path

@@ -162,6 +162,76 @@ def test_the_temporal_pass_gives_the_same_rows_whole_or_in_batches(demo_jobs) ->
     assert whole.select(list(TEMPORAL_COLUMNS)).equals(stored.select(list(TEMPORAL_COLUMNS)))
 
 
+def _passed(temporal, table, ahead: list[dict] | None = None) -> list:
+    """The pass's columns and messages for ``table`` in the merge's batches of 16, ``ahead`` (rows) taken
+    ahead first."""
+    if ahead is not None:
+        take = temporal.ahead()
+        for row in ahead:
+            take(row)
+    out = []
+    for start in range(0, table.num_rows, 16):
+        columns, messages = temporal.apply(table.slice(start, 16), messages=True)
+        out.append((columns.select(list(TEMPORAL_COLUMNS)).to_pylist(), messages))
+    return out
+
+
+def test_rows_taken_ahead_give_what_the_pass_gives_and_a_changed_row_is_passed_anew(demo_jobs) -> None:
+    """A unit's rows taken through the pass as they are written: the merge then uses what they gave,
+    the same columns and messages to the byte; a row that is not what was taken (here another frame's
+    map) is passed as usual, and so is every later row of its topic (their states moved on)."""
+    from job.temporal_pass import TemporalPass
+
+    stored = pq.read_table(demo_jobs[0] / "frames.parquet")
+    rows = stored.to_pylist()
+    fresh = _passed(TemporalPass(CONFIG, FusionConfig(), ReportsConfig()), stored)
+    ahead = TemporalPass(CONFIG, FusionConfig(), ReportsConfig())
+    assert _passed(ahead, stored, rows) == fresh
+    assert ahead.taken_ahead == stored.num_rows
+    changed = next(k for k, r in enumerate(rows) if k >= 10 and r["confidence_png"] is not None)
+    png = rows[changed]["confidence_png"]
+    other = next(r["confidence_png"] for r in rows if r["confidence_png"] not in (None, png))
+    tampered = [*rows[:changed], {**rows[changed], "confidence_png": other}, *rows[changed + 1 :]]
+    partly = TemporalPass(CONFIG, FusionConfig(), ReportsConfig())
+    assert _passed(partly, stored, tampered) == fresh
+    assert partly.taken_ahead == changed  # the rows before the changed one
+
+
+def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(shared, tmp_path, monkeypatch):
+    """In a job's own process every row reaches the merge passed already (the writer's values are the
+    ones read back from the part), so the pass is done when the last unit lands."""
+    from inference.config import InferenceConfig
+    from job import JobConfig, run_job
+    from job.temporal_pass import TemporalPass
+    from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
+    from tests.job_support import small_checkpoints
+
+    enet, lanenet = small_checkpoints(shared, tmp_path, size=(128, 64))
+    clip = tusimple_clip(shared, size=(320, 180))
+    stream = ImageStream("/cam", clip[:7], "bgr8", stamps_ns=default_stamps(7))
+    bag = write_ros1_bag(tmp_path / "drive.bag", [stream])
+    inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1)
+    config = JobConfig(inputs=(bag,), out_dir=tmp_path / "out", inference=inference, unit_frames=3,
+                       progress="quiet")  # fmt: skip
+    seen: list[tuple[int, int]] = []
+    apply = TemporalPass.apply
+
+    def counted(self, table, messages=False):
+        before = self.taken_ahead
+        result = apply(self, table, messages)
+        seen.append((table.num_rows, self.taken_ahead - before))
+        return result
+
+    monkeypatch.setattr(TemporalPass, "apply", counted)
+    run_job(config)
+    assert sum(n for n, _ in seen) == 7 and all(taken == n for n, taken in seen)
+    rerun = tmp_path / "rerun"  # a fusion re-run passes the stored rows anew: the same temporal columns
+    _job(rerun, "--rerun-fusion", str(tmp_path / "out"))
+    columns = list(TEMPORAL_COLUMNS)
+    original = pq.read_table(tmp_path / "out" / "frames.parquet", columns=columns)
+    assert pq.read_table(rerun / "frames.parquet", columns=columns).equals(original)
+
+
 def test_the_mcap_holds_the_temporal_map_and_the_tracks_in_log_time_order(demo_jobs) -> None:
     counts: Counter[str] = Counter()
     last = 0

@@ -216,3 +216,20 @@ def test_overlay_outlines_scale_with_the_picture():
 
     assert bright_rows(123, 124, 2.0) == 1  # a 123x124 frame: a one-pixel outline, not one that covers it
     assert bright_rows(1280, 720, 3.2) >= 3  # a full-size frame keeps the MCAP's width
+
+
+def test_the_reports_files_are_written_durably_together(tmp_path):
+    """The report's pictures are written as ``write_bytes_durably`` writes one file (each complete under
+    its name, or not there), with one sync of the folder for all; a rename that fails leaves no
+    temporary file and every file old or new."""
+    from reports.durable import write_files_durably
+
+    files = {"a.png": b"first", "b.jpg": b"second"}
+    assert write_files_durably(tmp_path, files) == [tmp_path / "a.png", tmp_path / "b.jpg"]
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == files
+    (tmp_path / "blocked.png").mkdir()  # a folder where a file is to go: its rename fails
+    (tmp_path / "blocked.png" / "inside").write_bytes(b"")
+    with pytest.raises(OSError):
+        write_files_durably(tmp_path, {"a.png": b"new", "blocked.png": b"x", "c.png": b"never"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.jpg", "blocked.png"]
+    assert (tmp_path / "a.png").read_bytes() == b"new"
