@@ -59,7 +59,7 @@ class OutputsMerge:
 
     def ahead(self) -> Callable[[Mapping[str, Any]], None]:
         """What takes the next unit's rows through the temporal pass as they are written, before the unit
-        lands (``job.temporal_pass.TemporalPass.ahead``): its share of the merge is then done by then."""
+        lands (``job.temporal_pass.TemporalPass.ahead``): its share of the pass is done when it lands."""
         return self.merge.temporal.ahead()
 
     def add(self, part: Part) -> None:

@@ -205,7 +205,8 @@ class TemporalPass:
                     if temporal is None:
                         pngs.append(None)
                         continue
-                    u8 = confidence_to_u8(temporal)  # here: on the pool, its scratch grew a fleet worker
+                    # on this thread: on the pool's, its float scratch grew a fleet worker's heap
+                    u8 = confidence_to_u8(temporal)
                     pngs.append((pool.submit(encode_png, u8, self.reports.png_compression), _mean(temporal)))
                 for p in pngs:  # the chunk's maps go before the next chunk's are decoded
                     done.append(None if p is None else (_result(p[0]), p[1]))
