@@ -78,21 +78,7 @@ def _result(png: bytes | Future[bytes]) -> bytes:
 
 #: A topic's states, in the order ``TemporalPass`` keeps them: its lane tracks, temporal map, lane count.
 _States = tuple[TrackState | None, TemporalState | None, CountState | None]
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class _Done:
-    """One row through the pass ahead of the merge: the values it read, its topic's states before and
-    after it, and what it gave (its temporal columns and messages)."""
-
-    inputs: tuple[Any, ...]
-    before: _States
-    after: _States
-    track_ids: list[int] | None
-    held: int | None
-    png: bytes | None
-    mean: float | None
-    messages: list[Message]
+_NONE: _States = (None, None, None)
 
 
 def _inputs(row: Mapping[str, Any]) -> tuple[Any, ...]:
@@ -101,6 +87,45 @@ def _inputs(row: Mapping[str, Any]) -> tuple[Any, ...]:
 
 def _same(a: _States, b: _States) -> bool:
     return all(x is y for x, y in zip(a, b, strict=True))
+
+
+class _Shadow:
+    """One unit's rows through a copy of the pass (``TemporalPass.ahead``): the states it started from,
+    what it read of each row it took, by topic, and its pass (whose states are those after them). A
+    row's states are not kept (a temporal map is 0.5 MB): they are made again from the rows where the
+    merge needs them, which it does not while rows come as they were taken."""
+
+    def __init__(self, main: TemporalPass) -> None:
+        self.start = {key: main._states(key) for key in {*main._tracks, *main._maps, *main._counts}}
+        self.pass_ = TemporalPass(main.postproc, main.fusion, main.reports)
+        for key, states in self.start.items():
+            self.pass_._restore(key, states)
+        self.rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
+
+    def states_after(self, key: tuple[str, str], n: int) -> _States:
+        """The states of ``key`` after the first ``n`` rows of it this shadow took."""
+        if n == len(self.rows[key]):
+            return self.pass_._states(key)
+        replay = TemporalPass(self.pass_.postproc, self.pass_.fusion, self.pass_.reports)
+        replay._restore(key, self.start.get(key, _NONE))
+        for row in self.rows[key][:n]:
+            replay._step(row, _decode(row["confidence_png"]) if _mapped(row) else None)
+        return replay._states(key)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Done:
+    """One row through the pass ahead of the merge: the values it read, where it was in its shadow (the
+    ``n``-th row of its topic there), and what it gave (its temporal columns and messages)."""
+
+    inputs: tuple[Any, ...]
+    shadow: _Shadow
+    n: int
+    track_ids: list[int] | None
+    held: int | None
+    png: bytes | None
+    mean: float | None
+    messages: list[Message]
 
 
 class TemporalPass:
@@ -120,29 +145,33 @@ class TemporalPass:
         self._lane_source = safe_lane_source(fusion.algorithms)
         #: Rows taken ahead, by (source, topic, frame index), until the merge comes to them.
         self._ahead: dict[tuple[str, str, int], _Done] = {}
+        #: Topics whose states are a shadow's after its n-th row of them, not made yet (``_materialise``).
+        self._at: dict[tuple[str, str], tuple[_Shadow, int]] = {}
         #: Rows the merge took as they were passed ahead (for the tests and the benchmarks).
         self.taken_ahead = 0
 
     def ahead(self) -> Callable[[Mapping[str, Any]], None]:
         """A unit's rows (``FRAMES_SCHEMA`` values, in frame order) through a copy of the pass as it is
         now, kept for ``apply``: start it once the units before have landed."""
-        shadow = TemporalPass(self.postproc, self.fusion, self.reports)
-        shadow._tracks, shadow._maps = dict(self._tracks), dict(self._maps)
-        shadow._counts = dict(self._counts)
+        for key in list(self._at):
+            self._materialise(key)
+        shadow = _Shadow(self)
 
         def take(row: Mapping[str, Any]) -> None:
             key = (row["source"], row["topic"])
-            before = shadow._states(key)
-            fits = _row_fits(row)
-            grey = _decode(row["confidence_png"]) if _mapped(row) else None
-            track_ids, temporal = shadow._row(row, fits, grey)
-            held = shadow._held(row) if track_ids is not None else None
+            read = {name: row[name] for name in _READ}
+            grey = _decode(read["confidence_png"]) if _mapped(read) else None
+            fits, track_ids, temporal, held = shadow.pass_._step(read, grey)
             compression = self.reports.png_compression
             png = None if temporal is None else encode_png(confidence_to_u8(temporal), compression)
             mean = None if temporal is None else _mean(temporal)
-            messages = [] if png is None or track_ids is None else shadow._messages(row, png, fits, track_ids)
-            done = _Done(_inputs(row), before, shadow._states(key), track_ids, held, png, mean, messages)
-            self._ahead[(*key, row["frame_index"])] = done
+            ok = png is not None and track_ids is not None
+            messages = shadow.pass_._messages(read, png, fits, track_ids) if ok else []  # type: ignore[arg-type]
+            shadow.rows.setdefault(key, []).append(read)
+            n = len(shadow.rows[key])
+            self._ahead[(*key, read["frame_index"])] = _Done(
+                _inputs(read), shadow, n, track_ids, held, png, mean, messages
+            )
 
         return take
 
@@ -156,15 +185,40 @@ class TemporalPass:
             else:
                 kept[key] = state  # type: ignore[assignment]
 
+    def _materialise(self, key: tuple[str, str]) -> None:
+        """Make ``key``'s states real where rows taken ahead left them as a shadow's (before any row of
+        ``key`` is passed here)."""
+        if key in self._at:
+            shadow, n = self._at.pop(key)
+            self._restore(key, shadow.states_after(key, n))
+
     def _taken(self, row: dict) -> _Done | None:
-        """The row as it was passed ahead, where its values and its topic's states are still those."""
+        """The row as it was passed ahead, where its values and its topic's states are still those: the
+        first row of its topic in its shadow where the states are the shadow's start, a later one where
+        the row before it was taken too."""
         key = (row["source"], row["topic"])
         done = self._ahead.pop((*key, row["frame_index"]), None)
-        if done is None or not _same(done.before, self._states(key)) or done.inputs != _inputs(row):
+        if done is None or done.inputs != _inputs(row):
             return None
-        self._restore(key, done.after)
+        at = self._at.get(key)
+        if done.n == 1:
+            ok = at is None and _same(done.shadow.start.get(key, _NONE), self._states(key))
+        else:
+            ok = at is not None and at[0] is done.shadow and at[1] == done.n - 1
+        if not ok:
+            return None
+        self._at[key] = (done.shadow, done.n)
         self.taken_ahead += 1
         return done
+
+    def _step(
+        self, row: Mapping[str, Any], grey: np.ndarray | None
+    ) -> tuple[list[LineFit], list[int] | None, np.ndarray | None, int | None]:
+        """One row through the states: its fits, track ids, temporal map and lanes held."""
+        fits = _row_fits(row)
+        track_ids, temporal = self._row(row, fits, grey)  # type: ignore[arg-type]
+        held = self._held(row) if track_ids is not None else None  # type: ignore[arg-type]
+        return fits, track_ids, temporal, held
 
     def apply(self, table: pa.Table, messages: bool = False) -> Any:
         """``table`` (rows of ``FRAMES_SCHEMA``) with ``TEMPORAL_COLUMNS`` computed; with ``messages``,
@@ -198,6 +252,7 @@ class TemporalPass:
                     decoded = grey.result() if grey is not None else None
                     if decoded is None and _mapped(row):  # passed ahead, but no longer as it was
                         decoded = _decode(row["confidence_png"])
+                    self._materialise((row["source"], row["topic"]))
                     track_ids, temporal = self._row(row, row_fits, decoded)
                     ids.append(track_ids)
                     held.append(self._held(row) if track_ids is not None else None)
