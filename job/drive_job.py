@@ -138,10 +138,12 @@ class DriveJob:
         try:
             manifest.save(self.out_dir)
             self.start_merge()
-            for number in self.todo():
+            todo = self.todo()
+            for k, number in enumerate(todo):
                 stop.check()
                 ahead = self.merge.ahead() if self.merge is not None else None
-                self.land(self.processor.run_unit(number, self.units[number], self.out_dir, ahead))
+                then = self.units[todo[k + 1]] if k + 1 < len(todo) else None  # begun before this one lands
+                self.land(self.processor.run_unit(number, self.units[number], self.out_dir, ahead, then))
             # The networks are released once the outputs are in place, not before (their teardown
             # holds the GIL for 70-80 ms), or left to a command's exit: the finish's peak memory is
             # theirs and the merge's, flat over the drive (tests/test_job_memory.py).

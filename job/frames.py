@@ -8,6 +8,7 @@ becomes ``inference_error`` rows, and masks fusion refuses become a ``fusion_err
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
@@ -148,6 +149,11 @@ class BatchPipeline:
         done, self._pending = self.drain(), (list(batch), started, wait_ms, self._warm_up)
         self._warm_up = False
         return done
+
+    def discard(self) -> None:
+        """Collect and drop the batch in flight, if any (after a unit failed: not the next one's)."""
+        with contextlib.suppress(Exception):
+            self.drain()
 
     def drain(self) -> list[FrameRecord]:
         if self._pending is None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,17 @@ def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame]
         except StopIteration:
             return
         yield batch, (time.perf_counter() - start) * 1000.0 / max(len(batch), 1)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Started:
+    """A unit begun before the one running ends: its batches (the first one is in the networks) and the
+    drive's warnings from before it."""
+
+    unit: WorkUnit
+    batches: Iterator[list[Frame]]
+    timed: Iterator[tuple[list[Frame], float]]
+    warnings_before: list[str]
 
 
 def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
@@ -77,6 +89,8 @@ class UnitProcessor:
         self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
         self._warmed_up = False
         self._networks_left = False
+        #: The next unit, begun by ``run_unit(then=...)``: its first batch is in the networks.
+        self._started: _Started | None = None
 
     def run_unit(
         self,
@@ -84,23 +98,42 @@ class UnitProcessor:
         unit: WorkUnit,
         out_dir: Path,
         on_row: Callable[[Mapping[str, Any]], None] | None = None,
+        then: WorkUnit | None = None,
     ) -> UnitDone:
         """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``;
-        ``on_row``: given each row's values as it is written (the merge's pass ahead, in a job's process)."""
+        ``on_row``: given each row's values as it is written (the merge's pass ahead, in a job's process);
+        ``then``: the unit to run next, whose first batch goes into the networks before this unit's last
+        is collected, so that they do not wait while this one is closed and lands (~0.15 s a unit)."""
         t0 = time.perf_counter()
         frames_name, mcap_name = part_names(number)
-        warnings_before = list(self.drive.warnings)
+        started, self._started = self._started, None
+        if started is not None and started.unit != unit:  # not the unit begun: its batch is let go
+            self._discard(started)
+            started = None
+        warnings_before = started.warnings_before if started is not None else list(self.drive.warnings)
         names = {"frames_name": frames_name, "mcap_name": mcap_name, "drive": self.config.drive_name}
-        outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, on_row=on_row, **names)
-        batches = self.drive.batches(unit, self.runner.batch_size)
+        try:
+            outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, on_row=on_row, **names)
+        except BaseException:
+            if started is not None:
+                self._discard(started)
+            raise
+        batches = started.batches if started is not None else self.drive.batches(unit, self.runner.batch_size)
+        timed = started.timed if started is not None else _timed_batches(batches)
         try:
             with contextlib.closing(batches):  # stops the decode thread on any way out
-                for batch, wait_ms in _timed_batches(batches):
+                for batch, wait_ms in timed:
                     self._write(outputs, self.pipeline.push(batch, wait_ms))
-                self._write(outputs, self.pipeline.drain(), wait=True)
+            warnings = tuple(w for w in self.drive.warnings if w not in warnings_before)  # all decoded
+            last = self._begin(then) if then is not None else self.pipeline.drain()
+            self._write(outputs, last, wait=True)
             outputs.close()
         except BaseException:
             outputs.discard()
+            if self._started is not None:  # the next unit begun: let go of it too
+                self._discard(self._started)
+                self._started = None
+            self.pipeline.discard()  # a batch of this unit in flight is not the next unit's first
             raise
         frames_path, mcap_path = part_paths(out_dir, number)
         done = UnitDone(
@@ -116,11 +149,32 @@ class UnitProcessor:
             time_range=outputs.time_range,
             parquet_bytes=frames_path.stat().st_size,
             mcap_bytes=mcap_path.stat().st_size,
-            warnings=tuple(w for w in self.drive.warnings if w not in warnings_before),
+            warnings=warnings,
             seconds=round(time.perf_counter() - t0, 3),
         )
         done.save(unit_record_path(out_dir, number))  # here, where it ran: a fleet's client only lists it
         return done
+
+    def _begin(self, unit: WorkUnit) -> list[FrameRecord]:
+        """Start ``unit``'s batches and put its first into the networks; the records of the batch that
+        was in flight before it (the running unit's last)."""
+        batches = self.drive.batches(unit, self.runner.batch_size)
+        started = _Started(unit, batches, _timed_batches(batches), list(self.drive.warnings))
+        try:
+            first = next(started.timed, None)
+        except BaseException:
+            batches.close()
+            raise
+        if first is None:  # no frame: nothing to begin
+            batches.close()
+            return self.pipeline.drain()
+        self._started = started
+        return self.pipeline.push(*first)
+
+    def _discard(self, started: _Started) -> None:
+        """Let go of a unit begun and not run (its decode thread stopped, its first batch collected)."""
+        started.batches.close()  # type: ignore[attr-defined]
+        self.pipeline.discard()
 
     def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
         """Hand the records to the CPU stages and write what they finished (a batch at a time: where a
@@ -142,6 +196,9 @@ class UnitProcessor:
     def close(self, networks: bool = True) -> None:
         """Stop the CPU stages' workers and, with ``networks``, release the networks (waiting for any
         batch a failure left in flight), unless the process is about to end (``leave_to_exit``)."""
+        if self._started is not None:  # a unit begun that did not run (the job stopped before it)
+            self._started.batches.close()  # type: ignore[attr-defined]
+            self._started = None
         self.cpu_stages.close()
         if networks and not self._networks_left:
             self._networks_left = leave_to_exit(self.runner)

@@ -199,9 +199,12 @@ def test_rows_taken_ahead_give_what_the_pass_gives_and_a_changed_row_is_passed_a
 
 def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(shared, tmp_path, monkeypatch):
     """In a job's own process every row reaches the merge passed already (the writer's values are the
-    ones read back from the part), so the pass is done when the last unit lands."""
+    ones read back from the part), so the pass is done when the last unit lands; and each unit's first
+    batch is in the networks before the unit before it lands."""
     from inference.config import InferenceConfig
     from job import JobConfig, run_job
+    from job.drive_job import DriveJob
+    from job.frames import BatchPipeline
     from job.temporal_pass import TemporalPass
     from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
     from tests.job_support import small_checkpoints
@@ -223,8 +226,17 @@ def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(sh
         return result
 
     monkeypatch.setattr(TemporalPass, "apply", counted)
+    events: list[tuple[str, int]] = []
+    push, land = BatchPipeline.push, DriveJob.land
+    monkeypatch.setattr(BatchPipeline, "push", lambda self, batch, wait_ms: (
+        events.extend(("frame", f.index) for f in batch), push(self, batch, wait_ms))[1])  # fmt: skip
+    monkeypatch.setattr(DriveJob, "land", lambda self, done, save=True: (
+        events.append(("land", done.number)), land(self, done, save))[1])  # fmt: skip
     run_job(config)
     assert sum(n for n, _ in seen) == 7 and all(taken == n for n, taken in seen)
+    # each unit's first frame went into the networks before the unit before it landed
+    assert events.index(("frame", 3)) < events.index(("land", 0)) < events.index(("land", 1))
+    assert events.index(("frame", 6)) < events.index(("land", 1)) < events.index(("land", 2))
     rerun = tmp_path / "rerun"  # a fusion re-run passes the stored rows anew: the same temporal columns
     _job(rerun, "--rerun-fusion", str(tmp_path / "out"))
     columns = list(TEMPORAL_COLUMNS)
