@@ -212,10 +212,11 @@ class TemporalPass:
         return done
 
     def _step(
-        self, row: Mapping[str, Any], grey: np.ndarray | None
+        self, row: Mapping[str, Any], grey: np.ndarray | None, fits: list[LineFit] | None = None
     ) -> tuple[list[LineFit], list[int] | None, np.ndarray | None, int | None]:
-        """One row through the states: its fits, track ids, temporal map and lanes held."""
-        fits = _row_fits(row)
+        """One row through the states: its fits (``fits``, where made already), track ids, temporal map
+        and lanes held."""
+        fits = _row_fits(row) if fits is None else fits  # type: ignore[arg-type]
         track_ids, temporal = self._row(row, fits, grey)  # type: ignore[arg-type]
         held = self._held(row) if track_ids is not None else None  # type: ignore[arg-type]
         return fits, track_ids, temporal, held
@@ -253,9 +254,9 @@ class TemporalPass:
                     if decoded is None and _mapped(row):  # passed ahead, but no longer as it was
                         decoded = _decode(row["confidence_png"])
                     self._materialise((row["source"], row["topic"]))
-                    track_ids, temporal = self._row(row, row_fits, decoded)
+                    _, track_ids, temporal, lanes_held = self._step(row, decoded, row_fits)
                     ids.append(track_ids)
-                    held.append(self._held(row) if track_ids is not None else None)
+                    held.append(lanes_held)
                     written.append(None)
                     if temporal is None:
                         pngs.append(None)
