@@ -211,7 +211,7 @@ class DriveJob:
     def warmed_up(self, frames: int) -> None:
         """The session's first batch is through the networks (``UnitProcessor``'s call)."""
         self.manifest.warmed_up(frames)
-        prepare_plotting()  # while the networks run: the report is drawn sooner at the end
+        prepare_plotting(len(self.drive.topics))  # while the networks run: the report is drawn sooner
 
     def finish(self, open_warnings: Sequence[str], outputs: FinishOutputs | None = None) -> dict[str, Path]:
         """End the merge, write ``run.json`` and the report, mark the job complete, remove the parts.

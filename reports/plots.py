@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import io
 import itertools
+import threading
+from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,16 +34,72 @@ def _series_label(name: str) -> str:
     return f"{shown.label} regions" + (" (lanes)" if shown.lanes else "")
 
 
-def _figure(nrows: int, figsize: tuple[float, float], left: float = 0.85, right: float = 0.2,
-            top: float = 0.4, bottom: float = 0.55, gap: float = 0.55) -> tuple[Figure, np.ndarray]:
+@dataclass(frozen=True, slots=True)
+class Layout:
     """A figure of ``nrows`` axes with fixed margins, in inches: drawn in half the time of matplotlib's
     constrained layout, which measures every label first (the report is drawn after the last unit)."""
-    fig = Figure(figsize=figsize)
-    axes = fig.subplots(nrows, 1, squeeze=False)
-    w, h = figsize
-    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
-                        hspace=gap / max((h - top - bottom) / nrows - gap, 0.1))  # fmt: skip
+
+    nrows: int
+    figsize: tuple[float, float]
+    left: float = 0.85
+    right: float = 0.2
+    top: float = 0.4
+    bottom: float = 0.55
+    gap: float = 0.55
+
+
+def regions_layout(panels: int) -> Layout:
+    """The regions plot's figure: a panel per topic."""
+    return Layout(panels, (10, 2.6 * panels + 0.6))
+
+
+LANES_LAYOUT = Layout(1, (6.4, 3.6))
+TRACKS_LAYOUT = Layout(1, (6.4, 3.4))
+TIMING_LAYOUT = Layout(1, (6.4, 3.4), left=1.45)
+
+#: Ticks made on each axis of a figure prepared ahead: more than a plot here draws, so that none is made
+#: while it draws (each is two lines and two texts, ~0.5 ms); those not drawn are never seen.
+_SPARE_TICKS = 12
+#: Figures made before they were needed (``prepare_figures``), by layout; each is drawn once.
+_prepared: dict[Layout, list[tuple[Figure, np.ndarray]]] = {}
+_prepared_lock = threading.Lock()
+
+
+def _new_figure(layout: Layout) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=layout.figsize)
+    axes = fig.subplots(layout.nrows, 1, squeeze=False)
+    (w, h), gap = layout.figsize, layout.gap
+    panel = (h - layout.top - layout.bottom) / layout.nrows
+    fig.subplots_adjust(left=layout.left / w, right=1 - layout.right / w, top=1 - layout.top / h,
+                        bottom=layout.bottom / h, hspace=gap / max(panel - gap, 0.1))  # fmt: skip
     return fig, axes
+
+
+def _figure(layout: Layout) -> tuple[Figure, np.ndarray]:
+    """A blank figure of ``layout``: one prepared ahead where there is one, else a new one."""
+    with _prepared_lock:
+        waiting = _prepared.get(layout)
+        if waiting:
+            return waiting.pop()
+    return _new_figure(layout)
+
+
+def prepare_figures(layouts: Iterable[Layout]) -> None:
+    """Make blank figures of ``layouts``, their ticks too, for the plots to draw on later: a job makes the
+    report's while its networks run (a fifth of each plot's time at the end). A figure's pixels are the
+    same whether it was prepared or not."""
+    for layout in layouts:
+        fig, axes = _new_figure(layout)
+        for ax in axes[:, 0]:
+            ax.xaxis.get_major_ticks(_SPARE_TICKS)
+            ax.yaxis.get_major_ticks(_SPARE_TICKS)
+        with _prepared_lock:
+            _prepared.setdefault(layout, []).append((fig, axes))
+
+
+def report_layouts(panels: int) -> tuple[Layout, ...]:
+    """The layouts of a report's fixed-margin plots when its drive has ``panels`` topics to plot."""
+    return (regions_layout(min(max(panels, 1), MAX_TOPIC_PANELS)), LANES_LAYOUT, TRACKS_LAYOUT, TIMING_LAYOUT)
 
 
 def _title(ax: Axes, text: str, **kwargs: Any) -> None:
@@ -72,7 +131,7 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
     memory."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()
     n = max(len(series), 1)
-    fig, axes = _figure(n, (10, 2.6 * n + 0.6))
+    fig, axes = _figure(regions_layout(n))
     if not series:
         axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
     top = 1.0
@@ -128,7 +187,7 @@ def _envelopes(ax: Axes, s: TopicSeries) -> None:
 
 def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
     """Share of processed frames with 0, 1, 2, 3 and more than 3 lanes detected (Fig. 14)."""
-    fig, ((ax,),) = _figure(1, (6.4, 3.6))
+    fig, ((ax,),) = _figure(LANES_LAYOUT)
     shares = [100.0 * summary.lane_shares[k] for k in LANE_CLASSES]
     bars = ax.bar(LANE_CLASSES, shares, color=[LANES_COLOR] * 4 + ["#7a1f2b"])
     for bar, share, k in zip(bars, shares, LANE_CLASSES, strict=True):
@@ -149,7 +208,7 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
 
 def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
     """How long the drive's lane tracks lived: the number of tracks seen in 1, 2-3, 4-7 … frames."""
-    fig, ((ax,),) = _figure(1, (6.4, 3.4))
+    fig, ((ax,),) = _figure(TRACKS_LAYOUT)
     lifetimes = summary.track_lifetimes
     if not lifetimes:
         ax.text(0.5, 0.5, "no lane tracks", ha="center", va="center", transform=ax.transAxes)
@@ -189,7 +248,7 @@ def route(route: Route, dpi: int = 100) -> bytes:
 
 def stage_times(times: tuple[StageTime, ...], dpi: int = 100) -> bytes:
     """Median milliseconds per frame of each stage, with a whisker to the 95th percentile."""
-    fig, ((ax,),) = _figure(1, (6.4, 3.4), left=1.45)
+    fig, ((ax,),) = _figure(TIMING_LAYOUT)
     if not times:
         ax.text(0.5, 0.5, "no timings recorded", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()

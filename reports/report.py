@@ -12,6 +12,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -41,22 +42,25 @@ from reports.samples import read_frame_messages, render_overlay, thumbnail_jpeg
 _warming: list[threading.Thread] = []
 
 
-def _warm_up_plots() -> None:
+def _warm_up_plots(panels: int) -> None:
     import pyarrow.compute  # noqa: F401  (a table's cast imports it: the merge's last row group)
 
     from reports import plots
 
     plots.warm_up()
+    plots.prepare_figures(plots.report_layouts(panels))
 
 
-def prepare_plotting() -> None:
-    """Import and warm up what the finish uses (matplotlib, its fonts; ``pyarrow.compute``) on a
-    background thread, once: a job that waits on its networks does it for free, and its merge and
-    report are then done sooner. Not a daemon: a process that ends early (a job stopped, interrupted)
-    waits for it rather than exiting while the thread is inside matplotlib's C++ code, which aborts
-    the process."""
+def prepare_plotting(panels: int = 1) -> None:
+    """Import and warm up what the finish uses (matplotlib, its fonts; ``pyarrow.compute``) and make the
+    plots' blank figures (a drive of ``panels`` topics) on a background thread, once: a job that waits
+    on its networks does it for free, and its merge and report are then done sooner. Not a daemon: a
+    process that ends early (a job stopped, interrupted) waits for it rather than exiting while the
+    thread is inside matplotlib's C++ code, which aborts the process."""
     if not _warming:
-        _warming.append(threading.Thread(target=_warm_up_plots, name="report-warm-up", daemon=False))
+        _warming.append(
+            threading.Thread(target=_warm_up_plots, args=(panels,), name="report-warm-up", daemon=False)
+        )
         _warming[0].start()
 
 
@@ -118,21 +122,36 @@ def colour_key_png(colormap: str) -> bytes:
     return encode_png(colorize_confidence(ramp, colormap))
 
 
+@dataclass(frozen=True, slots=True)
+class _Chosen:
+    """The frames the report shows: samples and disagreements."""
+
+    samples: list[SampleChoice]
+    disagreement: list[SampleChoice]
+
+
+def _choose_frames(out: Path, config: ReportsConfig) -> _Chosen:
+    """Which frames the report shows. Chosen before its pictures are made on a thread beside the plots:
+    the reading of the rows would wait for the GIL at every batch there."""
+    batches = lambda columns: scalar_batches(out / FRAMES_PARQUET, columns)  # noqa: E731
+    return _Chosen(
+        choose_samples(batches, config.sample_frames, config.worst_frames),
+        choose_disagreements(batches, config.disagreement_frames),
+    )
+
+
 def _frame_pictures(
-    out: Path, config: ReportsConfig
+    out: Path, config: ReportsConfig, chosen: _Chosen
 ) -> tuple[list[Picture], str, list[Picture], dict[str, bytes]]:
     """The sample and disagreement frames' pictures, their note, and their full-size frames by name."""
     full_frames: dict[str, bytes] = {}
     mcap_path = out / ANNOTATED_MCAP
-    batches = lambda columns: scalar_batches(out / FRAMES_PARQUET, columns)  # noqa: E731
-    choices = choose_samples(batches, config.sample_frames, config.worst_frames)
-    samples, note = _pictures(mcap_path, choices, "sample", config, full_frames)
+    samples, note = _pictures(mcap_path, chosen.samples, "sample", config, full_frames)
     if not mcap_path.exists():
         note = f"{ANNOTATED_MCAP} was not found, so no sample frames are shown."
-    elif not choices:
+    elif not chosen.samples:
         note = "No frame was processed, so there is no sample to show."
-    disagreement, _ = _pictures(mcap_path, choose_disagreements(batches, config.disagreement_frames),
-                                "disagreement", config, full_frames)  # fmt: skip
+    disagreement, _ = _pictures(mcap_path, chosen.disagreement, "disagreement", config, full_frames)
     return samples, note, disagreement, full_frames
 
 
@@ -167,17 +186,17 @@ def _plot_pictures(
 def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
     """Build ``out_dir/report.html`` (+ plots beside it) and return its path."""
     config = config or ReportsConfig()
-    plots = _plots()
     out = Path(out_dir)
-    summary = summarise(scalar_batches(out / FRAMES_PARQUET, SUMMARY_COLUMNS))
-    pa.default_memory_pool().release_unused()  # the rows read go back before the plots are drawn
-    run_path = out / RUN_JSON
-    run = read_run_json(run_path) if run_path.exists() else None
+    chosen = _choose_frames(out, config)
     # The frames' pictures on a thread while this one draws the plots: decoding, blending and encoding
     # them release the GIL, matplotlib does not (0.29 s for both against 0.40 s one after the other).
     with ThreadPoolExecutor(1, thread_name_prefix="report-pictures") as pool:
-        framed = pool.submit(_frame_pictures, out, config)
-        regions, lanes, timing, tracks, route_plot = _plot_pictures(plots, out, summary, config.plot_dpi)
+        framed = pool.submit(_frame_pictures, out, config, chosen)
+        summary = summarise(scalar_batches(out / FRAMES_PARQUET, SUMMARY_COLUMNS))
+        pa.default_memory_pool().release_unused()  # the rows read go back before the plots are drawn
+        run_path = out / RUN_JSON
+        run = read_run_json(run_path) if run_path.exists() else None
+        regions, lanes, timing, tracks, route_plot = _plot_pictures(_plots(), out, summary, config.plot_dpi)
         samples, note, disagreement, full_frames = framed.result()
 
     title = "Drive report"

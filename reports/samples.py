@@ -3,6 +3,7 @@ colour-mapped confidence of ``T/confidence`` blended over it, and the outlines o
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,32 +72,51 @@ def _bgr(color: object) -> tuple[int, int, int]:
 
 
 def render_overlay(messages: FrameMessages, alpha: float = 0.45) -> np.ndarray | None:
-    """The input frame with the confidence map blended where it is above 0 and the outlines drawn."""
+    """The input frame with the confidence map blended where it is above 0 and the outlines drawn.
+
+    Few OpenCV and numpy calls a frame (each gives up the GIL, and waits to take it back while the
+    report's plots are drawn beside it): the map's mask is made at its own size, and the outlines of
+    one look are drawn in one call."""
     if messages.image is None:
         return None
     img = messages.image if messages.image.ndim == 3 else cv2.cvtColor(messages.image, cv2.COLOR_GRAY2BGR)
-    out = img.copy()
-    h, w = out.shape[:2]
+    h, w = img.shape[:2]
     if messages.confidence is not None:
         conf = messages.confidence
         if conf.ndim == 2:
             conf = cv2.cvtColor(conf, cv2.COLOR_GRAY2BGR)
+        # the pixels the map leaves alone (colour-mapped confidence: 0 is black), at the map's size: the
+        # nearest pixel's grey is the grey of the nearest pixel
+        unmapped = (cv2.cvtColor(conf, cv2.COLOR_BGR2GRAY) == 0).view(np.uint8)
+        unmapped = cv2.resize(unmapped, (w, h), interpolation=cv2.INTER_NEAREST)
         conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
-        where = cv2.cvtColor(conf, cv2.COLOR_BGR2GRAY) > 0  # colour-mapped confidence: 0 is black
-        blended = cv2.addWeighted(out, 1.0 - alpha, conf, alpha, 0.0)
-        cv2.copyTo(blended, where.view(np.uint8), out)
+        out = cv2.addWeighted(img, 1.0 - alpha, conf, alpha, 0.0)
+        cv2.copyTo(img, unmapped, out)
+    else:
+        out = img.copy()
     if messages.annotations is not None:
-        for ann in messages.annotations.points:
-            pts = np.array([[p.x, p.y] for p in ann.points], dtype=np.float64)
-            if len(pts) == 0:
-                continue
-            closed = ann.type == PointsAnnotation.LINE_LOOP
-            # as thick as drawn for the MCAP, but never more than a 320th of the picture: on a thumbnail
-            # of a small frame the outlines would cover it
-            thickness = max(1, round(min(ann.thickness or 2, max(w, h) / 320)))
-            poly = np.rint(pts).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(out, [poly], closed, _bgr(ann.outline_color), thickness, cv2.LINE_AA)
+        _draw_outlines(out, [a for a in messages.annotations.points if len(a.points)])
     return out
+
+
+def _draw_outlines(out: np.ndarray, annotations: list[PointsAnnotation]) -> None:
+    """Each annotation's outline, in order; consecutive ones drawn alike go in one call."""
+    if not annotations:
+        return
+    h, w = out.shape[:2]
+    points = np.array([(p.x, p.y) for a in annotations for p in a.points], dtype=np.float64)
+    ends = list(itertools.accumulate(len(a.points) for a in annotations))
+    polys = np.split(np.rint(points).astype(np.int32).reshape(-1, 1, 2), ends[:-1])
+
+    def look(drawn: tuple[PointsAnnotation, np.ndarray]) -> tuple[tuple[int, int, int], int, bool]:
+        ann = drawn[0]
+        # as thick as drawn for the MCAP, but never more than a 320th of the picture: on a thumbnail of a
+        # small frame the outlines would cover it
+        thickness = max(1, round(min(ann.thickness or 2, max(w, h) / 320)))
+        return _bgr(ann.outline_color), thickness, ann.type == PointsAnnotation.LINE_LOOP
+
+    for (color, thickness, closed), run in itertools.groupby(zip(annotations, polys, strict=True), key=look):
+        cv2.polylines(out, [poly for _, poly in run], closed, color, thickness, cv2.LINE_AA)
 
 
 def thumbnail_jpeg(image: np.ndarray, width: int, quality: int = 85) -> bytes:

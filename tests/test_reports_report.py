@@ -233,3 +233,74 @@ def test_the_reports_files_are_written_durably_together(tmp_path):
         write_files_durably(tmp_path, {"a.png": b"new", "blocked.png": b"x", "c.png": b"never"})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.jpg", "blocked.png"]
     assert (tmp_path / "a.png").read_bytes() == b"new"
+
+
+def test_plots_on_figures_prepared_ahead_are_the_same_pictures(out_dir):
+    """The blank figures a job prepares while its networks run (their ticks made too) give the plots the
+    same PNG bytes as figures made when drawn; each is drawn once, then figures are made again."""
+    from reports import plots
+    from reports.parquet_reader import scalar_batches
+    from reports.report_data import SUMMARY_COLUMNS
+
+    summary = summarise(scalar_batches(out_dir / "frames.parquet", SUMMARY_COLUMNS))
+    assert len(summary.series) >= 1
+
+    def drawn() -> list[bytes]:
+        return [plots.regions_per_frame(summary), plots.lanes_histogram(summary),
+                plots.stage_times(summary.stage_times), plots.track_lifetimes(summary)]  # fmt: skip
+
+    fresh = drawn()
+    layouts = plots.report_layouts(len(summary.series))
+    plots.prepare_figures(layouts)
+    ahead = {layout: list(plots._prepared[layout]) for layout in layouts}
+    assert all(len(figures) == 1 for figures in ahead.values())
+    prepared = drawn()
+    assert not any(plots._prepared.values())  # each prepared figure was drawn on
+    assert prepared == fresh
+    assert drawn() == fresh  # and figures made anew once they are used up
+    regions_fig = ahead[plots.regions_layout(len(summary.series))][0][0]
+    assert len(regions_fig.axes[0].xaxis.majorTicks) >= plots._SPARE_TICKS  # the spare ticks, not drawn
+
+
+def test_overlay_is_the_blend_and_outlines_drawn_one_by_one():
+    """The overlay in few OpenCV calls (the map's mask made at its own size, consecutive annotations of one
+    look drawn in one call) is the same picture as the map resized, blended where it is not black, and
+    each outline drawn in turn (an outline drawn later covers an earlier one of another colour)."""
+    from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+    from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+
+    from reports.samples import FrameMessages, render_overlay
+
+    rng = np.random.default_rng(3)
+    h, w, alpha = 720, 1280, 0.45
+    loop, strip = PointsAnnotation.LINE_LOOP, PointsAnnotation.LINE_STRIP
+    red, green = (1.0, 0.0), (0.0, 1.0)
+    looks = [(*red, 2.0, loop)] * 3 + [(*green, 8.0, strip)] * 2 + [(*red, 2.0, loop), (*green, 2.0, loop)]
+    ann = ImageAnnotations()
+    for r, g, thickness, kind in looks:
+        line = ann.points.add(type=kind, thickness=thickness)
+        line.outline_color.r, line.outline_color.g, line.outline_color.a = r, g, 1.0
+        for x, y in rng.integers(0, 700, size=(int(rng.integers(2, 9)), 2)) + 0.5:  # halves: rint's rounding
+            line.points.add(x=float(x), y=float(y))
+    ann.points.add(type=strip)  # no points: nothing drawn
+    image = rng.integers(0, 255, size=(h, w, 3), dtype=np.uint8)
+    conf = cv2.applyColorMap(rng.integers(0, 255, size=(256, 512), dtype=np.uint8), cv2.COLORMAP_TURBO)
+    conf[:100] = 0  # where the map is black, the frame is left as it is
+
+    full = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
+    expected = image.copy()
+    blended = cv2.addWeighted(expected, 1.0 - alpha, full, alpha, 0.0)
+    cv2.copyTo(blended, (cv2.cvtColor(full, cv2.COLOR_BGR2GRAY) > 0).view(np.uint8), expected)
+    for line in ann.points:
+        if not line.points:
+            continue
+        pts = np.rint(np.array([[p.x, p.y] for p in line.points])).astype(np.int32).reshape(-1, 1, 2)
+        c = line.outline_color
+        color = (int(c.b * 255), int(c.g * 255), int(c.r * 255))
+        thickness = max(1, round(min(line.thickness, w / 320)))
+        cv2.polylines(expected, [pts], line.type == loop, color, thickness, cv2.LINE_AA)
+
+    kept = image.copy()
+    out = render_overlay(FrameMessages(image, conf, ann), alpha)
+    assert np.array_equal(out, expected)
+    assert np.array_equal(image, kept)  # the decoded frame is not drawn on
