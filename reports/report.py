@@ -9,8 +9,9 @@ without ``run.json`` or ``annotated.mcap`` the page says what is missing and sho
 
 from __future__ import annotations
 
+import contextlib
 import threading
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,8 +143,9 @@ def _choose_frames(out: Path, config: ReportsConfig) -> _Chosen:
 
 def _frame_pictures(
     out: Path, config: ReportsConfig, chosen: _Chosen
-) -> tuple[list[Picture], str, list[Picture], dict[str, bytes]]:
-    """The sample and disagreement frames' pictures, their note, and their full-size frames by name."""
+) -> tuple[list[Picture], str, list[Picture]]:
+    """The sample and disagreement frames' pictures and their note; their files (the full-size frames
+    too) written in place of the last report's, before the page that names them."""
     full_frames: dict[str, bytes] = {}
     mcap_path = out / ANNOTATED_MCAP
     samples, note = _pictures(mcap_path, chosen.samples, "sample", config, full_frames)
@@ -152,7 +154,21 @@ def _frame_pictures(
     elif not chosen.samples:
         note = "No frame was processed, so there is no sample to show."
     disagreement, _ = _pictures(mcap_path, chosen.disagreement, "disagreement", config, full_frames)
-    return samples, note, disagreement, full_frames
+    with _writing(out):
+        for pattern in ("report_sample_*.jpg", "report_disagreement_*.jpg"):  # _full ones too
+            for old in out.glob(pattern):
+                old.unlink()
+        write_files_durably(out, {**{p.filename: p.data for p in (*samples, *disagreement)}, **full_frames})
+    return samples, note, disagreement
+
+
+@contextlib.contextmanager
+def _writing(out: Path) -> Iterator[None]:
+    """Where the report's files are written: a failure is one sentence (``ReportsError``)."""
+    try:
+        yield
+    except OSError as exc:
+        raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
 
 
 def _plot_pictures(
@@ -186,6 +202,9 @@ def _plot_pictures(
 def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Path:
     """Build ``out_dir/report.html`` (+ plots beside it) and return its path."""
     config = config or ReportsConfig()
+    # matplotlib first, where no warm-up imported it: imported while the pictures are made, a process's
+    # first report would peak lower than its later ones (a fleet's worker, ``tests/test_fleet.py``)
+    plots = _plots()
     out = Path(out_dir)
     chosen = _choose_frames(out, config)
     # The frames' pictures on a thread while this one draws the plots: decoding, blending and encoding
@@ -196,8 +215,8 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         pa.default_memory_pool().release_unused()  # the rows read go back before the plots are drawn
         run_path = out / RUN_JSON
         run = read_run_json(run_path) if run_path.exists() else None
-        regions, lanes, timing, tracks, route_plot = _plot_pictures(_plots(), out, summary, config.plot_dpi)
-        samples, note, disagreement, full_frames = framed.result()
+        regions, lanes, timing, tracks, route_plot = _plot_pictures(plots, out, summary, config.plot_dpi)
+        samples, note, disagreement = framed.result()
 
     title = "Drive report"
     if summary.sources:
@@ -219,17 +238,10 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
         route_plot=route_plot,
         disagreement=disagreement,
     )
-    try:
-        for pattern in ("report_sample_*.jpg", "report_disagreement_*.jpg"):  # _full ones too
-            for old in out.glob(pattern):
-                old.unlink()
-        optional = [p for p in (tracks, route_plot) if p is not None]
-        pictures = (regions, lanes, timing, *optional, key, *samples, *disagreement)
-        write_files_durably(out, {**{p.filename: p.data for p in pictures}, **full_frames})
-        html_path = write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))  # last: what names them
-    except OSError as exc:
-        raise ReportsError(f"cannot write the report into {out}: {exc.strerror or exc}") from exc
-    return html_path
+    with _writing(out):  # the frames' pictures are in place (their thread wrote them)
+        plotted = [p for p in (regions, lanes, timing, tracks, route_plot, key) if p is not None]
+        write_files_durably(out, {p.filename: p.data for p in plotted})
+        return write_bytes_durably(out / REPORT_HTML, page.encode("utf-8"))  # last: what names them
 
 
 def restamp_report(out_dir: Path | str, run: Mapping[str, Any]) -> None:
@@ -240,7 +252,5 @@ def restamp_report(out_dir: Path | str, run: Mapping[str, Any]) -> None:
         page = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         return
-    try:
+    with _writing(Path(out_dir)):
         write_bytes_durably(path, run_figures_restamped(page, run).encode("utf-8"))
-    except OSError as exc:
-        raise ReportsError(f"cannot write the report into {out_dir}: {exc.strerror or exc}") from exc

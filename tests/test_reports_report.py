@@ -304,3 +304,25 @@ def test_overlay_is_the_blend_and_outlines_drawn_one_by_one():
     out = render_overlay(FrameMessages(image, conf, ann), alpha)
     assert np.array_equal(out, expected)
     assert np.array_equal(image, kept)  # the decoded frame is not drawn on
+
+
+@pytest.mark.parametrize("blocked", ["report_lanes.png", "report_sample_01_full.jpg"])
+def test_a_report_file_that_cannot_be_written_is_one_sentence(out_dir, tmp_path, blocked):
+    """The plots' files (written by the report's own thread) and the frames' pictures (written by the
+    thread that makes them) fail alike: one ``ReportsError`` sentence, no temporary file left, and the
+    page of the last report kept, since it is written last."""
+    from reports.errors import ReportsError
+
+    out = tmp_path / "run"
+    shutil.copytree(out_dir, out)
+    page = (out / "report.html").read_bytes()
+    (out / blocked).unlink()
+    (out / blocked).mkdir()  # a folder where the file is to go: neither removed nor replaced
+    (out / blocked / "inside").write_bytes(b"")
+    with pytest.raises(ReportsError) as raised:
+        build_report(out)
+    message = str(raised.value)
+    assert message.startswith(f"cannot write the report into {out}: ") and "\n" not in message
+    assert isinstance(raised.value.__cause__, OSError)  # what tells a full disk from other failures
+    assert not list(out.glob(".*.tmp"))
+    assert (out / "report.html").read_bytes() == page
