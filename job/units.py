@@ -197,7 +197,7 @@ class UnitProcessor:
         """Stop the CPU stages' workers and, with ``networks``, release the networks (waiting for any
         batch a failure left in flight), unless the process is about to end (``leave_to_exit``)."""
         if self._started is not None:  # a unit begun that did not run (the job stopped before it)
-            self._started.batches.close()  # type: ignore[attr-defined]
+            self._discard(self._started)
             self._started = None
         self.cpu_stages.close()
         if networks and not self._networks_left:

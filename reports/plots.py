@@ -48,8 +48,9 @@ class Layout:
     gap: float = 0.55
 
 
-def regions_layout(panels: int) -> Layout:
-    """The regions plot's figure: a panel per topic."""
+def regions_layout(topics: int) -> Layout:
+    """The regions plot's figure: a panel per topic (one at least, ``MAX_TOPIC_PANELS`` at most)."""
+    panels = min(max(topics, 1), MAX_TOPIC_PANELS)
     return Layout(panels, (10, 2.6 * panels + 0.6))
 
 
@@ -97,9 +98,9 @@ def prepare_figures(layouts: Iterable[Layout]) -> None:
             _prepared.setdefault(layout, []).append((fig, axes))
 
 
-def report_layouts(panels: int) -> tuple[Layout, ...]:
-    """The layouts of a report's fixed-margin plots when its drive has ``panels`` topics to plot."""
-    return (regions_layout(min(max(panels, 1), MAX_TOPIC_PANELS)), LANES_LAYOUT, TRACKS_LAYOUT, TIMING_LAYOUT)
+def report_layouts(topics: int) -> tuple[Layout, ...]:
+    """The layouts of a report's fixed-margin plots when its drive has ``topics`` topics to plot."""
+    return (regions_layout(topics), LANES_LAYOUT, TRACKS_LAYOUT, TIMING_LAYOUT)
 
 
 def _title(ax: Axes, text: str, **kwargs: Any) -> None:
@@ -130,8 +131,7 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
     bin of frames (``reports.streaming_stats.Envelope``), so a long drive is drawn in the same time and
     memory."""
     series = summary.series[:MAX_TOPIC_PANELS] or ()
-    n = max(len(series), 1)
-    fig, axes = _figure(regions_layout(n))
+    fig, axes = _figure(regions_layout(len(series)))
     if not series:
         axes[0, 0].text(0.5, 0.5, "no frames", ha="center", va="center", transform=axes[0, 0].transAxes)
     top = 1.0
