@@ -10,10 +10,12 @@ outputs. A resume compares it field by field and names the first that differs.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import platform
 import re
+import sys
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -85,16 +87,43 @@ def describe_input(path: Path | str, leave_out: Path | str | None = None) -> dic
     }
 
 
+def _canonical(name: str) -> str:
+    """A distribution's name as PEP 503 compares names (``opencv_python_headless`` is
+    ``opencv-python-headless``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _wheel_versions() -> dict[str, str]:
+    """The versions of the distributions installed as wheels, by canonical name, from the names of
+    their ``NAME-VERSION.dist-info`` folders on ``sys.path`` (the first on the path wins, as for an
+    import): ~1 ms, where ``metadata.version`` parses each distribution's whole ``METADATA`` file (20-40
+    ms for the project's dependencies, on the job's thread while the networks compile)."""
+    found: dict[str, str] = {}
+    for folder in sys.path:
+        try:
+            entries = os.scandir(folder or ".")
+        except OSError:  # a missing folder or a zip on the path: nothing listed there
+            continue
+        with entries:
+            for entry in entries:
+                if entry.name.endswith(".dist-info"):
+                    name, _, version = entry.name[: -len(".dist-info")].partition("-")
+                    if version:
+                        found.setdefault(_canonical(name), version)
+    return found
+
+
 def library_versions(names: Iterable[str] | None = None) -> dict[str, str | None]:
     """Installed versions of ``names`` (default: the project's dependencies) plus Python and the
-    platform."""
+    platform; ``None`` for a name not installed."""
     names = dependencies() if names is None else names
     out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
+    wheels = _wheel_versions()
     for name in names:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
+        out[name] = wheels.get(_canonical(name))
+        if out[name] is None:  # not a wheel's folder (an egg, a zip): the metadata says
+            with contextlib.suppress(metadata.PackageNotFoundError):
+                out[name] = metadata.version(name)
     return out
 
 

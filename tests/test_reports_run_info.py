@@ -6,6 +6,7 @@ import hashlib
 import json
 import math
 from datetime import UTC, datetime, timedelta
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from inference import CheckpointError, InferenceConfig
 from inference.checkpoints import load_model
 from inference.meta import file_format
 from inference.runner import NetworkRunner
-from job.identity import describe_device, describe_input, library_versions
+from job.identity import dependencies, describe_device, describe_input, library_versions
 from reports.config import ReportsConfig
 from reports.errors import OutputReadError
 from reports.run_json import build_run_info, count_by_status, json_safe, read_run_json, write_run_json
@@ -114,6 +115,19 @@ def test_run_info_is_complete_and_written_atomically(tmp_path, shared):
 def test_library_versions_name_missing_ones_as_null():
     versions = library_versions(["numpy", "surely-not-installed-xyz"])
     assert versions["numpy"] and versions["surely-not-installed-xyz"] is None
+
+
+def test_library_versions_are_the_installed_metadata_versions():
+    names = dependencies()
+    assert library_versions(names) == {**library_versions([]), **{n: metadata.version(n) for n in names}}
+
+
+def test_library_versions_read_a_wheel_folder_by_its_canonical_name(tmp_path, monkeypatch):
+    info = tmp_path / "Fancy_Pkg-1.2.3+local.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: Fancy_Pkg\nVersion: 1.2.3+local\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert library_versions(["fancy.pkg"])["fancy.pkg"] == metadata.version("fancy.pkg") == "1.2.3+local"
 
 
 def test_bad_run_json_is_one_sentence(tmp_path):
