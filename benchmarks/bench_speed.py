@@ -15,7 +15,10 @@ For each job: its whole-process time, the start-up, steady and whole-job frames/
 reports, and the check whole <= 1.3 x 60 x steady frame time. Start-up paid once: the exact job runs
 first with an empty model cache (it builds the OpenVINO models) and then again with it warm.
 
-Usage: python benchmarks/bench_speed.py [--shared ../shared] [--skip-reference] [--json F]
+The 5x target is judged on the median of ``--pairs`` alternating pairs (the exact job, then the
+reference): on these shared machines one process of either side can take 25 % longer than the next.
+
+Usage: python benchmarks/bench_speed.py [--shared ../shared] [--skip-reference] [--pairs 3] [--json F]
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -96,6 +100,7 @@ def main() -> None:
     ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared")
     ap.add_argument("--skip-reference", action="store_true")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--pairs", type=int, default=3, help="exact job and reference, alternating (default 3)")
     ap.add_argument("--floor", nargs=2, metavar=("FOLDER", "PRECISION"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     shared = args.shared.resolve()
@@ -120,21 +125,32 @@ def main() -> None:
             _, out = _run(cmd, env)
             results[name] = json.loads(out.strip().splitlines()[-1])
         if not args.skip_reference:
-            wall, out = _run([sys.executable, str(ROOT / "benchmarks" / "reference_pipeline.py"), str(folder),
-                              "--shared", str(shared)])  # fmt: skip
-            stages = json.loads(out.strip().splitlines()[-1])
-            results["reference"] = {"whole_process_s": round(wall, 2), **stages}
+            results["pairs"] = []
+            for pair in range(args.pairs):  # alternating, so that a drift of the machine hits both sides
+                exact = _job(folder, Path(tmp) / f"exact_pair{pair}", shared, [], env)
+                wall, out = _run([sys.executable, str(ROOT / "benchmarks" / "reference_pipeline.py"),
+                                  str(folder), "--shared", str(shared)])  # fmt: skip
+                stages = json.loads(out.strip().splitlines()[-1])
+                results["pairs"].append({"exact_s": exact["whole_process_s"], "reference_s": round(wall, 2),
+                                         "x": round(wall / exact["whole_process_s"], 2)})  # fmt: skip
+                print("pair", json.dumps(results["pairs"][-1]), flush=True)
+                if pair == 0:
+                    results["reference"] = {"whole_process_s": round(wall, 2), **stages}
     for mode, floor in (("exact", "floor_exact"), ("fast", "floor_fast")):
         share = 1 - results[floor]["ms_per_frame"] / results[mode]["steady_ms_per_frame"]
         results[mode]["not_forward_share"] = round(share, 3)
         if "reference" in results:
             ratio = results["reference"]["whole_process_s"] / results[mode]["whole_process_s"]
             results[mode]["x_faster_than_reference"] = round(ratio, 2)
+    if results.get("pairs"):
+        results["exact"]["x_faster_median_of_pairs"] = statistics.median(p["x"] for p in results["pairs"])
     print(json.dumps(results, indent=1))
     targets = {
         "exact steady >= 6 frames/s": results["exact"]["steady_frames_per_s"] >= 6,
         "fast steady >= 10 frames/s": results["fast"]["steady_frames_per_s"] >= 10,
-        "exact whole process >= 5x the reference": results["exact"].get("x_faster_than_reference", 0) >= 5,
+        "exact whole process >= 5x the reference (median of the pairs)": (
+            results["exact"].get("x_faster_median_of_pairs", 0) >= 5
+        ),
         "whole <= 1.3 x 60 x steady (exact, fast)": all(
             results[m]["whole_over_steady_x60"] <= 1.3 for m in ("exact", "fast")
         ),
