@@ -125,8 +125,8 @@ def main() -> None:
             _, out = _run(cmd, env)
             results[name] = json.loads(out.strip().splitlines()[-1])
         if not args.skip_reference:
-            results["pairs"] = []
-            for pair in range(args.pairs):  # alternating, so that a drift of the machine hits both sides
+            results["pairs"] = []  # alternating, so that a drift of the machine hits both sides
+            for pair in range(max(args.pairs, 1)):
                 exact = _job(folder, Path(tmp) / f"exact_pair{pair}", shared, [], env)
                 wall, out = _run([sys.executable, str(ROOT / "benchmarks" / "reference_pipeline.py"),
                                   str(folder), "--shared", str(shared)])  # fmt: skip
@@ -135,7 +135,10 @@ def main() -> None:
                                          "x": round(wall / exact["whole_process_s"], 2)})  # fmt: skip
                 print("pair", json.dumps(results["pairs"][-1]), flush=True)
                 if pair == 0:
-                    results["reference"] = {"whole_process_s": round(wall, 2), **stages}
+                    results["reference"] = stages  # its stages' ms a frame, from the first pair
+            # the other modes against the reference's median
+            references = [p["reference_s"] for p in results["pairs"]]
+            results["reference"]["whole_process_s"] = statistics.median(references)
     for mode, floor in (("exact", "floor_exact"), ("fast", "floor_fast")):
         share = 1 - results[floor]["ms_per_frame"] / results[mode]["steady_ms_per_frame"]
         results[mode]["not_forward_share"] = round(share, 3)
