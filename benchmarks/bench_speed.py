@@ -16,7 +16,7 @@ reports, and the check whole <= 1.3 x 60 x steady frame time. Start-up paid once
 first with an empty model cache (it builds the OpenVINO models) and then again with it warm.
 
 The 5x target is judged on the median of ``--pairs`` alternating pairs (the exact job, then the
-reference): on these shared machines one process of either side can take 25 % longer than the next.
+reference): on these shared machines one process of either side can take 30 % longer than the next.
 
 Usage: python benchmarks/bench_speed.py [--shared ../shared] [--skip-reference] [--pairs 3] [--json F]
 """
