@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 from inference.hardware import Placement
 from inference.meta import ModelInfo
+from inference.runner import NetworkRunner
 from ingest import AccountingError, Drive, IngestError, WorkUnit, open_drive
 from ingest.info import what_it_holds
 from job import stop
@@ -47,7 +48,7 @@ from job.networks_loading import NetworksLoading
 from job.progress import Progress
 from job.result import JobError, JobResult, JobStopped
 from job.timing import job_timing, parse_time
-from job.units import UnitProcessor, open_algorithms
+from job.units import UnitProcessor, decode_ahead, open_algorithms
 from job.workdir import (
     check_new_out_dir,
     land_unit,
@@ -110,22 +111,35 @@ class DriveJob:
             unlock_out_dir(self.lock)
             self.lock = None
 
+    def _open_processor(self, networks: Callable[[], NetworkRunner], todo: Sequence[int]) -> UnitProcessor:
+        """The units' processor, its first unit (``todo[0]``) decoding while ``networks()`` waits."""
+        batch_size = int(self.identity.device["batch_size"])  # the networks' placement's
+        ahead = decode_ahead(self.drive, self.units[todo[0]], batch_size) if todo else None
+        try:
+            runner = networks()
+        except BaseException:
+            if ahead is not None:
+                ahead.close()
+            raise
+        callbacks = {"on_frames": self.progress.update, "on_warmed_up": self.warmed_up}
+        return UnitProcessor(self.config, self.drive, runner, ahead=ahead, **callbacks)
+
     def _kept(self) -> str:
         return f"{self.manifest.landed} of {self.manifest.units_total} units of work are saved"
 
     # -- the steps ----------------------------------------------------------------------------------------
 
-    def run(self, notes: Sequence[str]) -> JobResult:
-        """Process every unit not done yet, then finish; a job found complete is left as it is."""
+    def run(self, notes: Sequence[str], networks: Callable[[], NetworkRunner]) -> JobResult:
+        """Process every unit not done yet, then finish; a job found complete is left as it is.
+        ``networks`` waits for the job's networks: they load meanwhile (``NetworksLoading``), and the
+        first unit's frames are decoded while they do, once the drive's side topics are read."""
         manifest, progress = self.manifest, self.progress
         if manifest.complete:
             progress.log(f"the job in {self.out_dir} is complete already; nothing was done")
             return self._result_of_complete()
         for note in notes:
             progress.log(note)
-        assert self.processor is not None
-        runtime_warnings = self.processor.runner.warnings
-        open_warnings = [*self.config.warnings(), *self.drive.warnings, *runtime_warnings]
+        open_warnings = [*self.config.warnings(), *self.drive.warnings]
         for warning in open_warnings:
             progress.log(f"warning: {warning}")
         reused = manifest.landed
@@ -137,8 +151,13 @@ class DriveJob:
         manifest.begin_session(self.started_at)
         try:
             manifest.save(self.out_dir)
-            self.start_merge()
+            self.start_merge()  # the side topics read before any frame's decode thread reads the drive
             todo = self.todo()
+            self.processor = self._open_processor(networks, todo)
+            manifest.units_begin()  # start-up until here: the networks' wait included
+            for warning in self.processor.runner.warnings:
+                progress.log(f"warning: {warning}")
+                open_warnings.append(warning)
             for k, number in enumerate(todo):
                 stop.check()
                 ahead = self.merge.ahead() if self.merge is not None else None
@@ -160,7 +179,8 @@ class DriveJob:
             self._save_quietly(f"stopped: {error}")
             raise error from exc
         finally:
-            self.processor.close()
+            if self.processor is not None:
+                self.processor.close()
         timing = job_timing(manifest.sessions, manifest.status_counts().get("ok", 0))
         return JobResult(  # its time run.json's: the terminal says what run.json and the report say
             self.out_dir, manifest.status_counts(), timing["whole_s"], files, len(self.units), reused,
@@ -431,9 +451,7 @@ def run_job(
     try:
         importlib.import_module("job.finish")  # the merge's modules, imported while the networks load
 
-        callbacks = {"on_frames": job.progress.update, "on_warmed_up": job.warmed_up}
-        job.processor = UnitProcessor(config, job.drive, loading.runner(), **callbacks)
-        return job.run(notes)
+        return job.run(notes, loading.runner)
     finally:
         loading.close()
         job.progress.close()

@@ -170,7 +170,7 @@ class JobManifest:
 
     def begin_session(self, started_at: float | None = None) -> None:
         """A new session of the job, started at ``started_at`` (epoch s; default now): its start-up is the
-        time from then to now, when its first unit begins."""
+        time from then to now, or to ``units_begin``."""
         now = datetime.now(UTC)
         started = now if started_at is None else datetime.fromtimestamp(started_at, UTC)
         self.sessions.append(
@@ -184,6 +184,13 @@ class JobManifest:
                 "frames": 0,
             }
         )
+
+    def units_begin(self) -> None:
+        """The session's first unit begins (its networks ready): its start-up is the time until now, and
+        its units' time from now on."""
+        session = self.sessions[-1]
+        since_start = (datetime.now(UTC) - datetime.fromisoformat(session["started"])).total_seconds()
+        session["startup_s"] = round(max(since_start, 0.0), 3)
 
     def warmed_up(self, frames: int) -> None:
         """The session's first batch is through the networks: start-up ends here (the runtime's one-off

@@ -46,14 +46,27 @@ def _timed_batches(batches: Iterator[list[Frame]]) -> Iterator[tuple[list[Frame]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class _Started:
-    """A unit begun before the one running ends: its batches (the first one is in the networks) and the
-    drive's warnings from before it."""
+class BegunUnit:
+    """A unit begun: its batches (decoding ahead; the first one in the networks when begun while the
+    unit before it runs) and the drive's warnings from before it."""
 
     unit: WorkUnit
     batches: Iterator[list[Frame]]
     timed: Iterator[tuple[list[Frame], float]]
     warnings_before: list[str]
+
+    def close(self) -> None:
+        """Stop its decode thread."""
+        self.batches.close()  # type: ignore[attr-defined]
+
+
+def decode_ahead(drive: Drive, unit: WorkUnit, batch_size: int) -> BegunUnit:
+    """``unit``'s frames decoding from now on, none in the networks yet: the next unit, or a job's first,
+    begun while its networks compile so that its first batch is ready when they are
+    (``UnitProcessor(ahead=)``)."""
+    warnings_before = list(drive.warnings)  # before its decode thread can add any
+    batches = drive.batches(unit, batch_size)
+    return BegunUnit(unit, batches, _timed_batches(batches), warnings_before)
 
 
 def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
@@ -76,7 +89,9 @@ class UnitProcessor:
         algorithms: Sequence[RoadAlgorithm] | None = None,
         on_frames: Callable[[int], None] | None = None,
         on_warmed_up: Callable[[int], None] | None = None,
+        ahead: BegunUnit | None = None,
     ) -> None:
+        """``ahead``: the first unit to run, decoding already (``decode_ahead``)."""
         self.config, self.drive, self.runner = config, drive, runner
         if algorithms is None:
             algorithms = open_algorithms(config)
@@ -89,8 +104,9 @@ class UnitProcessor:
         self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
         self._warmed_up = False
         self._networks_left = False
-        #: The next unit, begun by ``run_unit(then=...)``: its first batch is in the networks.
-        self._started: _Started | None = None
+        #: The next unit, begun by ``run_unit(then=...)`` (its first batch is in the networks) or decoding
+        #: ahead of the networks (``ahead``).
+        self._started: BegunUnit | None = ahead
 
     def run_unit(
         self,
@@ -158,38 +174,37 @@ class UnitProcessor:
     def _begin(self, unit: WorkUnit) -> list[FrameRecord]:
         """Start ``unit``'s batches and put its first into the networks; the records of the batch that
         was in flight before it (the running unit's last)."""
-        batches = self.drive.batches(unit, self.runner.batch_size)
-        started = _Started(unit, batches, _timed_batches(batches), list(self.drive.warnings))
+        started = decode_ahead(self.drive, unit, self.runner.batch_size)
         try:
             first = next(started.timed, None)
         except BaseException:
-            batches.close()
+            started.close()
             raise
         if first is None:  # no frame: nothing to begin
-            batches.close()
+            started.close()
             return self.pipeline.drain()
         self._started = started
         return self.pipeline.push(*first)
 
-    def _discard(self, started: _Started) -> None:
+    def _discard(self, started: BegunUnit) -> None:
         """Let go of a unit begun and not run (its decode thread stopped, its first batch collected)."""
-        started.batches.close()  # type: ignore[attr-defined]
+        started.close()
         self.pipeline.discard()
 
     def _write(self, outputs: DriveOutputs, records: Sequence[FrameRecord], wait: bool = False) -> None:
         """Hand the records to the CPU stages and write what they finished (a batch at a time: where a
         stop request that a signal could not deliver is honoured, ``job.stop``)."""
         stop.check()
+        if records and not self._warmed_up:  # the first batch is through the networks: start-up ends
+            self._warmed_up = True
+            if self._on_warmed_up is not None:
+                self._on_warmed_up(len(records))
         for record in records:
             self.cpu_stages.submit(record)
         written = 0
         for item in self.cpu_stages.ready(wait):
             outputs.write(item)
             written += 1
-        if written and not self._warmed_up:
-            self._warmed_up = True
-            if self._on_warmed_up is not None:
-                self._on_warmed_up(self.runner.batch_size)
         if self._on_frames is not None:
             self._on_frames(written)
 

@@ -45,6 +45,22 @@ def test_decoding_runs_ahead_but_no_further_than_the_queue():
     assert _wait_for(lambda: not _decode_threads())
 
 
+def test_decoding_starts_when_the_batches_are_made_and_a_dropped_iterator_stops_it():
+    """Not at the first ``next``: a job's first unit decodes while its networks compile."""
+    produced = []
+
+    def items():
+        for i in range(100):
+            produced.append(i)
+            yield i
+
+    batches = prefetch_batches(items, batch_size=4, depth=2)
+    assert _wait_for(lambda: len(produced) >= 4 * 3), len(produced)  # the queue (2) and one more filled
+    assert next(batches) == [0, 1, 2, 3]
+    del batches  # left unfinished: its thread stops
+    assert _wait_for(lambda: not _decode_threads())
+
+
 def test_leaving_early_stops_the_thread_and_errors_reach_the_consumer():
     def endless():
         i = 0

@@ -150,3 +150,55 @@ def test_each_model_cache_entry_is_checked_once_per_load_warm_or_cold(tmp_path, 
         loading.close()
         assert sorted(checked) == ["enet", "lanenet"]
     assert len(_entries(tmp_path / "cache")) == 2
+
+
+def test_the_first_frames_decode_while_the_networks_load_and_start_up_ends_as_they_are_through(
+    tmp_path, weights, monkeypatch
+):
+    """While the job waits for its networks, its first unit's frames are decoding (on their thread, the
+    drive's side topics read before); start-up ends when the first batch is through the networks, before
+    any of its frames is written, and its networks' wait is start-up, not the units' time; every frame is in
+    the outputs."""
+    import threading
+    import time
+    from dataclasses import replace
+
+    import pyarrow.parquet as pq
+
+    from job.drive_job import DriveJob, run_job
+    from reports.outputs import DriveOutputs
+
+    monkeypatch.setenv("ROADCONF_CACHE", str(tmp_path / "cache"))
+    config = _config(tmp_path, weights)
+    config = replace(config, inference=replace(config.inference, batch_size=2), progress="quiet")
+    for n in range(2, 7):
+        cv2.imwrite(str(config.inputs[0] / f"{n}.png"), np.full((36, 64, 3), 20 * n, np.uint8))
+    seen: dict[str, object] = {}
+
+    class Loading(NetworksLoading):
+        def runner(self):
+            seen["decoding"] = any(t.name == "ingest-decode" and t.is_alive() for t in threading.enumerate())
+            time.sleep(1.0)  # networks slow to load: their wait is start-up, not the units' time
+            return super().runner()
+
+    written = [0]
+    real_write, real_warmed_up = DriveOutputs.write, DriveJob.warmed_up
+
+    def write(self, item):
+        written[0] += 1
+        return real_write(self, item)
+
+    def warmed_up(self, frames):
+        seen["written_at_warm_up"], seen["warm_up_frames"] = written[0], frames
+        return real_warmed_up(self, frames)
+
+    monkeypatch.setattr(DriveOutputs, "write", write)
+    monkeypatch.setattr(DriveJob, "warmed_up", warmed_up)
+    result = run_job(config, loading=Loading(config))
+    assert seen == {"decoding": True, "written_at_warm_up": 0, "warm_up_frames": 2}
+    rows = pq.read_table(config.out_dir / "frames.parquet", columns=["frame_index", "status", "warm_up"])
+    assert rows.column("frame_index").to_pylist() == list(range(6))
+    assert rows.column("warm_up").to_pylist() == [True] * 2 + [False] * 4
+    timing = result.timing
+    assert timing["warmup_frames"] == 2 and timing["startup_s"] >= 1.0
+    assert 0 < timing["steady_s"] < timing["whole_s"] - timing["startup_s"]
