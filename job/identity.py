@@ -108,7 +108,7 @@ def _wheel_versions() -> dict[str, str]:
             for entry in entries:
                 if entry.name.endswith(".dist-info"):
                     name, _, version = entry.name[: -len(".dist-info")].partition("-")
-                    if version:
+                    if version[:1].isdigit():  # not an old installer's unescaped NAME-WITH-DASHES-VERSION
                         found.setdefault(_canonical(name), version)
     return found
 
