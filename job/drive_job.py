@@ -73,8 +73,9 @@ from reports.run_json import read_run_json, write_run_json
 @dataclass
 class DriveJob:
     """What one drive's job shares between its steps: settings, the open drive and its units, its
-    identity, the output directory and its manifest, and the progress shown. ``processor`` turns units
-    into parts in this process; a fleet's drive has none (its units run on workers and ``land`` here)."""
+    identity, the output directory and its manifest, and the progress shown. ``processor`` (made by
+    ``run`` once the networks are loaded) turns units into parts in this process; a fleet's drive has
+    none (its units run on workers and ``land`` here)."""
 
     config: JobConfig
     drive: Drive
