@@ -13,7 +13,7 @@ from ingest.detect import detect_kind
 from ingest.errors import IngestError
 from ingest.file_sources import ImageFilesSource, VideoSource, image_files
 from ingest.frame import Frame, WorkUnit
-from ingest.prefetch import prefetch_batches
+from ingest.prefetch import Prefetched, prefetch_batches
 from ingest.reading import read_frames
 from ingest.selection import count_selected, split, window
 from ingest.side_topics import CalibrationTimeline, GpsFix, SideCounts, read_calibrations, read_gps
@@ -244,7 +244,7 @@ class Drive:
         record_time = lambda i: self.record_time_ns(unit.source, unit.topic, i)  # noqa: E731
         return account_frames(self.frames(unit), unit, self.config.every, record_time)
 
-    def batches(self, unit: WorkUnit | None = None, batch_size: int = 4) -> Iterator[list[Frame]]:
+    def batches(self, unit: WorkUnit | None = None, batch_size: int = 4) -> Prefetched[Frame]:
         """``frames(unit)`` in lists of ``batch_size`` (a unit's accounted, see ``accounted_frames``),
         decoded ahead by a thread (bounded queue). The consumer picks the size: a network's batch."""
         if batch_size < 1:

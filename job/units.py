@@ -23,6 +23,7 @@ from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
 from ingest.command import leave_to_exit
+from ingest.prefetch import Prefetched
 from job import stop
 from job.config import JobConfig
 from job.cpu_stages import CpuStages
@@ -51,13 +52,13 @@ class BegunUnit:
     unit before it runs) and the drive's warnings from before it."""
 
     unit: WorkUnit
-    batches: Iterator[list[Frame]]
+    batches: Prefetched[Frame]
     timed: Iterator[tuple[list[Frame], float]]
     warnings_before: list[str]
 
     def close(self) -> None:
         """Stop its decode thread."""
-        self.batches.close()  # type: ignore[attr-defined]
+        self.batches.close()
 
 
 def decode_ahead(drive: Drive, unit: WorkUnit, batch_size: int) -> BegunUnit:

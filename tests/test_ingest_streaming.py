@@ -20,19 +20,24 @@ def _wait_for(condition, timeout=5.0):
     return condition()
 
 
+def _counted(produced: list[int], n: int = 100):
+    """Items 0..n-1, each noted in ``produced`` as the decode thread makes it."""
+
+    def items():
+        for i in range(n):
+            produced.append(i)
+            yield i
+
+    return items
+
+
 def _decode_threads():
     return [t for t in threading.enumerate() if t.name == "ingest-decode"]
 
 
 def test_decoding_runs_ahead_but_no_further_than_the_queue():
-    produced = []
-
-    def items():
-        for i in range(100):
-            produced.append(i)
-            yield i
-
-    batches = prefetch_batches(items, batch_size=4, depth=2)
+    produced: list[int] = []
+    batches = prefetch_batches(_counted(produced), batch_size=4, depth=2)
     first = next(batches)
     assert first == [0, 1, 2, 3]
     # while the consumer holds batch 0, the thread fills the queue (2) and the next batch (1)
@@ -47,14 +52,8 @@ def test_decoding_runs_ahead_but_no_further_than_the_queue():
 
 def test_decoding_starts_when_the_batches_are_made_and_a_dropped_iterator_stops_it():
     """Not at the first ``next``: a job's first unit decodes while its networks compile."""
-    produced = []
-
-    def items():
-        for i in range(100):
-            produced.append(i)
-            yield i
-
-    batches = prefetch_batches(items, batch_size=4, depth=2)
+    produced: list[int] = []
+    batches = prefetch_batches(_counted(produced), batch_size=4, depth=2)
     assert _wait_for(lambda: len(produced) >= 4 * 3), len(produced)  # the queue (2) and one more filled
     assert next(batches) == [0, 1, 2, 3]
     del batches  # left unfinished: its thread stops
