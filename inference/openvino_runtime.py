@@ -55,6 +55,11 @@ class OpenVINONetwork(Network):
             "INFERENCE_NUM_THREADS": placement.threads,
             "NUM_STREAMS": streams,
             "PERFORMANCE_HINT": "THROUGHPUT" if streams > 1 else "LATENCY",
+            # OpenVINO pins each stream's thread to a core, counting from the first core the process
+            # may use; it knows nothing of other processes, so every job or fleet worker on a machine
+            # pinned its streams to the same first cores (two one-thread jobs on two cores: 28.8 s
+            # together, 18.2 s unpinned). The kernel's scheduler spreads them instead.
+            "ENABLE_CPU_PINNING": False,
         }
         try:
             self.compiled = core.compile_model(str(cached.xml), "CPU", config)

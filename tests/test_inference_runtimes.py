@@ -158,3 +158,52 @@ def test_a_job_with_its_models_built_runs_without_torch(shared, tmp_path):
     assert runs[0]["torch"] and not runs[1]["torch"]  # built (torch) once, then read from the cache
     assert runs[1]["ok"] == runs[0]["ok"] == 5
     assert runs[1]["timing"]["startup_s"] < runs[0]["timing"]["startup_s"]
+
+
+THREAD_AFFINITIES = """
+import json, os, sys, threading
+sys.path.insert(0, {root!r})
+import cv2
+from pathlib import Path
+from inference import InferenceConfig
+from inference.runner import NetworkRunner
+models = Path({models!r})
+runner = NetworkRunner(InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
+                                       lanenet_weights=models / "lanenet_tusimple.pth",
+                                       device="cpu", threads={threads}))
+frames = [cv2.imread({frame!r})] * 4
+seen, done = set(), threading.Event()
+
+def watch():  # OpenVINO pins a stream's thread while it runs a request, and lets it go after
+    while not done.wait(0.002):
+        for task in Path("/proc/self/task").iterdir():
+            try:
+                seen.add(tuple(sorted(os.sched_getaffinity(int(task.name)))))
+            except OSError:  # the thread ended
+                pass
+
+watcher = threading.Thread(target=watch)
+watcher.start()
+runner.finish(frames, runner.start(frames))
+done.set()
+watcher.join()
+print(json.dumps({{"process": sorted(os.sched_getaffinity(0)), "threads": sorted(seen)}}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads the threads' CPU affinity from /proc")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_networks_threads_are_not_pinned_to_cores(shared, threads):
+    """While the networks run, every thread may run on every core the process may: OpenVINO, left to
+    pin its streams, puts each process's on the same first cores, so two jobs or fleet workers on one
+    machine share them."""
+    script = THREAD_AFFINITIES.format(
+        root=str(ROOT),
+        models=str(shared / "models"),
+        threads=threads,
+        frame=str(shared / EXPECTED["aveiro_street"]),
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["threads"] == [seen["process"]], seen
