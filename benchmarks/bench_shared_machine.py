@@ -24,7 +24,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CLIP = "frames/tusimple/clip_0601_1494452927854312215"
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.clip_job import clip_folder  # noqa: E402
 
 
 def _command(folder: Path, out: Path, shared: Path) -> list[str]:
@@ -58,11 +60,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "clip"
-        folder.mkdir()
-        for rep in range(3):
-            for p in sorted((args.shared / CLIP).glob("*.jpg"), key=lambda p: int(p.stem)):
-                shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
+        folder = clip_folder(args.shared, Path(tmp) / "clip")
         outs = [Path(tmp) / f"out{i}" for i in range(args.jobs)]
         commands = [_command(folder, out, args.shared) for out in outs]
         _wall(commands[:1], False, Path(tmp))  # the model cache built, if it was not

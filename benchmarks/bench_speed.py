@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -35,12 +34,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CLIP = "frames/tusimple/clip_0601_1494452927854312215"
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.clip_job import clip_folder  # noqa: E402
 
 
 def _floor(folder: Path, shared: Path, precision: str) -> None:
     """(in a subprocess) ms per frame of both networks alone, pipelined as the job runs them."""
-    sys.path.insert(0, str(ROOT))
     import cv2
 
     from inference import InferenceConfig
@@ -109,10 +109,7 @@ def main() -> None:
         return
     results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "frames"
-        folder.mkdir()
-        for n in range(60):
-            shutil.copy(shared / CLIP / f"{n % 20 + 1}.jpg", folder / f"{n + 1}.jpg")
+        folder = clip_folder(shared, Path(tmp) / "frames")
         cache = Path(tmp) / "cache"
         env = {**os.environ, "ROADCONF_CACHE": str(cache)}
         results["exact_cold_cache"] = _job(folder, Path(tmp) / "cold", shared, [], env)

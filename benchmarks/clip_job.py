@@ -19,15 +19,20 @@ ROOT = Path(__file__).resolve().parents[1]
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 
 
+def clip_folder(shared: Path, folder: Path) -> Path:
+    """``folder`` made an image folder of the real clip three times over (001.jpg to 060.jpg)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = sorted((shared / CLIP).glob("*.jpg"), key=lambda p: int(p.stem))
+    for rep in range(3):
+        for p in paths:
+            shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
+    return folder
+
+
 def clip_job(shared: Path) -> tuple[float, pa.Table]:
     """The job's steady frame time in ms (its run.json) and its ``frames.parquet``."""
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "clip"
-        folder.mkdir()
-        paths = sorted((shared / CLIP).glob("*.jpg"), key=lambda p: int(p.stem))
-        for rep in range(3):
-            for p in paths:
-                shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
+        folder = clip_folder(shared, Path(tmp) / "clip")
         out = Path(tmp) / "out"
         subprocess.run(
             [sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
