@@ -4,8 +4,8 @@ all at once, against the same jobs one after another, side by side in one run.
 Each job is the 60-frame TuSimple clip (the real clip three times over, 1280x720) through
 ``run_batch.py --threads 1`` with the real checkpoints and a warm model cache (one job is run first
 to build it). The figure is the speed-up of running them at once: the one-after-another wall over the
-at-once wall, ideally the number of jobs. It was 1.0 when OpenVINO pinned each process's stream to
-the same first core.
+at-once wall, ideally the number of jobs: 0.89-0.95x on two cores while OpenVINO pinned each
+process's stream to the same first core, 1.21-1.41x since (``benchmarks/RESULTS.md``).
 
 Usage: python benchmarks/bench_shared_machine.py [--shared ../shared] [--jobs N] [--rounds 2] [--json F]
 """
