@@ -57,8 +57,9 @@ class OpenVINONetwork(Network):
             "PERFORMANCE_HINT": "THROUGHPUT" if streams > 1 else "LATENCY",
             # OpenVINO pins each stream's thread to a core, counting from the first core the process
             # may use; it knows nothing of other processes, so every job or fleet worker on a machine
-            # pinned its streams to the same first cores (two one-thread jobs on two cores: 28.8 s
-            # together, 18.2 s unpinned). The kernel's scheduler spreads them instead.
+            # pinned its streams to the same first cores (two one-thread jobs at once ran 0.89-0.95x as
+            # fast as one after the other, 1.21-1.41x unpinned: ``benchmarks/bench_shared_machine.py``).
+            # The kernel's scheduler spreads them instead.
             "ENABLE_CPU_PINNING": False,
         }
         try:
