@@ -41,6 +41,10 @@ DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
 #: Environment variables that name the checkpoints once, for every job that names none (the command
 #: line's and the Python API's alike: the dataclass reads them).
 WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROADCONF_LANENET_WEIGHTS"}
+#: The most frames one batch may hold: a batch's frames are all in memory at once, several batches
+#: deep (decoded ahead, in the networks, collected), so a bigger one buys no speed and can fill a
+#: machine's memory (``benchmarks/RESULTS.md``: memory by batch size).
+MAX_BATCH_SIZE = 256
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +66,7 @@ class InferenceConfig:
     - ``batch_size``: frames per submission to the networks, and per batch the job decodes;
       ``None`` = 1 for torch on the CPU, where bigger batches push ENet's activations out of the
       caches, 8 on CUDA, and for OpenVINO its number of streams (frames in flight, one per core pair,
-      two at least with two cores).
+      two at least with two cores); at most ``MAX_BATCH_SIZE``.
     - ``clustering``: ``"fast"`` (vectorised mean shift) or ``"sklearn"`` (the reference).
     - ``bandwidth``: mean-shift bandwidth in embedding units (the original: 1.5).
     - ``max_cluster_points``: cap on lane pixels clustered per frame (a sample; the rest go to the
@@ -129,7 +133,8 @@ class InferenceConfig:
         None,
         flag="--batch-size",
         metavar="N",
-        help="frames per submission to the networks (default: OpenVINO's streams on the CPU, 8 on CUDA)",
+        help="frames per submission to the networks, at most "
+        f"{MAX_BATCH_SIZE} (default: OpenVINO's streams on the CPU, 8 on CUDA)",
     )
     clustering: Clustering = setting(
         "fast", flag="--clustering", help="lane mean shift: our vectorised one or scikit-learn's reference"
@@ -152,8 +157,10 @@ class InferenceConfig:
             raise named(ConfigError(message), "compile")
         if self.threads is not None and self.threads < 1:
             raise named(ConfigError(f"threads must be at least 1, got {self.threads}."), "threads")
-        if self.batch_size is not None and self.batch_size < 1:
-            raise named(ConfigError(f"batch_size must be at least 1, got {self.batch_size}."), "batch_size")
+        if self.batch_size is not None and not 1 <= self.batch_size <= MAX_BATCH_SIZE:
+            why = "the frames of a batch are all in memory"
+            message = f"batch_size must be from 1 to {MAX_BATCH_SIZE} ({why}), got {self.batch_size}."
+            raise named(ConfigError(message), "batch_size")
         if not self.bandwidth > 0:
             raise named(ConfigError(f"bandwidth must be positive, got {self.bandwidth}."), "bandwidth")
         if self.max_cluster_points is not None and self.max_cluster_points < 1:

@@ -69,8 +69,11 @@ class OpenVINONetwork(Network):
             raise InferenceError(f"OpenVINO could not compile {path.name}: {why}") from None
         if cached.compiled_dir is not None:
             record_kernels(cached.compiled_dir)
-        # two batches' worth: the next batch is submitted before the previous one is collected
-        self._free = [self.compiled.create_infer_request() for _ in range(2 * placement.batch_size)]
+        # two batches' worth of the streams (the next batch is submitted before the previous one is
+        # collected); a batch of more frames makes its further requests as it comes, so that what they
+        # hold grows with the frames actually in flight, never with ``--batch-size`` alone
+        ready = 2 * min(placement.batch_size, streams)
+        self._free = [self.compiled.create_infer_request() for _ in range(ready)]
         self._in_flight: list = []
         _open_networks.add(self)
 

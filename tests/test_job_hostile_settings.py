@@ -1,0 +1,71 @@
+"""Settings and inputs a hostile or careless user gives must never take the machine down or end a job
+in a traceback (issue 37): a batch size far beyond the drive, a drive named like a fleet's outputs,
+symlinks in an image folder, a model-cache entry replaced by a file or a link, and a rerun given one
+setting of many.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.job_support import ROOT
+
+TUSIMPLE_FRAMES = "frames/tusimple/clip_0601_1494452927854312215"
+
+PEAK = """
+import sys
+from pathlib import Path
+from inference.config import InferenceConfig
+from job import JobConfig
+from job.drive_job import run_job
+from tests.peak_memory import peak_rss_kb
+
+folder, out, batch = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+inference = InferenceConfig(batch_size=batch)
+run_job(JobConfig(inputs=(folder,), out_dir=out, inference=inference, progress="quiet"))
+print(peak_rss_kb())
+"""
+
+
+def _peak_job(folder: Path, out: Path, batch: int) -> int:
+    """The peak RSS (KiB) of a job in its own process: the demo checkpoints, at their full input sizes."""
+    done = subprocess.run([sys.executable, "-c", PEAK, str(folder), str(out), str(batch)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return int(done.stdout.split()[-1])
+
+
+@pytest.fixture(scope="module")
+def four_frames(shared, tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("four")
+    for i in range(1, 5):
+        shutil.copy(shared / TUSIMPLE_FRAMES / f"{i}.jpg", folder / f"{i}.jpg")
+    return folder
+
+
+def test_a_batch_size_beyond_the_drive_costs_only_the_frames_it_holds(four_frames, tmp_path):
+    _peak_job(four_frames, tmp_path / "warm", 2)  # builds the demo models' cache, for both below
+    small_kb = _peak_job(four_frames, tmp_path / "small", 2)
+    big_kb = _peak_job(four_frames, tmp_path / "big", 256)
+    # 512 inference requests made up front took 110 MB more than 4 (20 MB is the processes' noise)
+    assert big_kb - small_kb < 40 * 1024, (small_kb, big_kb)
+
+
+@pytest.mark.parametrize("value", ["100000", "257", "0"])
+def test_a_batch_size_that_cannot_make_sense_is_one_sentence(four_frames, tmp_path, value):
+    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(four_frames), "--out",
+                           str(tmp_path / "out"), "--batch-size", value], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"run_batch.py: error: --batch-size must be from 1 to 256 (the frames of a batch are all in memory), "
+        f"got {value} (see run_batch.py --help)"
+    ]
+    assert not (tmp_path / "out").exists()
