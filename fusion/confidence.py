@@ -12,15 +12,15 @@ N algorithms add, the map stays in [0, 1].
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 import cv2
 import numpy as np
 
 from fusion.config import DEFAULT_FUSION, FusionConfig
+from fusion.contract import checked_weight, third_party
 from fusion.errors import FusionInputError
-from fusion.rules import get_rule
+from fusion.rules import BUILT_IN_RULES, get_rule
 from fusion.solidity import solidity
 from fusion.stats import RegionStat
 from postproc.region import Region
@@ -53,11 +53,15 @@ def region_weight(
     if n_representations <= 0:
         return 0.0
     chosen = get_rule(rule)
-    weight = float(chosen.weight(mask if mask is not None else np.zeros((0, 0), np.bool_), solidity,
-                                 n_representations))  # fmt: skip
-    if not math.isfinite(weight):
-        raise FusionInputError(f"the fusion rule {rule!r} gave a weight that is not a number.")
-    return min(max(weight, 0.0), 1.0 / n_representations)
+    mask = mask if mask is not None else np.zeros((0, 0), np.bool_)
+    if rule in BUILT_IN_RULES:
+        weight = chosen.weight(mask, solidity, n_representations)
+    else:  # a plug-in's: it sees a read-only mask, and whatever it does is this frame's error
+        view = mask.view()
+        view.flags.writeable = False
+        with third_party(f"the fusion rule {rule!r}"):
+            weight = chosen.weight(view, solidity, n_representations)
+    return min(max(checked_weight(weight, rule), 0.0), 1.0 / n_representations)
 
 
 def _region_mask(region: object, name: str) -> np.ndarray:

@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fusion.errors import FusionConfigError
+from fusion.plug_ins import shown
 from fusion.registry import DEFAULT_ALGORITHMS, check_algorithms
-from fusion.rules import BUILT_IN_RULES, get_rule, rule_names
+from fusion.rules import BUILT_IN_RULES, check_rule_name, rule_names
 from ingest.settings import named, setting
 
 #: Where the fusion settings act: wherever frames are fused, from the networks or re-run.
@@ -63,13 +64,11 @@ class FusionConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "algorithms", tuple(self.algorithms))
         check_algorithms(self.algorithms)  # its sentences name algorithms, not the setting
-        if self.rule not in BUILT_IN_RULES:
+        if self.rule not in BUILT_IN_RULES:  # a plug-in's that does not load: the job's to say (exit 3)
             try:
-                get_rule(self.rule)
-            except FusionConfigError as exc:
-                if "does not load" in str(exc) or "gives no rule" in str(exc):
-                    raise
-                message = f"rule must be one of {', '.join(rule_names())}, got {self.rule!r}."
+                check_rule_name(self.rule)
+            except FusionConfigError:
+                message = f"rule must be one of {', '.join(rule_names())}, got {shown(self.rule)}."
                 raise named(FusionConfigError(message), "rule") from None
         if len(self.output_size) != 2 or min(self.output_size) <= 0:
             message = f"output_size must be a positive (width, height), got {self.output_size}."

@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -18,6 +19,7 @@ from fusion.agreement import disagreement_map, pairwise_iou
 from fusion.algorithms import Detection, RoadAlgorithm
 from fusion.confidence import confidence_layers, count_representations, scale_points
 from fusion.config import DEFAULT_FUSION, FusionConfig
+from fusion.contract import checked_detection, third_party
 from fusion.errors import FusionInputError
 from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms, describe
 from fusion.stats import FrameStats
@@ -64,31 +66,16 @@ class FusedFrame:
         return [fit.scaled(width / map_width, height / map_height) for fit in self.line_fits]
 
 
-def _checked(detection: Any, name: str) -> Detection:
-    """An algorithm's ``Detection``, held to what fusion and the outputs rely on (a plug-in's may not)."""
-    if not isinstance(detection, Detection):
-        what = type(detection).__name__
-        raise FusionInputError(f"algorithm {name!r} returned {what}, not a fusion.Detection.")
-    shape = detection.shape
-    if len(shape) != 2 or not all(isinstance(v, int | np.integer) and v > 0 for v in shape):
-        raise FusionInputError(f"algorithm {name!r} returned a Detection whose shape is not (H, W) > 0.")
-    for region in detection.regions:
-        mask = getattr(region, "mask", None)
-        if getattr(region, "source", None) != name:
-            raise FusionInputError(f"algorithm {name!r} returned a region whose source is not {name!r}.")
-        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != tuple(shape):
-            raise FusionInputError(
-                f"algorithm {name!r} returned a region whose mask is not a bool array of its shape {shape}."
-            )
-    for points in [*(r.outline for r in detection.regions), *detection.lines]:
-        arr = np.asarray(points)
-        if arr.ndim != 2 or arr.shape[1] != 2 or not np.issubdtype(arr.dtype, np.number) or \
-                not np.all(np.isfinite(arr)):  # fmt: skip
-            raise FusionInputError(f"algorithm {name!r} returned an outline or line not of (K, 2) points.")
-    if detection.ego is not None and not 0 <= detection.ego < len(detection.regions):
-        count = len(detection.regions)
-        raise FusionInputError(f"algorithm {name!r} named ego region {detection.ego} of its {count}.")
-    return detection
+def read_only(inputs: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``inputs`` as an algorithm sees them: a mapping it cannot change, of arrays it cannot write into
+    (read-only views, no copy), so that no algorithm changes what the others see or what is stored."""
+    views = {}
+    for key, value in inputs.items():
+        if isinstance(value, np.ndarray):
+            value = value.view()
+            value.flags.writeable = False
+        views[key] = value
+    return MappingProxyType(views)
 
 
 def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
@@ -97,14 +84,11 @@ def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
     if missing:
         raise FusionInputError(f"algorithm {name!r} needs {missing[0]!r}, which this frame lacks.")
     try:
-        return _checked(algorithm.detect(inputs), name)
+        with third_party(f"algorithm {name!r}"):  # a failing algorithm makes an error row, never a crash
+            detection = algorithm.detect(inputs)
     except PostprocError as error:
         raise FusionInputError(str(error)) from None
-    except FusionInputError:
-        raise
-    except Exception as error:  # an algorithm that fails on a frame makes it an error row, never a crash
-        why = f"{type(error).__name__}: {error}"
-        raise FusionInputError(f"algorithm {name!r} failed on this frame: {why}") from None
+    return checked_detection(detection, name)
 
 
 def fuse_frame(
@@ -117,12 +101,13 @@ def fuse_frame(
 
     ``inputs`` maps names to what the algorithms need: ``"enet_road"`` (ENet's road mask, bool or 0/1
     integers, any size; use ``postproc.road_mask`` on train ids), ``"lanenet_instances"`` (uint8, 0 =
-    none, k+1 = line k), ``"image"`` (the BGR frame). Raises ``FusionInputError`` (one sentence, naming
-    the algorithm) for unusable input, an algorithm that fails or returns something malformed, or
-    clashing algorithm names.
+    none, k+1 = line k), ``"image"`` (the BGR frame); each algorithm sees them read-only. Raises
+    ``FusionInputError`` (one sentence, naming the algorithm) for unusable input, an algorithm that
+    fails or returns what breaks ``fusion.contract``, or clashing algorithm names.
     """
     algorithms = build_algorithms(DEFAULT_ALGORITHMS) if algorithms is None else algorithms
     start = time.perf_counter()
+    inputs = read_only(inputs)
     detections: dict[str, Detection] = {}
     for algorithm in algorithms:
         if algorithm.name in detections:

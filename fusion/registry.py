@@ -11,20 +11,28 @@ Third-party algorithms register through the entry-point group ``roadconf.algorit
 ``needs`` (a tuple of ``FRAME_INPUTS``) and ``detect(inputs) -> fusion.Detection``. An algorithm says
 how it is drawn by optional attributes (``label``, ``color`` RGBA in [0, 1], ``plot_color``, ``lanes``:
 its regions are lanes left to right with lines, ``region_word``, ``palette``: its regions one colour
-each, left to right); ``describe`` reads them with defaults, so a plug-in needs none. What each one's
-results were computed from (a network's checkpoint, a version) goes to run.json (``provenance``).
+each, left to right); ``describe`` reads them with defaults, so a plug-in needs none. A plug-in is
+checked when it loads (``fusion.plug_ins``: its name, what it needs, what it declares: one sentence for
+what is wrong, the command line's exit 3), and what it returns per frame by ``fusion.contract``. What
+each one's results were computed from (a network's checkpoint, a version) goes to run.json
+(``provenance``).
 """
 
 from __future__ import annotations
 
 import functools
+import re
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from fusion import plug_ins
 from fusion.algorithms import Detection, EnetRoad, LanenetLanes, RoadAlgorithm
 from fusion.errors import FusionConfigError
+from fusion.plug_ins import shown
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
 
 if TYPE_CHECKING:
@@ -74,20 +82,56 @@ class AlgorithmInfo:
     palette: bool = False
 
 
+def _declared(algorithm: Any, attr: str, default: Any, ok: Callable[[Any], bool], what: str) -> Any:
+    """An optional attribute an algorithm declares (None: not declared), or ``FusionConfigError``."""
+    value = getattr(algorithm, attr, None)
+    if value is None:
+        return default
+    if not ok(value):
+        declared = shown(value, 40)
+        raise FusionConfigError(f"the algorithm {algorithm.name!r} declares {attr} = {declared}, not {what}.")
+    return value
+
+
+def _rgba(value: Any) -> bool:
+    def unit(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 1.0
+
+    return isinstance(value, tuple | list) and len(value) == 4 and all(unit(v) for v in value)
+
+
+def _plot_color(value: Any) -> bool:
+    if not isinstance(value, str):
+        return False
+    if re.fullmatch(r"#[0-9a-fA-F]{6}", value):
+        return True
+    from matplotlib.colors import is_color_like  # only for a plug-in's colour that is not #rrggbb
+
+    return bool(is_color_like(value))
+
+
+def _text(value: Any) -> bool:
+    return isinstance(value, str) and 0 < len(value) <= 60 and value.isprintable()
+
+
+def _flag(value: Any) -> bool:
+    return isinstance(value, bool | np.bool_)
+
+
 def describe(algorithm: RoadAlgorithm) -> AlgorithmInfo:
-    """An algorithm's label and drawing, from its attributes, with defaults for a plug-in's."""
+    """An algorithm's label and drawing, from its attributes (see the module docstring), with defaults
+    for those it does not declare; raises ``FusionConfigError`` (one sentence) for one declared wrong."""
     name = algorithm.name
     default = PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
-    color = tuple(float(v) for v in getattr(algorithm, "color", default))
-    if len(color) != 4 or not all(0.0 <= v <= 1.0 for v in color):
-        color = default
-    r, g, b, _ = color
-    plot = getattr(algorithm, "plot_color", None) or "#" + "".join(f"{round(v * 255):02x}" for v in (r, g, b))
-    lanes = bool(getattr(algorithm, "lanes", False))
-    word = str(getattr(algorithm, "region_word", "lane" if lanes else "region"))
-    palette = bool(getattr(algorithm, "palette", False))
-    return AlgorithmInfo(name, str(getattr(algorithm, "label", name)), color, str(plot), lanes, word,  # type: ignore[arg-type]
-                         palette)  # fmt: skip
+    rgba = _declared(algorithm, "color", default, _rgba, "4 numbers (RGBA) in [0, 1]")
+    color = tuple(float(v) for v in rgba)
+    hex_color = "#" + "".join(f"{round(v * 255):02x}" for v in color[:3])
+    plot = _declared(algorithm, "plot_color", hex_color, _plot_color, "a colour matplotlib reads")
+    lanes = bool(_declared(algorithm, "lanes", False, _flag, "True or False"))
+    word = _declared(algorithm, "region_word", "lane" if lanes else "region", _text, "a short text")
+    palette = bool(_declared(algorithm, "palette", False, _flag, "True or False"))
+    label = _declared(algorithm, "label", name, _text, "a short text")
+    return AlgorithmInfo(name, label, color, plot, lanes, word, palette)  # type: ignore[arg-type]
 
 
 @functools.cache
@@ -126,18 +170,29 @@ def lane_source(names: Sequence[str]) -> str | None:
 
 
 def _plug_ins() -> dict[str, metadata.EntryPoint]:
-    from importlib import metadata  # only for a name that is not built in: 25 ms of a job's start
+    return plug_ins.entry_points(ALGORITHMS_GROUP, BUILT_IN)
 
-    found = {}
-    for ep in metadata.entry_points(group=ALGORITHMS_GROUP):
-        if ep.name not in BUILT_IN:
-            found.setdefault(ep.name, ep)
-    return found
+
+def plug_in_notes() -> list[str]:
+    """What the user should hear about algorithm entry points that are not offered (``fusion.plug_ins``)."""
+    return plug_ins.notes(ALGORITHMS_GROUP, BUILT_IN)
 
 
 def algorithm_names() -> tuple[str, ...]:
     """Every algorithm that can be named: the built-in ones, then the installed plug-ins'."""
     return (*BUILT_IN, *sorted(_plug_ins()))
+
+
+def loadable_algorithm_names() -> tuple[str, ...]:
+    """``algorithm_names`` less the plug-ins that do not load here (what an error offers instead)."""
+    loadable = []
+    for name in sorted(_plug_ins()):
+        try:
+            build_algorithm(name)
+        except FusionConfigError:
+            continue
+        loadable.append(name)
+    return (*BUILT_IN, *loadable)
 
 
 def check_algorithms(names: Sequence[str]) -> None:
@@ -147,15 +202,17 @@ def check_algorithms(names: Sequence[str]) -> None:
         raise FusionConfigError("name at least one algorithm.")
     twice = sorted({n for n in names if list(names).count(n) > 1})
     if twice:
-        raise FusionConfigError(f"the algorithm {twice[0]!r} is named twice; name each once.")
-    known = None
+        raise FusionConfigError(f"the algorithm {plug_ins.shown(twice[0])} is named twice; name each once.")
     for name in names:
         if name in BUILT_IN:
             continue
-        known = known if known is not None else _plug_ins()
-        if name not in known:
+        if not isinstance(name, str) or not plug_ins.NAME_PATTERN.fullmatch(name):
+            raise FusionConfigError(f"{plug_ins.shown(str(name))} is not an algorithm's name (a name is "
+                                    f"{plug_ins.NAME_RULE}); the algorithms are "
+                                    f"{', '.join(loadable_algorithm_names())}.")  # fmt: skip
+        if name not in _plug_ins():
             raise FusionConfigError(
-                f"unknown algorithm {name!r}; the algorithms are {', '.join(algorithm_names())}."
+                f"unknown algorithm {name!r}; the algorithms are {', '.join(loadable_algorithm_names())}."
             )
 
 
@@ -163,18 +220,27 @@ _plugged: dict[str, RoadAlgorithm] = {}
 
 
 def _check_plug_in(name: str, made: Any) -> RoadAlgorithm:
+    """What a plug-in's factory made, held to what the job relies on when it loads, so that what it
+    declares wrong is one sentence now rather than a traceback in the report."""
     if not isinstance(made, RoadAlgorithm) or made.name != name:
         raise FusionConfigError(
             f"the algorithm plug-in {name!r} gives no algorithm named {name!r} (an object with name, needs "
             "and detect())."
         )
-    needs = tuple(made.needs)
+    needs = made.needs
+    if not isinstance(needs, tuple | list) or not all(isinstance(n, str) for n in needs):
+        declared = plug_ins.shown(needs, 40)
+        raise FusionConfigError(f"the algorithm plug-in {name!r} declares needs = {declared}, not a tuple of "
+                                f"the frame's inputs ({', '.join(FRAME_INPUTS)}).")  # fmt: skip
     unknown = [n for n in needs if n not in FRAME_INPUTS]
-    if unknown or not all(isinstance(n, str) for n in needs):
+    if unknown:
         raise FusionConfigError(
-            f"the algorithm plug-in {name!r} needs {unknown[0]!r}, which no frame offers (it offers "
-            f"{', '.join(FRAME_INPUTS)})."
+            f"the algorithm plug-in {name!r} needs {plug_ins.shown(unknown[0])}, which no frame offers (it "
+            f"offers {', '.join(FRAME_INPUTS)})."
         )
+    if not callable(getattr(made, "detect", None)):
+        raise FusionConfigError(f"the algorithm plug-in {name!r} has no detect(inputs) to call.")
+    describe(made)
     return made
 
 
@@ -186,13 +252,7 @@ def build_algorithm(name: str, config: PostprocConfig = DEFAULT_POSTPROC) -> Roa
     if name not in _plugged:
         check_algorithms([name])
         ep = _plug_ins()[name]
-        try:
-            made = ep.load()()
-        except Exception as exc:  # the plug-in's import or factory failing: its own, in one sentence
-            raise FusionConfigError(
-                f"the algorithm plug-in {name!r} ({ep.value}) does not load: {type(exc).__name__}: {exc}"
-            ) from None
-        _plugged[name] = _check_plug_in(name, made)
+        _plugged[name] = plug_ins.load("algorithm", name, ep, lambda made: _check_plug_in(name, made))
     return _plugged[name]
 
 
@@ -231,5 +291,5 @@ def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, 
 __all__ = [
     "ALGORITHMS_GROUP", "BUILT_IN", "DEFAULT_ALGORITHMS", "FRAME_INPUTS", "LEGACY_COLUMNS", "AlgorithmInfo",
     "Detection", "algorithm_names", "build_algorithm", "build_algorithms", "check_algorithms", "describe",
-    "provenance",
+    "loadable_algorithm_names", "plug_in_notes", "provenance",
 ]  # fmt: skip

@@ -7,16 +7,19 @@ descriptors and weightings as the next step. A rule is an object with a ``name``
 N); a weight above 1 / N is held to 1 / N, so the map stays in [0, 1] whatever the rule.
 
 Third-party rules register through the entry-point group ``roadconf.fusion_rules``
-(``NAME = module:factory``, ``factory()`` returning the rule), as algorithms do (``fusion.registry``).
+(``NAME = module:factory``, ``factory()`` returning the rule), as algorithms do (``fusion.registry``);
+a plug-in's ``weight`` sees a read-only mask, and what it raises or returns that is not a number is
+that frame's error (``fusion.contract``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from fusion import plug_ins
 from fusion.errors import FusionConfigError
 
 RULES_GROUP = "roadconf.fusion_rules"
@@ -56,10 +59,13 @@ BUILT_IN_RULES: dict[str, FusionRule] = {rule.name: rule for rule in (SolidityRu
 _plugged: dict[str, FusionRule] = {}
 
 
-def _plug_ins() -> dict[str, object]:
-    from importlib.metadata import entry_points  # only for a rule that is not built in
+def _plug_ins() -> dict[str, Any]:
+    return plug_ins.entry_points(RULES_GROUP, BUILT_IN_RULES)
 
-    return {ep.name: ep for ep in entry_points(group=RULES_GROUP) if ep.name not in BUILT_IN_RULES}
+
+def plug_in_notes() -> list[str]:
+    """What the user should hear about rule entry points that are not offered (``fusion.plug_ins``)."""
+    return plug_ins.notes(RULES_GROUP, BUILT_IN_RULES)
 
 
 def rule_names() -> tuple[str, ...]:
@@ -67,26 +73,31 @@ def rule_names() -> tuple[str, ...]:
     return (*BUILT_IN_RULES, *sorted(_plug_ins()))
 
 
+def check_rule_name(name: str) -> None:
+    """Raise ``FusionConfigError`` (one sentence, naming the rules there are) unless a rule is named
+    ``name``; whether a plug-in's loads is ``get_rule``'s to say."""
+    if name not in BUILT_IN_RULES and name not in _plug_ins():
+        raise FusionConfigError(f"unknown fusion rule {plug_ins.shown(name)}; the rules are "
+                                f"{', '.join(rule_names())}.")  # fmt: skip
+
+
+def _check_plug_in(name: str, rule: Any) -> FusionRule:
+    if not isinstance(rule, FusionRule) or not callable(getattr(rule, "weight", None)):
+        raise FusionConfigError(f"the fusion rule plug-in {name!r} gives no rule (a name and weight()).")
+    return rule
+
+
 def get_rule(name: str) -> FusionRule:
     """The rule named ``name``; raises ``FusionConfigError`` (one sentence, naming the rules there
     are) for a name no rule has, or a plug-in that does not load."""
     if name in BUILT_IN_RULES:
         return BUILT_IN_RULES[name]
-    if name in _plugged:
-        return _plugged[name]
-    found = _plug_ins().get(name)
-    if found is None:
-        raise FusionConfigError(f"unknown fusion rule {name!r}; the rules are {', '.join(rule_names())}.")
-    try:
-        rule = found.load()()  # type: ignore[attr-defined]
-    except Exception as exc:  # a plug-in's import or factory failing is its own, said in one sentence
-        raise FusionConfigError(f"the fusion rule plug-in {name!r} does not load: {type(exc).__name__}: "
-                                f"{exc}") from None  # fmt: skip
-    if not isinstance(rule, FusionRule):
-        raise FusionConfigError(f"the fusion rule plug-in {name!r} gives no rule (a name and weight()).")
-    _plugged[name] = rule
-    return rule
+    if name not in _plugged:
+        check_rule_name(name)
+        ep = _plug_ins()[name]
+        _plugged[name] = plug_ins.load("fusion rule", name, ep, lambda made: _check_plug_in(name, made))
+    return _plugged[name]
 
 
-__all__ = ["BUILT_IN_RULES", "RULES_GROUP", "FusionRule", "SolidityRule", "UniformRule", "get_rule",
-           "rule_names"]  # fmt: skip
+__all__ = ["BUILT_IN_RULES", "RULES_GROUP", "FusionRule", "SolidityRule", "UniformRule", "check_rule_name",
+           "get_rule", "plug_in_notes", "rule_names"]  # fmt: skip

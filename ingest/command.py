@@ -61,13 +61,42 @@ _ends_with_exit_now = [False]
 ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1"}
 
 
-def run_then_exit(main: Callable[[], int]) -> NoReturn:
+class UsageExit(SystemExit):
+    """How a command's argument parser ends it (a usage error, ``--help``): the one ``SystemExit`` a
+    command takes for its own. Any other (a plug-in's ``sys.exit``) is not a usage error, and never an
+    exit 0: ``guarded`` says where it came from."""
+
+
+def guarded(main: Callable[[], int], prog: str) -> int:
+    """``main()``'s status; the parser's ``UsageExit`` is its status, and a ``SystemExit`` from anywhere
+    else (third-party code ending the process part way) is one sentence and ``EXIT_CANNOT_RUN``."""
+    try:
+        return main()
+    except UsageExit as exit_:
+        return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    except SystemExit as exit_:
+        print(f"{prog}: error: {_called_exit(exit_)}; the command did not finish and its outputs are "
+              "incomplete", file=sys.stderr)  # fmt: skip
+        return EXIT_CANNOT_RUN
+
+
+def _called_exit(exit_: SystemExit) -> str:
+    """``sys.exit(CODE) was called by FILE:LINE`` (the innermost frame that called it)."""
+    import traceback
+
+    frames = traceback.extract_tb(exit_.__traceback__)
+    where = f" by {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
+    return f"sys.exit({exit_.code!r}) was called{where}"
+
+
+def run_then_exit(main: Callable[[], int], prog: str | None = None) -> NoReturn:
     """An entry point: ``main()`` with ``ONE_BLAS_THREAD``, then ``exit_now`` with its status; meanwhile
-    ``leave_to_exit`` keeps what the process holds to the end instead of tearing it down."""
+    ``leave_to_exit`` keeps what the process holds to the end instead of tearing it down. ``prog``: how
+    the command names itself, for a ``SystemExit`` that is not its parser's (``guarded``)."""
     for name, value in ONE_BLAS_THREAD.items():
         os.environ.setdefault(name, value)
     _ends_with_exit_now[0] = True
-    exit_now(main())
+    exit_now(guarded(main, prog or os.path.basename(sys.argv[0])))
 
 
 def leave_to_exit(resource: object) -> bool:
@@ -148,3 +177,9 @@ class CommandParser(argparse.ArgumentParser):
         if "--help" not in message:
             message = f"{message.rstrip('.')} (see {self.prog} --help)"
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+    def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
+        """argparse's ending (``--help``, a usage error), as ``UsageExit``."""
+        if message:
+            self._print_message(message, sys.stderr)
+        raise UsageExit(status)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from ingest.command import EXIT_STATUSES, EXIT_USAGE, CommandStyle, roadconf_style
+from ingest.command import EXIT_STATUSES, EXIT_USAGE, CommandStyle, guarded, roadconf_style
 
 Main = Callable[[Sequence[str], CommandStyle], int]
 
@@ -107,10 +107,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)  # fmt: skip
         return EXIT_USAGE
     _, entry = SUBCOMMANDS[name]
-    try:
-        return entry(rest, roadconf_style(name))
-    except SystemExit as exit_:  # argparse's usage errors and --help
-        return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    style = roadconf_style(name)
+    return guarded(lambda: entry(rest, style), style.prog)  # the parsers' usage errors and --help
 
 
 def console() -> None:

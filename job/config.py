@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from fusion.config import FusionConfig
+from fusion.registry import plug_in_notes as algorithm_plug_in_notes
+from fusion.rules import plug_in_notes as rule_plug_in_notes
 from inference.config import DEMO_ENET, DEMO_LANENET, InferenceConfig
 from ingest import drive_name
 from ingest.config import IngestConfig
@@ -94,18 +96,21 @@ class JobConfig:
         return self.drive or drive_name(self.inputs)
 
     def warnings(self) -> list[str]:
-        """What the user must hear before trusting the outputs: the demo checkpoints on a real drive."""
+        """What the user must hear before trusting the outputs: the demo checkpoints on a real drive, and
+        plug-ins installed that are not offered (a built-in's name, an unsafe name)."""
+        plugged = [*algorithm_plug_in_notes(), *rule_plug_in_notes()]
         demo = [name for name, path, default in (
             ("ENet", self.inference.enet_weights, DEMO_ENET),
             ("LaneNet", self.inference.lanenet_weights, DEMO_LANENET),
         ) if Path(path).resolve() == default.resolve()]  # fmt: skip
         synthetic = all(Path(p).name.startswith(DEMO_DRIVE_PREFIX) for p in self.inputs)
         if not demo or synthetic or not self.inputs:
-            return []
+            return plugged
         return [
             f"the {' and '.join(demo)} demo checkpoint(s), trained on synthetic roads, ran on a real drive: "
             "their results look plausible and mean nothing; pass --enet-weights and --lanenet-weights "
-            "(or set $ROADCONF_ENET_WEIGHTS and $ROADCONF_LANENET_WEIGHTS)"
+            "(or set $ROADCONF_ENET_WEIGHTS and $ROADCONF_LANENET_WEIGHTS)",
+            *plugged,
         ]
 
     def settings(self) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from dataclasses import replace
 from fusion import RoadAlgorithm
 from fusion.config import FusionConfig
 from job.frames import fuse_and_encode, fused_record
+from job.result import JobError
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame
 from reports.records import FrameRecord
@@ -41,6 +42,19 @@ def _worker_pool(workers: int) -> Executor:
     return ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), initializer=_one_thread_each)
 
 
+def check_picklable(algorithms: Sequence[RoadAlgorithm]) -> None:
+    """Raise ``JobError`` (one sentence) for an algorithm that cannot be sent to a worker process."""
+    import pickle
+
+    for algorithm in algorithms:
+        try:
+            pickle.dumps(algorithm)
+        except Exception as exc:  # a plug-in holding a lock, a file, a lambda: what pickle says of it
+            why = f"{type(exc).__name__}: {exc}"
+            raise JobError(f"the algorithm {algorithm.name!r} cannot go to the --cpu-workers processes: it "
+                           f"does not pickle ({why}); run without --cpu-workers") from None  # fmt: skip
+
+
 class CpuStages:
     """``submit(record)``, then ``ready()``: the finished frames, in order, as they are done."""
 
@@ -56,6 +70,8 @@ class CpuStages:
         self._need_pixels = any("image" in a.needs for a in self.algorithms)
         self._done: deque[Finished] = deque()
         self._futures: deque[Future[EncodedFrame]] = deque()
+        if workers:
+            check_picklable(self.algorithms)
         self._pool = _worker_pool(workers) if workers else None
 
     def submit(self, record: FrameRecord) -> None:

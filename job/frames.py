@@ -23,6 +23,7 @@ from ingest.status import FUSION_ERROR, INFERENCE_ERROR
 from postproc.errors import PostprocError
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame, encode_frame
+from reports.errors import RecordError
 from reports.records import FrameRecord
 
 #: What a failing forward pass raises: our errors, and torch's or OpenVINO's own.
@@ -67,10 +68,12 @@ def fused_record(
     inputs = frame_inputs(record)
     try:
         fused = fuse_frame(inputs, algorithms, config)
+        timings = {**record.timings_ms, **fused.timings_ms}
+        return replace(record, timings_ms=timings, **fused_fields(fused, record.width, record.height))
     except (FusionError, PostprocError) as exc:
         return record.failed(FUSION_ERROR, str(exc))
-    timings = {**record.timings_ms, **fused.timings_ms}
-    return replace(record, timings_ms=timings, **fused_fields(fused, record.width, record.height))
+    except RecordError as exc:  # what fusion passed and a row cannot hold: this frame's, never the job's
+        return record.failed(FUSION_ERROR, f"the algorithms' results cannot be stored: {exc}")
 
 
 def frame_inputs(record: FrameRecord) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from typing import Any
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
 from fusion.registry import build_algorithms
+from fusion.rules import get_rule
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
@@ -26,7 +27,7 @@ from ingest.command import leave_to_exit
 from ingest.prefetch import Prefetched
 from job import stop
 from job.config import JobConfig
-from job.cpu_stages import CpuStages
+from job.cpu_stages import CpuStages, check_picklable
 from job.frames import BatchPipeline
 from job.manifest import UnitDone
 from job.result import JobError
@@ -71,12 +72,16 @@ def decode_ahead(drive: Drive, unit: WorkUnit, batch_size: int) -> BegunUnit:
 
 
 def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
-    """The job's algorithms, in its order (``fusion.registry``); a plug-in that does not load is one
-    sentence (``JobError``)."""
+    """The job's algorithms, in its order (``fusion.registry``), with its fusion rule loaded; a plug-in
+    of either that does not load is one sentence (``JobError``)."""
     try:
-        return build_algorithms(config.fusion.algorithms, config.postproc)
+        get_rule(config.fusion.rule)
+        algorithms = build_algorithms(config.fusion.algorithms, config.postproc)
     except FusionConfigError as exc:
         raise JobError(str(exc)) from None
+    if config.cpu_workers:
+        check_picklable(algorithms)
+    return algorithms
 
 
 class UnitProcessor:

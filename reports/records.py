@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from fusion.contract import points_problem
 from fusion.registry import DEFAULT_ALGORITHMS, LEGACY_COLUMNS, label, lane_source
 from ingest.frame import FrameInfo
 from reports.errors import RecordError
@@ -153,12 +154,10 @@ class FrameRecord(FrameInfo):
 
 
 def _points(value: Any, name: str, rec: FrameRecord) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise RecordError(f"{rec.key}: each entry of {name} must be (K, 2) points, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise RecordError(f"{rec.key}: {name} has non-finite coordinates")
-    return arr
+    problem = points_problem(value)  # fusion's own check: what fusion passes, the writers store
+    if problem:
+        raise RecordError(f"{rec.key}: an entry of {name} {problem}")
+    return np.asarray(value, dtype=np.float64)
 
 
 def _mask(arr: np.ndarray | None, name: str, rec: FrameRecord, dtypes: Sequence[type]) -> None:
