@@ -32,15 +32,17 @@ def natural_key(name: str) -> tuple:
 
 
 def image_files(folder: Path) -> list[Path]:
-    """Image files directly in ``folder``, in natural name order."""
-    files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()]
+    """Image files directly in ``folder``, in natural name order: every entry named as an image that is
+    not a folder, a symbolic link that leads nowhere (dangling, a loop) included, which becomes a
+    ``read_error`` row rather than being left out unsaid."""
+    files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir()]
     return sorted(files, key=lambda p: natural_key(p.name))
 
 
 def left_out_files(folder: Path) -> list[str]:
     """The names of the files in an image folder that are not images by their names (a labels file,
     notes): left out of the drive, and said so (``ImageFilesSource.warnings``)."""
-    names = [p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")]
+    names = [p.name for p in folder.iterdir() if not p.is_dir() and not p.name.startswith(".")]
     return sorted((n for n in names if Path(n).suffix.lower() not in IMAGE_SUFFIXES), key=natural_key)
 
 

@@ -71,6 +71,23 @@ def test_broken_files_in_a_folder_are_records(shared, tmp_path):
     np.testing.assert_array_equal(frames[3].image, clip[3])
 
 
+
+def test_symlinks_that_lead_nowhere_in_a_folder_are_rows_not_silence(shared, tmp_path):
+    clip = tusimple_clip(shared, size=(64, 36))
+    (tmp_path / "a.png").write_bytes(compress(clip[0], "png"))
+    (tmp_path / "b.png").symlink_to(tmp_path / "gone.png")  # dangling
+    (tmp_path / "c.png").symlink_to(tmp_path / "c.png")  # a loop
+    (tmp_path / "d.png").symlink_to(tmp_path / "a.png")  # a good one
+    (tmp_path / "notes").symlink_to(tmp_path / "nowhere")  # not an image by its name: said, left out
+    with open_drive([tmp_path]) as drive:
+        frames = list(drive.frames())
+        warnings = list(drive.warnings)
+    assert [f.status for f in frames] == ["ok", status.READ_ERROR, status.READ_ERROR, "ok"]
+    assert frames[1].error == "b.png cannot be read (No such file or directory)"
+    assert frames[2].error == "c.png cannot be read (Too many levels of symbolic links)"
+    np.testing.assert_array_equal(frames[3].image, clip[0])
+    assert warnings == [f"1 file(s) of {tmp_path} are not images by their names and are left out: notes"]
+
 @pytest.fixture(scope="module")
 def video(shared, tmp_path_factory):
     """A lossless (FFV1) 20 fps video of the TuSimple clip."""
