@@ -163,6 +163,10 @@ def _build(path: Path, arch: str, dest: Path) -> None:
 def entry_problem(dest: Path, sha256: str) -> str | None:
     """Why the entry ``dest`` is not the model of the checkpoint ``sha256`` it is named for; ``None``
     when it is (see the module docstring)."""
+    if dest.is_symlink():
+        return "it is a symbolic link, not the folder it was built as"
+    if dest.exists() and not dest.is_dir():
+        return "it is a file, not the folder it was built as"
     try:
         record = json.loads((dest / "info.json").read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -263,7 +267,7 @@ def _cached_model(path: Path, arch: str, build: bool) -> CachedModel | None:
             if problem != "it is not there":
                 notes.append(f"the cached model of {path.name} was built again: {problem}")
                 _rebuilt[dest] = (notes[-1],)
-            shutil.rmtree(dest, ignore_errors=True)
+            _remove_entry(dest)
             _build(path, arch, dest)
             problem = entry_problem(dest, sha256)
             if problem is not None:
@@ -279,6 +283,14 @@ def _cached_model(path: Path, arch: str, build: bool) -> CachedModel | None:
     info = ModelInfo(meta, path, sha256, size, fmt)
     compiled = dest / "compiled"
     return CachedModel(info, dest / "model.xml", compiled if _writable(dest) else None, tuple(notes))
+
+
+def _remove_entry(dest: Path) -> None:
+    """Remove what is at an entry's place (a folder, or a file or link put there), before it is built."""
+    if dest.is_symlink() or (dest.exists() and not dest.is_dir()):
+        dest.unlink(missing_ok=True)
+    else:
+        shutil.rmtree(dest, ignore_errors=True)
 
 
 def _writable(folder: Path) -> bool:

@@ -139,6 +139,31 @@ def test_a_cache_entry_that_is_not_what_its_key_names_is_found_out(weights, tmp_
     assert cache.entry_problem(entry, sha) == "it holds another checkpoint's model"
 
 
+def test_a_cache_entry_replaced_by_a_file_or_a_link_is_built_again_with_a_warning(weights, tmp_path,
+                                                                                  monkeypatch):  # fmt: skip
+    import inference.model_cache as cache
+
+    monkeypatch.setenv("ROADCONF_CACHE", str(tmp_path / "cache"))
+    entry = cache.openvino_model(weights[0], "enet").xml.parent
+    other = cache.openvino_model(weights[1], "lanenet").xml.parent
+    other_files = sorted(p.name for p in other.iterdir())
+    shutil.rmtree(entry)
+    entry.write_text("not a model")  # a file where the entry was
+    again = cache.openvino_model(weights[0], "enet")
+    assert again.xml.parent == entry and entry.is_dir() and cache.entry_problem(entry, again.info.sha256) is None
+    assert any("it is a file, not the folder it was built as" in w for w in again.warnings), again.warnings
+    shutil.rmtree(entry)
+    entry.symlink_to(other, target_is_directory=True)  # another model's entry, through a link
+    again = cache.openvino_model(weights[0], "enet")
+    assert not entry.is_symlink() and cache.entry_problem(entry, again.info.sha256) is None
+    assert any("it is a symbolic link" in w for w in again.warnings), again.warnings
+    assert sorted(p.name for p in other.iterdir()) == other_files  # what the link led to is left alone
+    shutil.rmtree(entry)
+    entry.symlink_to(tmp_path / "nowhere")  # a dangling link
+    again = cache.openvino_model(weights[0], "enet")
+    assert entry.is_dir() and not entry.is_symlink()
+
+
 def test_a_tampered_model_is_built_again_and_the_job_says_so(weights, clip, tmp_path):
     import cv2
 
