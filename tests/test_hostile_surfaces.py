@@ -150,7 +150,8 @@ def test_a_cache_entry_replaced_by_a_file_or_a_link_is_built_again_with_a_warnin
     shutil.rmtree(entry)
     entry.write_text("not a model")  # a file where the entry was
     again = cache.openvino_model(weights[0], "enet")
-    assert again.xml.parent == entry and entry.is_dir() and cache.entry_problem(entry, again.info.sha256) is None
+    assert again.xml.parent == entry and entry.is_dir()
+    assert cache.entry_problem(entry, again.info.sha256) is None
     assert any("it is a file, not the folder it was built as" in w for w in again.warnings), again.warnings
     shutil.rmtree(entry)
     entry.symlink_to(other, target_is_directory=True)  # another model's entry, through a link
