@@ -11,7 +11,9 @@ the manifest's folder::
     inputs = ["raw/campus_0.bag", "raw/campus_1.bag"]
 
 A drive's name becomes its output folder, so it may hold letters, digits, ``.``, ``_`` and ``-`` only
-(anything else is replaced by ``_``); two drives of one name are refused. A manifest entry that cannot
+(anything else is replaced by ``_``), and a drive named as one of the fleet's own files
+(``drives.parquet``, ``fleet.json``, ``fleet.html``) is written to ``drive_<name>``; two drives of one
+name are refused. A manifest entry that cannot
 be a drive (no name, a name too long for a folder, inputs that are not a list of paths, a path with a
 NUL byte or too long for the system) is not a reason to stop the fleet: it becomes that drive's failed
 row (``FleetDrive.problem``). A manifest that cannot be read at all (not TOML or JSON, nested too deep
@@ -58,8 +60,12 @@ class FleetDrive:
 
 
 def safe_name(name: str) -> str:
-    """``name`` with what a folder name should not hold replaced by ``_``."""
+    """``name`` with what a folder name should not hold replaced by ``_``, and ``drive_`` put before a
+    name the fleet's own files have (``drives.parquet``, ``fleet.json``, ``fleet.html``, or one of those
+    being written), so that no drive's folder is where the fleet writes."""
     cleaned = re.sub(r"[^A-Za-z0-9._-]", "_", name).strip(".") or "drive"
+    if any(cleaned == own or cleaned.startswith(f"{own}.") for own in FLEET_FILES):
+        return f"drive_{cleaned}"
     return cleaned
 
 

@@ -6,12 +6,14 @@ setting of many.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 
 from tests.job_support import ROOT
@@ -69,3 +71,28 @@ def test_a_batch_size_that_cannot_make_sense_is_one_sentence(four_frames, tmp_pa
         f"got {value} (see run_batch.py --help)"
     ]
     assert not (tmp_path / "out").exists()
+
+
+def test_drives_named_like_the_fleets_own_files_get_folders_of_their_own(four_frames, tmp_path):
+    drives = tmp_path / "drives"
+    drives.mkdir()
+    shutil.copytree(four_frames, drives / "drives.parquet")  # a folder of images, named as the table
+    shutil.copytree(four_frames, drives / "fleet.html")
+    manifest = tmp_path / "manifest.json"
+    manifest.write_text(json.dumps({"drives": [
+        {"name": "fleet.json", "inputs": [str(four_frames)]},
+        {"name": "drives.parquet.partial", "inputs": [str(four_frames)]},
+    ]}))  # fmt: skip
+    for source, names in ((drives, ["drive_drives.parquet", "drive_fleet.html"]),
+                          (manifest, ["drive_fleet.json", "drive_drives.parquet.partial"])):  # fmt: skip
+        out = tmp_path / f"out_{source.name}"
+        done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--fleet", str(source), "--out",
+                               str(out), "--workers", "1", "--threads", "1", "--unit-frames", "4", "--quiet"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        rows = pq.read_table(out / "drives.parquet").to_pylist()
+        assert sorted(r["drive"] for r in rows) == sorted(names)
+        assert all(r["outcome"] == "complete" and r["frames_ok"] == 4 for r in rows)
+        assert (out / "fleet.json").is_file() and (out / "fleet.html").is_file()
+        for name in names:
+            assert pq.read_table(out / name / "frames.parquet").num_rows == 4
