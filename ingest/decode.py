@@ -8,6 +8,7 @@ Problems raise ``FrameError`` with a status from ``ingest.status``; the caller m
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -118,9 +119,10 @@ def _is_complete(kind: str, buf: np.ndarray) -> bool:
     return b"IEND" in tail
 
 
-def _decode_declared(kind: str, buf: np.ndarray, max_pixels: int) -> np.ndarray:
+def _decode_declared(kind: str, buf: np.ndarray, max_pixels: int, as_stored: bool = False) -> np.ndarray:
     """Decode a payload of ``kind`` only once its header has declared a size within ``max_pixels``:
-    a payload that declares none is refused, never decoded to find out."""
+    a payload that declares none is refused, never decoded to find out. ``as_stored``: the pixels as
+    the file holds them (a label map's ids), not as BGR uint8."""
     size = declared_size(kind, buf)
     if size is None:
         what = f"{kind.upper()} data of {buf.size} bytes"
@@ -136,10 +138,12 @@ def _decode_declared(kind: str, buf: np.ndarray, max_pixels: int) -> np.ndarray:
     image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise FrameError(status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes could not be decoded")
-    return _within_limit(image, max_pixels)
+    return _within_limit(image, max_pixels, as_stored)
 
 
-def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
+def decode_compressed(
+    format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS, as_stored: bool = False
+) -> np.ndarray:
     """A ``sensor_msgs/CompressedImage`` payload (JPEG or PNG, any bit depth) as BGR uint8.
 
     The kind is taken from the payload's signature; ``format`` (``"jpeg"``, ``"rgb8; jpeg compressed
@@ -166,11 +170,12 @@ def decode_compressed(format: str, data: Any, *, max_pixels: int = DEFAULT_MAX_P
         raise FrameError(
             status.DECODE_ERROR, f"{kind.upper()} data of {buf.size} bytes is cut short (no end marker)"
         )
-    return _decode_declared(kind, buf, max_pixels)
+    return _decode_declared(kind, buf, max_pixels, as_stored)
 
 
-def _within_limit(image: np.ndarray, max_pixels: int) -> np.ndarray:
-    """A decoded picture as BGR uint8, or a ``bad_size`` error when it has more than ``max_pixels``."""
+def _within_limit(image: np.ndarray, max_pixels: int, as_stored: bool = False) -> np.ndarray:
+    """A decoded picture as BGR uint8 (as it is with ``as_stored``), or a ``bad_size`` error when it
+    has more than ``max_pixels``."""
     height, width = image.shape[:2]
     if width * height > max_pixels:
         raise FrameError(
@@ -179,7 +184,7 @@ def _within_limit(image: np.ndarray, max_pixels: int) -> np.ndarray:
             width=width,
             height=height,
         )
-    return to_bgr8(image)
+    return image if as_stored else to_bgr8(image)
 
 
 def _has_exif(data: bytes) -> bool:
@@ -216,17 +221,38 @@ def decode_image(msg: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarra
     )
 
 
-def decode_image_file(data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS) -> tuple[np.ndarray, str]:
-    """The bytes of an image file as BGR uint8 and its format: ``"jpeg"`` or ``"png"`` (decoded as a
-    compressed message is), or ``"image"`` for WebP, TIFF, BMP and PNM (the caller names it by the
-    file's suffix); any other kind is refused, since only these have their size read first."""
+def decode_image_file(
+    data: Any, *, max_pixels: int = DEFAULT_MAX_PIXELS, as_stored: bool = False
+) -> tuple[np.ndarray, str]:
+    """The bytes of an image file as BGR uint8 (as stored, with ``as_stored``) and its format:
+    ``"jpeg"`` or ``"png"`` (decoded as a compressed message is), or ``"image"`` for WebP, TIFF, BMP and
+    PNM (the caller names it by the file's suffix); any other kind is refused, since only these have
+    their size read first."""
     buf = as_bytes_view(data)
     kind = image_kind(buf[:16].tobytes())
     if kind in COMPRESSED_FORMATS:
-        return decode_compressed(kind, buf, max_pixels=max_pixels), kind
+        return decode_compressed(kind, buf, max_pixels=max_pixels, as_stored=as_stored), kind
     if kind is None:
         readable = ", ".join(k.upper() for k in KINDS)
         raise FrameError(
             status.DECODE_ERROR, f"{buf.size} bytes are not an image of a kind we read ({readable})"
         )
-    return _decode_declared(kind, buf, max_pixels), "image"
+    return _decode_declared(kind, buf, max_pixels, as_stored), "image"
+
+
+def read_image_file(
+    path: Path | str, *, max_pixels: int = DEFAULT_MAX_PIXELS, as_stored: bool = False
+) -> tuple[np.ndarray, str, bytes]:
+    """An image file read and decoded as ``decode_image_file`` decodes its bytes (with its format and
+    the bytes read): the one guarded way a file becomes pixels (the job's image folders, the
+    evaluators' images and label maps). Raises ``FrameError`` (``read_error``, ``decode_error``,
+    ``bad_size``) with a sentence naming the file."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise FrameError(status.READ_ERROR, f"{path.name} cannot be read ({err.strerror or err})") from None
+    try:
+        return (*decode_image_file(data, max_pixels=max_pixels, as_stored=as_stored), data)
+    except FrameError as err:
+        raise FrameError(err.status, f"{path.name}: {err}", width=err.width, height=err.height) from None

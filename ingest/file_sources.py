@@ -14,7 +14,7 @@ import numpy as np
 
 from ingest import status
 from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC
-from ingest.decode import decode_image_file, passthrough_jpeg, to_bgr8
+from ingest.decode import passthrough_jpeg, read_image_file, to_bgr8
 from ingest.errors import FrameError, IngestError
 from ingest.source import Decoded, RawMessage, Source, TopicInfo, file_state, what_changed
 
@@ -88,19 +88,11 @@ class ImageFilesSource(Source):
     def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
         file = self.files[raw.payload]
         try:
-            data = file.read_bytes()
-        except OSError as err:
-            raise FrameError(status.READ_ERROR, f"{file.name} cannot be read ({err.strerror})") from None
-        try:
-            image, encoding = decode_image_file(data, max_pixels=max_pixels)
+            image, encoding, data = read_image_file(file, max_pixels=max_pixels)
         except FrameError as err:
-            raise FrameError(
-                err.status,
-                f"{file.name}: {err}",
-                stamp_ns=raw.log_time_ns,
-                width=err.width,
-                height=err.height,
-            ) from None
+            stamp = 0 if err.status == status.READ_ERROR else raw.log_time_ns
+            size = {"width": err.width, "height": err.height}
+            raise FrameError(err.status, str(err), stamp_ns=stamp, **size) from None
         if encoding == "image":
             encoding = file.suffix.lstrip(".").lower()
         height, width = image.shape[:2]

@@ -20,7 +20,9 @@ from inference.errors import InferenceError
 from inference.evaluation.cityscapes import CityscapesResult, confusion_matrix
 from inference.evaluation.cityscapes_labels import N_CLASSES, TRAIN_TO_LABEL_ANY, label_ids_to_train_ids
 from inference.evaluation.config import EvaluationConfig
+from inference.evaluation.destinations import write_atomically
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.images import read_label_map, read_picture
 from inference.evaluation.predict import SegmentationModel
 
 IMAGE_SUFFIX = "_leftImg8bit.png"
@@ -66,20 +68,18 @@ def read_gt(path: Path) -> np.ndarray:
     """A ``labelIds`` PNG as train ids (uint8, 255 ignored); ``EvaluationError`` if unusable."""
     if not path.is_file():
         raise EvaluationError(f"its ground truth {path.name} is missing.")
-    ids = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if ids is None:
-        raise EvaluationError(f"its ground truth {path.name} is not a readable image.")
+    try:
+        ids = read_label_map(path)
+    except EvaluationError as exc:
+        raise EvaluationError(f"its ground truth {exc}") from None
     if ids.ndim != 2:
         raise EvaluationError(f"its ground truth {path.name} has {ids.shape[2]} channels; labelIds have one.")
     return label_ids_to_train_ids(ids)
 
 
 def read_image(path: Path) -> np.ndarray:
-    """A BGR uint8 image; ``EvaluationError`` if OpenCV cannot read it."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise EvaluationError(f"{path.name} is not a readable image.")
-    return image
+    """A BGR uint8 image; ``EvaluationError`` if it cannot be read (``inference.evaluation.images``)."""
+    return read_picture(path)
 
 
 def to_gt_size(trainids: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -89,13 +89,19 @@ def to_gt_size(trainids: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return cv2.resize(trainids, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST_EXACT)
 
 
+def prediction_path(folder: Path, name: str) -> Path:
+    """Where ``save_prediction`` writes the prediction of image ``name``."""
+    return folder / f"{name}_pred_labelIds.png"
+
+
 def save_prediction(folder: Path, name: str, trainids: np.ndarray) -> Path:
     """Write a prediction as a label-id PNG, the form the official script evaluates (a value that is
     no train id becomes "unlabeled", which that script, like ours, counts as a false negative)."""
-    path = folder / f"{name}_pred_labelIds.png"
-    if not cv2.imwrite(str(path), TRAIN_TO_LABEL_ANY[trainids]):
-        raise EvaluationError(f"cannot write {path}.")
-    return path
+    path = prediction_path(folder, name)
+    ok, png = cv2.imencode(".png", TRAIN_TO_LABEL_ANY[trainids])
+    if not ok:
+        raise EvaluationError(f"cannot encode the prediction of {name} as PNG.")
+    return write_atomically(path, png.tobytes())
 
 
 def evaluate_folder(

@@ -9,12 +9,17 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 from inference.config import InferenceConfig
 from inference.errors import InferenceError
 from inference.evaluation.config import CulaneSettings, EvaluationConfig
-from inference.evaluation.errors import EvaluationError
-from ingest.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from inference.evaluation.destinations import refuse_holding, refuse_overwriting
+from inference.evaluation.errors import EvaluationError, EvaluationUsageError
+from inference.evaluation.text_files import shown
+from ingest.command import EXIT_INTERRUPTED, EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+
+T = TypeVar("T")
 
 
 def _positive_int(text: str) -> int:
@@ -144,6 +149,14 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
     return parser
 
 
+def _settings(make: Callable[..., T], **values: object) -> T:
+    """A settings object made from the command line's values; a value out of range is a usage error."""
+    try:
+        return make(**values)
+    except EvaluationError as exc:
+        raise EvaluationUsageError(str(exc)) from None
+
+
 def _inference_config(args: argparse.Namespace, field: str) -> InferenceConfig:
     extra = {field: args.weights} if args.weights is not None else {}
     return InferenceConfig(device=args.device, threads=args.threads, batch_size=args.batch_size, **extra)
@@ -173,7 +186,14 @@ def run_cityscapes(args: argparse.Namespace) -> int:
     from inference.evaluation.predict import SegmentationModel
     from inference.evaluation.tables import cityscapes_table
 
-    config = EvaluationConfig(cityscapes_split=args.split)
+    config = _settings(EvaluationConfig, cityscapes_split=args.split)
+    if args.save_predictions is not None:
+        from inference.evaluation.cityscapes_run import find_pairs, prediction_path
+
+        pairs = find_pairs(args.root, config.cityscapes_split)[: args.limit]
+        refuse_overwriting([prediction_path(args.save_predictions, p.name) for p in pairs],
+                           [path for p in pairs for path in (p.image, p.gt)], "--save-predictions",
+                           "images and label files")  # fmt: skip
     model = SegmentationModel(_inference_config(args, "enet_weights"))
     result = evaluate_folder(
         args.root,
@@ -199,7 +219,8 @@ def run_tusimple(args: argparse.Namespace) -> int:
     from inference.evaluation.tusimple_files import read_labels, read_predictions, write_predictions
 
     limit = None if args.no_run_time_limit else args.max_run_time_ms
-    config = EvaluationConfig(
+    config = _settings(
+        EvaluationConfig,
         pixel_thresh=args.pixel_thresh,
         max_run_time_ms=limit,
         max_lanes=args.max_lanes or None,
@@ -208,6 +229,12 @@ def run_tusimple(args: argparse.Namespace) -> int:
         lane_method=args.lane_method,
     )
     labels = read_labels(args.labels)[: args.limit]
+    if args.save_predictions is not None:
+        from inference.evaluation.tusimple_files import find_image
+
+        found = [] if args.root is None else [find_image(args.root, x, args.image_field) for x in labels]
+        refuse_overwriting([args.save_predictions], [*args.labels, *(i for i in found if i is not None)],
+                           "--save-predictions", "label files and images")  # fmt: skip
     if args.predictions is not None:
         predictions = read_predictions(args.predictions)
         if args.limit is not None:
@@ -248,11 +275,22 @@ def run_culane(args: argparse.Namespace) -> int:
     from inference.evaluation.culane_run import evaluate_list
     from inference.evaluation.tables import culane_table
 
-    settings = CulaneSettings(width=args.width, iou_threshold=args.iou)
-    config = EvaluationConfig(max_lanes=args.max_lanes or None, lane_method=args.lane_method)
+    settings = _settings(CulaneSettings, width=args.width, iou_threshold=args.iou)
+    config = _settings(EvaluationConfig, max_lanes=args.max_lanes or None, lane_method=args.lane_method)
     images = read_list(args.list)[: args.limit]
+    if args.save_predictions is not None:
+        from inference.evaluation.culane_files import lines_path
+
+        refuse_holding(args.save_predictions, args.root, "--save-predictions")
+        listed = [args.root / image for image in images]
+        read = [args.list, *listed, *map(lines_path, listed)]
+        refuse_overwriting([lines_path(args.save_predictions / image) for image in images], read,
+                           "--save-predictions", "list, images and label files")  # fmt: skip
     model = None
     if args.predictions is not None:
+        if not args.predictions.is_dir():
+            raise EvaluationError(f"--predictions {shown(args.predictions)} is not a folder (of .lines.txt "
+                                  "laid out as the dataset).")  # fmt: skip
         source = f"predictions in {args.predictions}"
     else:
         from inference.evaluation.predict import LaneModel
@@ -277,6 +315,9 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
     args = build_parser(style.prog).parse_args(argv)
     try:
         return _RUNS[args.benchmark](args)
+    except EvaluationUsageError as exc:
+        style.fail(exc)
+        return EXIT_USAGE
     except InferenceError as exc:
         style.fail(exc)
         return style.bad_input

@@ -61,6 +61,10 @@ class EvaluationConfig:
             raise EvaluationError(f"fit_degree must be between 0 and 5, got {self.fit_degree}.")
 
 
+#: The widest lane CULane's comparison draws: its frames' width (1640), wider than any lane can be.
+MAX_LANE_WIDTH = 1640
+
+
 @dataclass(frozen=True, slots=True)
 class CulaneSettings:
     """How CULane's benchmark compares lanes (``inference.evaluation.culane``): the width in pixels each
@@ -73,5 +77,8 @@ class CulaneSettings:
     def __post_init__(self) -> None:
         if self.width < 1:
             raise EvaluationError(f"the CULane lane width must be at least 1 pixel, got {self.width}.")
+        if self.width > MAX_LANE_WIDTH:
+            raise EvaluationError(f"the CULane lane width must be at most {MAX_LANE_WIDTH} pixels (the width "
+                                  f"of its frames), got {self.width}.")  # fmt: skip
         if not 0.0 < self.iou_threshold <= 1.0:
             raise EvaluationError(f"the CULane IoU threshold must be in (0, 1], got {self.iou_threshold:g}.")

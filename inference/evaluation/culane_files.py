@@ -9,8 +9,9 @@ import math
 from pathlib import Path, PurePosixPath
 
 from inference.evaluation.culane import Lane
+from inference.evaluation.destinations import write_atomically
 from inference.evaluation.errors import EvaluationError
-from inference.evaluation.text_files import read_text
+from inference.evaluation.text_files import is_file, read_text, shown
 
 
 def read_list(path: Path) -> list[str]:
@@ -35,8 +36,8 @@ def lines_path(image: Path) -> Path:
 
 def read_lanes(path: Path) -> list[Lane]:
     """The lanes of one ``.lines.txt`` (``EvaluationError`` when missing or malformed)."""
-    if not path.is_file():
-        raise EvaluationError(f"no lane file {path}.")
+    if not is_file(path):
+        raise EvaluationError(f"no lane file {shown(path)}.")
     lanes: list[Lane] = []
     for number, line in enumerate(read_text(path).splitlines(), start=1):
         if not line.strip():
@@ -52,7 +53,7 @@ def read_lanes(path: Path) -> list[Lane]:
 
 
 def write_lanes(path: Path, lanes: list[Lane]) -> None:
-    """One ``.lines.txt`` (CULane's format: ``x y`` pairs, one lane per line), its folders made."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """One ``.lines.txt`` (CULane's format: ``x y`` pairs, one lane per line), its folders made, written
+    whole or not at all."""
     text = "".join(" ".join(f"{x:.2f} {y:g}" for x, y in lane) + "\n" for lane in lanes)
-    path.write_text(text, encoding="utf-8")
+    write_atomically(path, text.encode("utf-8"))

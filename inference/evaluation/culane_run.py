@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from inference.errors import InferenceError
@@ -28,6 +27,7 @@ from inference.evaluation.culane import (
 )
 from inference.evaluation.culane_files import lines_path, read_lanes, write_lanes
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.images import read_picture
 from inference.evaluation.lanes_to_tusimple import NO_POINT, instances_to_lanes
 from inference.evaluation.predict import LaneModel
 
@@ -108,9 +108,10 @@ def _frame(
     labels = _labels(root, image)
     if isinstance(labels, str):
         return CulaneFrame(image, CulaneCounts(), error=labels, scored=False)
-    picture = cv2.imread(str(root / image), cv2.IMREAD_COLOR)
-    if picture is None:
-        return _failed(image, labels, f"{root / image} is missing or not a readable image")
+    try:
+        picture = read_picture(root / image)
+    except EvaluationError as exc:
+        return _failed(image, labels, str(exc).rstrip("."))
     size = (int(picture.shape[1]), int(picture.shape[0]))
     if predictions is not None:
         try:

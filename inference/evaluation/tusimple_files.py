@@ -10,8 +10,9 @@ import math
 from collections.abc import Sequence
 from pathlib import Path, PurePosixPath
 
+from inference.evaluation.destinations import write_atomically
 from inference.evaluation.errors import EvaluationError
-from inference.evaluation.text_files import read_text
+from inference.evaluation.text_files import is_file, read_text
 from inference.evaluation.tusimple import TusimpleLabel, TusimplePrediction
 
 
@@ -25,6 +26,8 @@ def _json_lines(path: Path) -> list[tuple[int, dict[str, object]]]:
             row = json.loads(line)
         except json.JSONDecodeError as exc:
             raise EvaluationError(f"{path} line {number} is not JSON ({exc.msg}).") from None
+        except RecursionError:
+            raise EvaluationError(f"{path} line {number} is nested too deep to be a TuSimple line.") from None
         if not isinstance(row, dict):
             raise EvaluationError(f"{path} line {number} is not a JSON object.")
         rows.append((number, row))
@@ -33,10 +36,15 @@ def _json_lines(path: Path) -> list[tuple[int, dict[str, object]]]:
     return rows
 
 
+def _finite(value: object) -> bool:
+    try:
+        return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(float(value))
+    except OverflowError:  # an integer of hundreds of digits
+        return False
+
+
 def _numbers(value: object, where: str, what: str) -> tuple[float, ...]:
-    if not isinstance(value, list) or not all(
-        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    ):
+    if not isinstance(value, list) or not all(_finite(v) for v in value):
         raise EvaluationError(f"{where}: {what} must be a list of numbers.")
     return tuple(float(v) for v in value)
 
@@ -88,7 +96,7 @@ def read_predictions(path: str | Path) -> list[TusimplePrediction]:
                     f"{where} lacks '{key}' (a submission line needs raw_file, lanes, run_time)."
                 )
         run_time = row["run_time"]
-        if not isinstance(run_time, int | float) or isinstance(run_time, bool) or not math.isfinite(run_time):
+        if not _finite(run_time):
             raise EvaluationError(f"{where}: 'run_time' must be a number of milliseconds.")
         error = row.get("error", "")
         predictions.append(
@@ -115,11 +123,7 @@ def write_predictions(path: str | Path, predictions: Sequence[TusimplePrediction
         if pred.error:
             row["error"] = pred.error
         lines.append(json.dumps(row))
-    try:
-        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise EvaluationError(f"cannot write {path} ({exc.strerror or type(exc).__name__}).") from None
-    return path
+    return write_atomically(path, ("\n".join(lines) + "\n").encode("utf-8"))
 
 
 def find_image(root: Path, label: TusimpleLabel, image_field: str = "raw_file") -> Path | None:
@@ -134,6 +138,6 @@ def find_image(root: Path, label: TusimpleLabel, image_field: str = "raw_file") 
     parts = tuple(p for p in parts if p not in ("/", ".."))
     for start in range(len(parts)):
         candidate = root.joinpath(*parts[start:])
-        if candidate.is_file():
+        if is_file(candidate):
             return candidate
     return None

@@ -13,12 +13,12 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from inference.errors import InferenceError
 from inference.evaluation.config import EvaluationConfig
 from inference.evaluation.errors import EvaluationError
+from inference.evaluation.images import read_picture
 from inference.evaluation.lanes_to_tusimple import instances_to_lanes
 from inference.evaluation.predict import LaneModel
 from inference.evaluation.tusimple import TusimpleLabel, TusimplePrediction
@@ -34,8 +34,10 @@ def _missing(root: Path, label: TusimpleLabel, image_field: str) -> str:
 
 def _read(path: Path) -> np.ndarray | str:
     """The frame's BGR image, or why there is none."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    return f"{path} is not a readable image" if image is None else image
+    try:
+        return read_picture(path)
+    except EvaluationError as exc:
+        return str(exc).rstrip(".")
 
 
 def predict_labels(
