@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import replace
 from datetime import UTC, datetime
 from itertools import islice
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from job.manifest import UnitDone
 from job.memory import use_system_allocator
 from job.merge import Part
 from job.progress import Progress
+from job.refusion_settings import from_source, settings_record
 from job.refusion_source import RefusionSource, missing_frame, open_source, row_problem
 from job.result import JobError, JobResult
 from job.side_messages import SideMessages
@@ -90,9 +92,13 @@ def _whole(outputs: DriveOutputs, frames: Path, mcap: Path) -> Part:
     return Part(done, frames, mcap)
 
 
-def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
+def rerun_fusion(
+    from_dir: Path, config: JobConfig, given: Mapping[str, Mapping[str, Any]] | None = None
+) -> JobResult:
     """Write ``config.out_dir`` from ``from_dir``'s stored masks under ``config``'s post-processing and
-    fusion settings; raises ``JobError`` with one sentence when it cannot."""
+    fusion settings; raises ``JobError`` with one sentence when it cannot. ``given``: the settings the
+    command line gave (section: {field: value}): the re-run starts from the source job's settings and
+    changes only those (``job.refusion_settings``); None: ``config``'s as they are."""
     started = datetime.now(UTC)
     t0 = time.perf_counter()
     use_system_allocator()
@@ -100,15 +106,32 @@ def rerun_fusion(from_dir: Path, config: JobConfig) -> JobResult:
     if from_dir.resolve() == out_dir.resolve():
         raise JobError("re-running fusion needs a new --out directory; it never overwrites the job it reads")
     source = open_source(from_dir)
+    if given is not None:
+        config = from_source(source.run, config, given, from_dir)
     lock = lock_out_dir(out_dir)
     try:
         check_new_out_dir(out_dir)
-        return _rerun(source, config, started, t0)
+        return _rerun(source, config, started, t0, settings_record(source.run, config, given))
     finally:
         unlock_out_dir(lock)
 
 
-def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: float) -> JobResult:
+def _warnings(source: RefusionSource, config: JobConfig, algorithms: list[RoadAlgorithm]) -> list[str]:
+    """The source job's warnings (about the masks it stored, which the re-run fuses), this run's, and
+    what an algorithm that reads the frames sees of them in a re-run."""
+    said = [w for w in source.run.get("warnings", []) if isinstance(w, str)]
+    readers = [a.name for a in algorithms if "image" in a.needs]
+    if readers:
+        names = ", ".join(repr(n) for n in readers)
+        said.append(f"{names} read the frames as {source.folder}/{ANNOTATED_MCAP} holds them (a raw frame "
+                    f"stored as a JPEG of quality {config.reports.jpeg_quality}; a JPEG frame as recorded), "
+                    "not the drive's own: on raw frames its regions can differ from those of a run on the "
+                    "drive")  # fmt: skip
+    return [*said, *config.warnings()]
+
+
+def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: float,
+           settings: Mapping[str, Any]) -> JobResult:  # fmt: skip
     from_dir, out_dir = source.folder, Path(config.out_dir)
     total, stored_drive, old_run, mcap = source.rows, source.drive, source.run, source.mcap
     algorithms = open_algorithms(config)
@@ -157,8 +180,8 @@ def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: flo
         libraries=library_versions(), device="none (fusion re-run from stored masks)",
         algorithms=[provenance(a, old_run["checkpoints"]) for a in algorithms], started=started,
         finished=finished, status_counts=counts, timing={"whole_s": round(time.perf_counter() - t0, 3)},
-        warnings=[], side_topics=side.counts,
-        extra={"fusion_rerun_from": str(from_dir), "original_run": old_run},
+        warnings=_warnings(source, config, algorithms), side_topics=side.counts,
+        extra={"fusion_rerun_from": str(from_dir), "rerun": dict(settings), "original_run": old_run},
     )  # fmt: skip
     try:
         files["run"] = write_run_json(out_dir / RUN_JSON, info)

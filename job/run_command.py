@@ -281,11 +281,12 @@ def _run(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -
 
 
 def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
+    from ingest.settings import given
     from job import JobError, rerun_fusion
 
     config = _job_config(parser, args, ())
-    try:
-        result = rerun_fusion(args.rerun_fusion, config)
+    try:  # from the source job's settings, changing only those given
+        result = rerun_fusion(args.rerun_fusion, config, given(args, _sections(with_fleet=False)))
     except JobError as exc:
         style.fail(_flagged(exc))
         return EXIT_CANNOT_RUN

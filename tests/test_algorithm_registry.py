@@ -198,9 +198,10 @@ def test_a_plug_in_takes_part_in_a_job_and_a_rerun_with_its_weight_a_third(
                for p in a.points}  # fmt: skip
     assert (1.0, 0.0, 1.0) in colours  # the plug-in's own colour
     assert "lower_half" in (out / "report.html").read_text()
-    # the re-run drops the plug-in: N is 2 again, and every weight is recomputed
+    # the re-run told to drop the plug-in: N is 2 again, and every weight is recomputed
     again = tmp_path / "two"
-    rerun = _run(plugin_site, "--rerun-fusion", out, "--out", again, "--quiet")
+    rerun = _run(plugin_site, "--rerun-fusion", out, "--out", again, "--algorithms", "enet,lanenet",
+                 "--quiet")  # fmt: skip
     assert rerun.returncode == 0, rerun.stderr
     two = pq.read_table(again / "frames.parquet").to_pylist()
     assert all("lower_half" not in r["region_source"] for r in two)

@@ -96,3 +96,36 @@ def test_drives_named_like_the_fleets_own_files_get_folders_of_their_own(four_fr
         assert (out / "fleet.json").is_file() and (out / "fleet.html").is_file()
         for name in names:
             assert pq.read_table(out / name / "frames.parquet").num_rows == 4
+
+
+def test_a_rerun_changes_only_the_settings_given(four_frames, tmp_path):
+    source, again, same = tmp_path / "source", tmp_path / "paper", tmp_path / "same"
+    def run(*args: object) -> None:
+        done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *map(str, args), "--quiet"],
+                              capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+
+    run(four_frames, "--out", source, "--max-lanes", 5, "--algorithms", "enet,lanenet,classical")
+    run("--rerun-fusion", source, "--out", again, "--lane-method", "paper")
+    record = json.loads((again / "run.json").read_text())
+    settings = record["settings"]
+    assert settings["postproc"]["max_lanes"] == 5 and settings["postproc"]["lane_method"] == "paper"
+    assert settings["fusion"]["algorithms"] == ["enet", "lanenet", "classical"]
+    assert record["rerun"]["settings_given"] == ["postproc.lane_method"]
+    changed = {"postproc.lane_method": {"source": "robust", "rerun": "paper"}}
+    assert record["rerun"]["settings_changed"] == changed
+    assert "postproc.max_lanes" in record["rerun"]["settings_as_source"]
+    rows = pq.read_table(again / "frames.parquet").to_pylist()
+    assert all(list(dict(r["algorithm_regions"])) == ["enet", "lanenet", "classical"] for r in rows)
+    # the source's warnings are kept (its masks came from the demo checkpoints), and what classical saw
+    source_warnings = json.loads((source / "run.json").read_text())["warnings"]
+    assert all(w in record["warnings"] for w in source_warnings) and source_warnings
+    assert any(w.startswith("'classical' read the frames as") for w in record["warnings"])
+    # a re-run given nothing makes the source's rows again (its frames are JPEGs: classical saw them too)
+    run("--rerun-fusion", source, "--out", same)
+    names = pq.read_schema(source / "frames.parquet").names
+    timing = [c for c in names if c.startswith("t_") or c == "warm_up"]
+    want = pq.read_table(source / "frames.parquet").drop_columns(timing).to_pylist()
+    got = pq.read_table(same / "frames.parquet").drop_columns(timing).to_pylist()
+    assert got == want
+    assert json.loads((same / "run.json").read_text())["rerun"]["settings_changed"] == {}
