@@ -41,6 +41,16 @@ DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
 #: Environment variables that name the checkpoints once, for every job that names none (the command
 #: line's and the Python API's alike: the dataclass reads them).
 WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROADCONF_LANENET_WEIGHTS"}
+def naming_weights_env(message: str, config: InferenceConfig) -> str:
+    """``message`` (about a checkpoint) with the environment variable that named the checkpoint, where
+    one did (``WEIGHTS_ENV``): a bad ``$ROADCONF_ENET_WEIGHTS`` is found where it is set, not in a flag."""
+    for field, variable in WEIGHTS_ENV.items():
+        value, path = os.environ.get(variable), str(getattr(config, field))
+        if value and Path(value) == Path(path) and path in message:
+            message = f"{message.rstrip('.')} (the checkpoint ${variable} names: correct or unset it)."
+    return message
+
+
 #: The most frames one batch may hold: a batch's frames are all in memory at once, several batches
 #: deep (decoded ahead, in the networks, collected), so a bigger one buys no speed and can fill a
 #: machine's memory (``benchmarks/RESULTS.md``: memory by batch size).

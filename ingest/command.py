@@ -17,6 +17,7 @@ import difflib
 import logging
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
@@ -59,6 +60,10 @@ _ends_with_exit_now = [False]
 #: while the networks need both cores; the job's matrices are small, and its mean shift keeps BLAS to
 #: one thread anyway.
 ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1"}
+#: What a command's process (and each worker it starts: they read the variable) does with Python's
+#: ``RuntimeWarning``s, numpy's arithmetic ones above all ("Mean of empty slice", "invalid value"): not
+#: print them. A command's stderr holds its own sentences; every value a row stores is checked anyway.
+QUIET_WARNINGS = {"PYTHONWARNINGS": "ignore::RuntimeWarning"}
 
 
 class UsageExit(SystemExit):
@@ -90,11 +95,13 @@ def _called_exit(exit_: SystemExit) -> str:
 
 
 def run_then_exit(main: Callable[[], int], prog: str | None = None) -> NoReturn:
-    """An entry point: ``main()`` with ``ONE_BLAS_THREAD``, then ``exit_now`` with its status; meanwhile
-    ``leave_to_exit`` keeps what the process holds to the end instead of tearing it down. ``prog``: how
-    the command names itself, for a ``SystemExit`` that is not its parser's (``guarded``)."""
-    for name, value in ONE_BLAS_THREAD.items():
+    """An entry point: ``main()`` with ``ONE_BLAS_THREAD`` and ``QUIET_WARNINGS``, then ``exit_now`` with
+    its status; meanwhile ``leave_to_exit`` keeps what the process holds to the end instead of tearing
+    it down. ``prog``: how the command names itself, for a ``SystemExit`` that is not its parser's
+    (``guarded``)."""
+    for name, value in {**ONE_BLAS_THREAD, **QUIET_WARNINGS}.items():
         os.environ.setdefault(name, value)
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
     _ends_with_exit_now[0] = True
     exit_now(guarded(main, prog or os.path.basename(sys.argv[0])))
 

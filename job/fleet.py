@@ -29,6 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from inference.config import naming_weights_env
 from inference.errors import InferenceError
 from inference.hardware import Placement, available_cores
 from inference.meta import ModelInfo
@@ -232,7 +233,7 @@ class _Fleet:
                 "lanenet": describe_network(inference.lanenet_weights, "lanenet", self.placement),
             }
         except InferenceError as exc:
-            raise FleetError(str(exc)) from exc
+            raise FleetError(naming_weights_env(str(exc), inference)) from exc
 
     def open(self, drive: FleetDrive, models: Mapping[str, ModelInfo]) -> None:
         """Open a drive's job (``job.drive_job.open_drive_job``, as a single job's), or give it its row:

@@ -18,6 +18,7 @@ import threading
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
+from inference.config import naming_weights_env
 from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ModelInfo
@@ -106,7 +107,7 @@ class NetworksLoading:
             self._cached = {arch: openvino_model(getattr(inference, f), arch) for arch, f in _WEIGHTS.items()}
             models = {arch: cached.info for arch, cached in self._cached.items()}
         except InferenceError as exc:  # a bad checkpoint, a missing device
-            raise JobError(str(exc)) from exc
+            raise JobError(naming_weights_env(str(exc), inference)) from exc
         self._thread = threading.Thread(target=self._load, name="networks-loading", daemon=False)
         self._thread.start()
         return models, placement
@@ -123,7 +124,7 @@ class NetworksLoading:
 
     def _raise_error(self) -> None:
         if isinstance(self._error, InferenceError):  # a bad checkpoint, a failed compile
-            raise JobError(str(self._error)) from self._error
+            raise JobError(naming_weights_env(str(self._error), self.config.inference)) from self._error
         if self._error is not None:
             raise self._error
 

@@ -79,6 +79,7 @@ class Chaos:
 
     def detect(self, inputs):
         self.calls += 1
+        np.mean(np.zeros(0)), np.zeros(1) / 0  # numpy's warnings: not the job's to print
         h, w = inputs["image"].shape[:2]
         region = lower_half(self.name, h, w)
         line = np.array([[0.0, 0.0], [1.0, 1.0]], np.float32)
@@ -339,7 +340,7 @@ def test_a_fusion_rule_that_returns_no_number_is_each_frames_error(plugin_site, 
     done = _run(plugin_site, *_job(weights, bag, out, "--fusion-rule", rule))
     # every frame with a region failed: exit 1 (all failed) or 0, never a traceback
     assert done.returncode in (0, 1), done.stderr
-    assert "Traceback" not in done.stderr
+    assert "Traceback" not in done.stderr and "Warning" not in done.stderr, done.stderr
     rows = _rows(out)
     failed = [r for r in rows if r["status"] != "ok"]
     assert failed and all(r["status"] == "fusion_error" and said in r["error"] for r in failed)
