@@ -48,6 +48,7 @@ from job.progress import Progress
 from job.result import JobError, JobStopped
 from job.units import open_algorithms
 from job.workdir import check_new_out_dir, lock_out_dir, unlock_out_dir
+from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.fleet_outputs import (
     COMPLETE,
@@ -58,7 +59,7 @@ from reports.fleet_outputs import (
     write_drives,
     write_fleet_page,
 )
-from reports.layout import DRIVES_PARQUET, FLEET_JSON, RUN_JSON
+from reports.layout import DRIVES_PARQUET, FLEET_HTML, FLEET_JSON, RUN_JSON
 from reports.run_json import json_safe, read_run_json, write_run_json
 
 #: Seconds of waiting with nothing landed before the fleet says why (a cluster with no workers).
@@ -120,7 +121,9 @@ class _Cluster:
                 threads_per_worker=1,  # a task at a time per worker: its networks use ``threads``
                 processes=True,
                 dashboard_address=":0" if _has_dashboard() else None,
-                silence_logs=logging.ERROR,
+                # a failing unit is its drive's row and one sentence: Dask's own tracebacks of it are
+                # not printed (a worker's "Compute Failed")
+                silence_logs=logging.CRITICAL,
             )
             self.client = Client(self.cluster)
         self.dashboard = self.client.dashboard_link if _has_dashboard() else None
@@ -297,6 +300,14 @@ class _Fleet:
             name, [str(p) for p in job.config.inputs], why, units=len(job.units), outcome=outcome
         )
 
+    def _failed_writing(self, name: str, exc: BaseException, why: str) -> None:
+        """A drive whose outputs could not be written: stopped (resumable) on a full disk, as a single
+        job, failed with ``why`` otherwise."""
+        if is_disk_full(exc):
+            self.fail(name, str(self.jobs[name]._stopped(exc)), STOPPED)
+        else:
+            self.fail(name, why)
+
     def run(self, progress: Progress) -> None:
         futures = {}
         landed: queue.Queue[Any] = queue.Queue()  # futures as they finish, whatever client made them
@@ -360,8 +371,8 @@ class _Fleet:
         except Exception as exc:
             if future.status != "error":
                 return False
-            if isinstance(exc, IngestError):  # an input changed under the fleet: as a single job
-                self.fail(name, str(self.jobs[name]._stopped(exc)), STOPPED)
+            if isinstance(exc, IngestError) or is_disk_full(exc):  # an input changed, a full disk: resumable,
+                self.fail(name, str(self.jobs[name]._stopped(exc)), STOPPED)  # as a single job
             else:  # a unit that failed on every try stops its drive (one sentence)
                 self.fail(name, f"unit {number} failed: {_sentence(exc)}")
             for other, (n, _) in futures.items():
@@ -372,7 +383,7 @@ class _Fleet:
         try:
             self.merges[name].add(done)
         except (*MERGE_ERRORS, OSError) as exc:
-            self.fail(name, f"its merge failed: {_sentence(exc)}")
+            self._failed_writing(name, exc, f"its merge failed: {_sentence(exc)}")
             return True
         progress.update(done.rows)
         return True
@@ -384,7 +395,7 @@ class _Fleet:
         try:
             job.manifest.save(job.out_dir)
         except OSError as exc:
-            self.fail(name, f"its progress could not be saved: {exc.strerror or exc}")
+            self._failed_writing(name, exc, f"its progress could not be saved: {exc.strerror or exc}")
             return
         if len(job.manifest.done) == len(job.units):  # its last unit (a count: constant per unit)
             self.finish(name)
@@ -402,7 +413,7 @@ class _Fleet:
             self.fail(name, str(exc), STOPPED)
             return
         except Exception as exc:
-            self.fail(name, f"its finish failed: {_sentence(exc)}")
+            self._failed_writing(name, exc, f"its finish failed: {_sentence(exc)}")
             return
         job.close()
         del self.jobs[name]
@@ -461,12 +472,24 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
                 progress.close()
             rows = [fleet.rows[d.name] for d in drives]
             wall = time.time() - started_at
-            files = _write_fleet(out_dir, rows, cluster.describe(), config, skipped, started_at, wall)
+            try:
+                files = _write_fleet(out_dir, rows, cluster.describe(), config, skipped, started_at, wall)
+            except OSError as exc:
+                raise _unwritten(out_dir, exc) from exc
             return FleetResult(out_dir, rows, files, wall, cluster.describe())
         finally:
             cluster.close()
     finally:
         unlock_out_dir(lock)
+
+
+def _unwritten(out_dir: Path, exc: OSError) -> JobError:
+    """The sentence for the fleet's own files that could not be written: on a full disk, resumable."""
+    what = f"the fleet's {DRIVES_PARQUET}, {FLEET_JSON} and {FLEET_HTML} could not be written"
+    if is_disk_full(exc):
+        return JobStopped(f"the disk holding {out_dir} is full ({what}); free some space and rerun with "
+                          "--resume to continue")  # fmt: skip
+    return FleetError(f"{what} ({exc.strerror or exc}); rerun with --resume once it is fixed")
 
 
 def _fleet_fingerprint(config: FleetConfig) -> dict[str, Any]:

@@ -318,7 +318,7 @@ def _ended(result: Any, args: argparse.Namespace, style: CommandStyle) -> int:
 def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
     """``--fleet``: run it, say how each drive ended, and exit with the fleet's status."""
     from ingest.settings import given
-    from job import JobError
+    from job import JobError, JobStopped
     from job.clock import process_start
     from job.fleet import FleetConfig, run_fleet
 
@@ -328,6 +328,9 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
                          threads_per_worker=job.inference.threads, **own)  # fmt: skip
     try:
         result = run_fleet(config, resume=args.resume, started_at=process_start())
+    except JobStopped as exc:
+        style.fail(exc)
+        return EXIT_STOPPED
     except JobError as exc:
         style.fail(_flagged(exc))
         return EXIT_CANNOT_RUN

@@ -8,8 +8,10 @@ at each stage (a part, progress.json, the merge, the report) fail with ``ENOSPC`
 from __future__ import annotations
 
 import errno
+import json
 import os
 import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -143,3 +145,32 @@ def test_no_space_at_each_stage_stops_then_resumes(drive, tmp_path, monkeypatch,
     result = run_job(job, resume=True)
     assert result.total == len(reference.rows)
     assert_same_outputs(job_outputs(out), reference)
+
+
+def test_a_fleet_on_a_full_disk_stops_resumably_and_quietly(drive, tmp_path):
+    config, reference = drive
+    used = sum(p.stat().st_size for p in config.out_dir.iterdir() if p.name.endswith((".parquet", ".mcap")))
+    drives = tmp_path / "fleet.json"  # the reference job's bag, by the same path and name
+    drives.write_text(json.dumps({"drives": [{"name": "drive", "inputs": [str(config.inputs[0])]}]}))
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if not _mount(disk, f"{used // 3 // 1024}k"):
+        pytest.skip("cannot mount a small tmpfs here (needs root); a single job's ENOSPC tests cover much")
+    try:
+        out = disk / "fleet"
+        argv = [
+            "--fleet", str(drives), "--out", str(out), "--unit-frames", str(UNIT_FRAMES), "--workers", "1",
+            "--threads", "1", "--enet-weights", str(config.inference.enet_weights),
+            "--lanenet-weights", str(config.inference.lanenet_weights), "--quiet",
+        ]  # fmt: skip
+        run = [sys.executable, str(Path(run_batch.__file__))]
+        done = subprocess.run([*run, *argv], capture_output=True, text=True, timeout=600)
+        assert done.returncode == run_batch.EXIT_STOPPED, done.stderr
+        line = one_sentence(done.stderr)  # no Dask traceback of the failed units beside it
+        assert "the disk holding" in line and "is full" in line and "--resume" in line
+        assert _mount(disk, "64m", remount=True)
+        done = subprocess.run([*run, *argv, "--resume"], capture_output=True, text=True, timeout=600)
+        assert done.returncode == run_batch.EXIT_OK, done.stderr
+        assert_same_outputs(job_outputs(out / "drive"), reference)
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True, check=False)

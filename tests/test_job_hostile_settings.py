@@ -129,3 +129,15 @@ def test_a_rerun_changes_only_the_settings_given(four_frames, tmp_path):
     got = pq.read_table(same / "frames.parquet").drop_columns(timing).to_pylist()
     assert got == want
     assert json.loads((same / "run.json").read_text())["rerun"]["settings_changed"] == {}
+
+
+def test_a_bad_weights_variable_is_named_in_the_sentence(four_frames, tmp_path):
+    env = {**os.environ, "ROADCONF_ENET_WEIGHTS": str(tmp_path / "gone.pth")}
+    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(four_frames), "--out",
+                           str(tmp_path / "out"), "--quiet"], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 3
+    assert done.stderr.strip().splitlines() == [
+        f"run_batch.py: error: checkpoint {tmp_path / 'gone.pth'} does not exist (the checkpoint "
+        "$ROADCONF_ENET_WEIGHTS names: correct or unset it)."
+    ]
