@@ -47,7 +47,7 @@ from job.memory import use_system_allocator
 from job.progress import Progress
 from job.result import JobError, JobStopped
 from job.units import open_algorithms
-from job.workdir import check_new_out_dir, lock_out_dir, unlock_out_dir
+from job.workdir import check_new_out_dir, lock_out_dir, remove_parts, remove_temporaries, unlock_out_dir
 from reports.durable import is_disk_full
 from reports.errors import ReportsError
 from reports.fleet_outputs import (
@@ -258,6 +258,7 @@ class _Fleet:
             return
         try:
             if job.manifest.complete:
+                remove_parts(job.out_dir)  # a fleet killed after the drive's merge, before it removed them
                 self.rows[drive.name] = self._row(job)
             else:
                 job.manifest.begin_session(self.started_at)
@@ -447,6 +448,10 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
         fingerprint = _fleet_fingerprint(config)
         if resume:
             _check_resumable(out_dir, fingerprint)
+            try:
+                remove_temporaries(out_dir)  # the fleet's own files, cut short by a kill
+            except OSError as exc:
+                raise FleetError(f"cannot clear {out_dir}: {exc.strerror or exc}") from None
         cluster = _Cluster(config)
         try:
             fleet = _Fleet(config, cluster, resume, started_at)

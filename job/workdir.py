@@ -102,6 +102,13 @@ def remove_strays(out_dir: Path | str, keep: set[int]) -> list[str]:
     return removed
 
 
+def remove_temporaries(folder: Path | str) -> None:
+    """Delete the temporary files in ``folder`` (``.NAME.PID.tmp``) of a write that a kill cut short
+    (``reports.durable``); the caller holds the folder's lock, so no other process is writing them."""
+    for tmp in Path(folder).glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
 def remove_parts(out_dir: Path | str) -> None:
     """Delete ``DIR/.parts`` once the merged outputs are complete."""
     folder = parts_dir(out_dir)
@@ -240,8 +247,7 @@ def open_job(
             f"drive gives {len(units)}; choose a new --out"
         )
     _probe_writable(out_dir)
-    for tmp in out_dir.glob(".*.tmp"):  # a file being written when the job was killed
-        tmp.unlink()
+    remove_temporaries(out_dir)
     if manifest.complete:
         return manifest, []
     notes = []

@@ -141,3 +141,27 @@ def test_a_bad_weights_variable_is_named_in_the_sentence(four_frames, tmp_path):
         f"run_batch.py: error: checkpoint {tmp_path / 'gone.pth'} does not exist (the checkpoint "
         "$ROADCONF_ENET_WEIGHTS names: correct or unset it)."
     ]
+
+
+def test_resume_clears_what_a_kill_left_in_a_finished_job_and_fleet(four_frames, tmp_path):
+    drives = tmp_path / "drives"
+    drives.mkdir()
+    shutil.copytree(four_frames, drives / "clip")
+    job, fleet = tmp_path / "job", tmp_path / "fleet"
+    run = [sys.executable, str(ROOT / "run_batch.py")]
+    commands = {"job": [*run, str(four_frames), "--out", str(job), "--quiet"],
+                "fleet": [*run, "--fleet", str(drives), "--out", str(fleet), "--workers", "1", "--threads",
+                          "1", "--quiet"]}  # fmt: skip
+    for command in commands.values():
+        assert subprocess.run(command, cwd=ROOT, capture_output=True, timeout=600).returncode == 0
+    left = [job / ".report.html.4242.tmp", job / ".parts" / "00000.mcap", fleet / ".fleet.html.4242.tmp",
+            fleet / ".drives.parquet.4242.tmp", fleet / "clip" / ".parts" / "00000.mcap",
+            fleet / "clip" / ".report.html.4242.tmp"]  # fmt: skip
+    for path in left:  # what a kill -9 during a write, or before the parts were removed, leaves
+        path.parent.mkdir(exist_ok=True)
+        path.write_bytes(b"partial")
+    for command in commands.values():
+        done = subprocess.run([*command, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    assert [p for p in left if p.exists()] == []
+    assert not (job / ".parts").exists() and not (fleet / "clip" / ".parts").exists()
