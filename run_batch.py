@@ -14,9 +14,9 @@ PROG = "run_batch.py"
 
 
 def __getattr__(name: str) -> Any:
-    """The exit statuses (``EXIT_*``), which ``ingest.command`` declares for every command."""
+    """The exit statuses (``EXIT_*``), which ``common.command`` declares for every command."""
     if name.startswith("EXIT_"):
-        from ingest import command
+        from common import command
 
         return getattr(command, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -24,7 +24,7 @@ def __getattr__(name: str) -> Any:
 
 def main(argv: list[str] | None = None, style: Any = None) -> int:
     """The command line; returns the exit status (``style``: how it names itself, its own by default)."""
-    from ingest.command import CommandStyle
+    from common.command import CommandStyle
     from job.run_command import run_main
 
     args = sys.argv[1:] if argv is None else argv
@@ -32,6 +32,6 @@ def main(argv: list[str] | None = None, style: Any = None) -> int:
 
 
 if __name__ == "__main__":
-    from ingest.command import run_then_exit
+    from common.command import run_then_exit
 
     run_then_exit(main)

@@ -32,11 +32,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask  # noqa: E402
 from fusion import DEFAULT_FUSION, EnetRoad, LanenetLanes, fuse_frame, to_output  # noqa: E402
 from fusion.classical_lanes import ClassicalEgoLane  # noqa: E402
 from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
-from inference.evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from tests.tusimple_labelled import labelled_frames  # noqa: E402
 

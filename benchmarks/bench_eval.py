@@ -28,12 +28,12 @@ import numpy as np
 import torch
 from sklearn.metrics import confusion_matrix as sk_confusion_matrix
 
+from evaluation.cityscapes import confusion_matrix
+from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.predict import LaneModel, SegmentationModel
+from evaluation.tusimple import bench
+from evaluation.tusimple_files import read_labels
 from inference.config import InferenceConfig
-from inference.evaluation.cityscapes import confusion_matrix
-from inference.evaluation.lanes_to_tusimple import instances_to_lanes
-from inference.evaluation.predict import LaneModel, SegmentationModel
-from inference.evaluation.tusimple import bench
-from inference.evaluation.tusimple_files import read_labels
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"

@@ -41,15 +41,15 @@ sys.path.insert(0, str(ROOT))
 
 
 from benchmarks.clip_job import clip_job, instance_maps  # noqa: E402
+from evaluation.config import EvaluationConfig  # noqa: E402
+from evaluation.culane import CulaneCounts, score_frame  # noqa: E402
+from evaluation.culane_files import read_lanes  # noqa: E402
+from evaluation.culane_run import instances_to_culane  # noqa: E402
+from evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
+from evaluation.predict import LaneModel  # noqa: E402
+from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
+from evaluation.tusimple_files import read_labels  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
-from inference.evaluation.config import EvaluationConfig  # noqa: E402
-from inference.evaluation.culane import CulaneCounts, score_frame  # noqa: E402
-from inference.evaluation.culane_files import read_lanes  # noqa: E402
-from inference.evaluation.culane_run import instances_to_culane  # noqa: E402
-from inference.evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
-from inference.evaluation.predict import LaneModel  # noqa: E402
-from inference.evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
-from inference.evaluation.tusimple_files import read_labels  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
 from postproc.lane_count import CountState, hold_count  # noqa: E402

@@ -28,12 +28,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from evaluation.config import EvaluationConfig  # noqa: E402
+from evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
+from evaluation.predict import LaneModel  # noqa: E402
+from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
+from evaluation.tusimple_files import read_labels  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
-from inference.evaluation.config import EvaluationConfig  # noqa: E402
-from inference.evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
-from inference.evaluation.predict import LaneModel  # noqa: E402
-from inference.evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
-from inference.evaluation.tusimple_files import read_labels  # noqa: E402
 from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
 
 CLIPS = (

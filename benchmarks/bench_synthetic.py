@@ -21,7 +21,7 @@ from pathlib import Path
 
 import cv2
 
-from ingest.synthetic import random_scene, render_frame, write_drive
+from synthetic import random_scene, render_frame, write_drive
 
 SIZES = ((512, 256), (1024, 512), (1280, 720))
 
@@ -58,7 +58,7 @@ def bench_size(size: tuple[int, int], frames: int, folder: Path) -> dict:
 
 def bench_bag(frames: int, folder: Path) -> dict:
     """Per-frame cost of ``write_drive`` at 1280x720 against rendering the same frames alone."""
-    from ingest.synthetic import drive_scene
+    from synthetic import drive_scene
 
     size = (1280, 720)
     t0 = time.perf_counter()

@@ -124,7 +124,7 @@ def real_flicker(shared: Path) -> None:
 
 
 def synthetic_damage(frames: int) -> None:
-    from ingest.synthetic import drive_scene, render_frame
+    from synthetic import drive_scene, render_frame
 
     runner = NetworkRunner(InferenceConfig())
     size = (512, 256)

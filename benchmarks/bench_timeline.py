@@ -136,7 +136,7 @@ def main() -> None:
     _T0 = process_start()
     sys.meta_path.insert(0, _Milestones())
     import run_batch
-    from ingest import command
+    from common import command
 
     def job() -> int:
         code = run_batch.main(argv)

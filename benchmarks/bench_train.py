@@ -2,7 +2,7 @@
 
 The reference, measured side by side in the same run, is one Adam step of the same module on a
 random batch of the same shape with a trivial loss (``mean(logits**2)``): what the network itself
-costs. Ours is ``inference.train``'s whole step: building the batch (loading, affine warp, colour
+costs. Ours is ``training``'s whole step: building the batch (loading, affine warp, colour
 jitter / dimming), normalising it as the runner does, the real losses (weighted cross-entropy; dice
 + discriminative), backward and Adam. The ratio is the loop's overhead over the network. Both run
 as ``train`` runs (deterministic algorithms, subnormals flushed), at the demo's settings (256x128
@@ -30,11 +30,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from inference.models import build_model  # noqa: E402
-from inference.train.batches import StepBatches  # noqa: E402
-from inference.train.demo import NETWORK_SIZE, RENDER_SIZE, TRAIN_SEED0, demo_configs  # noqa: E402
-from inference.train.loop import _Run, deterministic  # noqa: E402
-from inference.train.synthetic_data import SyntheticLanes, SyntheticSegmentation, render_pool  # noqa: E402
-from inference.train.tasks import make_task  # noqa: E402
+from training.batches import StepBatches  # noqa: E402
+from training.demo import NETWORK_SIZE, RENDER_SIZE, TRAIN_SEED0, demo_configs  # noqa: E402
+from training.loop import _Run, deterministic  # noqa: E402
+from training.synthetic_data import SyntheticLanes, SyntheticSegmentation, render_pool  # noqa: E402
+from training.tasks import make_task  # noqa: E402
 
 
 def median_ms(times: list[float]) -> float:
@@ -61,7 +61,7 @@ def bare_step_times(meta, shape: tuple[int, ...], steps: int) -> list[float]:
 
 
 def train_step_times(config, source, steps: int) -> tuple[list[float], list[float]]:
-    """(batch-building times, whole-step times) of ``inference.train``'s step, ``steps`` times."""
+    """(batch-building times, whole-step times) of ``training``'s step, ``steps`` times."""
     run = _Run(config, source, torch.device("cpu"))
     batches = StepBatches(source, config)
     run.model.train()
@@ -109,7 +109,7 @@ def main() -> None:
                 results.append(row)
                 print(
                     f"{row['task']:8s} threads={threads} batch {row['batch']}: bare network step "
-                    f"{row['bare_step_ms']} ms, inference.train step {row['train_step_ms']} ms "
+                    f"{row['bare_step_ms']} ms, training step {row['train_step_ms']} ms "
                     f"(of which the batch {row['batch_build_ms']} ms): ratio {row['ratio']}"
                 )
     print(f"load average after: {os.getloadavg()}")

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from common.settings import named, setting
 from fusion.errors import FusionConfigError
 from fusion.plug_ins import shown
 from fusion.registry import DEFAULT_ALGORITHMS, check_algorithms
 from fusion.rules import BUILT_IN_RULES, check_rule_name, rule_names
-from ingest.settings import named, setting
 
 #: Where the fusion settings act: wherever frames are fused, from the networks or re-run.
 _FUSES = ("run", "fleet", "rerun")

@@ -16,10 +16,10 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from common.command import LEGACY_BAD_INPUT, CommandParser, CommandStyle
 from inference.checkpoints import convert_checkpoint, load_model
 from inference.errors import InferenceError
 from inference.onnx_export import check_onnx, export_onnx
-from ingest.command import LEGACY_BAD_INPUT, CommandParser, CommandStyle
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -30,7 +30,7 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-#: This entry point's status for a bad input (``ingest.command``'s table).
+#: This entry point's status for a bad input (``common.command``'s table).
 EXIT_BAD_INPUT = LEGACY_BAD_INPUT["python -m inference"]
 LEGACY = CommandStyle("python -m inference", "python -m inference: error: ", bad_input=EXIT_BAD_INPUT)
 

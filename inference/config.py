@@ -1,5 +1,5 @@
 """Settings of the inference stage, in one frozen dataclass with documented defaults, each declared once
-(``ingest.settings``)."""
+(``common.settings``)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, get_args
 
+from common.settings import from_env, named, setting
 from inference.errors import ConfigError
-from ingest.settings import from_env, named, setting
 
 Device = Literal["auto", "cpu", "cuda"]
 Runtime = Literal["auto", "openvino", "torch"]
@@ -29,10 +29,6 @@ def shared_models_dir() -> Path:
     root = Path(env) if env else Path(__file__).resolve().parents[2] / "shared"
     return root / "models"
 
-
-DEFAULT_HORIZON_FRACTION = 50 / 256
-"""The original LaneNet code zeroes rows 0-49 of 256 before clustering: lines converge there and the top
-is sky. The default of ``PostprocConfig.horizon_fraction``, the one setting of the horizon."""
 
 DEMO_WEIGHTS_DIR = Path(__file__).resolve().parent / "demo_weights"
 """The project's own small demo checkpoints, trained on the synthetic generator (see its README)."""

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
+from common.pixels import flat_nonzero
 from inference.errors import InferenceError
-from inference.pixels import flat_nonzero
 
 #: Instance ids are uint8 with 0 = background, so at most this many clusters fit.
 MAX_CLUSTERS = 255

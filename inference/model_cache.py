@@ -34,11 +34,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from common.cache import cache_dir
 from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
 from inference.openvino_import import convert_model, ov
-from ingest.cache import cache_dir
 
 #: The modules whose source decides the converted graph: a change to any rebuilds the cache.
 GRAPH_MODULES = (

@@ -17,7 +17,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from inference.config import DEFAULT_HORIZON_FRACTION, InferenceConfig
+from common import status
+from common.horizon import DEFAULT_HORIZON_FRACTION, horizon_rows
+from inference.config import InferenceConfig
 from inference.errors import ConfigError, ImageError
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
@@ -25,7 +27,6 @@ from inference.meta import ModelInfo
 from inference.network import Network, Pending
 from inference.preprocess import check_image
 from inference.runtimes import open_network
-from ingest import status
 from ingest.frame import Frame
 
 if TYPE_CHECKING:
@@ -152,7 +153,7 @@ class NetworkRunner:
             config.lanenet_weights, "lanenet", self.placement, config.compile, cached.get("lanenet")
         )
         self.road_class = self.enet.meta.class_index("road")
-        self.horizon_rows = round(horizon_fraction * self.lanenet.meta.preprocessing.input_size[1])
+        self.horizon_rows = horizon_rows(horizon_fraction, self.lanenet.meta.preprocessing.input_size[1])
         self.cluster_lanes = LaneClustering(config, self.horizon_rows, self.placement.device)
 
     @property

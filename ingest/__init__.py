@@ -9,11 +9,10 @@
                 ...
 
 Whole-input problems raise ``IngestError`` (print ``str(err)``, exit non-zero); a message that cannot
-be decoded is a ``Frame`` with a status from ``ingest.status``, never dropped. A unit of work
+be decoded is a ``Frame`` with a status from ``common.status``, never dropped. A unit of work
 (``Drive.units``) read through ``Drive.batches(unit)`` yields every selected message exactly once.
 
-The names below are imported when first used, so that a light module of the package (``ingest.settings``,
-``ingest.command``, ``ingest.status``), which every stage's config and command imports, costs nothing.
+The names below are imported when first used, so that a light module of the package costs nothing.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ import importlib
 from typing import Any
 
 _WHERE = {
-    "status": "ingest.status",
     "AccountingError": "ingest.accounting",
     "FOLDER_TOPIC": "ingest.config",
     "VIDEO_TOPIC": "ingest.config",
@@ -52,4 +50,4 @@ def __getattr__(name: str) -> Any:
     if name not in _WHERE:
         raise AttributeError(f"module 'ingest' has no attribute {name!r}")
     module = importlib.import_module(_WHERE[name])
-    return module if name == "status" else getattr(module, name)
+    return getattr(module, name)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 
-from ingest import status
+from common import status
 from ingest.frame import Frame, WorkUnit
 from ingest.selection import selected
 

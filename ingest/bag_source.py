@@ -18,7 +18,7 @@ from rosbags.rosbag2 import ReaderError as Reader2Error
 from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
-from ingest import status
+from common import status
 from ingest.bag_index import mcap_timelines, sqlite_timelines
 from ingest.decode import decode_compressed, decode_raw, passthrough_jpeg
 from ingest.errors import FrameError, IngestError

@@ -1,4 +1,4 @@
-"""Settings of the ingest stage, in one frozen dataclass, each declared once (``ingest.settings``)."""
+"""Settings of the ingest stage, in one frozen dataclass, each declared once (``common.settings``)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
+from common.settings import named, setting
 from ingest.errors import IngestConfigError
-from ingest.settings import named, setting
 
 DEFAULT_MAX_PIXELS = 7680 * 4320
 """8K UHD: no car camera records more, so a bigger image is a corrupt header rather than a frame."""

@@ -3,7 +3,7 @@
 16-bit data is scaled to 8 bits by keeping the high byte (``v >> 8``), the usual convention of
 ``image_view`` and ``cv_bridge``'s display path; Bayer 16 is demosaiced at 16 bits first. Raw rows
 may be padded (``step`` > width x bytes per pixel) and 16-bit data may be either endianness.
-Problems raise ``FrameError`` with a status from ``ingest.status``; the caller makes a record of it.
+Problems raise ``FrameError`` with a status from ``common.status``; the caller makes a record of it.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ingest import status
+from common import status
 from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.encodings import COMPRESSED_FORMATS, RAW_ENCODINGS
 from ingest.errors import FrameError

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ingest import status
+from common import status
 from ingest.config import FOLDER_TOPIC, VIDEO_TOPIC
 from ingest.decode import passthrough_jpeg, read_image_file, to_bgr8
 from ingest.errors import FrameError, IngestError

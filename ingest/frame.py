@@ -18,7 +18,7 @@ class FrameInfo:
     """One image message: where it came from, when, what it was, and whether it decoded.
 
     ``width``, ``height`` and ``encoding`` are those of the message as recorded (0/"" if unknown);
-    ``status`` is ``"ok"`` or an error kind of ``ingest.status``, with ``error`` saying why.
+    ``status`` is ``"ok"`` or an error kind of ``common.status``, with ``error`` saying why.
     """
 
     source: str

@@ -17,7 +17,7 @@ from contextlib import closing
 
 import numpy as np
 
-from ingest import status
+from common import status
 from ingest.errors import FrameError, IngestError, InputChangedError
 from ingest.frame import Frame
 from ingest.selection import count_selected, first_selected, selected

@@ -7,16 +7,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from common.settings import named, setting
 from fusion.config import FusionConfig
 from fusion.registry import plug_in_notes as algorithm_plug_in_notes
 from fusion.rules import plug_in_notes as rule_plug_in_notes
 from inference.config import DEMO_ENET, DEMO_LANENET, InferenceConfig
 from ingest import drive_name
 from ingest.config import IngestConfig
-from ingest.settings import named, setting
-from ingest.synthetic.demo import DEMO_DRIVE_PREFIX
 from postproc.config import PostprocConfig
 from reports.config import ReportsConfig
+from synthetic.demo import DEMO_DRIVE_PREFIX
 
 ProgressMode = Literal["auto", "bar", "log", "quiet"]
 

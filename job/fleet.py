@@ -29,13 +29,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from common.settings import named
 from inference.config import naming_weights_env
 from inference.errors import InferenceError
 from inference.hardware import Placement, available_cores
 from inference.meta import ModelInfo
 from inference.runtimes import describe_network
 from ingest import IngestError
-from ingest.settings import named
 from job import stop
 from job.drive_job import DriveJob, open_drive_job
 from job.fleet_config import FleetConfig

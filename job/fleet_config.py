@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ingest.settings import setting
+from common.settings import setting
 from job.config import JobConfig
 
 #: The fleet's own settings act there alone.

@@ -13,13 +13,13 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
+from common.status import FUSION_ERROR, INFERENCE_ERROR
 from fusion import FusedFrame, RoadAlgorithm, fuse_frame
 from fusion.config import FusionConfig
 from fusion.errors import FusionError
 from inference.errors import InferenceError
 from inference.runner import FrameOutputs, NetworkRunner, PendingFrames
 from ingest import Frame
-from ingest.status import FUSION_ERROR, INFERENCE_ERROR
 from postproc.errors import PostprocError
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame, encode_frame

@@ -155,7 +155,7 @@ def describe_device(place: Placement) -> dict[str, Any]:
 
 def output_settings(config: JobConfig) -> dict[str, Any]:
     """``config.settings()`` as JSON, less the settings that change no output (each declares whether it
-    does, ``ingest.settings.Setting.output``: how progress is shown, decode-ahead depth, the report's
+    does, ``common.settings.Setting.output``: how progress is shown, decode-ahead depth, the report's
     drawing, the checkpoints' paths (their sha256s are in), the threads (the device part has the number
     resolved), the device and runtime as asked (the device part has what they resolved to), the CPU
     stages' worker processes)."""
@@ -227,7 +227,7 @@ def _short(value: Any) -> str:
 class Difference(str):
     """What differs between two fingerprints, as words for a sentence; ``settings``: the places
     (``section.field``) of the settings it names, which a command line calls by their flags
-    (``ingest.settings.naming``) and the Python API by these places."""
+    (``common.settings.naming``) and the Python API by these places."""
 
     settings: tuple[str, ...] = ()
 

@@ -1,5 +1,5 @@
 """The batch job's settings as its command line and its fingerprint see them, generated from their one
-declaration beside each stage's config (``ingest.settings``).
+declaration beside each stage's config (``common.settings``).
 
 ``SECTIONS`` are the settings' sections: the stage configs a ``JobConfig`` holds (by its field names)
 and the job's own. From them: each command's flags (``add_job_settings``), the ``JobConfig`` a command
@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ingest.settings import add_settings, declared, given, naming
+from common.settings import add_settings, declared, given, naming
 from job.config import JobConfig
 
 JOB = "job"

@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from common import status
 from fusion import RoadAlgorithm
 from fusion.registry import provenance
-from ingest import status
 from job.config import JobConfig
 from job.finish import merge_outputs, run_record
 from job.frames import fused_record

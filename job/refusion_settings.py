@@ -13,7 +13,7 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-from ingest.settings import naming
+from common.settings import naming
 from job.config import JobConfig
 from job.options import SECTIONS, flag_of
 from job.result import JobError

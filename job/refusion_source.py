@@ -26,7 +26,7 @@ from typing import Any
 import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
-from ingest import status
+from common import status
 from job.result import JobError
 from reports.errors import OutputReadError
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ingest.command import (
+from common.command import (
     EXIT_ALL_FAILED,
     EXIT_CANNOT_RUN,
     EXIT_INTERRUPTED,
@@ -197,7 +197,7 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
         return _fleet(parser, args, style)
     _refuse_out_of_scope(parser, args, "run", "without --fleet")
     if not args.paths:
-        from ingest.synthetic.demo import DEMO_FRAMES, demo_drive
+        from synthetic.demo import DEMO_FRAMES, demo_drive
 
         busy = _busy(Path(args.out))  # said now, not after making the demo drive (~20 s the first time)
         if busy:
@@ -249,7 +249,7 @@ def _job_config(parser: CommandParser, args: argparse.Namespace, inputs: Sequenc
 
 def _flagged(exc: BaseException) -> str:
     """A job's refusal as the command line says it: each setting it names called by its flag."""
-    from ingest.settings import naming
+    from common.settings import naming
     from job.options import flag_of
 
     return naming(exc, flag_of)
@@ -281,7 +281,7 @@ def _run(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -
 
 
 def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
-    from ingest.settings import given
+    from common.settings import given
     from job import JobError, rerun_fusion
 
     config = _job_config(parser, args, ())
@@ -317,7 +317,7 @@ def _ended(result: Any, args: argparse.Namespace, style: CommandStyle) -> int:
 
 def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
     """``--fleet``: run it, say how each drive ended, and exit with the fleet's status."""
-    from ingest.settings import given
+    from common.settings import given
     from job import JobError, JobStopped
     from job.clock import process_start
     from job.fleet import FleetConfig, run_fleet

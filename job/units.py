@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from common.command import leave_to_exit
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
 from fusion.registry import build_algorithms
@@ -23,7 +24,6 @@ from fusion.rules import get_rule
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
 from ingest import Drive, Frame, WorkUnit
-from ingest.command import leave_to_exit
 from ingest.prefetch import Prefetched
 from job import stop
 from job.config import JobConfig

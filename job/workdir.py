@@ -21,8 +21,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
+from common.settings import named
 from ingest import WorkUnit
-from ingest.settings import named
 from job.identity import difference
 from job.lock import LOCK_NAME, FolderBusy, FolderLock
 from job.manifest import PROGRESS_JSON, JobManifest, ManifestError, UnitDone

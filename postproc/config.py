@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from inference.config import DEFAULT_HORIZON_FRACTION
-from ingest.settings import named, setting
+from common.horizon import DEFAULT_HORIZON_FRACTION
+from common.settings import named, setting
 from postproc.errors import PostprocConfigError
 
 LaneMethod = Literal["robust", "paper"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from inference.pixels import nonzero_pixels
+from common.pixels import nonzero_pixels
 from postproc.masks import check_instance_map
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from inference.pixels import nonzero_pixels
+from common.pixels import nonzero_pixels
 from postproc.errors import PostprocInputError
 
 # -- checks ---------------------------------------------------------------------------------------------

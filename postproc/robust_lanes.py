@@ -4,7 +4,7 @@ that follow both curves.
 The paper's method (``lines``, ``polygons``) orders lines by their pixels' centroid and joins each
 pair by four corner points; on a curving road, or when one cluster holds two lines, those polygons
 cross and the vehicle's own lane may get none. Here a cluster holding several lines is split
-(``inference.lane_split``), each line gets a robust fit x(y) (``lane_fit``), lines are ordered by their
+(``postproc.lane_split``), each line gets a robust fit x(y) (``lane_fit``), lines are ordered by their
 x at the bottom row, and the lane between two adjacent lines covers, on every row both lines span and
 where the left one is left of the right one, the pixels from the left curve (included) to the right
 curve (excluded): adjacent lanes share a boundary and never a pixel, and no two lanes cross. A line
@@ -20,8 +20,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from inference.lane_split import DEFAULT_SPLIT, split_lines
 from postproc.lane_fit import LineFit, fit_line
+from postproc.lane_split import DEFAULT_SPLIT, split_lines
 from postproc.lines import LaneLine, sort_lines
 from postproc.polygons import LanePolygon
 from postproc.region import outline_of
@@ -36,7 +36,7 @@ _SIDE_MARGIN = 0.02
 def robust_lines(cleaned: np.ndarray, degree: int = 2) -> tuple[list[LaneLine], list[LineFit]]:
     """The lines of a cleaned instance map, each cluster split into its lines, with their fits,
     ordered left to right by their x at the map's bottom row. A cluster too short to be a line
-    (``inference.lane_split.SplitSettings.is_line``: a stray piece between two lines would cut
+    (``postproc.lane_split.SplitSettings.is_line``: a stray piece between two lines would cut
     their lane in two) is left out."""
     height = cleaned.shape[0]
     lines = [

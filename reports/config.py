@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ingest.settings import setting
+from common.settings import setting
 from reports.errors import ReportsError
 
 #: The report's drawing: rebuilt from the merged outputs at the end, it changes none of them.

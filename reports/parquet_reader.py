@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ingest import status
+from common import status
 from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.frame import FrameInfo
 from ingest.image_header import png_size

@@ -26,7 +26,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ingest.synthetic.mosaic import bayer_mosaic
+from synthetic.mosaic import bayer_mosaic
 
 ROS1_STORE = get_typestore(Stores.ROS1_NOETIC)
 ROS2_STORE = get_typestore(Stores.LATEST)

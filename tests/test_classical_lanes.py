@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask
 from fusion import (
     EnetRoad,
     FusionInputError,
@@ -24,7 +25,6 @@ from fusion import (
 from fusion.classical_lanes import CLASSICAL, ClassicalEgoLane, detect_ego_lane
 from fusion.ego_boundaries import ego_lane_between, vanishing_point
 from fusion.lane_markings import bonnet_top, working_image
-from inference.evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask
 from postproc import road_mask
 from postproc.lane_fit import LineFit
 from tests.tusimple_labelled import labelled_frames

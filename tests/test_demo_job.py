@@ -14,9 +14,9 @@ import duckdb
 import numpy as np
 import pytest
 
-from ingest.synthetic import drive_scene, render_frame
-from ingest.synthetic.demo import DEMO_FRAMES, DEMO_SEED, DEMO_SIZE
 from reports.parquet_reader import iter_masks
+from synthetic import drive_scene, render_frame
+from synthetic.demo import DEMO_FRAMES, DEMO_SEED, DEMO_SIZE
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,14 +8,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from inference.evaluation.cityscapes import (
+from evaluation.cityscapes import (
     CityscapesResult,
     confusion_matrix,
     evaluate_pairs,
     iou_per_class,
     mean_iou,
 )
-from inference.evaluation.cityscapes_labels import (
+from evaluation.cityscapes_labels import (
     CLASS_NAMES,
     IGNORE,
     LABELS,
@@ -23,8 +23,8 @@ from inference.evaluation.cityscapes_labels import (
     TRAIN_TO_LABEL,
     label_ids_to_train_ids,
 )
-from inference.evaluation.cityscapes_run import find_pairs, read_gt, save_prediction, to_gt_size
-from inference.evaluation.errors import EvaluationError
+from evaluation.cityscapes_run import find_pairs, read_gt, save_prediction, to_gt_size
+from evaluation.errors import EvaluationError
 from inference.meta import CITYSCAPES_CLASSES
 from tests.externals import official_cityscapes_evaluation
 

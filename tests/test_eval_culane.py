@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from inference.evaluation.config import CulaneSettings
-from inference.evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
-from inference.evaluation.culane_files import read_lanes, read_list, write_lanes
-from inference.evaluation.errors import EvaluationError
+from evaluation.config import CulaneSettings
+from evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
+from evaluation.culane_files import read_lanes, read_list, write_lanes
+from evaluation.errors import EvaluationError
 from tests.job_support import roadconf
 
 CULANE = "frames/more/culane"

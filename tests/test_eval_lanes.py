@@ -8,16 +8,16 @@ import cv2
 import numpy as np
 import pytest
 
-from inference.evaluation.config import EvaluationConfig
-from inference.evaluation.errors import EvaluationError
-from inference.evaluation.lanes_to_tusimple import (
+from evaluation.config import EvaluationConfig
+from evaluation.errors import EvaluationError
+from evaluation.lanes_to_tusimple import (
     NO_POINT,
     LanePixels,
     fit_lane,
     instances_to_lanes,
     lane_pixels,
 )
-from inference.evaluation.tusimple import bench
+from evaluation.tusimple import bench
 
 H_SAMPLES = list(range(160, 720, 10))
 FRAME = (1280, 720)

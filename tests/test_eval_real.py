@@ -12,15 +12,15 @@ import cv2
 import numpy as np
 import pytest
 
+from evaluation.cityscapes import evaluate_pairs
+from evaluation.cityscapes_labels import label_ids_to_train_ids
+from evaluation.cli import main
+from evaluation.config import EvaluationConfig
+from evaluation.predict import LaneModel
+from evaluation.tusimple import score_predictions
+from evaluation.tusimple_files import read_labels, read_predictions
+from evaluation.tusimple_run import predict_labels
 from inference.config import InferenceConfig
-from inference.evaluation.cityscapes import evaluate_pairs
-from inference.evaluation.cityscapes_labels import label_ids_to_train_ids
-from inference.evaluation.cli import main
-from inference.evaluation.config import EvaluationConfig
-from inference.evaluation.predict import LaneModel
-from inference.evaluation.tusimple import score_predictions
-from inference.evaluation.tusimple_files import read_labels, read_predictions
-from inference.evaluation.tusimple_run import predict_labels
 from inference.runner import NetworkRunner
 from tests.externals import official_cityscapes_evaluation
 
@@ -229,7 +229,7 @@ def test_cityscapes_cli_agrees_with_cityscapesscripts(cityscapes_run) -> None:
 )
 def test_bad_input_is_one_sentence_and_exit_1(argv, message: str) -> None:
     run = subprocess.run(
-        [sys.executable, "-m", "inference.evaluation", *argv],
+        [sys.executable, "-m", "evaluation", *argv],
         capture_output=True,
         text=True,
         cwd=ROOT,

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from inference.evaluation.config import EvaluationConfig
-from inference.evaluation.errors import EvaluationError
-from inference.evaluation.tables import tusimple_table
-from inference.evaluation.tusimple import (
+from evaluation.config import EvaluationConfig
+from evaluation.errors import EvaluationError
+from evaluation.tables import tusimple_table
+from evaluation.tusimple import (
     FAILED,
     TusimpleLabel,
     TusimplePrediction,
@@ -21,7 +21,7 @@ from inference.evaluation.tusimple import (
     line_accuracy,
     score_predictions,
 )
-from inference.evaluation.tusimple_files import find_image, read_labels, read_predictions, write_predictions
+from evaluation.tusimple_files import find_image, read_labels, read_predictions, write_predictions
 
 ROWS = [float(y) for y in range(160, 360, 10)]  # 20 h_samples rows
 UNTIMED = EvaluationConfig(max_run_time_ms=None)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ingest import RAW_ENCODINGS, IngestConfig, IngestError, WorkUnit, open_drive, status
+from common import status
+from ingest import RAW_ENCODINGS, IngestConfig, IngestError, WorkUnit, open_drive
 from tests.bagmaker import (
     DRIVE_START_NS,
     PERIOD_NS,

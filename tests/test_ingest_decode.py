@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rosbags.image import message_to_cvimage
 
+from common import status
 from ingest import (
     RAW_ENCODINGS,
     FrameError,
@@ -16,9 +17,8 @@ from ingest import (
     decode_image,
     decode_image_file,
     decode_raw,
-    status,
 )
-from ingest.synthetic.mosaic import bayer_mosaic
+from synthetic.mosaic import bayer_mosaic
 from tests.bagmaker import (
     compress,
     compressed_message,

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from mcap.writer import Writer as McapFileWriter
 
-from ingest import IngestConfig, IngestConfigError, IngestError, open_drive, status
+from common import status
+from ingest import IngestConfig, IngestConfigError, IngestError, open_drive
 from ingest.cli import main
 from tests.bagmaker import (
     RECORD_DELAY_NS,

@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from ingest import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig, IngestError, WorkUnit, open_drive, status
+from common import status
+from ingest import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig, IngestError, WorkUnit, open_drive
 from tests.bagmaker import TUSIMPLE_CLIP, ImageStream, compress, tusimple_clip, write_ros1_bag
 
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from rosbags.rosbag1 import Reader as Reader1
 
-from ingest import IngestError, open_drive, status
+from common import status
+from ingest import IngestError, open_drive
 from ingest.cli import main
 from tests.bagmaker import ImageStream, imu_records, truncated_copy, tusimple_clip, write_ros1_bag
 

@@ -13,8 +13,9 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
+from common import status
 from inference.config import InferenceConfig
-from ingest import Drive, Frame, WorkUnit, status
+from ingest import Drive, Frame, WorkUnit
 from ingest.accounting import AccountingError, account_frames
 from job import JobConfig, JobError, run_job
 from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag

@@ -9,8 +9,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The data's path, first to last; a package may import the ones before it.
-ORDER = ("ingest", "inference", "postproc", "fusion", "reports", "job")
+#: The common base, the data's path first to last, then the tools where their imports put them (the
+#: synthetic drives below the job, which makes its demo from them; evaluation above the job's outputs;
+#: training above evaluation) and the command line above all; a package may import the ones before it.
+ORDER = ("common", "ingest", "inference", "postproc", "fusion", "reports", "synthetic", "job", "evaluation",
+         "training", "cli")
 
 
 def _imports(package: str) -> set[tuple[str, str]]:

@@ -149,9 +149,9 @@ def test_bad_settings_are_refused(kwargs):
 
 
 def test_the_nonzero_pixels_are_numpys_in_its_order():
-    """``inference.pixels`` (OpenCV's scan) gives what ``np.nonzero`` and ``np.flatnonzero`` give, in
+    """``common.pixels`` (OpenCV's scan) gives what ``np.nonzero`` and ``np.flatnonzero`` give, in
     the same row-major order and dtype, for lane maps, bool masks, empty and full ones."""
-    from inference.pixels import flat_nonzero, nonzero_pixels
+    from common.pixels import flat_nonzero, nonzero_pixels
 
     rng = np.random.default_rng(3)
     maps = [np.where(rng.random((256, 512)) < 0.05, rng.integers(1, 6, (256, 512)), 0).astype(np.uint8),

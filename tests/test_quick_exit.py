@@ -1,5 +1,5 @@
 """A command ends as soon as its work is done: OpenVINO's telemetry is off, and the process exits with its
-status once what it printed is flushed (``ingest.command.exit_now``), without the interpreter's
+status once what it printed is flushed (``common.command.exit_now``), without the interpreter's
 teardown of the runtimes."""
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def test_openvino_is_imported_with_its_telemetry_off_unless_the_user_says_otherw
 
 def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
     code = (
-        "import sys; from ingest.command import exit_now; "
+        "import sys; from common.command import exit_now; "
         "print('x' * 1_000_000); print('said', file=sys.stderr); exit_now(4)"
     )
     done = _python(code)
@@ -47,7 +47,7 @@ def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
 
 BLAS_THREADS = """
 import os
-from ingest.command import run_then_exit
+from common.command import run_then_exit
 
 def main():
     import cv2, numpy  # each loads an OpenBLAS, whose pool starts its threads there
@@ -73,7 +73,7 @@ import sys
 sys.path.insert(0, {root!r})
 import run_batch
 from inference import openvino_runtime
-from ingest import command
+from common import command
 
 def main():
     status = run_batch.main([{folder!r}, "--out", {out!r}, "--quiet"])

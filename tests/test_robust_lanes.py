@@ -10,15 +10,15 @@ import cv2
 import numpy as np
 import pytest
 
+from evaluation.config import EvaluationConfig
+from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.predict import LaneModel
+from evaluation.tusimple import TusimplePrediction, score_predictions
+from evaluation.tusimple_files import read_labels
 from inference.config import InferenceConfig
-from inference.evaluation.config import EvaluationConfig
-from inference.evaluation.lanes_to_tusimple import instances_to_lanes
-from inference.evaluation.predict import LaneModel
-from inference.evaluation.tusimple import TusimplePrediction, score_predictions
-from inference.evaluation.tusimple_files import read_labels
-from inference.lane_split import split_lines
 from postproc import PostprocConfig, lanenet_lanes
 from postproc.lane_fit import LineFit, fit_line
+from postproc.lane_split import split_lines
 from postproc.robust_lanes import curved_polygons, side_exit
 
 CLIPS = ("frames/tusimple/clip_0601_1494452927854312215", "more/tusimple/clip_0601_1494453683523055480")

@@ -18,8 +18,8 @@ from typing import Literal
 import pytest
 from mcap.reader import make_reader
 
-from ingest.command import CommandParser
-from ingest.settings import declared, named, setting, settings_of
+from common.command import CommandParser
+from common.settings import declared, named, setting, settings_of
 from job.config import JobConfig
 from job.identity import COMPUTE_NO_OUTPUT, dependencies, output_settings
 from job.options import SECTIONS, UsageError, add_job_settings, flag_of, job_config
@@ -98,7 +98,7 @@ def test_the_command_line_and_the_python_api_have_the_same_defaults(monkeypatch,
 
 def test_each_subcommand_offers_exactly_the_settings_that_act_in_it(tmp_path):
     def roadconf(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "job.cli", *args], cwd=ROOT, capture_output=True,
+        return subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=ROOT, capture_output=True,
                               text=True, timeout=120)  # fmt: skip
 
     rerun = roadconf("rerun", "--help")

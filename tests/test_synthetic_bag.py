@@ -12,7 +12,7 @@ from rosbags.rosbag1 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from ingest import IngestConfig, decode_raw, open_drive
-from ingest.synthetic import (
+from synthetic import (
     DEFAULT_CONFIG,
     SyntheticError,
     bayer_mosaic,
@@ -20,7 +20,7 @@ from ingest.synthetic import (
     render_frame,
     write_drive,
 )
-from ingest.synthetic.cli import main
+from synthetic.cli import main
 
 SEED = 9
 SIZE = (320, 180)

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ingest.synthetic import (
+from synthetic import (
     DEFAULT_CONFIG,
     SyntheticError,
     drive_scene,
@@ -17,10 +17,10 @@ from ingest.synthetic import (
     random_scene,
     render_frame,
 )
-from ingest.synthetic.camera import make_view
-from ingest.synthetic.layout import curvature, scene_at
-from ingest.synthetic.road import at_offset
-from ingest.synthetic.scene import DASHED
+from synthetic.camera import make_view
+from synthetic.layout import curvature, scene_at
+from synthetic.road import at_offset
+from synthetic.scene import DASHED
 
 SEED = 4
 

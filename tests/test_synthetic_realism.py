@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ingest.synthetic import random_scene, render_frame
+from synthetic import random_scene, render_frame
 
 SEEDS = (0, 1, 2)
 

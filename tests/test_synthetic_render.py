@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ingest.synthetic import (
+from synthetic import (
     ABSENT,
     Camera,
     Light,
@@ -23,8 +23,8 @@ from ingest.synthetic import (
     random_scene,
     render_frame,
 )
-from ingest.synthetic.road import at_offset
-from ingest.synthetic.scene import DASHED, SOLID
+from synthetic.road import at_offset
+from synthetic.scene import DASHED, SOLID
 
 KNOWN_IDS = {
     classes.ROAD,
@@ -142,7 +142,7 @@ def test_dashes_cover_their_share_of_a_dashed_line():
     size = (1280, 720)
     frame = render_frame(scene, size)
     s = np.arange(6.0, 30.0, 0.02)
-    from ingest.synthetic.camera import make_view
+    from synthetic.camera import make_view
 
     view = make_view(scene.camera, size)
     for k, expected in ((1, 3.0 / 9.0), (0, 1.0)):

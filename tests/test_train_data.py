@@ -11,12 +11,12 @@ import cv2
 import numpy as np
 import pytest
 
-from inference.train import augment
-from inference.train.batches import StepBatches
-from inference.train.cityscapes_data import CityscapesSource
-from inference.train.config import TrainConfig
-from inference.train.errors import TrainError
-from inference.train.tusimple_data import TusimpleSource, draw_lanes, line_thickness
+from training import augment
+from training.batches import StepBatches
+from training.cityscapes_data import CityscapesSource
+from training.config import TrainConfig
+from training.errors import TrainError
+from training.tusimple_data import TusimpleSource, draw_lanes, line_thickness
 
 # --- Cityscapes -------------------------------------------------------------------------------------
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from inference.checkpoints import load_model
-from inference.train.cli import main
-from inference.train.demo import ENET_NAME, LANENET_NAME, REPORT_NAME, evaluate_demo, render_heldout
+from training.cli import main
+from training.demo import ENET_NAME, LANENET_NAME, REPORT_NAME, evaluate_demo, render_heldout
 
 DEMO = Path(__file__).resolve().parents[1] / "inference" / "demo_weights"
 
@@ -30,7 +30,7 @@ def test_demo_checkpoints_are_small_and_say_how_to_run_them() -> None:
     for name in (ENET_NAME, LANENET_NAME):
         assert (DEMO / name).stat().st_size < 1_500_000  # float16 weights: 0.9 and 1.4 MB
     report = json.loads((DEMO / REPORT_NAME).read_text())
-    assert report["command"].startswith("python -m inference.train demo")
+    assert report["command"].startswith("python -m training demo")
 
 
 def test_demo_enet_finds_the_road_on_unseen_scenes(heldout_scores: dict[str, object]) -> None:

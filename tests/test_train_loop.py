@@ -16,12 +16,12 @@ import torch
 from inference.checkpoints import load_model, read_checkpoint
 from inference.config import InferenceConfig
 from inference.runner import NetworkRunner
-from inference.train.cityscapes_data import CityscapesSource
-from inference.train.cli import main
-from inference.train.config import TrainConfig
-from inference.train.errors import TrainError
-from inference.train.loop import TrainResult, train
-from inference.train.tusimple_data import TusimpleSource
+from training.cityscapes_data import CityscapesSource
+from training.cli import main
+from training.config import TrainConfig
+from training.errors import TrainError
+from training.loop import TrainResult, train
+from training.tusimple_data import TusimpleSource
 
 
 def _enet_config(shared: Path, out: Path, **changes: object) -> TrainConfig:
@@ -163,7 +163,7 @@ def test_resume_refuses_changed_settings_and_new_runs_refuse_a_used_folder(
 def test_float16_weights_are_half_the_size_and_read_back_as_float32(
     enet_run: TrainResult, tmp_path: Path
 ) -> None:
-    from inference.train.loop import write_weights
+    from training.loop import write_weights
 
     loaded = load_model(enet_run.checkpoint)
     half = write_weights(tmp_path / "half.pth", loaded.model, loaded.meta, "float16")
@@ -181,7 +181,7 @@ def test_cli_bad_input_is_one_sentence(tmp_path: Path, capsys: pytest.CaptureFix
     code = main(["enet", "--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"), "--steps", "1"])
     err = capsys.readouterr().err.strip()
     assert code == 2
-    assert err.startswith("python -m inference.train: error: ") and "nowhere" in err
+    assert err.startswith("python -m training: error: ") and "nowhere" in err
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert (
         main(["lanenet", "--data", str(tmp_path), "--out", str(tmp_path / "o"), "--input-size", "100x50"])
@@ -219,7 +219,7 @@ sys.path.insert(0, sys.argv[1])
 from pathlib import Path
 from tests.test_train_loop import _lanenet_config
 from dataclasses import replace
-from inference.train.loop import train
+from training.loop import train
 config = _lanenet_config(Path(sys.argv[2]), Path(sys.argv[3]), steps=3, input_size=(64, 32), workers=1)
 print(json.dumps(train(config).history))
 """

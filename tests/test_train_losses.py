@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from inference.train.losses import (
+from training.losses import (
     dice_loss,
     discriminative_loss,
     enet_class_weights,

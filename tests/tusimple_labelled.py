@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import NamedTuple
 
-from inference.evaluation.tusimple import TusimpleLabel
-from inference.evaluation.tusimple_files import find_image, read_labels
+from evaluation.tusimple import TusimpleLabel
+from evaluation.tusimple_files import find_image, read_labels
 
 #: (label file, the field naming each image) under ``shared``, in the order the frames are listed.
 LABEL_FILES = (

@@ -1,0 +1,122 @@
+"""``roadconf``: the project's one command-line tool, with subcommands as ``ros2 bag`` and ``mcap`` have.
+
+``run`` and ``rerun`` are the job's own (``job.run_command``; ``run_batch.py`` is ``run`` under its old
+name); the others are the stages' entry points (``python -m ingest`` …) given the ``roadconf`` style:
+the same error prefix (``roadconf SUBCOMMAND: error:``) and the same exit statuses (``common.command``),
+whatever the subcommand.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+from common.command import EXIT_STATUSES, EXIT_USAGE, CommandStyle, guarded, roadconf_style
+
+Main = Callable[[Sequence[str], CommandStyle], int]
+
+
+def _run(argv: Sequence[str], style: CommandStyle) -> int:
+    from job.run_command import run_main
+
+    return run_main(argv, style)
+
+
+def _rerun(argv: Sequence[str], style: CommandStyle) -> int:
+    from job.run_command import rerun_main
+
+    return rerun_main(argv, style)
+
+
+def _info(argv: Sequence[str], style: CommandStyle) -> int:
+    from ingest.cli import main
+
+    return main(argv, style)
+
+
+def _eval(argv: Sequence[str], style: CommandStyle) -> int:
+    from evaluation.cli import main
+
+    return main(argv, style)
+
+
+def _train(argv: Sequence[str], style: CommandStyle) -> int:
+    from training.cli import main
+
+    return main(argv, style)
+
+
+def _synth(argv: Sequence[str], style: CommandStyle) -> int:
+    from synthetic.cli import main
+
+    return main(argv, style)
+
+
+def _checkpoint(argv: Sequence[str], style: CommandStyle) -> int:
+    from inference.cli import main
+
+    return main(argv, style)
+
+
+#: Subcommand: (what it does, its entry point).
+SUBCOMMANDS: dict[str, tuple[str, Main]] = {
+    "run": ("process drives (or a --fleet of them) into confidence maps, Parquet, MCAP and a report", _run),
+    "rerun": ("FROM_DIR --out DIR: re-run lanes and fusion from a finished job's stored masks", _rerun),
+    "info": ("what a drive holds: duration, topics, counts, frequencies, image sizes", _info),
+    "eval": ("benchmark a network: TuSimple or CULane lanes (LaneNet), Cityscapes mIoU (ENet)", _eval),
+    "train": ("train ENet or LaneNet, or remake the demo checkpoints", _train),
+    "synth": ("write a synthetic drive with exact truth as a ROS1 bag", _synth),
+    "checkpoint": ("inspect, convert or export (ONNX) a checkpoint", _checkpoint),
+}
+
+USAGE = """usage: roadconf SUBCOMMAND [ARGS...]   (roadconf SUBCOMMAND --help for its own)
+
+Road confidence from recorded drives: ENet (road) + LaneNet (lanes), fused per pixel.
+
+subcommands:
+{table}
+
+examples:
+  roadconf info drive.bag
+  roadconf run drive.bag --out out/drive --enet-weights enet.pth --lanenet-weights lanenet.pth
+  roadconf rerun out/drive --lane-method paper --out out/paper
+  roadconf eval tusimple --labels test_label.json --root tusimple/ --weights lanenet.pth
+
+{statuses}
+"""
+
+
+def usage() -> str:
+    table = "\n".join(f"  {name:11s} {what}" for name, (what, _) in SUBCOMMANDS.items())
+    return USAGE.format(table=table, statuses=EXIT_STATUSES)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``roadconf SUBCOMMAND ...``; returns the exit status."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0 if args else EXIT_USAGE
+    name, rest = args[0], args[1:]
+    if name not in SUBCOMMANDS:
+        import difflib
+
+        close = difflib.get_close_matches(name, SUBCOMMANDS, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        print(f"roadconf: error: unknown subcommand {name!r}{hint} (one of {', '.join(SUBCOMMANDS)})",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
+    _, entry = SUBCOMMANDS[name]
+    style = roadconf_style(name)
+    return guarded(lambda: entry(rest, style), style.prog)  # the parsers' usage errors and --help
+
+
+def console() -> None:
+    """The ``roadconf`` console script: ``main``, then a quick exit (``common.command.run_then_exit``)."""
+    from common.command import run_then_exit
+
+    run_then_exit(main)
+
+
+if __name__ == "__main__":
+    console()

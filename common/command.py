@@ -1,0 +1,192 @@
+"""What every command of the project shares: its exit statuses (the one table), its error prefix, an
+argument parser that names a mistyped flag with the closest real one (messages name the flags typed
+through the settings' declarations, ``common.settings``), and how its process starts and ends: with one
+BLAS thread (``ONE_BLAS_THREAD``), and at once, once its outputs are on the disk (``run_then_exit``,
+``exit_now``).
+
+The ``roadconf`` tool's subcommands all follow these statuses; the older module entry points
+(``python -m ingest``, ``python -m evaluation`` …) keep the bad-input status they always had
+(``LEGACY_BAD_INPUT``, of the same table), given as their ``CommandStyle``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import difflib
+import logging
+import os
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, NoReturn
+
+#: Exit statuses of every ``roadconf`` subcommand (and of ``run_batch.py``).
+EXIT_OK = 0
+EXIT_ALL_FAILED = 1  # every frame failed
+EXIT_USAGE = 2  # bad arguments
+EXIT_CANNOT_RUN = 3  # a missing or unreadable input, a bad checkpoint: the message says why
+EXIT_STOPPED = 4  # stopped part way (a full disk, an input gone): resumable
+EXIT_SOME_DRIVES_FAILED = 5  # a fleet whose other drives completed
+EXIT_INTERRUPTED = 130
+
+#: The bad-input status of the module entry points that predate ``roadconf`` (``python -m ingest`` …):
+#: kept for their users' scripts; under ``roadconf`` a bad input is ``EXIT_CANNOT_RUN`` whatever the
+#: subcommand.
+LEGACY_BAD_INPUT: dict[str, int] = {
+    "python -m ingest": EXIT_USAGE,
+    "python -m synthetic": EXIT_USAGE,
+    "python -m inference": EXIT_USAGE,
+    "python -m training": EXIT_USAGE,
+    "python -m evaluation": EXIT_ALL_FAILED,
+}
+
+EXIT_STATUSES = (
+    "exit status: 0 done; 1 every frame failed; 2 bad arguments; 3 could not run (a missing or bad "
+    "input or checkpoint: the message says why); 4 stopped part way, resumable; 5 some drives of a "
+    "fleet failed; 130 interrupted"
+)
+
+
+#: What ``leave_to_exit`` keeps alive until ``exit_now``; whether an entry point said it ends so.
+_left_to_exit: list[object] = []
+_ends_with_exit_now = [False]
+
+
+#: What a command's process sets before numpy or OpenCV is imported (a user's own value is kept): their
+#: OpenBLAS thread pools to one thread. Each pool's threads spin for ~0.1 s of a core when the library is
+#: loaded and after each call (0.3 CPU-s of a job's start-up on a 2-core CPU, benchmarks/RESULTS.md),
+#: while the networks need both cores; the job's matrices are small, and its mean shift keeps BLAS to
+#: one thread anyway.
+ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1"}
+#: What a command's process (and each worker it starts: they read the variable) does with Python's
+#: ``RuntimeWarning``s, numpy's arithmetic ones above all ("Mean of empty slice", "invalid value"): not
+#: print them. A command's stderr holds its own sentences; every value a row stores is checked anyway.
+QUIET_WARNINGS = {"PYTHONWARNINGS": "ignore::RuntimeWarning"}
+
+
+class UsageExit(SystemExit):
+    """How a command's argument parser ends it (a usage error, ``--help``): the one ``SystemExit`` a
+    command takes for its own. Any other (a plug-in's ``sys.exit``) is not a usage error, and never an
+    exit 0: ``guarded`` says where it came from."""
+
+
+def guarded(main: Callable[[], int], prog: str) -> int:
+    """``main()``'s status; the parser's ``UsageExit`` is its status, and a ``SystemExit`` from anywhere
+    else (third-party code ending the process part way) is one sentence and ``EXIT_CANNOT_RUN``."""
+    try:
+        return main()
+    except UsageExit as exit_:
+        return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    except SystemExit as exit_:
+        print(f"{prog}: error: {_called_exit(exit_)}; the command did not finish and its outputs are "
+              "incomplete", file=sys.stderr)  # fmt: skip
+        return EXIT_CANNOT_RUN
+
+
+def _called_exit(exit_: SystemExit) -> str:
+    """``sys.exit(CODE) was called by FILE:LINE`` (the innermost frame that called it)."""
+    import traceback
+
+    frames = traceback.extract_tb(exit_.__traceback__)
+    where = f" by {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
+    return f"sys.exit({exit_.code!r}) was called{where}"
+
+
+def run_then_exit(main: Callable[[], int], prog: str | None = None) -> NoReturn:
+    """An entry point: ``main()`` with ``ONE_BLAS_THREAD`` and ``QUIET_WARNINGS``, then ``exit_now`` with
+    its status; meanwhile ``leave_to_exit`` keeps what the process holds to the end instead of tearing
+    it down. ``prog``: how the command names itself, for a ``SystemExit`` that is not its parser's
+    (``guarded``)."""
+    for name, value in {**ONE_BLAS_THREAD, **QUIET_WARNINGS}.items():
+        os.environ.setdefault(name, value)
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    _ends_with_exit_now[0] = True
+    exit_now(guarded(main, prog or os.path.basename(sys.argv[0])))
+
+
+def leave_to_exit(resource: object) -> bool:
+    """Keep ``resource`` (a job's networks) untouched until ``exit_now`` ends the process, when an entry
+    point runs so (``run_then_exit``): releasing it would be time nobody waits for (OpenVINO's compiled
+    models take 70-80 ms to tear down, holding the GIL). ``False``: the caller releases it now."""
+    if _ends_with_exit_now[0]:
+        _left_to_exit.append(resource)
+    return _ends_with_exit_now[0]
+
+
+def exit_now(status: int) -> NoReturn:
+    """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
+    teardown: every output is closed and on the disk by then, and tearing down the runtimes' objects
+    (OpenVINO, torch, their thread pools) took 0.3-0.4 s after the job had finished
+    (benchmarks/RESULTS.md). For the entry points only; ``main`` functions return their status."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``): nothing to flush to
+            stream.flush()
+    os._exit(status)
+
+
+@dataclass(frozen=True, slots=True)
+class CommandStyle:
+    """How a command names itself in its messages and which status a bad input gets."""
+
+    prog: str
+    error_prefix: str
+    bad_input: int = EXIT_CANNOT_RUN
+
+    def fail(self, message: object) -> None:
+        """Print one error sentence to stderr."""
+        print(f"{self.error_prefix}{message}", file=sys.stderr)
+
+
+def roadconf_style(subcommand: str) -> CommandStyle:
+    """The style of ``roadconf SUBCOMMAND``."""
+    prog = f"roadconf {subcommand}"
+    return CommandStyle(prog, f"{prog}: error: ", EXIT_CANNOT_RUN)
+
+
+class CommandParser(argparse.ArgumentParser):
+    """``argparse`` that says which flag is unknown (with the closest real one) before anything else, and
+    whose help is plain text (no reStructuredText double backquotes)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        args = list(sys.argv[1:] if args is None else args)
+        if self._subparsers is None:
+            self._check_flags(args)
+        return super().parse_known_args(args, namespace)
+
+    def _check_flags(self, args: Sequence[str]) -> None:
+        known = [s for action in self._actions for s in action.option_strings if s.startswith("--")]
+        for token in args:
+            if token == "--":
+                return
+            if not token.startswith("--"):
+                continue
+            flag = token.split("=", 1)[0]
+            if flag in known or (self.allow_abbrev and sum(k.startswith(flag) for k in known) == 1):
+                continue
+            close = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
+            self.error(f"unknown flag {flag}" + (f"; did you mean {close[0]}?" if close else ""))
+
+    def format_help(self) -> str:
+        return super().format_help().replace("``", "")
+
+    def error(self, message: str) -> NoReturn:
+        """A usage error: its one sentence and where the usage is, not the usage itself (a dozen lines
+        before the sentence that matters)."""
+        if "--help" not in message:
+            message = f"{message.rstrip('.')} (see {self.prog} --help)"
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+    def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
+        """argparse's ending (``--help``, a usage error), as ``UsageExit``."""
+        if message:
+            self._print_message(message, sys.stderr)
+        raise UsageExit(status)

@@ -1,0 +1,16 @@
+"""The horizon: the rows at the top of a frame that both networks' outputs clear.
+
+The original LaneNet code zeroes rows 0-49 of 256 before clustering: lines converge there and the top
+is sky. ``PostprocConfig.horizon_fraction`` is the one setting of it (default ``DEFAULT_HORIZON_FRACTION``);
+the networks' runner is given the same value, so that the lane pixels it clusters are the ones
+post-processing keeps.
+"""
+
+from __future__ import annotations
+
+DEFAULT_HORIZON_FRACTION = 50 / 256
+
+
+def horizon_rows(fraction: float, height: int) -> int:
+    """The rows of a map ``height`` tall above the horizon at ``fraction`` of its height."""
+    return round(fraction * height)

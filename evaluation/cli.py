@@ -1,0 +1,326 @@
+"""``python -m evaluation {cityscapes,tusimple,culane}``: run a network on a benchmark folder,
+print the table, optionally write it as JSON. Bad input is one sentence on stderr and exit 1."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TypeVar
+
+from common.command import EXIT_INTERRUPTED, EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from evaluation.config import CulaneSettings, EvaluationConfig
+from evaluation.destinations import refuse_holding, refuse_overwriting
+from evaluation.errors import EvaluationError, EvaluationUsageError
+from evaluation.text_files import shown
+from inference.config import InferenceConfig
+from inference.errors import InferenceError
+
+T = TypeVar("T")
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
+    parser.add_argument("--weights", type=Path, help="checkpoint (default: the demo one of this network)")
+    parser.add_argument("--json", type=Path, help="also write the results here as JSON")
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--threads", type=_positive_int, help="torch CPU threads (default: all cores)")
+    shown = "1 on the CPU, 8 on CUDA" if batch_size is None else str(batch_size)
+    parser.add_argument(
+        "--batch-size", type=_positive_int, default=batch_size, help=f"frames per forward pass ({shown})"
+    )
+    parser.add_argument("--limit", type=_positive_int, help="evaluate only the first N frames")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+LEGACY = CommandStyle("python -m evaluation", "error: ",
+                      bad_input=LEGACY_BAD_INPUT["python -m evaluation"])  # fmt: skip
+
+
+def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
+    parser = CommandParser(
+        prog=prog,
+        description="Benchmark the networks: Cityscapes mIoU (ENet), TuSimple or CULane lanes (LaneNet).",
+        epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
+        f"lanenet.pth\n  {prog} culane --list list/test.txt --root CULane/ --weights lanenet.pth\n"
+        f"  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
+    )
+    sub = parser.add_subparsers(dest="benchmark", required=True)
+    city = sub.add_parser(
+        "cityscapes",
+        help="per-class IoU and mIoU over the 19 train ids",
+        epilog=f"examples:\n  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json\n"
+        f"  {prog} cityscapes --root cityscapes/ --weights enet.pth --limit 50 --save-predictions preds/",
+    )
+    city.add_argument("--root", type=Path, required=True, help="folder with leftImg8bit/ and gtFine/")
+    city.add_argument("--split", default="val", help="sub-folder of leftImg8bit/ and gtFine/ (val)")
+    city.add_argument(
+        "--save-predictions",
+        type=Path,
+        metavar="DIR",
+        help="write each prediction as a label-id PNG (for cityscapesscripts)",
+    )
+    _common(city, None)
+    lanes = sub.add_parser(
+        "tusimple",
+        help="accuracy, FP and FN of TuSimple's lane benchmark",
+        epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
+        f"lanenet.pth\n  {prog} tusimple --labels test_label.json --predictions submission.json",
+    )
+    lanes.add_argument(
+        "--labels", type=Path, nargs="+", required=True, help="TuSimple label JSON-lines file(s)"
+    )
+    lanes.add_argument("--root", type=Path, help="folder the labels' image paths start from")
+    lanes.add_argument("--image-field", default="raw_file", help="label field with the image path (raw_file)")
+    lanes.add_argument(
+        "--predictions",
+        type=Path,
+        metavar="FILE",
+        help="score this submission file instead of running LaneNet",
+    )
+    lanes.add_argument("--save-predictions", type=Path, metavar="FILE", help="write the submission file")
+    defaults = EvaluationConfig()
+    lanes.add_argument(
+        "--pixel-thresh",
+        type=float,
+        default=defaults.pixel_thresh,
+        help="x tolerance in px before angle scaling (20 at 1280x720)",
+    )
+    lanes.add_argument(
+        "--max-run-time-ms",
+        type=float,
+        default=defaults.max_run_time_ms,
+        help="frames slower than this fail, as officially (200)",
+    )
+    lanes.add_argument("--no-run-time-limit", action="store_true", help="score every frame whatever its time")
+    lanes.add_argument(
+        "--max-lanes",
+        type=int,
+        default=defaults.max_lanes,
+        help="keep at most this many clusters, the largest (4; 0 = all)",
+    )
+    lanes.add_argument("--min-lane-pixels", type=_positive_int, default=defaults.min_lane_pixels)
+    lanes.add_argument("--fit-degree", type=int, default=defaults.fit_degree, help="degree of x(y) (2)")
+    lanes.add_argument(
+        "--lane-method",
+        default=defaults.lane_method,
+        choices=("robust", "paper"),
+        help="robust: a cluster holding several lines is split into them first (the batch job's "
+        "default); paper: every cluster is one line",
+    )
+    _common(lanes, 1)  # the run time TuSimple scores is per frame: no batching
+    culane = sub.add_parser(
+        "culane",
+        help="precision, recall and F1 of CULane's lane benchmark",
+        epilog=f"examples:\n  {prog} culane --list list/test.txt --root CULane/ --weights lanenet.pth "
+        f"--json f1.json\n  {prog} culane --list list/test.txt --root CULane/ --predictions preds/",
+    )
+    culane.add_argument("--list", type=Path, required=True, help="CULane list file: image paths under --root")
+    culane.add_argument("--root", type=Path, required=True, help="folder the list's paths start from")
+    culane.add_argument(
+        "--predictions",
+        type=Path,
+        metavar="DIR",
+        help="score the .lines.txt under DIR instead of running LaneNet",
+    )
+    culane.add_argument(
+        "--save-predictions", type=Path, metavar="DIR", help="write LaneNet's lanes as .lines.txt under DIR"
+    )
+    culane_defaults = CulaneSettings()
+    culane.add_argument("--width", type=_positive_int, default=culane_defaults.width,
+                        help="lane width in pixels at 1640x590 (30, CULane's)")  # fmt: skip
+    culane.add_argument("--iou", type=float, default=culane_defaults.iou_threshold,
+                        help="IoU a prediction needs to be a true positive (0.5, CULane's)")  # fmt: skip
+    culane.add_argument("--max-lanes", type=int, default=defaults.max_lanes,
+                        help="keep at most this many clusters, the largest (4; 0 = all)")  # fmt: skip
+    culane.add_argument("--lane-method", default=defaults.lane_method, choices=("robust", "paper"),
+                        help="robust: a cluster holding several lines is split first; paper: a cluster "
+                        "is a line")  # fmt: skip
+    _common(culane, 1)
+    return parser
+
+
+def _settings(make: Callable[..., T], **values: object) -> T:
+    """A settings object made from the command line's values; a value out of range is a usage error."""
+    try:
+        return make(**values)
+    except EvaluationError as exc:
+        raise EvaluationUsageError(str(exc)) from None
+
+
+def _inference_config(args: argparse.Namespace, field: str) -> InferenceConfig:
+    extra = {field: args.weights} if args.weights is not None else {}
+    return InferenceConfig(device=args.device, threads=args.threads, batch_size=args.batch_size, **extra)
+
+
+def _progress(args: argparse.Namespace, what: str) -> Callable[[int, int], None] | None:
+    if args.quiet:
+        return None
+
+    def show(done: int, total: int) -> None:
+        print(f"\r{what}: {done}/{total}", end="\n" if done >= total else "", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _write_json(path: Path | None, data: dict[str, object]) -> None:
+    if path is None:
+        return
+    try:
+        path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise EvaluationError(f"cannot write {path} ({exc.strerror or type(exc).__name__}).") from None
+
+
+def run_cityscapes(args: argparse.Namespace) -> int:
+    from evaluation.cityscapes_run import evaluate_folder
+    from evaluation.predict import SegmentationModel
+    from evaluation.tables import cityscapes_table
+
+    config = _settings(EvaluationConfig, cityscapes_split=args.split)
+    if args.save_predictions is not None:
+        from evaluation.cityscapes_run import find_pairs, prediction_path
+
+        pairs = find_pairs(args.root, config.cityscapes_split)[: args.limit]
+        refuse_overwriting([prediction_path(args.save_predictions, p.name) for p in pairs],
+                           [path for p in pairs for path in (p.image, p.gt)], "--save-predictions",
+                           "images and label files")  # fmt: skip
+    model = SegmentationModel(_inference_config(args, "enet_weights"))
+    result = evaluate_folder(
+        args.root,
+        model,
+        config,
+        limit=args.limit,
+        save_predictions=args.save_predictions,
+        progress=_progress(args, "images"),
+    )
+    if result.n_images == 0:
+        raise EvaluationError(
+            f"no image of {args.root} could be evaluated (the first error: {result.errors[0][1]})"
+        )
+    title = f"Cityscapes {args.split}: ENet {model.info.path.name} on {model.device}"
+    print(cityscapes_table(result, title))
+    _write_json(args.json, {**result.to_dict(), "weights": str(model.info.path), "split": args.split})
+    return 0
+
+
+def run_tusimple(args: argparse.Namespace) -> int:
+    from evaluation.tables import tusimple_table
+    from evaluation.tusimple import score_predictions
+    from evaluation.tusimple_files import read_labels, read_predictions, write_predictions
+
+    limit = None if args.no_run_time_limit else args.max_run_time_ms
+    config = _settings(
+        EvaluationConfig,
+        pixel_thresh=args.pixel_thresh,
+        max_run_time_ms=limit,
+        max_lanes=args.max_lanes or None,
+        min_lane_pixels=args.min_lane_pixels,
+        fit_degree=args.fit_degree,
+        lane_method=args.lane_method,
+    )
+    labels = read_labels(args.labels)[: args.limit]
+    if args.save_predictions is not None:
+        from evaluation.tusimple_files import find_image
+
+        found = [] if args.root is None else [find_image(args.root, x, args.image_field) for x in labels]
+        refuse_overwriting([args.save_predictions], [*args.labels, *(i for i in found if i is not None)],
+                           "--save-predictions", "label files and images")  # fmt: skip
+    if args.predictions is not None:
+        predictions = read_predictions(args.predictions)
+        if args.limit is not None:
+            keep = {label.raw_file for label in labels}
+            predictions = [p for p in predictions if p.raw_file in keep]
+        source = f"submission {args.predictions.name}"
+    else:
+        if args.root is None:
+            raise EvaluationError(
+                "give --root (the folder of the images) or --predictions (a submission file)."
+            )
+        if not args.root.is_dir():
+            raise EvaluationError(f"{args.root} is not a folder.")
+        from evaluation.predict import LaneModel
+        from evaluation.tusimple_run import predict_labels
+
+        model = LaneModel(_inference_config(args, "lanenet_weights"))
+        predictions = predict_labels(
+            labels, args.root, model, config, image_field=args.image_field, progress=_progress(args, "frames")
+        )
+        source = f"LaneNet {model.info.path.name} on {model.device}, batch {model.batch_size}"
+    if args.save_predictions is not None:
+        write_predictions(args.save_predictions, predictions)
+    result = score_predictions(predictions, labels, config)
+    untimed = None
+    if limit is not None:
+        untimed = score_predictions(predictions, labels, dataclasses.replace(config, max_run_time_ms=None))
+    print(tusimple_table(result, f"TuSimple: {source}", untimed))
+    data = result.to_dict()
+    if untimed is not None:
+        data["without_run_time_limit"] = {"accuracy": untimed.accuracy, "fp": untimed.fp, "fn": untimed.fn}
+    _write_json(args.json, {**data, "source": source})
+    return 0
+
+
+def run_culane(args: argparse.Namespace) -> int:
+    from evaluation.culane_files import read_list
+    from evaluation.culane_run import evaluate_list
+    from evaluation.tables import culane_table
+
+    settings = _settings(CulaneSettings, width=args.width, iou_threshold=args.iou)
+    config = _settings(EvaluationConfig, max_lanes=args.max_lanes or None, lane_method=args.lane_method)
+    images = read_list(args.list)[: args.limit]
+    if args.save_predictions is not None:
+        from evaluation.culane_files import lines_path
+
+        refuse_holding(args.save_predictions, args.root, "--save-predictions")
+        listed = [args.root / image for image in images]
+        read = [args.list, *listed, *map(lines_path, listed)]
+        refuse_overwriting([lines_path(args.save_predictions / image) for image in images], read,
+                           "--save-predictions", "list, images and label files")  # fmt: skip
+    model = None
+    if args.predictions is not None:
+        if not args.predictions.is_dir():
+            raise EvaluationError(f"--predictions {shown(args.predictions)} is not a folder (of .lines.txt "
+                                  "laid out as the dataset).")  # fmt: skip
+        source = f"predictions in {args.predictions}"
+    else:
+        from evaluation.predict import LaneModel
+
+        model = LaneModel(_inference_config(args, "lanenet_weights"))
+        source = f"LaneNet {model.info.path.name} on {model.device}, {args.lane_method} lanes"
+    result = evaluate_list(
+        images, args.root, model, config, settings, predictions=args.predictions,
+        save_predictions=args.save_predictions, progress=_progress(args, "images"),
+    )  # fmt: skip
+    print(culane_table(result, f"CULane: {source}"))
+    _write_json(args.json, {**result.to_dict(), "source": source, "lane_method": args.lane_method})
+    return 0
+
+
+_RUNS = {"cityscapes": run_cityscapes, "tusimple": run_tusimple, "culane": run_culane}
+
+
+def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
+    """Entry point; returns the exit status (0 done, ``style.bad_input`` bad input (1 as
+    ``python -m evaluation``, 3 as ``roadconf eval``), 2 bad arguments, 130 interrupted)."""
+    args = build_parser(style.prog).parse_args(argv)
+    try:
+        return _RUNS[args.benchmark](args)
+    except EvaluationUsageError as exc:
+        style.fail(exc)
+        return EXIT_USAGE
+    except InferenceError as exc:
+        style.fail(exc)
+        return style.bad_input
+    except KeyboardInterrupt:
+        print(f"{style.prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

@@ -1,7 +1,0 @@
-"""``python -m ingest.synthetic OUT.bag --frames N --seed S``: a synthetic drive as a ROS1 bag."""
-
-import sys
-
-from ingest.synthetic.cli import main
-
-sys.exit(main())
