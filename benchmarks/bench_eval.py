@@ -29,7 +29,7 @@ import torch
 from sklearn.metrics import confusion_matrix as sk_confusion_matrix
 
 from evaluation.cityscapes import confusion_matrix
-from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.job_lanes import instances_to_lanes
 from evaluation.predict import LaneModel, SegmentationModel
 from evaluation.tusimple import bench
 from evaluation.tusimple_files import read_labels

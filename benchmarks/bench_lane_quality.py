@@ -45,7 +45,7 @@ from evaluation.config import EvaluationConfig  # noqa: E402
 from evaluation.culane import CulaneCounts, score_frame  # noqa: E402
 from evaluation.culane_files import read_lanes  # noqa: E402
 from evaluation.culane_run import instances_to_culane  # noqa: E402
-from evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
+from evaluation.job_lanes import instances_to_lanes  # noqa: E402
 from evaluation.predict import LaneModel  # noqa: E402
 from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
 from evaluation.tusimple_files import read_labels  # noqa: E402
@@ -82,7 +82,8 @@ def _tusimple(maps, sizes, names, label_file: Path, method: str, pixel_thresh: f
     """TuSimple's scores of the labelled frames among ``names`` (their labels' ``raw_file``)."""
     labels = read_labels([label_file])
     by_name = {name: (m, size) for name, m, size in zip(names, maps, sizes, strict=True)}
-    config = EvaluationConfig(lane_method=method, max_run_time_ms=None, pixel_thresh=pixel_thresh)
+    postproc = PostprocConfig(lane_method=method)
+    config = EvaluationConfig(postproc=postproc, max_run_time_ms=None, pixel_thresh=pixel_thresh)
     predictions = []
     for label in labels:
         inst, size = by_name[label.raw_file]
@@ -173,7 +174,7 @@ def quality(shared: Path, model: LaneModel, runner: NetworkRunner) -> None:
         label_file = shared / SMALL / "label_data.json"
         acc, fp, fn, n = _tusimple(maps["small"], sizes["small"], names["small"], label_file, method, 8.0)
         print(f"TuSimple 512x288 ({n} frames, 8 px): accuracy {acc:.4f} FP {fp:.4f} FN {fn:.4f}")
-        config = EvaluationConfig(lane_method=method)
+        config = EvaluationConfig(postproc=PostprocConfig(lane_method=method))
         total = CulaneCounts()
         for inst, path, size in zip(maps["culane"], frames["culane"], sizes["culane"], strict=True):
             counts, _ = score_frame(

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from evaluation.config import EvaluationConfig  # noqa: E402
-from evaluation.lanes_to_tusimple import instances_to_lanes  # noqa: E402
+from evaluation.job_lanes import instances_to_lanes  # noqa: E402
 from evaluation.predict import LaneModel  # noqa: E402
 from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
 from evaluation.tusimple_files import read_labels  # noqa: E402
@@ -77,7 +77,7 @@ def main() -> int:
     labels, label_paths = _labelled(args.shared)
     label_maps = [out.instances for out in model.predict([cv2.imread(str(p)) for p in label_paths])]
     for method in METHODS:
-        config = EvaluationConfig(lane_method=method, max_run_time_ms=None)
+        config = EvaluationConfig(postproc=PostprocConfig(lane_method=method), max_run_time_ms=None)
         predictions = [
             TusimplePrediction(label.raw_file, _lanes(m, label, config), 1.0)
             for label, m in zip(labels, label_maps, strict=True)

@@ -25,9 +25,9 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-#: The commands a setting can act in: a drive's job, a fleet's, a fusion re-run, and ``info`` (what a
-#: drive holds, which reads the ingest settings).
-COMMANDS: tuple[str, ...] = ("run", "fleet", "rerun", "info")
+#: The commands a setting can act in: a drive's job, a fleet's, a fusion re-run, ``info`` (what a drive
+#: holds, which reads the ingest settings) and ``eval`` (the lane benchmarks, which score the job's lanes).
+COMMANDS: tuple[str, ...] = ("run", "fleet", "rerun", "info", "eval")
 #: Where a setting acts unless it says: where the networks run on frames.
 NETWORK_COMMANDS: tuple[str, ...] = ("run", "fleet")
 

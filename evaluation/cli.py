@@ -9,15 +9,20 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from common.command import EXIT_INTERRUPTED, EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.settings import add_settings, given
 from evaluation.config import CulaneSettings, EvaluationConfig
 from evaluation.destinations import refuse_holding, refuse_overwriting
 from evaluation.errors import EvaluationError, EvaluationUsageError
 from evaluation.text_files import shown
 from inference.config import InferenceConfig
 from inference.errors import InferenceError
+from postproc.config import PostprocConfig
+
+if TYPE_CHECKING:
+    from evaluation.predict import LaneModel
 
 T = TypeVar("T")
 
@@ -102,21 +107,7 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         help="frames slower than this fail, as officially (200)",
     )
     lanes.add_argument("--no-run-time-limit", action="store_true", help="score every frame whatever its time")
-    lanes.add_argument(
-        "--max-lanes",
-        type=int,
-        default=defaults.max_lanes,
-        help="keep at most this many clusters, the largest (4; 0 = all)",
-    )
-    lanes.add_argument("--min-lane-pixels", type=_positive_int, default=defaults.min_lane_pixels)
-    lanes.add_argument("--fit-degree", type=int, default=defaults.fit_degree, help="degree of x(y) (2)")
-    lanes.add_argument(
-        "--lane-method",
-        default=defaults.lane_method,
-        choices=("robust", "paper"),
-        help="robust: a cluster holding several lines is split into them first (the batch job's "
-        "default); paper: every cluster is one line",
-    )
+    _lane_settings(lanes)
     _common(lanes, 1)  # the run time TuSimple scores is per frame: no batching
     culane = sub.add_parser(
         "culane",
@@ -140,20 +131,43 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
                         help="lane width in pixels at 1640x590 (30, CULane's)")  # fmt: skip
     culane.add_argument("--iou", type=float, default=culane_defaults.iou_threshold,
                         help="IoU a prediction needs to be a true positive (0.5, CULane's)")  # fmt: skip
-    culane.add_argument("--max-lanes", type=int, default=defaults.max_lanes,
-                        help="keep at most this many clusters, the largest (4; 0 = all)")  # fmt: skip
-    culane.add_argument("--lane-method", default=defaults.lane_method, choices=("robust", "paper"),
-                        help="robust: a cluster holding several lines is split first; paper: a cluster "
-                        "is a line")  # fmt: skip
+    _lane_settings(culane)
     _common(culane, 1)
     return parser
+
+
+#: The job's settings the lane benchmarks take (they score the job's own lanes): its post-processing.
+_JOB_SETTINGS = {"postproc": PostprocConfig}
+
+
+def _lane_settings(parser: argparse.ArgumentParser) -> None:
+    """The lanes scored: the job's, under its own post-processing flags (``--lane-method``), and how
+    many of its lines."""
+    add_settings(parser, _JOB_SETTINGS, "eval")
+    parser.add_argument("--keep-lines", type=int, default=EvaluationConfig().keep_lines, metavar="N",
+                        help="score at most N of the job's lines, those of most pixels (4, as LaneNet's own "
+                        "evaluation; 0 = all)")  # fmt: skip
+
+
+def _lanes_config(args: argparse.Namespace, **values: object) -> EvaluationConfig:
+    """The evaluation's settings of a lane benchmark's command line."""
+    postproc = _settings(PostprocConfig, **given(args, _JOB_SETTINGS)["postproc"])
+    return _settings(EvaluationConfig, postproc=postproc, keep_lines=args.keep_lines or None, **values)
+
+
+def _lane_model(args: argparse.Namespace, config: EvaluationConfig) -> LaneModel:
+    """LaneNet and its clustering, the horizon the job's."""
+    from evaluation.predict import LaneModel
+
+    horizon = config.postproc.horizon_fraction
+    return LaneModel(_inference_config(args, "lanenet_weights"), horizon_fraction=horizon)
 
 
 def _settings(make: Callable[..., T], **values: object) -> T:
     """A settings object made from the command line's values; a value out of range is a usage error."""
     try:
         return make(**values)
-    except EvaluationError as exc:
+    except ValueError as exc:  # the evaluation's own settings and the job's
         raise EvaluationUsageError(str(exc)) from None
 
 
@@ -219,15 +233,7 @@ def run_tusimple(args: argparse.Namespace) -> int:
     from evaluation.tusimple_files import read_labels, read_predictions, write_predictions
 
     limit = None if args.no_run_time_limit else args.max_run_time_ms
-    config = _settings(
-        EvaluationConfig,
-        pixel_thresh=args.pixel_thresh,
-        max_run_time_ms=limit,
-        max_lanes=args.max_lanes or None,
-        min_lane_pixels=args.min_lane_pixels,
-        fit_degree=args.fit_degree,
-        lane_method=args.lane_method,
-    )
+    config = _lanes_config(args, pixel_thresh=args.pixel_thresh, max_run_time_ms=limit)
     labels = read_labels(args.labels)[: args.limit]
     if args.save_predictions is not None:
         from evaluation.tusimple_files import find_image
@@ -248,10 +254,9 @@ def run_tusimple(args: argparse.Namespace) -> int:
             )
         if not args.root.is_dir():
             raise EvaluationError(f"{args.root} is not a folder.")
-        from evaluation.predict import LaneModel
         from evaluation.tusimple_run import predict_labels
 
-        model = LaneModel(_inference_config(args, "lanenet_weights"))
+        model = _lane_model(args, config)
         predictions = predict_labels(
             labels, args.root, model, config, image_field=args.image_field, progress=_progress(args, "frames")
         )
@@ -276,7 +281,7 @@ def run_culane(args: argparse.Namespace) -> int:
     from evaluation.tables import culane_table
 
     settings = _settings(CulaneSettings, width=args.width, iou_threshold=args.iou)
-    config = _settings(EvaluationConfig, max_lanes=args.max_lanes or None, lane_method=args.lane_method)
+    config = _lanes_config(args)
     images = read_list(args.list)[: args.limit]
     if args.save_predictions is not None:
         from evaluation.culane_files import lines_path
@@ -293,16 +298,15 @@ def run_culane(args: argparse.Namespace) -> int:
                                   "laid out as the dataset).")  # fmt: skip
         source = f"predictions in {args.predictions}"
     else:
-        from evaluation.predict import LaneModel
 
-        model = LaneModel(_inference_config(args, "lanenet_weights"))
-        source = f"LaneNet {model.info.path.name} on {model.device}, {args.lane_method} lanes"
+        model = _lane_model(args, config)
+        source = f"LaneNet {model.info.path.name} on {model.device}, {config.postproc.lane_method} lanes"
     result = evaluate_list(
         images, args.root, model, config, settings, predictions=args.predictions,
         save_predictions=args.save_predictions, progress=_progress(args, "images"),
     )  # fmt: skip
     print(culane_table(result, f"CULane: {source}"))
-    _write_json(args.json, {**result.to_dict(), "source": source, "lane_method": args.lane_method})
+    _write_json(args.json, {**result.to_dict(), "source": source, "lane_method": config.postproc.lane_method})
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from evaluation.errors import EvaluationError
+from postproc.config import DEFAULT_POSTPROC, PostprocConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -21,26 +22,19 @@ class EvaluationConfig:
     - ``max_run_time_ms``: a frame predicted slower than this scores accuracy 0, FP 0, FN 1, as the
       official benchmark does (200 ms); ``None`` scores every frame whatever its time.
 
-    Instance map -> TuSimple lanes:
-    - ``min_lane_pixels``: clusters with fewer LaneNet pixels are noise and dropped (15, as the
-      checkpoint's own evaluation).
-    - ``max_lanes``: keep at most this many clusters, the largest (4, as the checkpoint's own
-      evaluation; ``None`` = all).
-    - ``fit_degree``: degree of the polynomial x(y) fitted to each line's pixels (2); lowered for a
-      line spanning too few rows to fit it.
-    - ``lane_method``: ``"robust"`` splits a cluster whose pixels form separate lines into them
-      (``postproc.lane_split``), as the batch job's robust lanes do; ``"paper"`` takes every cluster
-      as one line.
+    Instance map -> lanes (``evaluation.job_lanes``):
+    - ``postproc``: the batch job's post-processing settings, its lane method among them: the lanes
+      scored are the job's own.
+    - ``keep_lines``: score at most this many of the job's lines, those of most pixels (4, as LaneNet's
+      own evaluation keeps; ``None`` = all).
     """
 
     cityscapes_split: str = "val"
     pixel_thresh: float = 20.0
     pt_thresh: float = 0.85
     max_run_time_ms: float | None = 200.0
-    min_lane_pixels: int = 15
-    max_lanes: int | None = 4
-    fit_degree: int = 2
-    lane_method: str = "robust"
+    postproc: PostprocConfig = DEFAULT_POSTPROC
+    keep_lines: int | None = 4
 
     def __post_init__(self) -> None:
         if not self.cityscapes_split or "/" in self.cityscapes_split:
@@ -51,14 +45,8 @@ class EvaluationConfig:
             raise EvaluationError(f"pt_thresh must be in (0, 1], got {self.pt_thresh}.")
         if self.max_run_time_ms is not None and not self.max_run_time_ms > 0:
             raise EvaluationError(f"max_run_time_ms must be positive (or None), got {self.max_run_time_ms}.")
-        if self.min_lane_pixels < 1:
-            raise EvaluationError(f"min_lane_pixels must be at least 1, got {self.min_lane_pixels}.")
-        if self.max_lanes is not None and self.max_lanes < 1:
-            raise EvaluationError(f"max_lanes must be at least 1 (or None), got {self.max_lanes}.")
-        if self.lane_method not in ("robust", "paper"):
-            raise EvaluationError(f"lane_method must be robust or paper, got {self.lane_method!r}.")
-        if not 0 <= self.fit_degree <= 5:
-            raise EvaluationError(f"fit_degree must be between 0 and 5, got {self.fit_degree}.")
+        if self.keep_lines is not None and self.keep_lines < 1:
+            raise EvaluationError(f"keep_lines must be at least 1 (or None), got {self.keep_lines}.")
 
 
 #: The widest lane CULane's comparison draws: its frames' width (1640), wider than any lane can be.

@@ -1,10 +1,10 @@
 """The CULane benchmark on a dataset folder: each listed image through LaneNet (or a folder of
 predictions), its lanes scored against the ``.lines.txt`` beside it.
 
-LaneNet's lanes are its clusters as ``lanes_to_tusimple`` makes them (the same kept clusters, split by
-the robust method, fitted x(y)), sampled every 10 rows of CULane's 590 (scaled to the frame) inside each
-line's extent. A listed image that is missing or unreadable, or whose label file is, is a frame with its
-error: the first counts its label lanes as false negatives, the second cannot be scored and is left out
+LaneNet's lanes are the batch job's own (``evaluation.job_lanes``: its post-processing, its fitted
+lines), sampled every 10 rows of CULane's 590 (scaled to the frame) inside each line's extent. A
+listed image that is missing or unreadable, or whose label file is, is a frame with its error: the
+first counts its label lanes as false negatives, the second cannot be scored and is left out
 of the sums; both are in the table and the JSON. If no listed image is found at all, the root is wrong.
 """
 
@@ -27,7 +27,7 @@ from evaluation.culane import (
 from evaluation.culane_files import lines_path, read_lanes, write_lanes
 from evaluation.errors import EvaluationError
 from evaluation.images import read_picture
-from evaluation.lanes_to_tusimple import NO_POINT, instances_to_lanes
+from evaluation.job_lanes import NO_POINT, instances_to_lanes
 from evaluation.predict import LaneModel
 from inference.errors import InferenceError
 

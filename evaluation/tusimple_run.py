@@ -18,7 +18,7 @@ import numpy as np
 from evaluation.config import EvaluationConfig
 from evaluation.errors import EvaluationError
 from evaluation.images import read_picture
-from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.job_lanes import instances_to_lanes
 from evaluation.predict import LaneModel
 from evaluation.tusimple import TusimpleLabel, TusimplePrediction
 from evaluation.tusimple_files import find_image

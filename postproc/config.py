@@ -56,7 +56,7 @@ class PostprocConfig:
     max_lanes: int = setting(3, flag="--max-lanes", metavar="N", commands=_FUSES,
                              help="flag frames where LaneNet finds more lanes than the road can have")
     lane_method: LaneMethod = setting(
-        "robust", flag="--lane-method", commands=_FUSES,
+        "robust", flag="--lane-method", commands=(*_FUSES, "eval"),
         help="how lane lines become lanes: robust (a cluster holding two lines split, every line fitted "
         "x(y), lanes that follow both curves and never cross, the ego lane marked) or paper (the paper's "
         "exactly: lines by centroid, four-corner polygons)",

@@ -1,4 +1,5 @@
-"""Lane instances -> TuSimple lanes: geometry of the scaling, extent, fitting, and selection."""
+"""Lane instances -> a benchmark's lanes: the evaluators score the batch job's own lanes (issue 38), its
+fitted lines sampled at the benchmark's rows inside their extent, the longest kept, left to right."""
 
 from __future__ import annotations
 
@@ -10,94 +11,82 @@ import pytest
 
 from evaluation.config import EvaluationConfig
 from evaluation.errors import EvaluationError
-from evaluation.lanes_to_tusimple import (
-    NO_POINT,
-    LanePixels,
-    fit_lane,
-    instances_to_lanes,
-    lane_pixels,
-)
+from evaluation.job_lanes import NO_POINT, instances_to_lanes
 from evaluation.tusimple import bench
+from postproc import PostprocConfig, lanenet_lanes
 
 H_SAMPLES = list(range(160, 720, 10))
 FRAME = (1280, 720)
 SX, SY = 1280 / 512, 720 / 256
 
 
-def _map_to_frame_x(col: float) -> float:
-    return (col + 0.5) * SX - 0.5
+def _line(inst: np.ndarray, points: list[tuple[float, float]], k: int, thickness: int = 5) -> None:
+    """Draw a lane line as LaneNet marks one: a few pixels wide (thinner ones are the job's noise)."""
+    pts = np.round(np.array(points) * 16).astype(np.int32)
+    cv2.polylines(inst, [pts], False, k, thickness, cv2.LINE_8, shift=4)
 
 
-def _map_to_frame_y(row: float) -> float:
-    return (row + 0.5) * SY - 0.5
+def _sampled(fit, ys: list[float]) -> list[int]:
+    """A map fit sampled as the job's lane at frame rows ``ys`` (the geometry the module states)."""
+    frame_fit = fit.scaled(SX, SY)
+    out = []
+    for y in ys:
+        x = float(frame_fit.x_at(y))
+        inside = frame_fit.top - SY / 2 <= y <= frame_fit.bottom + SY / 2 and 0 <= x <= FRAME[0] - 1
+        out.append(round(x) if inside else NO_POINT)
+    return out
 
 
-def _straight_instance(rows=range(100, 201), x0: float = 100.0, slope: float = 0.5, k: int = 1):
-    inst = np.zeros((256, 512), dtype=np.uint8)
-    for r in rows:
-        inst[r, round(x0 + slope * r)] = k
-    return inst
+@pytest.mark.parametrize("method", ["robust", "paper"])
+def test_the_lanes_scored_are_the_jobs_own_fits(method) -> None:
+    inst = np.zeros((256, 512), np.uint8)
+    _line(inst, [(120, 250), (230, 90)], 1)
+    _line(inst, [(400, 250), (290, 90)], 2)
+    _line(inst, [(470, 250), (330, 100)], 3)
+    postproc = PostprocConfig(lane_method=method)
+    lanes = instances_to_lanes(inst, FRAME, H_SAMPLES, EvaluationConfig(postproc=postproc, keep_lines=None))
+    job = lanenet_lanes(inst, postproc)
+    assert len(job.fits) == 3
+    assert lanes == [_sampled(fit, H_SAMPLES) for fit in job.fits]
+    firsts = [next(x for x in reversed(lane) if x != NO_POINT) for lane in lanes]
+    assert firsts == sorted(firsts)  # left to right, as the job orders them
 
 
-def test_a_straight_line_is_sampled_where_it_is_and_minus_two_elsewhere() -> None:
-    inst = _straight_instance()
+def test_a_line_is_sampled_where_it_is_and_minus_two_elsewhere() -> None:
+    inst = np.zeros((256, 512), np.uint8)
+    _line(inst, [(150, 200), (200, 100)], 1)
     (lane,) = instances_to_lanes(inst, FRAME, H_SAMPLES)
-    top, bottom = _map_to_frame_y(100) - SY / 2, _map_to_frame_y(200) + SY / 2
+    covered = [y for y, x in zip(H_SAMPLES, lane, strict=True) if x != NO_POINT]
+    assert covered and min(covered) >= (100 - 3) * SY and max(covered) <= (200 + 3) * SY
     for y, x in zip(H_SAMPLES, lane, strict=True):
-        if top <= y <= bottom:
-            row = (y + 0.5) / SY - 0.5  # the map row at this frame row
-            assert x == pytest.approx(_map_to_frame_x(100 + 0.5 * row), abs=2.0), y
-        else:
-            assert x == NO_POINT, y
-    assert lane.count(NO_POINT) == len(H_SAMPLES) - sum(top <= y <= bottom for y in H_SAMPLES)
-
-
-def test_a_curved_line_is_fitted_with_the_polynomial() -> None:
-    inst = np.zeros((256, 512), dtype=np.uint8)
-    rows = np.arange(60, 250)
-    cols = 50 + 0.004 * (rows - 60) ** 2
-    inst[rows, np.round(cols).astype(int)] = 3
-    (lane,) = instances_to_lanes(inst, FRAME, H_SAMPLES)
-    (line,) = instances_to_lanes(inst, FRAME, H_SAMPLES, EvaluationConfig(fit_degree=1))
-    truth = []
-    for y in H_SAMPLES:
-        row = (y + 0.5) / SY - 0.5
-        truth.append(_map_to_frame_x(50 + 0.004 * (row - 60) ** 2) if 60 <= row <= 249 else NO_POINT)
-    valid = [i for i, t in enumerate(truth) if t != NO_POINT]
-    err2 = max(abs(lane[i] - truth[i]) for i in valid)
-    err1 = max(abs(line[i] - truth[i]) for i in valid)
-    assert err2 <= 2.0 < err1  # a straight fit cannot follow the curve; the quadratic does
+        if x != NO_POINT:
+            row = (y + 0.5) / SY - 0.5
+            assert x == pytest.approx((150 + (200 - row) * 50 / 100 + 0.5) * SX - 0.5, abs=4.0), y
 
 
 def test_points_outside_the_frame_are_minus_two() -> None:
-    ys = np.arange(300.0, 701.0, 2.0)
-    pixels = LanePixels(1, xs=2.0 * ys - 700.0, ys=ys)  # x < 0 above y = 350, x > 1279 nowhere
-    lane = fit_lane(pixels, H_SAMPLES, FRAME, row_height=SY, degree=1)
-    for y, x in zip(H_SAMPLES, lane, strict=True):
-        expected = 2 * y - 700
-        assert x == (expected if 300 - SY / 2 <= y <= 700 + SY / 2 and expected >= 0 else NO_POINT), y
-    wide = LanePixels(1, xs=4.0 * ys - 1500.0, ys=ys)  # x > 1279 below y = 695
-    assert fit_lane(wide, [690, 700], FRAME, row_height=SY, degree=1) == [1260, NO_POINT]
+    inst = np.zeros((256, 512), np.uint8)
+    _line(inst, [(2, 250), (120, 90)], 1)  # leaves the frame through its left side at the bottom
+    (lane,) = instances_to_lanes(inst, FRAME, H_SAMPLES)
+    assert all(x == NO_POINT or 0 <= x <= FRAME[0] - 1 for x in lane)
 
 
-def test_small_clusters_dropped_largest_kept_left_to_right() -> None:
-    inst = np.zeros((256, 512), dtype=np.uint8)
-    for k, (x0, length) in enumerate([(400, 150), (100, 120), (250, 140), (40, 60), (480, 10)], start=1):
-        inst[250 - length : 250, x0] = k  # vertical lines of different lengths
-    config = EvaluationConfig(max_lanes=3, min_lane_pixels=15)
-    kept = lane_pixels(inst, FRAME, config)
-    assert [p.instance_id for p in kept] == [1, 3, 2]  # the 3 largest; the 10-pixel one is noise anyway
-    lanes = instances_to_lanes(inst, FRAME, H_SAMPLES, config)
-    firsts = [next(x for x in lane if x != NO_POINT) for lane in lanes]
-    assert firsts == sorted(firsts) and len(lanes) == 3
-    assert len(instances_to_lanes(inst, FRAME, H_SAMPLES, EvaluationConfig(max_lanes=None))) == 4
+def test_the_longest_lines_are_kept_left_to_right() -> None:
+    inst = np.zeros((256, 512), np.uint8)
+    for k, (x, top) in enumerate([(400, 100), (100, 120), (250, 110), (40, 128)], start=1):
+        _line(inst, [(x, 250), (x, top)], k, thickness=6)  # vertical lines of different lengths
+    lanes = instances_to_lanes(inst, FRAME, H_SAMPLES, EvaluationConfig(keep_lines=3))
+    bottoms = [lane[-1] for lane in lanes]
+    assert bottoms == sorted(bottoms) and len(lanes) == 3
+    assert [round((b + 0.5) / SX - 0.5) for b in bottoms] == [100, 250, 400]  # not the shortest, at 40
+    assert len(instances_to_lanes(inst, FRAME, H_SAMPLES, EvaluationConfig(keep_lines=None))) == 4
 
 
 def test_empty_map_gives_no_lanes_and_bad_maps_raise() -> None:
     assert instances_to_lanes(np.zeros((256, 512), np.uint8), FRAME, H_SAMPLES) == []
-    with pytest.raises(EvaluationError, match="2-D integer"):
+    with pytest.raises(EvaluationError, match="cannot be post-processed"):
         instances_to_lanes(np.zeros((4, 256, 512), np.uint8), FRAME, H_SAMPLES)
-    with pytest.raises(EvaluationError, match="2-D integer"):
+    with pytest.raises(EvaluationError, match="cannot be post-processed"):
         instances_to_lanes(np.zeros((256, 512), np.float32), FRAME, H_SAMPLES)
 
 
@@ -109,9 +98,8 @@ def test_label_lanes_drawn_as_an_instance_map_come_back_and_score_full(shared) -
     for k, lane in enumerate(label["lanes"], start=1):
         xs = np.array(lane, dtype=np.float64)
         ok = xs >= 0
-        pts = np.stack([(xs[ok] + 0.5) / SX - 0.5, (ys[ok] + 0.5) / SY - 0.5], axis=1)
-        cv2.polylines(inst, [np.round(pts * 16).astype(np.int32)], False, k, 2, cv2.LINE_8, shift=4)
-    lanes = instances_to_lanes(inst, FRAME, label["h_samples"], EvaluationConfig(max_lanes=None))
+        _line(inst, list(zip((xs[ok] + 0.5) / SX - 0.5, (ys[ok] + 0.5) / SY - 0.5, strict=True)), k)
+    lanes = instances_to_lanes(inst, FRAME, label["h_samples"], EvaluationConfig(keep_lines=None))
     assert len(lanes) == len(label["lanes"]) == 5
     score = bench(lanes, label["lanes"], label["h_samples"], 0.0)
     assert score.accuracy >= 0.95 and score.fp == 0.0 and score.fn == 0.0

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from evaluation.config import EvaluationConfig
-from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.job_lanes import instances_to_lanes
 from evaluation.predict import LaneModel
 from evaluation.tusimple import TusimplePrediction, score_predictions
 from evaluation.tusimple_files import read_labels
@@ -49,7 +49,7 @@ def labelled(shared, tmp_path_factory) -> list[tuple[object, np.ndarray]]:
 
 
 def _score(labelled, method: str):
-    config = EvaluationConfig(lane_method=method, max_run_time_ms=None)
+    config = EvaluationConfig(postproc=PostprocConfig(lane_method=method), max_run_time_ms=None)
     predictions = []
     for label, inst in labelled:
         lanes = instances_to_lanes(inst, (1280, 720), label.h_samples, config)
@@ -59,7 +59,9 @@ def _score(labelled, method: str):
 
 def test_robust_lanes_score_no_worse_than_the_papers_on_tusimple(labelled) -> None:
     paper, robust = _score(labelled, "paper"), _score(labelled, "robust")
-    assert paper.accuracy == pytest.approx(0.9475, abs=5e-4)  # the paper's method, as measured before
+    # the job's own paper lanes, as measured (issue 38: the evaluator scores the job's lanes; the
+    # evaluator's own clusters and fits had given 0.9475)
+    assert paper.accuracy == pytest.approx(0.9431, abs=5e-4)
     assert robust.accuracy >= paper.accuracy
     assert robust.fp <= paper.fp and robust.fn <= paper.fn
 

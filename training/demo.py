@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from evaluation.cityscapes import evaluate_pairs
 from evaluation.config import EvaluationConfig
-from evaluation.lanes_to_tusimple import instances_to_lanes
+from evaluation.job_lanes import instances_to_lanes
 from evaluation.tusimple import TusimpleLabel, TusimplePrediction, score_predictions
 from inference.config import InferenceConfig
 from inference.runner import NetworkRunner
