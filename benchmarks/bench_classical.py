@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask  # noqa: E402
 from fusion import DEFAULT_FUSION, EnetRoad, LanenetLanes, fuse_frame, to_output  # noqa: E402
 from fusion.classical_lanes import ClassicalEgoLane  # noqa: E402
-from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms  # noqa: E402
+from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms  # noqa: E402
 from inference.config import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from tests.tusimple_labelled import labelled_frames  # noqa: E402
@@ -116,7 +116,7 @@ def main() -> int:
         for key, value in (("c_label", c_label), ("l_label", l_label), ("c_l", c_l)):
             sums[key].append(value)
         cells = []
-        for n, algorithms in ((2, build_algorithms(DEFAULT_ALGORITHMS)), (3, three_algorithms)):
+        for n, algorithms in ((2, get_algorithms(DEFAULT_ALGORITHMS)), (3, three_algorithms)):
             fused = fuse_frame(inputs, algorithms)
             cell = (
                 fused.stats.has_map,

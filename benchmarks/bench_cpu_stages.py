@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from fusion.config import FusionConfig  # noqa: E402
-from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms  # noqa: E402
+from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms  # noqa: E402
 from inference import InferenceConfig  # noqa: E402
 from inference.runner import NetworkRunner  # noqa: E402
 from ingest import Frame  # noqa: E402
@@ -50,7 +50,7 @@ def main() -> None:
     results = runner.run_frames(frames)
     cluster_ms = sorted(r.outputs.timings.clustering_ms for r in results if r.outputs)[len(results) // 2]
     records = records_of_results(results, 0.0) * 3
-    algorithms, fusion, reports = build_algorithms(DEFAULT_ALGORITHMS), FusionConfig(), ReportsConfig()
+    algorithms, fusion, reports = get_algorithms(DEFAULT_ALGORITHMS), FusionConfig(), ReportsConfig()
     cv2.setNumThreads(1)
     rows = {}
     t0 = time.perf_counter()

@@ -21,7 +21,7 @@ from evaluation.errors import EvaluationError
 from inference.config import InferenceConfig
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
-from inference.meta import ModelInfo
+from inference.meta import ENET, LANENET, ModelInfo
 from inference.preprocess import check_image
 from inference.runtimes import open_network
 
@@ -48,7 +48,7 @@ class LaneModel:
     ) -> None:
         self.config = config = config or InferenceConfig()
         self.place = Placement.resolve(config)
-        self.network = open_network(config.lanenet_weights, "lanenet", self.place, config.compile)
+        self.network = open_network(config.lanenet_weights, LANENET, self.place, config.compile)
         self.info: ModelInfo = self.network.info
         self.spec = self.info.meta.preprocessing
         self.horizon_rows = horizon_rows(horizon_fraction, self.spec.input_size[1])
@@ -85,7 +85,7 @@ class SegmentationModel:
     def __init__(self, config: InferenceConfig | None = None) -> None:
         self.config = config = config or InferenceConfig()
         self.place = Placement.resolve(config)
-        self.network = open_network(config.enet_weights, "enet", self.place, config.compile)
+        self.network = open_network(config.enet_weights, ENET, self.place, config.compile)
         self.info: ModelInfo = self.network.info
         if self.info.meta.num_classes != N_CLASSES:
             raise EvaluationError(

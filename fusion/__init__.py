@@ -7,15 +7,8 @@ map is the sum of the weighted region masks at one output resolution (paper, sec
 ``fuse_frame(inputs, algorithms)`` is the per-frame call.
 """
 
-from fusion.algorithms import (
-    ENET,
-    LANENET,
-    Detection,
-    EnetRoad,
-    LanenetLanes,
-    RoadAlgorithm,
-    paper_algorithms,
-)
+from fusion.algorithms import EnetRoad, LanenetLanes, paper_algorithms
+from fusion.classical_lanes import ClassicalEgoLane  # registered where it is defined, as the two above
 from fusion.confidence import (
     confidence_map,
     count_representations,
@@ -24,10 +17,12 @@ from fusion.confidence import (
     to_output,
 )
 from fusion.config import DEFAULT_FUSION, RULES, FusionConfig
+from fusion.detection import Detection, RoadAlgorithm
 from fusion.errors import FusionConfigError, FusionError, FusionInputError
 from fusion.frame import FusedFrame, fuse_frame
 from fusion.solidity import convex_hull_area, solidity
 from fusion.stats import FrameStats, RegionStat
+from inference.meta import ENET, LANENET
 from postproc.region import Region
 
 __all__ = [
@@ -35,6 +30,7 @@ __all__ = [
     "ENET",
     "LANENET",
     "RULES",
+    "ClassicalEgoLane",
     "Detection",
     "EnetRoad",
     "FrameStats",

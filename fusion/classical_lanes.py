@@ -39,7 +39,7 @@ from typing import Any, ClassVar
 import cv2
 import numpy as np
 
-from fusion.algorithms import Detection
+from fusion.detection import Detection
 from fusion.ego_boundaries import EgoLane, find_ego_lane
 from fusion.lane_markings import (
     HORIZON,
@@ -50,6 +50,8 @@ from fusion.lane_markings import (
     segments,
     working_image,
 )
+from fusion.registry import register
+from postproc.config import PostprocConfig
 from postproc.errors import PostprocInputError
 from postproc.region import Region
 
@@ -87,7 +89,7 @@ def detect_ego_lane(bgr: np.ndarray) -> tuple[EgoLane | None, tuple[int, int]]:
 
 @dataclass(frozen=True, slots=True)
 class ClassicalEgoLane:
-    """The classical ego lane as a road algorithm (``fusion.algorithms.RoadAlgorithm``): one region
+    """The classical ego lane as a road algorithm (``fusion.detection.RoadAlgorithm``): one region
     (the ego lane) or none, at the working resolution, with its two boundaries as lines (left,
     right) and their fitted curves; ``ego = 0`` when it has the region."""
 
@@ -106,3 +108,9 @@ class ClassicalEgoLane:
             return Detection([], shape)
         region = Region(source=self.name, mask=lane.mask(), outline=lane.outline())
         return Detection([region], shape, lane.strips(), line_fits=[lane.left, lane.right], ego=0)
+
+
+@register(CLASSICAL)
+def classical_ego_lane(config: PostprocConfig) -> ClassicalEgoLane:
+    """The registry's factory: the detector has no setting of post-processing's."""
+    return ClassicalEgoLane()

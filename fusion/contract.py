@@ -19,7 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from fusion.algorithms import Detection
+from fusion.detection import Detection
 from fusion.errors import FusionError, FusionInputError
 from postproc.errors import PostprocError
 from postproc.lane_fit import LineFit

@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 
 from fusion.agreement import disagreement_map, pairwise_iou
-from fusion.algorithms import Detection, RoadAlgorithm
 from fusion.confidence import confidence_layers, count_representations, scale_points
 from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.contract import checked_detection, third_party
+from fusion.detection import Detection, RoadAlgorithm
 from fusion.errors import FusionInputError
-from fusion.registry import DEFAULT_ALGORITHMS, build_algorithms, describe
+from fusion.registry import DEFAULT_ALGORITHMS, describe, get_algorithms
 from fusion.stats import FrameStats
 from postproc.errors import PostprocError
 from postproc.lane_fit import LineFit
@@ -105,7 +105,7 @@ def fuse_frame(
     ``FusionInputError`` (one sentence, naming the algorithm) for unusable input, an algorithm that
     fails or returns what breaks ``fusion.contract``, or clashing algorithm names.
     """
-    algorithms = build_algorithms(DEFAULT_ALGORITHMS) if algorithms is None else algorithms
+    algorithms = get_algorithms(DEFAULT_ALGORITHMS) if algorithms is None else algorithms
     start = time.perf_counter()
     inputs = read_only(inputs)
     detections: dict[str, Detection] = {}

@@ -1,10 +1,12 @@
-"""The road algorithms, each registered once by name; everything after fusion reads the list from here.
+"""The road algorithms, each registered once by name where it is defined; everything after fusion reads
+the list from here.
 
 The paper's closing claim is a test-bed: "the number of simultaneous algorithms can be increased, and
 each algorithm can be updated or replaced with more confidence". A job names its algorithms
 (``FusionConfig.algorithms``, ``--algorithms``; default the paper's two); N is the number named.
-Built in: ``enet`` (ENet's road), ``lanenet`` (LaneNet's lanes) and ``classical`` (a classical ego-lane
-detector with no network, ``fusion.classical_lanes``).
+Built in, each registered by ``register`` in its own module (as torchvision registers its models):
+``enet`` (ENet's road) and ``lanenet`` (LaneNet's lanes, ``fusion.algorithms``), ``classical`` (a
+classical ego-lane detector with no network, ``fusion.classical_lanes``).
 
 Third-party algorithms register through the entry-point group ``roadconf.algorithms``: an entry point
 ``NAME = module:factory`` whose ``factory()`` (no arguments) returns an object with ``name`` (NAME),
@@ -13,9 +15,12 @@ how it is drawn by optional attributes (``label``, ``color`` RGBA in [0, 1], ``p
 its regions are lanes left to right with lines, ``region_word``, ``palette``: its regions one colour
 each, left to right); ``describe`` reads them with defaults, so a plug-in needs none. A plug-in is
 checked when it loads (``fusion.plug_ins``: its name, what it needs, what it declares: one sentence for
-what is wrong, the command line's exit 3), and what it returns per frame by ``fusion.contract``. What
-each one's results were computed from (a network's checkpoint, a version) goes to run.json
-(``provenance``).
+what is wrong, the command line's exit 3), and what it returns per frame by ``fusion.contract``.
+
+The API: ``register`` (a built-in), ``list_algorithms``, ``check_algorithms``, ``get_algorithm`` and
+``get_algorithms`` (made from the post-processing settings), ``describe`` (an algorithm's drawing),
+``algorithm_info`` (by name, wherever it can be made or not), ``lane_source``, ``legacy_columns`` and
+``provenance`` (what each one's results were computed from, for run.json).
 """
 
 from __future__ import annotations
@@ -25,14 +30,15 @@ import re
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from fusion import plug_ins
-from fusion.algorithms import Detection, EnetRoad, LanenetLanes, RoadAlgorithm
+from fusion.detection import RoadAlgorithm
 from fusion.errors import FusionConfigError
 from fusion.plug_ins import shown
+from inference.meta import ENET, LANENET
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
 
 if TYPE_CHECKING:
@@ -40,32 +46,42 @@ if TYPE_CHECKING:
 
 ALGORITHMS_GROUP = "roadconf.algorithms"
 #: The paper's two, the default list.
-DEFAULT_ALGORITHMS: tuple[str, ...] = ("enet", "lanenet")
+DEFAULT_ALGORITHMS: tuple[str, ...] = (ENET, LANENET)
 #: What a frame offers an algorithm: the BGR frame at its recorded size, and the networks' outputs.
 FRAME_INPUTS: tuple[str, ...] = ("image", "enet_road", "lanenet_binary", "lanenet_instances")
 #: Overlay colours (RGBA) of algorithms that do not name one, picked by their name.
 PALETTE = ((1.0, 1.0, 1.0, 1.0), (0.55, 0.35, 1.0, 1.0), (1.0, 0.5, 0.8, 1.0), (0.6, 0.6, 0.6, 1.0))
 
+Factory = Callable[[PostprocConfig], RoadAlgorithm]
+F = TypeVar("F", bound=Callable[..., Any])
+#: The built-in algorithms by name: how each is made from the post-processing settings (``register``).
+_BUILT_IN: dict[str, Factory] = {}
 
-def _classical(config: PostprocConfig) -> RoadAlgorithm:
-    from fusion.classical_lanes import ClassicalEgoLane
 
-    return ClassicalEgoLane()
+def register(name: str) -> Callable[[F], F]:
+    """Register a built-in algorithm's factory (a class or function of the post-processing settings)
+    under ``name``, once, in the module that defines it."""
+
+    def add(factory: F) -> F:
+        if name in _BUILT_IN:
+            raise ValueError(f"the algorithm {name!r} is registered twice")
+        _BUILT_IN[name] = factory
+        return factory
+
+    return add
 
 
-#: The built-in algorithms and how each is made from the post-processing settings.
-BUILT_IN: dict[str, Callable[[PostprocConfig], RoadAlgorithm]] = {
-    "enet": EnetRoad,
-    "lanenet": LanenetLanes,
-    "classical": _classical,
-}
-#: The count columns of ``frames.parquet`` that predate the registry, kept for compatibility: each
-#: column's algorithm and what it counts ("regions" or "lines"), as the built-in algorithms declare.
-LEGACY_COLUMNS: dict[str, tuple[str, str]] = {
-    column: (name, what)
-    for name, cls in (("enet", EnetRoad), ("lanenet", LanenetLanes))
-    for what, column in cls.legacy_columns.items()
-}
+def is_built_in(name: str) -> bool:
+    """Whether ``name`` is a built-in algorithm's."""
+    return name in _BUILT_IN
+
+
+def legacy_columns() -> dict[str, tuple[str, str]]:
+    """The count columns of ``frames.parquet`` that predate the registry, kept for compatibility: each
+    column's algorithm and what it counts ("regions" or "lines"), as the built-in algorithms declare
+    (their ``legacy_columns``)."""
+    return {column: (name, what) for name, factory in _BUILT_IN.items()
+            for what, column in getattr(factory, "legacy_columns", {}).items()}  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,64 +151,44 @@ def describe(algorithm: RoadAlgorithm) -> AlgorithmInfo:
 
 
 @functools.cache
-def info(name: str) -> AlgorithmInfo:
-    """``describe`` of the algorithm named ``name`` (its drawing does not depend on the settings)."""
-    return describe(build_algorithm(name))
-
-
-def safe_info(name: str) -> AlgorithmInfo:
-    """``info``, or a plain description where the algorithm cannot be made here (a report rebuilt
-    where a plug-in of the run is not installed)."""
+def algorithm_info(name: str) -> AlgorithmInfo:
+    """How the algorithm named ``name`` is drawn (it does not depend on the settings); a plain
+    description where it cannot be made here (a report rebuilt where a plug-in of its run is not
+    installed)."""
     try:
-        return info(name)
+        return describe(get_algorithm(name))
     except FusionConfigError:
         return AlgorithmInfo(name, name, PALETTE[zlib.crc32(name.encode()) % len(PALETTE)], "#888888", False,
                              "region")  # fmt: skip
 
 
-def safe_lane_source(names: Sequence[str]) -> str | None:
-    """``lane_source`` with ``safe_info``."""
-    return next((name for name in names if safe_info(name).lanes), None)
-
-
-def label(name: str) -> str:
-    """An algorithm's label by its name."""
-    return info(name).label
-
-
 def lane_source(names: Sequence[str]) -> str | None:
-    """The first of ``names`` whose regions are lanes (``describe(a).lanes``): the algorithm a frame's
-    ego lane, line fits and lane tracks are about."""
-    for name in names:
-        if info(name).lanes:
-            return name
-    return None
+    """The first of ``names`` whose regions are lanes: the algorithm a frame's ego lane, line fits and
+    lane tracks are about."""
+    return next((name for name in names if algorithm_info(name).lanes), None)
 
 
 def _plug_ins() -> dict[str, metadata.EntryPoint]:
-    return plug_ins.entry_points(ALGORITHMS_GROUP, BUILT_IN)
+    return plug_ins.entry_points(ALGORITHMS_GROUP, _BUILT_IN)
 
 
 def plug_in_notes() -> list[str]:
     """What the user should hear about algorithm entry points that are not offered (``fusion.plug_ins``)."""
-    return plug_ins.notes(ALGORITHMS_GROUP, BUILT_IN)
+    return plug_ins.notes(ALGORITHMS_GROUP, _BUILT_IN)
 
 
-def algorithm_names() -> tuple[str, ...]:
-    """Every algorithm that can be named: the built-in ones, then the installed plug-ins'."""
-    return (*BUILT_IN, *sorted(_plug_ins()))
-
-
-def loadable_algorithm_names() -> tuple[str, ...]:
-    """``algorithm_names`` less the plug-ins that do not load here (what an error offers instead)."""
-    loadable = []
+def list_algorithms(loadable: bool = False) -> tuple[str, ...]:
+    """Every algorithm that can be named: the built-in ones, then the installed plug-ins'; with
+    ``loadable``, only the plug-ins that load here (what an error offers instead)."""
+    names = []
     for name in sorted(_plug_ins()):
-        try:
-            build_algorithm(name)
-        except FusionConfigError:
-            continue
-        loadable.append(name)
-    return (*BUILT_IN, *loadable)
+        if loadable:
+            try:
+                get_algorithm(name)
+            except FusionConfigError:
+                continue
+        names.append(name)
+    return (*_BUILT_IN, *names)
 
 
 def check_algorithms(names: Sequence[str]) -> None:
@@ -204,15 +200,15 @@ def check_algorithms(names: Sequence[str]) -> None:
     if twice:
         raise FusionConfigError(f"the algorithm {plug_ins.shown(twice[0])} is named twice; name each once.")
     for name in names:
-        if name in BUILT_IN:
+        if name in _BUILT_IN:
             continue
         if not isinstance(name, str) or not plug_ins.NAME_PATTERN.fullmatch(name):
             raise FusionConfigError(f"{plug_ins.shown(str(name))} is not an algorithm's name (a name is "
                                     f"{plug_ins.NAME_RULE}); the algorithms are "
-                                    f"{', '.join(loadable_algorithm_names())}.")  # fmt: skip
+                                    f"{', '.join(list_algorithms(loadable=True))}.")  # fmt: skip
         if name not in _plug_ins():
             raise FusionConfigError(
-                f"unknown algorithm {name!r}; the algorithms are {', '.join(loadable_algorithm_names())}."
+                f"unknown algorithm {name!r}; the algorithms are {', '.join(list_algorithms(loadable=True))}."
             )
 
 
@@ -244,11 +240,11 @@ def _check_plug_in(name: str, made: Any) -> RoadAlgorithm:
     return made
 
 
-def build_algorithm(name: str, config: PostprocConfig = DEFAULT_POSTPROC) -> RoadAlgorithm:
+def get_algorithm(name: str, config: PostprocConfig = DEFAULT_POSTPROC) -> RoadAlgorithm:
     """The algorithm named ``name`` (a plug-in's made once per process); raises ``FusionConfigError``
     (one sentence) for a name no algorithm has, or a plug-in that does not load."""
-    if name in BUILT_IN:
-        return BUILT_IN[name](config)
+    if name in _BUILT_IN:
+        return _BUILT_IN[name](config)
     if name not in _plugged:
         check_algorithms([name])
         ep = _plug_ins()[name]
@@ -256,10 +252,10 @@ def build_algorithm(name: str, config: PostprocConfig = DEFAULT_POSTPROC) -> Roa
     return _plugged[name]
 
 
-def build_algorithms(names: Sequence[str], config: PostprocConfig = DEFAULT_POSTPROC) -> list[RoadAlgorithm]:
+def get_algorithms(names: Sequence[str], config: PostprocConfig = DEFAULT_POSTPROC) -> list[RoadAlgorithm]:
     """The algorithms of a job, in its order."""
     check_algorithms(names)
-    return [build_algorithm(name, config) for name in names]
+    return [get_algorithm(name, config) for name in names]
 
 
 def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
@@ -271,7 +267,7 @@ def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, 
     name = algorithm.name
     out: dict[str, Any] = {"name": name, "label": describe(algorithm).label, "needs": list(algorithm.needs)}
     network = getattr(algorithm, "network", None)
-    if name in BUILT_IN:
+    if name in _BUILT_IN:
         out["origin"] = "built in"
         try:
             out["version"] = metadata.version("atlascar-roadconf")
@@ -289,7 +285,7 @@ def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, 
 
 
 __all__ = [
-    "ALGORITHMS_GROUP", "BUILT_IN", "DEFAULT_ALGORITHMS", "FRAME_INPUTS", "LEGACY_COLUMNS", "AlgorithmInfo",
-    "Detection", "algorithm_names", "build_algorithm", "build_algorithms", "check_algorithms", "describe",
-    "loadable_algorithm_names", "plug_in_notes", "provenance",
+    "ALGORITHMS_GROUP", "DEFAULT_ALGORITHMS", "FRAME_INPUTS", "AlgorithmInfo", "algorithm_info",
+    "check_algorithms", "describe", "get_algorithm", "get_algorithms", "is_built_in", "lane_source",
+    "legacy_columns", "list_algorithms", "plug_in_notes", "provenance", "register",
 ]  # fmt: skip

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fusion.registry import LEGACY_COLUMNS
+from fusion.registry import legacy_columns
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,15 +50,15 @@ class FrameStats:
 
     def __getattr__(self, name: str) -> int:
         """A count column that predates the registry (``enet_regions`` …), as an attribute."""
-        if name in LEGACY_COLUMNS:
+        if name in legacy_columns():
             return self.legacy_counts()[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def legacy_counts(self) -> dict[str, int]:
-        """The count columns that predate the registry (``fusion.registry.LEGACY_COLUMNS``): 0 for an
+        """The count columns that predate the registry (``fusion.registry.legacy_columns()``): 0 for an
         algorithm that did not take part."""
         counts = {"regions": self.regions_by_algorithm, "lines": self.lines_by_algorithm}
-        return {column: counts[what].get(name, 0) for column, (name, what) in LEGACY_COLUMNS.items()}
+        return {column: counts[what].get(name, 0) for column, (name, what) in legacy_columns().items()}
 
     def as_row(self) -> dict[str, object]:
         """Flat columns for one Parquet row, named as in ``frames.parquet``; per-region values are lists.

@@ -26,7 +26,7 @@ from torch import nn
 from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.formats import EXTERNAL_FORMATS, ExternalFormat, identity_rename, match_state_dict
-from inference.meta import ARCHS, ModelInfo, ModelMeta, file_format
+from inference.meta import ARCHS, LANENET, ModelInfo, ModelMeta, file_format
 from inference.models import build_model
 from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
@@ -141,7 +141,7 @@ def _own_meta(raw: Mapping[str, object], label: str) -> ModelMeta:
     if not isinstance(names, list | tuple) or not names or not all(isinstance(n, str) for n in names):
         raise CheckpointError(f"{label}'s class_names must be a non-empty list of names.")
     embedding_dim = raw.get("embedding_dim", 0)
-    if arch == "lanenet":
+    if arch == LANENET:
         if len(names) != 2:
             raise CheckpointError(f"{label} is a LaneNet with {len(names)} binary classes; LaneNet's has 2.")
         if not isinstance(embedding_dim, int) or embedding_dim < 1:

@@ -17,10 +17,10 @@ from torch import nn
 
 from inference.blocks import DownsamplingBottleneck, InitialBlock, RegularBottleneck, UpsamplingBottleneck
 from inference.errors import CheckpointError
-from inference.meta import CITYSCAPES_CLASSES, LANE_CLASSES, ModelMeta
+from inference.meta import CITYSCAPES_CLASSES, ENET, LANE_CLASSES, LANENET, ModelMeta
 from inference.preprocess import ENET_CITYSCAPES_PREPROCESSING, LANENET_TUSIMPLE_PREPROCESSING
 from inference.stages import DILATION_PATTERN, Head
-from inference.variant import CITYSCAPES_ENET, LANENET
+from inference.variant import CITYSCAPES_ENET, TUSIMPLE_LANENET
 
 #: A renaming: our state-dict key -> (the file's key, whether the tensor is a transposed 1x1 conv).
 Rename = Callable[[str], tuple[str, bool]]
@@ -91,7 +91,7 @@ def _bernardomig_meta(state: Mapping[str, torch.Tensor]) -> ModelMeta:
             f"{len(CITYSCAPES_CLASSES)} (road = 0)."
         )
     return ModelMeta(
-        "enet",
+        ENET,
         CITYSCAPES_ENET,
         CITYSCAPES_CLASSES,
         ENET_CITYSCAPES_PREPROCESSING,
@@ -135,7 +135,7 @@ _BERNARDOMIG_BOTTLENECK = {
 ENET_CITYSCAPES = ExternalFormat(
     name="torch_semantic_segmentation/enet",
     origin="bernardomig/torch_semantic_segmentation (ENet, Cityscapes)",
-    arch="enet",
+    arch=ENET,
     signature=("init_block.conv.weight", "bottleneck1_0.conv1.0.weight", "fullconv.weight"),
     meta=_bernardomig_meta,
     block_name=_bernardomig_block,
@@ -163,8 +163,8 @@ def _lanenet_meta(state: Mapping[str, torch.Tensor]) -> ModelMeta:
         )
     embedding_dim = _class_count(state, "embedding_transposed_conv.weight", 1)
     return ModelMeta(
-        "lanenet",
         LANENET,
+        TUSIMPLE_LANENET,
         LANE_CLASSES,
         LANENET_TUSIMPLE_PREPROCESSING,
         embedding_dim,
@@ -223,7 +223,7 @@ _LANENET_BOTTLENECK = {
 LANENET_TUSIMPLE = ExternalFormat(
     name="lanenet_pytorch/lanenet",
     origin="ms5898/LaneNet-PyTorch (LaneNet, TuSimple)",
-    arch="lanenet",
+    arch=LANENET,
     signature=(
         "initial_block.main_branch.weight",
         "binary_transposed_conv.weight",

@@ -16,7 +16,11 @@ from inference.errors import CheckpointError
 from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
 
-ARCHS = {"enet": "ENet", "lanenet": "LaneNet"}
+#: The two networks, by the name every part of the project knows them by (a checkpoint's ``arch``, a
+#: timing stage, run.json's checkpoints, the algorithms named after them).
+ENET = "enet"
+LANENET = "lanenet"
+ARCHS = {ENET: "ENet", LANENET: "LaneNet"}
 
 #: Cityscapes' 19 train ids, in order (road = 0).
 CITYSCAPES_CLASSES = (

@@ -20,13 +20,14 @@ import torch
 from inference.checkpoints import LoadedModel
 from inference.errors import InferenceError
 from inference.hardware import available_cores
+from inference.meta import ENET
 from inference.preprocess import Preprocessing, preprocess
 
 OPSET = 17
 
 
 def output_names(loaded: LoadedModel) -> list[str]:
-    return ["logits"] if loaded.meta.arch == "enet" else ["binary_logits", "embedding"]
+    return ["logits"] if loaded.meta.arch == ENET else ["binary_logits", "embedding"]
 
 
 def export_onnx(

@@ -23,7 +23,7 @@ from inference.config import InferenceConfig
 from inference.errors import ConfigError, ImageError
 from inference.hardware import Placement
 from inference.lanes import LaneClustering
-from inference.meta import ModelInfo
+from inference.meta import ENET, LANENET, ModelInfo
 from inference.network import Network, Pending
 from inference.preprocess import check_image
 from inference.runtimes import open_network
@@ -72,8 +72,8 @@ class NetworkOutputs:
         t = self.timings
         return {
             "preprocess": t.preprocess_ms,
-            "enet": t.enet_ms,
-            "lanenet": t.lanenet_ms,
+            ENET: t.enet_ms,
+            LANENET: t.lanenet_ms,
             "cluster": t.clustering_ms,
         }
 
@@ -147,10 +147,10 @@ class NetworkRunner:
         self.placement = Placement.resolve(config)
         cached = cached or {}
         self.segmenter: Network = open_network(
-            config.enet_weights, "enet", self.placement, config.compile, cached.get("enet")
+            config.enet_weights, ENET, self.placement, config.compile, cached.get(ENET)
         )
         self.lane_detector: Network = open_network(
-            config.lanenet_weights, "lanenet", self.placement, config.compile, cached.get("lanenet")
+            config.lanenet_weights, LANENET, self.placement, config.compile, cached.get(LANENET)
         )
         self.road_class = self.enet.meta.class_index("road")
         self.horizon_rows = horizon_rows(horizon_fraction, self.lanenet.meta.preprocessing.input_size[1])
@@ -167,7 +167,7 @@ class NetworkRunner:
     @property
     def models(self) -> dict[str, ModelInfo]:
         """The two networks' checkpoints by name."""
-        return {"enet": self.enet, "lanenet": self.lanenet}
+        return {ENET: self.enet, LANENET: self.lanenet}
 
     @property
     def warnings(self) -> list[str]:

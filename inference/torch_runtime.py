@@ -19,6 +19,7 @@ from torch import nn
 from inference.checkpoints import load_model
 from inference.errors import ConfigError
 from inference.hardware import Placement
+from inference.meta import ENET, LANENET
 from inference.network import BatchOutputs, Done, Network, Pending
 from inference.preprocess import normalise
 
@@ -62,7 +63,7 @@ class LaneHead(nn.Module):
 
 
 #: The head that turns each architecture's raw outputs into what the job keeps.
-HEADS: dict[str, Callable[[nn.Module], nn.Module]] = {"enet": SegmentationHead, "lanenet": LaneHead}
+HEADS: dict[str, Callable[[nn.Module], nn.Module]] = {ENET: SegmentationHead, LANENET: LaneHead}
 
 
 class TorchNetwork(Network):

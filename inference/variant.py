@@ -2,7 +2,7 @@
 
 ENet (Paszke et al. 2016) fixes the stages and the bottleneck shape; the details below vary between
 implementations, and a checkpoint only runs exactly on the layout it was trained with. One frozen
-``ENetVariant`` describes a layout; ``CITYSCAPES_ENET`` and ``LANENET`` are the two our shared
+``ENetVariant`` describes a layout; ``CITYSCAPES_ENET`` and ``TUSIMPLE_LANENET`` are the two our shared
 checkpoints need (see ``../shared/README.md``).
 """
 
@@ -98,7 +98,7 @@ CITYSCAPES_ENET = ENetVariant(
 )
 
 #: ms5898/LaneNet-PyTorch's ENet blocks (the common davidtvs/PyTorch-ENet layout).
-LANENET = ENetVariant(
+TUSIMPLE_LANENET = ENetVariant(
     initial_conv_bias=False,
     initial_pool="max3x3",
     expand_activation=True,

@@ -33,7 +33,7 @@ from common.settings import named
 from inference.config import naming_weights_env
 from inference.errors import InferenceError
 from inference.hardware import Placement, available_cores
-from inference.meta import ModelInfo
+from inference.meta import ENET, LANENET, ModelInfo
 from inference.runtimes import describe_network
 from ingest import IngestError
 from job import stop
@@ -232,8 +232,8 @@ class _Fleet:
         inference = self.base.inference
         try:
             return {
-                "enet": describe_network(inference.enet_weights, "enet", self.placement),
-                "lanenet": describe_network(inference.lanenet_weights, "lanenet", self.placement),
+                ENET: describe_network(inference.enet_weights, ENET, self.placement),
+                LANENET: describe_network(inference.lanenet_weights, LANENET, self.placement),
             }
         except InferenceError as exc:
             raise FleetError(naming_weights_env(str(exc), inference)) from exc

@@ -22,7 +22,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from fusion.registry import build_algorithms, provenance
+from fusion.registry import get_algorithms, provenance
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from job.config import JobConfig
@@ -201,7 +201,7 @@ def identify_job(
     part of an input (a fleet's, inside a drive folder, holds the other drives' outputs too)."""
     skip = config.out_dir if leave_out is None else leave_out
     checkpoints = {name: model.describe() for name, model in models.items()}
-    algorithms = build_algorithms(config.fusion.algorithms, config.postproc)
+    algorithms = get_algorithms(config.fusion.algorithms, config.postproc)
     return JobIdentity(
         inputs=[describe_input(p, leave_out=skip) for p in config.inputs],
         checkpoints=checkpoints,

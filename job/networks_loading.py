@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 from inference.config import naming_weights_env
 from inference.errors import InferenceError
 from inference.hardware import Placement
-from inference.meta import ModelInfo
+from inference.meta import ENET, LANENET, ModelInfo
 from inference.runner import NetworkRunner
 from job.config import JobConfig
 from job.result import JobError
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from inference.model_cache import CachedModel
 
 #: The checkpoints of a job's networks, by name, as its ``InferenceConfig`` names their fields.
-_WEIGHTS = {"enet": "enet_weights", "lanenet": "lanenet_weights"}
+_WEIGHTS = {ENET: "enet_weights", LANENET: "lanenet_weights"}
 
 
 def open_runner(config: JobConfig, cached: Mapping[str, CachedModel] | None = None) -> NetworkRunner:

@@ -26,7 +26,7 @@ import numpy as np
 import pyarrow as pa
 
 from fusion.config import FusionConfig
-from fusion.registry import safe_lane_source
+from fusion.registry import lane_source
 from fusion.temporal import TemporalState, blend
 from inference.hardware import available_cores
 from postproc.config import PostprocConfig
@@ -142,7 +142,7 @@ class TemporalPass:
         self._tracks: dict[tuple[str, str], TrackState] = {}
         self._maps: dict[tuple[str, str], TemporalState] = {}
         self._counts: dict[tuple[str, str], CountState] = {}
-        self._lane_source = safe_lane_source(fusion.algorithms)
+        self._lane_source = lane_source(fusion.algorithms)
         #: Rows taken ahead, by (source, topic, frame index), until the merge comes to them.
         self._ahead: dict[tuple[str, str, int], _Done] = {}
         #: Topics whose states are a shadow's after its n-th row of them, not made yet (``_materialise``).

@@ -19,7 +19,7 @@ from typing import Any
 from common.command import leave_to_exit
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
-from fusion.registry import build_algorithms
+from fusion.registry import get_algorithms
 from fusion.rules import get_rule
 from inference.hardware import available_cores
 from inference.runner import NetworkRunner
@@ -76,7 +76,7 @@ def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
     of either that does not load is one sentence (``JobError``)."""
     try:
         get_rule(config.fusion.rule)
-        algorithms = build_algorithms(config.fusion.algorithms, config.postproc)
+        algorithms = get_algorithms(config.fusion.algorithms, config.postproc)
     except FusionConfigError as exc:
         raise JobError(str(exc)) from None
     if config.cpu_workers:

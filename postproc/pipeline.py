@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from inference.meta import ENET, LANENET
 from postproc.config import DEFAULT_POSTPROC, PostprocConfig
 from postproc.lane_fit import LineFit, ego_lane, fit_line
 from postproc.lines import LaneLine, sort_lines
@@ -38,7 +39,7 @@ def clean_instances(instances: np.ndarray, config: PostprocConfig = DEFAULT_POST
 
 
 def enet_regions(
-    road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC, source: str = "enet"
+    road: np.ndarray, config: PostprocConfig = DEFAULT_POSTPROC, source: str = ENET
 ) -> list[Region]:
     """ENet's road representation: the connected regions of its cleaned road mask, largest first.
 
@@ -60,7 +61,7 @@ class LaneResult:
     fits: list[LineFit]
     ego: int | None
 
-    def regions(self, source: str = "lanenet") -> list[Region]:
+    def regions(self, source: str = LANENET) -> list[Region]:
         """LaneNet's road representation: its lane polygons, left to right."""
         return [polygon.to_region(source) for polygon in self.polygons]
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from inference.meta import LANENET
 from postproc.lines import LaneLine
 from postproc.region import Region
 
@@ -29,7 +30,7 @@ class LanePolygon:
     def right(self) -> int:
         return self.left + 1
 
-    def to_region(self, source: str = "lanenet") -> Region:
+    def to_region(self, source: str = LANENET) -> Region:
         return Region(source=source, mask=self.mask, outline=self.vertices)
 
 

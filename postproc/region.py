@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from inference.meta import ENET
 from postproc.masks import check_bool_mask, labelled_components
 
 
@@ -46,7 +47,7 @@ def outline_of(mask: np.ndarray) -> np.ndarray:
 
 
 def road_regions(
-    mask: np.ndarray, source: str = "enet", connectivity: int = 8, min_pixels: float = 0.0
+    mask: np.ndarray, source: str = ENET, connectivity: int = 8, min_pixels: float = 0.0
 ) -> list[Region]:
     """The connected regions of a road mask with at least ``min_pixels`` pixels, largest first.
 

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fusion.registry import safe_info
+from fusion.registry import algorithm_info
 from reports.report_data import LANE_CLASSES, DriveSummary
 from reports.text import display_text
 
@@ -109,14 +109,14 @@ def _max_lanes(run: Mapping[str, Any]) -> str:
 
 
 def _lane_label(summary: DriveSummary) -> str:
-    return safe_info(summary.lane_source).label if summary.lane_source else "The lane algorithm"
+    return algorithm_info(summary.lane_source).label if summary.lane_source else "The lane algorithm"
 
 
 def _algorithms_key(summary: DriveSummary) -> str:
     """Each algorithm's outline colour, in words and swatches."""
     parts = []
     for name in summary.algorithms:
-        shown = safe_info(name)
+        shown = algorithm_info(name)
         r, g, b, _ = shown.color
         rgb = f"rgb({r * 255:.0f}, {g * 255:.0f}, {b * 255:.0f})"
         swatch = f'<span class="swatch" style="background: {rgb}"></span>'
@@ -377,7 +377,7 @@ def render_page(
         '<section id="regions"><h2>Regions per frame over the drive (cf. the paper\'s Fig. 13)</h2>'
         f"{_img(regions_plot)}</section>"
     )
-    names = " + ".join(safe_info(name).label for name in summary.algorithms) or "Road"
+    names = " + ".join(algorithm_info(name).label for name in summary.algorithms) or "Road"
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'

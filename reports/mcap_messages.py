@@ -34,7 +34,7 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from fusion.registry import info as algorithm_info
+from fusion.registry import algorithm_info
 from ingest.side_topics import Calibration, GpsFix
 from reports.records import STAGES, FrameRecord
 from reports.row import scalar_row

@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from common import status
+from inference.meta import ENET, LANENET
 from ingest.config import DEFAULT_MAX_PIXELS
 from ingest.frame import FrameInfo
 from ingest.image_header import png_size
@@ -113,9 +114,9 @@ def _check_columns(columns: Sequence[str]) -> None:
 
 #: The networks whose output size each stored mask has.
 MASK_NETWORK: dict[str, str] = {
-    "enet_road": "enet",
-    "lanenet_binary": "lanenet",
-    "lanenet_instances": "lanenet",
+    "enet_road": ENET,
+    "lanenet_binary": LANENET,
+    "lanenet_instances": LANENET,
 }
 
 

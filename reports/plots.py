@@ -20,7 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from fusion.registry import safe_info
+from fusion.registry import algorithm_info
 from reports.report_data import LANE_CLASSES, DriveSummary, StageTime, TopicSeries
 from reports.route import Route
 
@@ -30,7 +30,7 @@ MAX_TOPIC_PANELS = 6
 
 
 def _series_label(name: str) -> str:
-    shown = safe_info(name)
+    shown = algorithm_info(name)
     return f"{shown.label} regions" + (" (lanes)" if shown.lanes else "")
 
 
@@ -159,7 +159,7 @@ def _frame_steps(ax: Axes, s: TopicSeries) -> None:
     x = np.arange(s.frames)
     marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
     for name, values in s.high.items():
-        color = safe_info(name).plot_color
+        color = algorithm_info(name).plot_color
         ax.step(x, values, where="mid", color=color, lw=1.4, label=_series_label(name), marker=marker, ms=3.5)
     ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
     if len(x) <= 12:
@@ -175,7 +175,7 @@ def _envelopes(ax: Axes, s: TopicSeries) -> None:
     """Each bin's fewest to most counts as a band, bins with failed frames marked."""
     edges = np.append(s.starts, s.frames)
     for name, high in s.high.items():
-        low, color, label = s.low[name], safe_info(name).plot_color, _series_label(name)
+        low, color, label = s.low[name], algorithm_info(name).plot_color, _series_label(name)
         ax.stairs(high, edges, baseline=low, fill=True, color=color, alpha=0.35, lw=0)
         ax.stairs(high, edges, color=color, lw=0.8, label=f"{label}: fewest to most of {s.bin_frames} frames")
     failed = s.failed > 0
@@ -198,7 +198,7 @@ def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
             va="bottom",
             fontsize=9,
         )
-    source = safe_info(summary.lane_source).label if summary.lane_source else "the lane algorithm"
+    source = algorithm_info(summary.lane_source).label if summary.lane_source else "the lane algorithm"
     ax.set_xlabel(f"lanes detected by {source} in the frame")
     ax.set_ylabel("share of processed frames (%)")
     ax.set_ylim(0, max([*shares, 1.0]) * 1.25)

@@ -25,15 +25,16 @@ from typing import Any
 import numpy as np
 
 from fusion.contract import points_problem
-from fusion.registry import DEFAULT_ALGORITHMS, LEGACY_COLUMNS, label, lane_source
+from fusion.registry import DEFAULT_ALGORITHMS, algorithm_info, lane_source, legacy_columns
+from inference.meta import ENET, LANENET
 from ingest.frame import FrameInfo
 from reports.errors import RecordError
 
 #: Pipeline stages with a timing column ``t_<stage>_ms`` in the Parquet, in pipeline order.
-STAGES: tuple[str, ...] = ("decode", "preprocess", "enet", "lanenet", "cluster", "postproc", "fusion")
+STAGES: tuple[str, ...] = ("decode", "preprocess", ENET, LANENET, "cluster", "postproc", "fusion")
 #: Each algorithm's count columns that predate the registry: {algorithm: {"regions"|"lines": column}}.
 _LEGACY: dict[str, dict[str, str]] = {}
-for _column, (_name, _what) in LEGACY_COLUMNS.items():
+for _column, (_name, _what) in legacy_columns().items():
     _LEGACY.setdefault(_name, {})[_what] = _column
 
 
@@ -226,7 +227,7 @@ def _check_regions(rec: FrameRecord) -> None:
         return int(getattr(rec, column)) if column else rec.region_source.count(name)
 
     if rec.region_source != tuple(a for a in rec.algorithms for _ in range(count(a))):
-        phrase = " then ".join(f"{count(a)} {label(a)} ones" for a in rec.algorithms)
+        phrase = " then ".join(f"{count(a)} {algorithm_info(a).label} ones" for a in rec.algorithms)
         raise RecordError(f"{rec.key}: regions must be {phrase}, got {list(rec.region_source)}")
     source = rec.lane_source
     if source is not None and source not in rec.algorithms:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from fusion.registry import LEGACY_COLUMNS, safe_info, safe_lane_source
+from fusion.registry import algorithm_info, lane_source, legacy_columns
 from ingest.frame import FrameInfo
 from reports.records import STAGES
 from reports.row import IDENTITY_COLUMNS, info_from_row
@@ -69,7 +69,7 @@ class TopicSeries:
 
     def __getattr__(self, name: str) -> np.ndarray:
         """A regions count column that predates the registry (``enet_regions`` …), as its series."""
-        algorithm, what = LEGACY_COLUMNS.get(name, ("", ""))
+        algorithm, what = legacy_columns().get(name, ("", ""))
         if what == "regions" and algorithm in self.high:
             return self.high[algorithm]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
@@ -218,7 +218,7 @@ class _Summing:
                 new = [name for name, _ in value if name not in self.algorithms]
                 if new:
                     self.algorithms.update(dict.fromkeys(new))
-                    self.lane_source = safe_lane_source(tuple(self.algorithms))
+                    self.lane_source = lane_source(tuple(self.algorithms))
         out = {name: np.full(batch.num_rows, np.nan) for name in self.algorithms}
         for i, value in enumerate(maps):
             if value and ok[i]:
@@ -316,7 +316,7 @@ class SampleChoice:
 
 
 #: Each algorithm's count column of its lines that predates the registry.
-_LINES_COLUMNS = {name: column for column, (name, what) in LEGACY_COLUMNS.items() if what == "lines"}
+_LINES_COLUMNS = {name: column for column, (name, what) in legacy_columns().items() if what == "lines"}
 
 
 def _counts(row: dict[str, Any]) -> dict[str, int]:
@@ -324,7 +324,7 @@ def _counts(row: dict[str, Any]) -> dict[str, int]:
     (from before the registry) its count columns."""
     if "algorithm_regions" in row:
         return dict(row["algorithm_regions"] or ())
-    return {name: row[column] for column, (name, what) in LEGACY_COLUMNS.items()
+    return {name: row[column] for column, (name, what) in legacy_columns().items()
             if what == "regions" and row.get(column) is not None}  # fmt: skip
 
 
@@ -333,10 +333,10 @@ def _caption(row: dict[str, Any]) -> str:
     mean = row["confidence_mean"]
     conf = f"mean C {mean:.2f}" if mean is not None and row["has_map"] else "no map"
     counts = _counts(row)
-    source = safe_lane_source(tuple(counts))
+    source = lane_source(tuple(counts))
     parts = []
     for name, count in counts.items():
-        shown = safe_info(name)
+        shown = algorithm_info(name)
         lines = ""
         if name == source:
             column = _LINES_COLUMNS.get(name)
@@ -351,7 +351,7 @@ def lane_counts(batch: pa.RecordBatch | pa.Table) -> np.ndarray:
     out = np.full(batch.num_rows, np.nan)
     for i, row in enumerate(batch.to_pylist()):
         counts = _counts(row)
-        source = safe_lane_source(tuple(counts))
+        source = lane_source(tuple(counts))
         if source is not None:
             out[i] = counts[source]
     return out
@@ -366,8 +366,8 @@ def _spread(count: int, k: int) -> list[int]:
     return list(dict.fromkeys(np.linspace(0, count - 1, k).round().astype(int).tolist()))
 
 
-_CHOICE_COLUMNS = ("status", "has_map", "over_lane_limit", "algorithm_regions", *LEGACY_COLUMNS)
-_CAPTION_COLUMNS = ("algorithm_regions", *LEGACY_COLUMNS, "line_fit", "confidence_mean", "has_map")
+_CHOICE_COLUMNS = ("status", "has_map", "over_lane_limit", "algorithm_regions", *legacy_columns())
+_CAPTION_COLUMNS = ("algorithm_regions", *legacy_columns(), "line_fit", "confidence_mean", "has_map")
 
 
 def choose_samples(

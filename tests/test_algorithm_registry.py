@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 
 from fusion import Detection, EnetRoad, LanenetLanes, Region, fuse_frame
 from fusion.errors import FusionConfigError
-from fusion.registry import DEFAULT_ALGORITHMS, algorithm_names, build_algorithms
+from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms, list_algorithms
 from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
 from tests.job_support import ROOT, small_checkpoints
 
@@ -131,13 +131,13 @@ def _job(weights, *inputs: object) -> list[object]:
 
 
 def test_the_registry_names_the_built_in_algorithms_and_refuses_others():
-    assert algorithm_names()[:3] == ("enet", "lanenet", "classical")
+    assert list_algorithms()[:3] == ("enet", "lanenet", "classical")
     assert DEFAULT_ALGORITHMS == ("enet", "lanenet")
-    assert [a.name for a in build_algorithms(["lanenet", "enet"])] == ["lanenet", "enet"]
+    assert [a.name for a in get_algorithms(["lanenet", "enet"])] == ["lanenet", "enet"]
     with pytest.raises(FusionConfigError, match="unknown algorithm 'nope'; the algorithms are enet, lanenet"):
-        build_algorithms(["enet", "nope"])
+        get_algorithms(["enet", "nope"])
     with pytest.raises(FusionConfigError, match="named twice"):
-        build_algorithms(["enet", "enet"])
+        get_algorithms(["enet", "enet"])
 
 
 def test_with_three_algorithms_a_region_of_solidity_1_weighs_a_third():

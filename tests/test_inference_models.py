@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from inference.enet import enet
 from inference.lanenet import lanenet
 from inference.pooling import max_pool2x2_with_indices, max_unpool2x2
-from inference.variant import CITYSCAPES_ENET, LANENET, ENetVariant
+from inference.variant import CITYSCAPES_ENET, TUSIMPLE_LANENET, ENetVariant
 
 
 @pytest.mark.parametrize("quantise", [False, True], ids=["distinct", "many-ties"])
@@ -94,7 +94,7 @@ def test_input_not_a_multiple_of_8_is_refused(size: tuple[int, int]) -> None:
 
 
 def test_variant_round_trips_and_rejects_bad_fields() -> None:
-    for variant in (CITYSCAPES_ENET, LANENET):
+    for variant in (CITYSCAPES_ENET, TUSIMPLE_LANENET):
         assert ENetVariant.from_dict(variant.to_dict()) == variant
     with pytest.raises(ValueError, match="initial_pool"):
-        ENetVariant(**{**LANENET.to_dict(), "initial_pool": "avg"})
+        ENetVariant(**{**TUSIMPLE_LANENET.to_dict(), "initial_pool": "avg"})

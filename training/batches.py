@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from inference.meta import ENET
 from training import augment
 from training.config import TrainConfig
 from training.errors import TrainError
@@ -29,7 +30,7 @@ class StepBatches(Dataset):
     def __init__(self, source: Source, config: TrainConfig) -> None:
         if len(source) == 0:
             raise TrainError(f"{source.describe()} holds no samples.")
-        expected = SEGMENTATION if config.task == "enet" else LANES
+        expected = SEGMENTATION if config.task == ENET else LANES
         if source.kind != expected:
             raise TrainError(
                 f"{config.task} trains on {expected} samples, but {source.describe()} holds {source.kind}."
@@ -54,7 +55,7 @@ class StepBatches(Dataset):
         c = self.config
         size = c.network_size
         image, label = self.source.load(index, size)
-        if c.task == "enet":
+        if c.task == ENET:
             crop = augment.crop_size_at(step, c.steps, c.crop_min, c.crop_max, c.crop_stages)
             matrix = augment.random_affine(rng, size, (crop, crop), c.scale_range, c.rotation_deg)
             image, label = augment.warp_pair(image, label, matrix, (crop, crop), augment.IGNORE)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from common.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
 from inference.errors import InferenceError
+from inference.meta import ENET, LANENET
 from training.config import TrainConfig
 
 PROG = "python -m training"
@@ -88,7 +89,7 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     )
     enet.add_argument("--no-class-weights", action="store_true", help="plain cross-entropy, no 1/ln(c + p)")
     lane = sub.add_parser(
-        "lanenet",
+        LANENET,
         help="LaneNet on a TuSimple-layout folder",
         epilog=f"examples:\n  {prog} lanenet --data tusimple/ --out runs/lanenet",
     )
@@ -148,7 +149,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "weights_dtype": "float16" if args.half_weights else "float32",
         "progress": not args.no_progress,
     }
-    if args.command == "enet":
+    if args.command == ENET:
         return TrainConfig(
             **common,
             split=args.split,

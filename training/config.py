@@ -6,14 +6,15 @@ import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from inference.meta import ENET, LANENET
 from training.errors import TrainError
 
-TASKS = ("enet", "lanenet")
+TASKS = (ENET, LANENET)
 DEVICES = ("cpu", "cuda", "auto")
 WEIGHT_DTYPES = ("float32", "float16")
 #: The network input (width, height) each task writes into its checkpoint unless told otherwise:
 #: the sizes the public checkpoints were trained at.
-DEFAULT_INPUT_SIZE = {"enet": (1024, 512), "lanenet": (512, 256)}
+DEFAULT_INPUT_SIZE = {ENET: (1024, 512), LANENET: (512, 256)}
 #: Settings that may differ between a run and its resumption: where things are and how fast they run
 #: (``init_weights`` only matters at step 0; a moved dataset folder is the same data).
 RESUMABLE_CHANGES = frozenset(
@@ -95,7 +96,7 @@ class TrainConfig:
       in the total; ``dice_smooth``: the dice loss's smoothing count.
     """
 
-    task: str = "enet"
+    task: str = ENET
     data: Path | None = None
     split: str = "train"
     out_dir: Path = Path("train_out")

@@ -32,6 +32,7 @@ from evaluation.config import EvaluationConfig
 from evaluation.job_lanes import instances_to_lanes
 from evaluation.tusimple import TusimpleLabel, TusimplePrediction, score_predictions
 from inference.config import InferenceConfig
+from inference.meta import ENET, LANENET
 from inference.runner import NetworkRunner
 from synthetic import random_scene, render_frame
 from training.config import TrainConfig
@@ -70,8 +71,8 @@ def demo_configs(
         "resume": True,
     }
     enet = TrainConfig(
-        task="enet",
-        out_dir=work / "enet",
+        task=ENET,
+        out_dir=work / ENET,
         steps=enet_steps,
         crop_min=128,
         crop_max=128,
@@ -81,8 +82,8 @@ def demo_configs(
         **common,
     )
     lanenet = TrainConfig(
-        task="lanenet",
-        out_dir=work / "lanenet",
+        task=LANENET,
+        out_dir=work / LANENET,
         steps=lanenet_steps,
         lane_scale_range=(0.9, 1.1),
         lane_rotation_deg=3.0,
@@ -246,13 +247,13 @@ def train_demo(
                 "render_seconds": round(render_s, 1),
                 "sha256": pool.fingerprint(),
             },
-            "enet": {
+            ENET: {
                 "steps": enet_run.step,
                 "seconds": round(enet_run.seconds, 1),
                 "final_loss": round(enet_run.mean_loss(-20, None), 4),
                 "settings": enet_cfg.result_settings(),
             },
-            "lanenet": {
+            LANENET: {
                 "steps": lane_run.step,
                 "seconds": round(lane_run.seconds, 1),
                 "final_losses": {

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from inference.checkpoints import save_checkpoint
 from inference.hardware import resolve_device, set_threads
-from inference.meta import ModelMeta
+from inference.meta import ENET, ModelMeta
 from inference.preprocess import normalise
 from training.batches import StepBatches
 from training.config import TrainConfig
@@ -59,7 +59,7 @@ def open_source(config: TrainConfig) -> Source:
     """The data set of ``config.data`` in the layout its task trains on."""
     if config.data is None:
         raise TrainError(f"training {config.task} needs a data folder (config.data).")
-    if config.task == "enet":
+    if config.task == ENET:
         from training.cityscapes_data import CityscapesSource
 
         return CityscapesSource(config.data, config.split)

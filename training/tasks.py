@@ -17,10 +17,10 @@ from torch import nn
 
 from inference.checkpoints import load_model
 from inference.errors import InferenceError
-from inference.meta import CITYSCAPES_CLASSES, LANE_CLASSES, ModelMeta
+from inference.meta import CITYSCAPES_CLASSES, ENET, LANE_CLASSES, LANENET, ModelMeta
 from inference.models import build_model
 from inference.preprocess import ENET_CITYSCAPES_PREPROCESSING, LANENET_TUSIMPLE_PREPROCESSING
-from inference.variant import CITYSCAPES_ENET, LANENET
+from inference.variant import CITYSCAPES_ENET, TUSIMPLE_LANENET
 from training import losses
 from training.config import TrainConfig
 from training.errors import TrainError
@@ -91,7 +91,7 @@ class ENetTask:
         self.config = config
         self.source = source
         default = ModelMeta(
-            "enet",
+            ENET,
             CITYSCAPES_ENET,
             CITYSCAPES_CLASSES,
             replace(ENET_CITYSCAPES_PREPROCESSING, input_size=config.network_size),
@@ -132,8 +132,8 @@ class LaneNetTask:
     def __init__(self, config: TrainConfig, source: Source) -> None:
         self.config = config
         default = ModelMeta(
-            "lanenet",
             LANENET,
+            TUSIMPLE_LANENET,
             LANE_CLASSES,
             replace(LANENET_TUSIMPLE_PREPROCESSING, input_size=config.network_size),
             embedding_dim=4,
@@ -162,4 +162,4 @@ class LaneNetTask:
 
 def make_task(config: TrainConfig, source: Source) -> Task:
     """The task of ``config.task`` over ``source``."""
-    return ENetTask(config, source) if config.task == "enet" else LaneNetTask(config, source)
+    return ENetTask(config, source) if config.task == ENET else LaneNetTask(config, source)
