@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None, style: Any = None) -> int:
     from job.run_command import run_main
 
     args = sys.argv[1:] if argv is None else argv
-    return run_main(args, style or CommandStyle(PROG, f"{PROG}: error: "))
+    return run_main(args, style or CommandStyle(PROG))
 
 
 if __name__ == "__main__":

@@ -4,9 +4,8 @@ through the settings' declarations, ``common.settings``), and how its process st
 BLAS thread (``ONE_BLAS_THREAD``), and at once, once its outputs are on the disk (``run_then_exit``,
 ``exit_now``).
 
-The ``roadconf`` tool's subcommands all follow these statuses; the older module entry points
-(``python -m ingest``, ``python -m evaluation`` …) keep the bad-input status they always had
-(``LEGACY_BAD_INPUT``, of the same table), given as their ``CommandStyle``.
+Every command follows these statuses, the ``roadconf`` subcommands and the module entry points
+(``python -m ingest``, ``python -m evaluation`` …) alike, and says its errors as ``PROG: error: ...``.
 """
 
 from __future__ import annotations
@@ -22,31 +21,28 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
-#: Exit statuses of every ``roadconf`` subcommand (and of ``run_batch.py``).
+#: Exit statuses of every command (``roadconf``'s subcommands, ``run_batch.py``, ``python -m ...``).
 EXIT_OK = 0
-EXIT_ALL_FAILED = 1  # every frame failed
-EXIT_USAGE = 2  # bad arguments
-EXIT_CANNOT_RUN = 3  # a missing or unreadable input, a bad checkpoint: the message says why
-EXIT_STOPPED = 4  # stopped part way (a full disk, an input gone): resumable
-EXIT_SOME_DRIVES_FAILED = 5  # a fleet whose other drives completed
+EXIT_ALL_FAILED = 1
+EXIT_USAGE = 2
+EXIT_CANNOT_RUN = 3
+EXIT_STOPPED = 4
+EXIT_SOME_DRIVES_FAILED = 5
 EXIT_INTERRUPTED = 130
 
-#: The bad-input status of the module entry points that predate ``roadconf`` (``python -m ingest`` …):
-#: kept for their users' scripts; under ``roadconf`` a bad input is ``EXIT_CANNOT_RUN`` whatever the
-#: subcommand.
-LEGACY_BAD_INPUT: dict[str, int] = {
-    "python -m ingest": EXIT_USAGE,
-    "python -m synthetic": EXIT_USAGE,
-    "python -m inference": EXIT_USAGE,
-    "python -m training": EXIT_USAGE,
-    "python -m evaluation": EXIT_ALL_FAILED,
+#: What each status means: the one table, which ``--help`` and the docs show.
+EXIT_MEANINGS: dict[int, str] = {
+    EXIT_OK: "done",
+    EXIT_ALL_FAILED: "every frame failed",
+    EXIT_USAGE: "bad arguments",
+    EXIT_CANNOT_RUN: "could not run (a missing or bad input or checkpoint: the message says why)",
+    EXIT_STOPPED: "stopped part way, resumable",
+    EXIT_SOME_DRIVES_FAILED: "some drives of a fleet failed",
+    EXIT_INTERRUPTED: "interrupted",
 }
 
-EXIT_STATUSES = (
-    "exit status: 0 done; 1 every frame failed; 2 bad arguments; 3 could not run (a missing or bad "
-    "input or checkpoint: the message says why); 4 stopped part way, resumable; 5 some drives of a "
-    "fleet failed; 130 interrupted"
-)
+#: The table as ``--help`` ends with it.
+EXIT_STATUSES = "exit status: " + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_MEANINGS.items())
 
 
 #: What ``leave_to_exit`` keeps alive until ``exit_now``; whether an entry point said it ends so.
@@ -129,11 +125,13 @@ def exit_now(status: int) -> NoReturn:
 
 @dataclass(frozen=True, slots=True)
 class CommandStyle:
-    """How a command names itself in its messages and which status a bad input gets."""
+    """How a command names itself in its messages (``PROG: error: ...``)."""
 
     prog: str
-    error_prefix: str
-    bad_input: int = EXIT_CANNOT_RUN
+
+    @property
+    def error_prefix(self) -> str:
+        return f"{self.prog}: error: "
 
     def fail(self, message: object) -> None:
         """Print one error sentence to stderr."""
@@ -142,8 +140,7 @@ class CommandStyle:
 
 def roadconf_style(subcommand: str) -> CommandStyle:
     """The style of ``roadconf SUBCOMMAND``."""
-    prog = f"roadconf {subcommand}"
-    return CommandStyle(prog, f"{prog}: error: ", EXIT_CANNOT_RUN)
+    return CommandStyle(f"roadconf {subcommand}")
 
 
 class CommandParser(argparse.ArgumentParser):

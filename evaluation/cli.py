@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
-from common.command import EXIT_INTERRUPTED, EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, EXIT_USAGE, CommandParser, CommandStyle
 from common.settings import add_settings, given
 from evaluation.config import CulaneSettings, EvaluationConfig
 from evaluation.destinations import refuse_holding, refuse_overwriting
@@ -47,8 +47,7 @@ def _common(parser: argparse.ArgumentParser, batch_size: int | None) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-LEGACY = CommandStyle("python -m evaluation", "error: ",
-                      bad_input=LEGACY_BAD_INPUT["python -m evaluation"])  # fmt: skip
+LEGACY = CommandStyle("python -m evaluation")
 
 
 def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
@@ -314,7 +313,7 @@ _RUNS = {"cityscapes": run_cityscapes, "tusimple": run_tusimple, "culane": run_c
 
 
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
-    """Entry point; returns the exit status (0 done, ``style.bad_input`` bad input (1 as
+    """Entry point; returns the exit status (0 done, ``EXIT_CANNOT_RUN`` bad input (1 as
     ``python -m evaluation``, 3 as ``roadconf eval``), 2 bad arguments, 130 interrupted)."""
     args = build_parser(style.prog).parse_args(argv)
     try:
@@ -324,7 +323,7 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         return EXIT_USAGE
     except InferenceError as exc:
         style.fail(exc)
-        return style.bad_input
+        return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
         print(f"{style.prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

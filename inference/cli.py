@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from common.command import LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle
 from inference.checkpoints import convert_checkpoint, load_model
 from inference.errors import InferenceError
 from inference.onnx_export import check_onnx, export_onnx
@@ -31,8 +31,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 #: This entry point's status for a bad input (``common.command``'s table).
-EXIT_BAD_INPUT = LEGACY_BAD_INPUT["python -m inference"]
-LEGACY = CommandStyle("python -m inference", "python -m inference: error: ", bad_input=EXIT_BAD_INPUT)
+LEGACY = CommandStyle("python -m inference")
 
 
 def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
@@ -118,5 +117,5 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
             _export(args)
     except InferenceError as exc:
         style.fail(exc)
-        return style.bad_input
+        return EXIT_CANNOT_RUN
     return 0

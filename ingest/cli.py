@@ -15,7 +15,7 @@ import sys
 from collections import Counter
 from collections.abc import Sequence
 
-from common.command import EXIT_USAGE, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, EXIT_USAGE, CommandParser, CommandStyle
 from common.settings import add_settings, flags_of, given, naming
 from ingest.config import IngestConfig
 from ingest.errors import IngestConfigError, IngestError
@@ -53,7 +53,7 @@ def _summary(paths: Sequence[str], config: IngestConfig, decode: bool) -> int:
     return 0
 
 
-LEGACY = CommandStyle("python -m ingest", "error: ", bad_input=LEGACY_BAD_INPUT["python -m ingest"])
+LEGACY = CommandStyle("python -m ingest")
 
 
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
@@ -79,4 +79,4 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         return _summary(args.paths, config, args.decode)
     except IngestError as err:
         style.fail(err)
-        return style.bad_input
+        return EXIT_CANNOT_RUN

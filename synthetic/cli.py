@@ -10,7 +10,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from common.command import LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle
 from synthetic.bag import write_drive
 from synthetic.config import DEFAULT_CONFIG
 from synthetic.errors import SyntheticError
@@ -27,7 +27,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 PROG = "python -m synthetic"
-LEGACY = CommandStyle(PROG, "error: ", bad_input=LEGACY_BAD_INPUT[PROG])
+LEGACY = CommandStyle(PROG)
 
 
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:
@@ -74,7 +74,7 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         )
     except SyntheticError as err:
         style.fail(err)
-        return style.bad_input
+        return EXIT_CANNOT_RUN
     finally:
         if not args.quiet and live:
             print(file=sys.stderr)

@@ -160,9 +160,10 @@ def test_info_reads_like_ros2_bag_info_on_the_real_bags(shared) -> None:
         assert "Duration:     9.700 s" in run.stdout and "Messages:     188" in run.stdout
 
 
-def test_the_old_entry_points_keep_their_statuses(shared) -> None:
+def test_the_module_entry_points_follow_the_one_table(shared) -> None:
+    # issue 38: one exit convention; a bad input is 3 and "PROG: error: ..." whatever the command
     old = subprocess.run([sys.executable, "-m", "ingest", "/no/such.bag"], capture_output=True, text=True)
-    assert old.returncode == 2 and old.stderr.startswith("error: ")
+    assert old.returncode == 3 and old.stderr.startswith("python -m ingest: error: ")
 
 
 @pytest.mark.parametrize("command", [

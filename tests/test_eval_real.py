@@ -227,7 +227,7 @@ def test_cityscapes_cli_agrees_with_cityscapesscripts(cityscapes_run) -> None:
         (["tusimple", "--labels", "/nonexistent.json", "--root", "."], "/nonexistent.json does not exist"),
     ],
 )
-def test_bad_input_is_one_sentence_and_exit_1(argv, message: str) -> None:
+def test_bad_input_is_one_sentence_and_exit_3(argv, message: str) -> None:
     run = subprocess.run(
         [sys.executable, "-m", "evaluation", *argv],
         capture_output=True,
@@ -235,17 +235,17 @@ def test_bad_input_is_one_sentence_and_exit_1(argv, message: str) -> None:
         cwd=ROOT,
         timeout=120,
     )
-    assert run.returncode == 1
+    assert run.returncode == 3  # issue 38: the one exit table, no second convention
     lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert len(lines) == 1 and lines[0].startswith("python -m evaluation: error: ")
     assert message in run.stderr and "Traceback" not in run.stderr
 
 
-def test_bad_weights_and_wrong_root_exit_1(shared, tusimple_set, tmp_path, capsys) -> None:
+def test_bad_weights_and_wrong_root_exit_3(shared, tusimple_set, tmp_path, capsys) -> None:
     root, labels = tusimple_set
     assert (
         main(["tusimple", "--labels", str(labels), "--root", str(root), "--weights", str(tmp_path / "x.pth")])
-        == 1
+        == 3
     )
     assert "x.pth does not exist" in capsys.readouterr().err
     weights = str(_models(shared)["lanenet"])
@@ -260,7 +260,7 @@ def test_bad_weights_and_wrong_root_exit_1(shared, tusimple_set, tmp_path, capsy
         "--device",
         "cpu",
     ]
-    assert main(argv) == 1
+    assert main(argv) == 3
     err = capsys.readouterr().err
     assert "none of the 3 labelled images is under" in err and len(err.strip().splitlines()) == 1
 

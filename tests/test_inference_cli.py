@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from inference.checkpoints import load_model
-from inference.cli import EXIT_BAD_INPUT, main
+from common.command import EXIT_CANNOT_RUN
+from inference.cli import main
 
 
 def test_info_and_convert(shared, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -29,7 +30,7 @@ def test_export_onnx_with_check(shared, tmp_path: Path, capsys: pytest.CaptureFi
 def test_bad_checkpoint_is_one_sentence(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.pth"
     bad.write_bytes(b"\x80\x02not really")
-    assert main(["info", str(bad)]) == EXIT_BAD_INPUT
+    assert main(["info", str(bad)]) == EXIT_CANNOT_RUN
     err = capsys.readouterr().err
     assert err.startswith("python -m inference: error: checkpoint ") and err.count("\n") == 1
     assert "Traceback" not in err

@@ -99,14 +99,14 @@ def test_bad_inputs_exit_non_zero_without_a_traceback(tmp_path, clip, capsys):
     cases = bad_inputs(tmp_path, clip)
     for path, words in cases[:2]:  # as a process: exit status and stderr as the user sees them
         result = run_cli(path)
-        assert result.returncode == 2
+        assert result.returncode == 3  # could not run (issue 38: one exit table for every command)
         assert "Traceback" not in result.stderr
         (line,) = result.stderr.strip().splitlines()
-        assert line.startswith(f"error: {path} ") and words in line
+        assert line.startswith(f"python -m ingest: error: {path} ") and words in line
     for path, words in cases[2:]:
-        assert main([str(path)]) == 2
+        assert main([str(path)]) == 3
         (line,) = capsys.readouterr().err.strip().splitlines()
-        assert line.startswith(f"error: {path} ") and words in line
+        assert line.startswith(f"python -m ingest: error: {path} ") and words in line
     assert main([str(ROOT / "pyproject.toml"), "--every", "0"]) == 2
     assert "every must be >= 1" in capsys.readouterr().err
 

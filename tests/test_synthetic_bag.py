@@ -129,16 +129,16 @@ def test_the_command_writes_a_drive(tmp_path, capsys):
     ],
 )
 def test_bad_requests_are_one_sentence(tmp_path, capsys, args, words):
-    assert main([str(tmp_path / "x.bag"), *args, "--quiet"]) == 2
+    assert main([str(tmp_path / "x.bag"), *args, "--quiet"]) == 3  # issue 38: the one exit table
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and words in err and "\n" not in err and "Traceback" not in err
+    assert err.startswith("python -m synthetic: error: ") and words in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "x.bag").exists()
 
 
 def test_existing_bags_and_missing_folders_are_refused(tmp_path, capsys):
     out = tmp_path / "taken.bag"
     out.write_bytes(b"not mine")
-    assert main([str(out), "--frames", "1", "--size", "64x48", "--quiet"]) == 2
+    assert main([str(out), "--frames", "1", "--size", "64x48", "--quiet"]) == 3
     assert "already exists" in capsys.readouterr().err and out.read_bytes() == b"not mine"
     assert main([str(out), "--frames", "1", "--size", "64x48", "--quiet", "--force"]) == 0
     with pytest.raises(SyntheticError, match="does not exist"):

@@ -180,12 +180,12 @@ def test_float16_weights_are_half_the_size_and_read_back_as_float32(
 def test_cli_bad_input_is_one_sentence(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["enet", "--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"), "--steps", "1"])
     err = capsys.readouterr().err.strip()
-    assert code == 2
+    assert code == 3  # issue 38: the one exit table (as roadconf train's)
     assert err.startswith("python -m training: error: ") and "nowhere" in err
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert (
         main(["lanenet", "--data", str(tmp_path), "--out", str(tmp_path / "o"), "--input-size", "100x50"])
-        == 2
+        == 3
     )
     assert "multiples of 8" in capsys.readouterr().err
 
@@ -248,6 +248,6 @@ def test_cli_trains_with_a_progress_bar_showing_the_losses(
     captured = capsys.readouterr()
     assert "dice=" in captured.err and "dist=" in captured.err  # tqdm's bar, on stderr
     assert f"wrote {tmp_path / 'lanenet.pth'} after 2 of 2 steps" in captured.out
-    assert main(args) == 2  # the folder holds a state now: refused without --resume
+    assert main(args) == 3  # the folder holds a state now: refused without --resume (the one exit table)
     assert "already holds a training state; resume it (--resume)" in capsys.readouterr().err
     assert main([*args, "--resume"]) == 0

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
 
-from common.command import EXIT_INTERRUPTED, LEGACY_BAD_INPUT, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, CommandParser, CommandStyle
 from inference.errors import InferenceError
 from inference.meta import ENET, LANENET
 from training.config import TrainConfig
@@ -55,7 +55,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-LEGACY = CommandStyle(PROG, f"{PROG}: error: ", bad_input=LEGACY_BAD_INPUT["python -m training"])
+LEGACY = CommandStyle(PROG)
 
 
 def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
@@ -203,7 +203,7 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         _run(args)
     except InferenceError as exc:
         style.fail(exc)
-        return style.bad_input
+        return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
         if args.command != "demo":
             hint = f"the last saved state is in {args.out}; run the same command with --resume to continue"
