@@ -2,7 +2,7 @@
 """Process recorded drives into road confidence maps: ``python run_batch.py INPUT... --out DIR``.
 
 The design card's entry point: ``roadconf run`` under its own name (``job.run_command``), which only
-parses arguments and calls the job. See README.md for the outputs and their schema.
+parses arguments and calls the job. See docs/outputs.md for the outputs and their schema.
 """
 
 from __future__ import annotations

@@ -51,9 +51,9 @@ _ends_with_exit_now = [False]
 
 
 #: What a command's process sets before numpy or OpenCV is imported (a user's own value is kept): their
-#: OpenBLAS thread pools to one thread. Each pool's threads spin for ~0.1 s of a core when the library is
-#: loaded and after each call (0.3 CPU-s of a job's start-up on a 2-core CPU, benchmarks/RESULTS.md),
-#: while the networks need both cores; the job's matrices are small, and its mean shift keeps BLAS to
+#: OpenBLAS thread pools to one thread. Each pool's threads spin on a core when the library is loaded and
+#: after each call (what that cost a job's start-up: benchmarks/RESULTS.md), while the networks need the
+#: cores; the job's matrices are small, and its mean shift keeps BLAS to
 #: one thread anyway.
 ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1"}
 #: What a command's process (and each worker it starts: they read the variable) does with Python's

@@ -1,7 +1,7 @@
 """The coordinates of a mask's non-zero pixels, in row-major order, as ``np.nonzero`` gives them.
 
-OpenCV's scan is an order of magnitude quicker than NumPy's on a sparse 2-D map (42 µs against 560 µs
-for a 512x256 lane map on an AVX2 EPYC, benchmarks/RESULTS.md), and every frame asks several times.
+OpenCV's scan is an order of magnitude quicker than NumPy's on a sparse 2-D map such as a lane map
+(benchmarks/RESULTS.md), and every frame asks several times.
 """
 
 from __future__ import annotations

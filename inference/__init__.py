@@ -6,11 +6,11 @@
   model runs; ``inference.model_cache`` keeps the OpenVINO models built from checkpoints.
 - ``inference.checkpoints.load_model``: read a checkpoint (untrusted: ``weights_only``), with
   ``inference.meta`` (what it holds) and ``inference.models`` (the torch modules).
-- ``inference.lanes`` / ``inference.meanshift``: lane clustering; ``evaluation/``, ``train/``.
+- ``inference.lanes`` / ``inference.meanshift``: lane clustering.
 
 Only the light names are imported here: a CPU job on the OpenVINO runtime never imports torch once
-its networks are built, which keeps its networks ready within a second of its start (0.77-0.88 s on
-2 AVX2 cores, benchmarks/RESULTS.md).
+its networks are built, which keeps its networks ready about a second after its start
+(benchmarks/RESULTS.md).
 """
 
 from inference.config import InferenceConfig

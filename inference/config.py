@@ -66,7 +66,7 @@ class InferenceConfig:
       or compiled; the CUDA runtime) or ``"auto"`` (OpenVINO on the CPU, torch on CUDA, torch when
       ``compile`` is asked for).
     - ``precision``: ``"fp32"`` (exact: the stored masks are the originals'), ``"bf16"`` (fast: the
-      CPU's AMX units, masks >= 99.5 % the same) or ``"fp16"`` (CUDA only).
+      CPU's AMX units, masks nearly all the same: benchmarks/RESULTS.md) or ``"fp16"`` (CUDA only).
     - ``threads``: CPU threads of the networks; ``None`` = every core this process may use.
     - ``compile``: wrap both networks in ``torch.compile`` (torch runtime; compiled at construction).
     - ``batch_size``: frames per submission to the networks, and per batch the job decodes;
@@ -121,7 +121,7 @@ class InferenceConfig:
         "fp32",
         flag="--precision",
         help="fp32: exact, the stored masks are the original implementations'; bf16: fast, on the CPU's AMX "
-        "units, masks >= 99.5 % the same; fp16: CUDA only",
+        "units, masks nearly all the same (benchmarks/RESULTS.md); fp16: CUDA only",
     )
     threads: int | None = setting(
         None,

@@ -1,8 +1,8 @@
 """OpenVINO, imported with its telemetry off and without its model converter until one is built.
 
 ``import openvino`` starts threads that try to send usage statistics (``openvino_telemetry``), and at
-the interpreter's exit waits up to 3 s for them: an offline batch job on a car's computer or a
-cluster has nobody to send them to, and its exit took 0.4 s longer (benchmarks/RESULTS.md). A user
+the interpreter's exit waits for them: an offline batch job on a car's computer or a cluster has
+nobody to send them to, and its exit took longer (benchmarks/RESULTS.md). A user
 who sets ``OPENVINO_TELEMETRY_OPTOUT`` keeps their setting.
 
 ``import openvino`` also imports its model converter (``openvino.tools.ovc``, and with it the

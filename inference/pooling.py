@@ -8,8 +8,8 @@ from which the maximum's place follows by comparisons, and the flat indices by a
 is a ``scatter`` into zeros (ONNX ScatterElements) over the pixels with their channels last, the
 layout OpenVINO's convolutions keep on the CPU. The same code runs eagerly, under ``torch.compile``,
 in ONNX and in OpenVINO, and gives exactly PyTorch's values and indices (ties go to the first maximum
-in row-major order, as there). In OpenVINO both networks run 8.5 % faster than with the four strided
-views of each window and a channels-first scatter this module used before (benchmarks/RESULTS.md).
+in row-major order, as there). In OpenVINO both networks run faster than with the four strided views
+of each window and a channels-first scatter this module used before (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations

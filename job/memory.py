@@ -53,7 +53,7 @@ def keep_freed_heap(
     default in a job's own process. Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``,
     and any such variable also turns off glibc's dynamic mmap threshold: every block over 128 KiB (an
     image, a mask, a map) was then mapped and unmapped on its own, its pages faulted in afresh each
-    time, and a fleet's units ran ~20 % slower than the same units in a job's own process
+    time, and a fleet's units ran slower than the same units in a job's own process
     (benchmarks/RESULTS.md). Returns whether it took (glibc only)."""
     with contextlib.suppress(OSError, AttributeError, TypeError):
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")

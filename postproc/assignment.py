@@ -3,7 +3,7 @@
 The same answer as ``scipy.optimize.linear_sum_assignment`` (each row of the smaller side paired with
 a distinct column so that the total cost is least), by the shortest augmenting paths of the Hungarian
 method with potentials, O(n²m). Ours because a frame has a handful of lines: importing
-``scipy.optimize`` costs 0.5 s of a job's start-up (benchmarks/RESULTS.md, issue 23), its work here
+``scipy.optimize`` costs a large share of a job's start-up (benchmarks/RESULTS.md), its work here
 microseconds.
 """
 

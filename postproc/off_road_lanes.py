@@ -9,9 +9,8 @@ outside and any line further out. Only while ENet sees the road in the frame (on
 least half road): where ENet fails (a wet road, a dazzled camera) it cannot judge, and LaneNet's
 lanes stay as they are, so one network still carries the map when the other fails.
 
-On the 63 real frames in ``../shared`` the lanes the labels hold are at least 0.15 road (clip
-0601_1494452927854312215's leftmost, half hidden by parked cars); the Aveiro street's lane of
-pavement is 0.00 (benchmarks/RESULTS.md).
+On the real frames in ``../shared`` every lane the labels hold is well above the threshold, and the
+Aveiro street's lane of pavement far below it (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations

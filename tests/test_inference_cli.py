@@ -1,4 +1,4 @@
-"""``python -m inference``: info, convert and export-onnx; a bad file is one sentence and exit code 2."""
+"""``python -m inference``: info, convert and export-onnx; a bad file is one sentence and exit status 3."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from inference.checkpoints import load_model
 from common.command import EXIT_CANNOT_RUN
+from inference.checkpoints import load_model
 from inference.cli import main
 
 

@@ -131,7 +131,8 @@ def test_the_command_writes_a_drive(tmp_path, capsys):
 def test_bad_requests_are_one_sentence(tmp_path, capsys, args, words):
     assert main([str(tmp_path / "x.bag"), *args, "--quiet"]) == 3  # issue 38: the one exit table
     err = capsys.readouterr().err.strip()
-    assert err.startswith("python -m synthetic: error: ") and words in err and "\n" not in err and "Traceback" not in err
+    assert err.startswith("python -m synthetic: error: ") and words in err
+    assert "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "x.bag").exists()
 
 
