@@ -143,6 +143,15 @@ def roadconf_style(subcommand: str) -> CommandStyle:
     return CommandStyle(f"roadconf {subcommand}")
 
 
+def size_argument(text: str) -> tuple[int, int]:
+    """An argument ``WIDTHxHEIGHT`` (``512x256``) as (width, height), for ``add_argument(type=...)``."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x256, got {text!r}") from None
+    return width, height
+
+
 class CommandParser(argparse.ArgumentParser):
     """``argparse`` that says which flag is unknown (with the closest real one) before anything else, and
     whose help is plain text (no reStructuredText double backquotes)."""

@@ -16,19 +16,10 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle, size_argument
 from inference.checkpoints import convert_checkpoint, load_model
 from inference.errors import InferenceError
 from inference.onnx_export import check_onnx, export_onnx
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x256, got {text!r}") from None
-    return width, height
-
 
 #: This entry point's status for a bad input (``common.command``'s table).
 LEGACY = CommandStyle("python -m inference")
@@ -61,7 +52,7 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
     export.add_argument("checkpoint")
     export.add_argument("out")
     export.add_argument(
-        "--size", type=_size, help="input WIDTHxHEIGHT, multiples of 8 (default: the checkpoint's)"
+        "--size", type=size_argument, help="input WIDTHxHEIGHT, multiples of 8 (default: the checkpoint's)"
     )
     export.add_argument(
         "--check", nargs="+", metavar="IMAGE", help="compare onnxruntime with PyTorch on these"

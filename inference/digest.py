@@ -19,18 +19,21 @@ def _key(path: Path) -> tuple[str, int, int]:
     return (os.path.realpath(path), st.st_size, st.st_mtime_ns)
 
 
+def file_sha256(path: Path | str) -> str:
+    """The sha256 (hex) of the file at ``path`` as it is now (never remembered: what checks a file that
+    may have changed, as the model cache does); ``OSError`` when it cannot be read."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
 def sha256_of(path: Path | str, data: bytes | None = None) -> str:
     """The sha256 (hex) of the file at ``path`` (``data``: its bytes, when the caller has read them);
     ``OSError`` when it cannot be read."""
     path = Path(path)
     key = _key(path)
     if key not in _known:
-        if data is None:
-            digest = hashlib.sha256()
-            with open(path, "rb") as f:
-                while chunk := f.read(1 << 20):
-                    digest.update(chunk)
-            _known[key] = digest.hexdigest()
-        else:
-            _known[key] = hashlib.sha256(data).hexdigest()
+        _known[key] = file_sha256(path) if data is None else hashlib.sha256(data).hexdigest()
     return _known[key]

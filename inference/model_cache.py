@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from common.cache import cache_dir
-from inference.digest import sha256_of
+from inference.digest import file_sha256, sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
 from inference.openvino_import import convert_model, ov
@@ -80,14 +80,6 @@ def _cpu_features() -> str:
         return ov.Core().get_property("CPU", "FULL_DEVICE_NAME")
     wanted = ("model name", "flags")
     return "\n".join(dict.fromkeys(line for line in lines if line.split(":")[0].strip() in wanted))
-
-
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def _read_checkpoint_identity(path: Path) -> tuple[str, int, str]:
@@ -148,7 +140,7 @@ def _build(path: Path, arch: str, dest: Path) -> None:
             "checkpoint_sha256": loaded.info.sha256,
             "meta": loaded.meta.to_dict(),
             "built_from": str(path),
-            "files": {name: _file_sha256(tmp / name) for name in ENTRY_FILES},
+            "files": {name: file_sha256(tmp / name) for name in ENTRY_FILES},
         }
         (tmp / "info.json").write_text(json.dumps(record))
         try:
@@ -182,7 +174,7 @@ def entry_problem(dest: Path, sha256: str) -> str | None:
         return "its info.json lists no files"
     for name in ENTRY_FILES:
         try:
-            digest = _file_sha256(dest / name)
+            digest = file_sha256(dest / name)
         except OSError:
             return f"its {name} is missing"
         if digest != files.get(name):
@@ -318,7 +310,7 @@ def check_kernels(folder: Path) -> None:
         if path.name == KERNEL_DIGESTS or not path.is_file():
             continue
         try:
-            sound = digests.get(path.name) == _file_sha256(path)
+            sound = digests.get(path.name) == file_sha256(path)
         except OSError:
             sound = False
         if not sound:
@@ -333,7 +325,7 @@ def record_kernels(folder: Path) -> None:
     changed = False
     for path in folder.iterdir():
         if path.name != KERNEL_DIGESTS and path.is_file() and path.name not in digests:
-            digests[path.name] = _file_sha256(path)
+            digests[path.name] = file_sha256(path)
             changed = True
     if changed:
         tmp = folder / f".{KERNEL_DIGESTS}.{os.getpid()}.tmp"

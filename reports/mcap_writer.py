@@ -15,7 +15,6 @@ import contextlib
 import json
 from collections import Counter
 from collections.abc import Iterable, Mapping
-from dataclasses import replace
 from pathlib import Path
 from typing import IO
 
@@ -50,15 +49,6 @@ SCHEMA_KINDS: dict[str, str] = {
 }
 #: Protobuf schemas registered the first time a message of theirs is written (most files have none).
 _LAZY = {CALIBRATION: CameraCalibration, LOCATION: LocationFix}
-
-
-#: Chunks of a file that is read back while a merge runs: one chunk of each open part is in memory then.
-PART_CHUNK_BYTES = 512 * 1024
-
-
-def part_config(config: ReportsConfig) -> ReportsConfig:
-    """``config`` for an MCAP written to be merged (smaller chunks: the merge holds one of each)."""
-    return replace(config, mcap_chunk_bytes=min(config.mcap_chunk_bytes, PART_CHUNK_BYTES))
 
 
 class McapAnnotatedWriter(PartialFile):

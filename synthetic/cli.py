@@ -5,26 +5,14 @@ Bad requests print one sentence and exit 2.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Sequence
 
-from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, CommandParser, CommandStyle, size_argument
 from synthetic.bag import write_drive
 from synthetic.config import DEFAULT_CONFIG
 from synthetic.errors import SyntheticError
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"size must be WIDTHxHEIGHT such as 1280x720, got {text!r}"
-        ) from None
-    return width, height
-
 
 PROG = "python -m synthetic"
 LEGACY = CommandStyle(PROG)
@@ -40,7 +28,8 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
     parser.add_argument("out", help="the .bag file to write")
     parser.add_argument("--frames", type=int, required=True, metavar="N", help="number of frames")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="which drive (default 0)")
-    parser.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="default 1280x720")
+    parser.add_argument("--size", type=size_argument, default=(1280, 720), metavar="WxH",
+                        help="default 1280x720")  # fmt: skip
     parser.add_argument("--fps", type=float, help=f"frame rate (default {DEFAULT_CONFIG.fps:g})")
     parser.add_argument("--topic", help=f"image topic (default {DEFAULT_CONFIG.image_topic})")
     parser.add_argument("--truth", metavar="DIR", help="also write the ground truth into DIR")

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
 
-from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, CommandParser, CommandStyle
+from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, CommandParser, CommandStyle, size_argument
 from inference.errors import InferenceError
 from inference.meta import ENET, LANENET
 from training.config import TrainConfig
@@ -24,13 +24,6 @@ from training.config import TrainConfig
 PROG = "python -m training"
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x256, got {text!r}") from None
-    return width, height
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -49,7 +42,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--checkpoint-every", type=int, default=d["checkpoint_every"], help="default %(default)s"
     )
     parser.add_argument("--resume", action="store_true", help="continue the run whose state is in --out")
-    parser.add_argument("--input-size", type=_size, help="WIDTHxHEIGHT the checkpoint runs at")
+    parser.add_argument("--input-size", type=size_argument, help="WIDTHxHEIGHT the checkpoint runs at")
     parser.add_argument("--init", type=Path, help="start from this checkpoint (e.g. the public one)")
     parser.add_argument("--half-weights", action="store_true", help="store the final weights as float16")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
