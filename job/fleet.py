@@ -11,17 +11,14 @@ order, and a unit that fails must stop only its drive. The client (this process)
 same paths (a shared file system).
 A worker killed mid-unit costs only that unit: Dask runs it again elsewhere. The whole fleet killed
 and rerun with ``resume`` redoes only the units that had not landed. A drive that cannot be read gets
-its row in ``drives.parquet`` with the one sentence why; the others complete.
+its row in ``drives.parquet`` with the one sentence why; the others complete. The cluster itself, local
+or joined, is ``job.cluster``'s.
 """
 
 from __future__ import annotations
 
 import contextlib
-import gc
-import json
-import logging
 import queue
-import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -32,11 +29,12 @@ from typing import Any
 from common.settings import named
 from inference.config import naming_weights_env
 from inference.errors import InferenceError
-from inference.hardware import Placement, available_cores
+from inference.hardware import Placement
 from inference.meta import ENET, LANENET, ModelInfo
 from inference.runtimes import describe_network
 from ingest import IngestError
 from job import stop
+from job.cluster import Cluster, FleetError
 from job.drive_job import DriveJob, open_drive_job
 from job.fleet_config import FleetConfig
 from job.fleet_drives import FleetDrive, FleetDrivesError, find_drives
@@ -64,10 +62,6 @@ from reports.run_json import json_safe, read_run_json, write_run_json
 
 #: Seconds of waiting with nothing landed before the fleet says why (a cluster with no workers).
 WAIT_NOTE_S = 30.0
-
-
-class FleetError(JobError):
-    """The fleet could not run (no drives, a cluster that does not answer): one sentence."""
 
 
 def _sentence(exc: BaseException) -> str:
@@ -101,121 +95,10 @@ class FleetResult:
 LAND_AT_ONCE = 64
 
 
-class _Cluster:
-    """A Dask client on a local cluster of our own, or on an existing one (``FleetConfig.scheduler``)."""
-
-    def __init__(self, config: FleetConfig) -> None:
-        from distributed import Client, LocalCluster
-
-        self.cluster = None
-        if config.scheduler:
-            self.client = _connect(config.scheduler, config.connect_timeout_s)
-            self.workers = len(self.client.scheduler_info().get("workers", {}))
-            self.threads = config.threads_per_worker or 2
-        else:
-            cores = available_cores()
-            self.threads = config.threads_per_worker or min(2, cores)
-            self.workers = config.workers or max(1, cores // self.threads)
-            self.cluster = LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,  # a task at a time per worker: its networks use ``threads``
-                processes=True,
-                dashboard_address=":0" if _has_dashboard() else None,
-                # a failing unit is its drive's row and one sentence: Dask's own tracebacks of it are
-                # not printed (a worker's "Compute Failed")
-                silence_logs=logging.CRITICAL,
-            )
-            self.client = Client(self.cluster)
-        self.dashboard = self.client.dashboard_link if _has_dashboard() else None
-
-    def describe(self) -> dict[str, Any]:
-        return {
-            "scheduler": self.client.scheduler.address,
-            "local": self.cluster is not None,
-            "workers": self.workers,
-            "threads_per_worker": self.threads,
-            "dashboard": self.dashboard,
-        }
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):  # closing a cluster that is going away anyway
-            self.client.close()
-            if self.cluster is not None:
-                self.cluster.close()
-
-
-def _scheduler_address(scheduler: str) -> str:
-    """The address of ``--scheduler``: as given, or read from a scheduler file (``dask scheduler
-    --scheduler-file``: JSON with the address)."""
-    path = Path(scheduler)
-    if not path.is_file():
-        return scheduler
-    try:
-        address = json.loads(path.read_text(encoding="utf-8")).get("address")
-    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
-        address = None
-    if not isinstance(address, str) or "://" not in address:
-        raise FleetError(
-            f"{scheduler} is not a Dask scheduler file (the JSON `dask scheduler --scheduler-file` writes, "
-            "with the scheduler's address)"
-        )
-    return address
-
-
-def _connect(scheduler: str, timeout_s: float) -> Any:
-    """A client of the scheduler at ``scheduler``, within ``timeout_s`` whatever answers there: a port
-    that is not a Dask scheduler's (a web server, a proxy) is one sentence, never a hang or a crash."""
-    from distributed import Client
-
-    address = _scheduler_address(scheduler)
-    made: dict[str, Any] = {}
-    settled = threading.Lock()  # the client, or the caller's giving up on it: whichever comes first
-
-    def connect() -> None:
-        try:
-            client = Client(address, timeout=timeout_s, set_as_default=False)
-        except BaseException as exc:
-            made["error"] = type(exc).__name__
-            client = None
-        if client is None:
-            # The Client that failed is garbage held in a cycle by its traceback: finalized here, at
-            # once. Left to a later collection, its __del__ (Client.close) can run inside distributed's
-            # own LoopRunner lock as another Client starts, and that deadlocks (seen in the tests).
-            gc.collect()
-            return
-        with settled:
-            late = made.get("given_up", False)
-            if not late:
-                made["client"] = client
-        if late:  # the caller has said the scheduler does not answer: nobody else will close it
-            client.close()
-
-    thread = threading.Thread(target=connect, name="roadconf-connect", daemon=True)
-    thread.start()
-    thread.join(timeout_s + 5.0)
-    with settled:
-        made["given_up"] = "client" not in made
-    if "client" in made:
-        return made["client"]
-    why = "no answer" if thread.is_alive() else made.get("error", "no answer")
-    raise FleetError(
-        f"the Dask scheduler {scheduler} does not answer as one ({why} within {timeout_s:g} s); start it "
-        "(`dask scheduler`), or leave --scheduler out to run on a local cluster"
-    )
-
-
-def _has_dashboard() -> bool:
-    try:
-        import bokeh  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 class _Fleet:
     """The client's side of a fleet run (see the module docstring)."""
 
-    def __init__(self, config: FleetConfig, cluster: _Cluster, resume: bool, started_at: float) -> None:
+    def __init__(self, config: FleetConfig, cluster: Cluster, resume: bool, started_at: float) -> None:
         self.config, self.cluster, self.resume, self.started_at = config, cluster, resume, started_at
         self.base = replace(
             config.job,
@@ -452,7 +335,7 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
                 remove_temporaries(out_dir)  # the fleet's own files, cut short by a kill
             except OSError as exc:
                 raise FleetError(f"cannot clear {out_dir}: {exc.strerror or exc}") from None
-        cluster = _Cluster(config)
+        cluster = Cluster(config)
         try:
             fleet = _Fleet(config, cluster, resume, started_at)
             models = fleet.models()
