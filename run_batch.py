@@ -32,6 +32,6 @@ def main(argv: list[str] | None = None, style: Any = None) -> int:
 
 
 if __name__ == "__main__":
-    from common.command import run_then_exit
+    from common.command import entry_point
 
-    run_then_exit(main)
+    entry_point(main)

@@ -144,9 +144,10 @@ def main() -> None:
         _report()
         return code
 
-    if hasattr(command, "run_then_exit"):  # as run_batch.py runs it
-        command.run_then_exit(job)
-    command.exit_now(job())  # a checkout from before it
+    for name in ("entry_point", "run_then_exit"):  # as run_batch.py runs it (a checkout from before: its own)
+        if hasattr(command, name):
+            getattr(command, name)(job)
+    sys.exit(job())
 
 
 if __name__ == "__main__":

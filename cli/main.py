@@ -112,10 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def console() -> None:
-    """The ``roadconf`` console script: ``main``, then a quick exit (``common.command.run_then_exit``)."""
-    from common.command import run_then_exit
+    """The ``roadconf`` console script (``common.command.entry_point``)."""
+    from common.command import entry_point
 
-    run_then_exit(main)
+    entry_point(main)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,7 @@
 """What every command of the project shares: its exit statuses (the one table), its error prefix, an
 argument parser that names a mistyped flag with the closest real one (messages name the flags typed
-through the settings' declarations, ``common.settings``), and how its process starts and ends: with one
-BLAS thread (``ONE_BLAS_THREAD``), and at once, once its outputs are on the disk (``run_then_exit``,
-``exit_now``).
+through the settings' declarations, ``common.settings``), and how its process starts and ends
+(``entry_point``: one BLAS thread, no numpy warnings, a ``SystemExit`` never taken for the parser's).
 
 Every command follows these statuses, the ``roadconf`` subcommands and the module entry points
 (``python -m ingest``, ``python -m evaluation`` …) alike, and says its errors as ``PROG: error: ...``.
@@ -11,9 +10,7 @@ Every command follows these statuses, the ``roadconf`` subcommands and the modul
 from __future__ import annotations
 
 import argparse
-import contextlib
 import difflib
-import logging
 import os
 import sys
 import warnings
@@ -43,11 +40,6 @@ EXIT_MEANINGS: dict[int, str] = {
 
 #: The table as ``--help`` ends with it.
 EXIT_STATUSES = "exit status: " + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_MEANINGS.items())
-
-
-#: What ``leave_to_exit`` keeps alive until ``exit_now``; whether an entry point said it ends so.
-_left_to_exit: list[object] = []
-_ends_with_exit_now = [False]
 
 
 #: What a command's process sets before numpy or OpenCV is imported (a user's own value is kept): their
@@ -90,37 +82,14 @@ def _called_exit(exit_: SystemExit) -> str:
     return f"sys.exit({exit_.code!r}) was called{where}"
 
 
-def run_then_exit(main: Callable[[], int], prog: str | None = None) -> NoReturn:
-    """An entry point: ``main()`` with ``ONE_BLAS_THREAD`` and ``QUIET_WARNINGS``, then ``exit_now`` with
-    its status; meanwhile ``leave_to_exit`` keeps what the process holds to the end instead of tearing
-    it down. ``prog``: how the command names itself, for a ``SystemExit`` that is not its parser's
-    (``guarded``)."""
+def entry_point(main: Callable[[], int], prog: str | None = None) -> NoReturn:
+    """A command's entry point: ``main()`` with ``ONE_BLAS_THREAD`` and ``QUIET_WARNINGS``, then the
+    process's end with its status. ``prog``: how the command names itself, for a ``SystemExit`` that is
+    not its parser's (``guarded``)."""
     for name, value in {**ONE_BLAS_THREAD, **QUIET_WARNINGS}.items():
         os.environ.setdefault(name, value)
     warnings.filterwarnings("ignore", category=RuntimeWarning)
-    _ends_with_exit_now[0] = True
-    exit_now(guarded(main, prog or os.path.basename(sys.argv[0])))
-
-
-def leave_to_exit(resource: object) -> bool:
-    """Keep ``resource`` (a job's networks) untouched until ``exit_now`` ends the process, when an entry
-    point runs so (``run_then_exit``): releasing it would be time nobody waits for (OpenVINO's compiled
-    models take 70-80 ms to tear down, holding the GIL). ``False``: the caller releases it now."""
-    if _ends_with_exit_now[0]:
-        _left_to_exit.append(resource)
-    return _ends_with_exit_now[0]
-
-
-def exit_now(status: int) -> NoReturn:
-    """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
-    teardown: every output is closed and on the disk by then, and tearing down the runtimes' objects
-    (OpenVINO, torch, their thread pools) took 0.3-0.4 s after the job had finished
-    (benchmarks/RESULTS.md). For the entry points only; ``main`` functions return their status."""
-    logging.shutdown()
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``): nothing to flush to
-            stream.flush()
-    os._exit(status)
+    sys.exit(guarded(main, prog or os.path.basename(sys.argv[0])))
 
 
 @dataclass(frozen=True, slots=True)

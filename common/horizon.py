@@ -11,6 +11,7 @@ from __future__ import annotations
 DEFAULT_HORIZON_FRACTION = 50 / 256
 
 
-def horizon_rows(fraction: float, height: int) -> int:
-    """The rows of a map ``height`` tall above the horizon at ``fraction`` of its height."""
-    return round(fraction * height)
+def horizon_rows(height: int, fraction: float) -> int:
+    """How many top rows of a map ``height`` rows tall lie above the horizon at ``fraction`` of its
+    height: ``round(fraction * height)``, the rows post-processing clears and clustering leaves out."""
+    return min(height, round(fraction * height))

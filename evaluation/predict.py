@@ -51,7 +51,7 @@ class LaneModel:
         self.network = open_network(config.lanenet_weights, LANENET, self.place, config.compile)
         self.info: ModelInfo = self.network.info
         self.spec = self.info.meta.preprocessing
-        self.horizon_rows = horizon_rows(horizon_fraction, self.spec.input_size[1])
+        self.horizon_rows = horizon_rows(self.spec.input_size[1], horizon_fraction)
         self.cluster = LaneClustering(config, self.horizon_rows, self.place.device)
 
     @property

@@ -131,7 +131,8 @@ class NetworkRunner:
     ``horizon_fraction``: the share of LaneNet's rows, from the top, whose lane pixels are not clustered
     (the batch job passes ``PostprocConfig.horizon_fraction``, which clears the same rows afterwards).
     ``cached``: the networks' OpenVINO model-cache entries by name, where the caller has just checked
-    them (``job.networks_loading``), so that they are not read and hashed again.
+    them (``job.networks_loading``), so that they are not read and hashed again. ``placement``: where
+    the networks run, where the caller has resolved it (``Placement.resolve(config)`` otherwise).
     """
 
     def __init__(
@@ -140,11 +141,12 @@ class NetworkRunner:
         *,
         horizon_fraction: float = DEFAULT_HORIZON_FRACTION,
         cached: Mapping[str, CachedModel] | None = None,
+        placement: Placement | None = None,
     ) -> None:
         self.config = config = config or InferenceConfig()
         if not 0.0 <= horizon_fraction < 1.0:
             raise ConfigError(f"horizon_fraction must be in [0, 1), got {horizon_fraction}.")
-        self.placement = Placement.resolve(config)
+        self.placement = placement or Placement.resolve(config)
         cached = cached or {}
         self.segmenter: Network = open_network(
             config.enet_weights, ENET, self.placement, config.compile, cached.get(ENET)
@@ -153,7 +155,7 @@ class NetworkRunner:
             config.lanenet_weights, LANENET, self.placement, config.compile, cached.get(LANENET)
         )
         self.road_class = self.enet.meta.class_index("road")
-        self.horizon_rows = horizon_rows(horizon_fraction, self.lanenet.meta.preprocessing.input_size[1])
+        self.horizon_rows = horizon_rows(self.lanenet.meta.preprocessing.input_size[1], horizon_fraction)
         self.cluster_lanes = LaneClustering(config, self.horizon_rows, self.placement.device)
 
     @property

@@ -161,12 +161,11 @@ class DriveJob:
                 open_warnings.append(warning)
             for k, number in enumerate(todo):
                 stop.check()
-                ahead = self.merge.ahead() if self.merge is not None else None
                 then = self.units[todo[k + 1]] if k + 1 < len(todo) else None  # begun before this one lands
-                self.land(self.processor.run_unit(number, self.units[number], self.out_dir, ahead, then))
+                self.land(self.processor.run_unit(number, self.units[number], self.out_dir, then=then))
             # The networks are released once the outputs are in place, not before (their teardown
-            # holds the GIL for 70-80 ms), or left to a command's exit: the finish's peak memory is
-            # theirs and the merge's, flat over the drive (tests/test_job_memory.py).
+            # holds the GIL): the finish's peak memory is theirs and the merge's, flat over the drive
+            # (tests/test_job_memory.py).
             self.processor.close(networks=False)
             files = self.finish(open_warnings)
         except KeyboardInterrupt:

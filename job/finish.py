@@ -57,11 +57,6 @@ class OutputsMerge:
         )
         self.rows = self.messages = 0  # what the parts added hold
 
-    def ahead(self) -> Callable[[Mapping[str, Any]], None]:
-        """What takes the next unit's rows through the temporal pass as they are written, before the unit
-        lands (``job.temporal_pass.TemporalPass.ahead``): its share of the pass is done when it lands."""
-        return self.merge.temporal.ahead()
-
     def add(self, part: Part) -> None:
         self.rows += part.unit.rows
         self.messages += part.unit.messages

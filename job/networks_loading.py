@@ -33,10 +33,13 @@ if TYPE_CHECKING:
 _WEIGHTS = {ENET: "enet_weights", LANENET: "lanenet_weights"}
 
 
-def open_runner(config: JobConfig, cached: Mapping[str, CachedModel] | None = None) -> NetworkRunner:
+def open_runner(
+    config: JobConfig, cached: Mapping[str, CachedModel] | None = None, placement: Placement | None = None
+) -> NetworkRunner:
     """The networks of a job (raises ``InferenceError`` with one sentence); ``cached``: their OpenVINO
-    model-cache entries, where they were just checked."""
-    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction, cached=cached)
+    model-cache entries, where they were just checked; ``placement``: where they run, resolved."""
+    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction, cached=cached,
+                         placement=placement)  # fmt: skip
 
 
 class NetworksLoading:
@@ -54,6 +57,13 @@ class NetworksLoading:
         self._runner: NetworkRunner | None = None
         self._error: BaseException | None = None
         self._taken = False
+        self._resolved: Placement | None = None
+
+    def _placement(self) -> Placement:
+        """Where the job's networks run, resolved once (the loading thread's and the job's the same)."""
+        if self._resolved is None:
+            self._resolved = Placement.resolve(self.config.inference)
+        return self._resolved
 
     def start_early(self) -> None:
         """Begin describing and compiling now, on the thread, if the models need no building (a warm
@@ -68,7 +78,7 @@ class NetworksLoading:
         try:
             from inference.model_cache import openvino_model_if_cached
 
-            placement = Placement.resolve(self.config.inference)
+            placement = self._placement()
             if placement.runtime != "openvino":
                 return
             for arch, field in _WEIGHTS.items():
@@ -98,7 +108,7 @@ class NetworksLoading:
             self._thread.join()  # early, it found a model to build: that is done as before
         inference = self.config.inference
         try:
-            placement = Placement.resolve(inference)
+            placement = self._placement()
             if placement.runtime != "openvino":  # torch reads each checkpoint once: described when loaded
                 runner = self._load_now()
                 return runner.models, runner.placement
@@ -113,7 +123,7 @@ class NetworksLoading:
         return models, placement
 
     def _load_now(self) -> NetworkRunner:
-        self._runner = open_runner(self.config, self._cached)
+        self._runner = open_runner(self.config, self._cached, self._placement())
         return self._runner
 
     def _load(self) -> None:

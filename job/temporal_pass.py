@@ -6,19 +6,12 @@ rows): one state per (source, topic), so a new source restarts both. The results
 rows, never on how the drive was cut into units, on a kill and ``--resume``, or on where units ran.
 The pass fills the Parquet's ``TEMPORAL_COLUMNS`` and gives each row's ``T/confidence_temporal`` and
 ``T/lane_tracks`` messages, which the merge writes after the row's own.
-
-In a job's own process, where units run one after the other in the drive's order, a unit's rows are
-also taken through a copy of the pass as its writer writes them (``TemporalPass.ahead``); when the
-merge comes to a row whose values and topic's states are still the ones it was taken with, it uses
-what the row gave then. The last unit's share of the pass is then done by the time it lands: it was
-most of the merge after the last unit (0.14 of 0.2 s for 60 frames at 1280x720).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -76,66 +69,9 @@ def _result(png: bytes | Future[bytes]) -> bytes:
     return png.result() if isinstance(png, Future) else png
 
 
-#: A topic's states, in the order ``TemporalPass`` keeps them: its lane tracks, temporal map, lane count.
-_States = tuple[TrackState | None, TemporalState | None, CountState | None]
-_NONE: _States = (None, None, None)
-
-
-def _inputs(row: Mapping[str, Any]) -> tuple[Any, ...]:
-    return tuple(row[name] for name in _READ)
-
-
-def _same(a: _States, b: _States) -> bool:
-    return all(x is y for x, y in zip(a, b, strict=True))
-
-
-class _Shadow:
-    """One unit's rows through a copy of the pass (``TemporalPass.ahead``): the states it started from,
-    what it read of each row it took, by topic, and its pass (whose states are those after them). A
-    row's states are not kept (a temporal map is 0.5 MB): they are made again from the rows where the
-    merge needs them, which it does not while rows come as they were taken."""
-
-    def __init__(self, main: TemporalPass) -> None:
-        self.start = {key: main._states(key) for key in {*main._tracks, *main._maps, *main._counts}}
-        self.pass_ = TemporalPass(main.postproc, main.fusion, main.reports)
-        for key, states in self.start.items():
-            self.pass_._restore(key, states)
-        self.rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
-
-    def states_after(self, key: tuple[str, str], n: int) -> _States:
-        """The states of ``key`` after the first ``n`` rows of it this shadow took."""
-        if n == len(self.rows[key]):
-            return self.pass_._states(key)
-        replay = TemporalPass(self.pass_.postproc, self.pass_.fusion, self.pass_.reports)
-        replay._restore(key, self.start.get(key, _NONE))
-        for row in self.rows[key][:n]:
-            replay._step(row, _decode(row["confidence_png"]) if _mapped(row) else None)
-        return replay._states(key)
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class _Done:
-    """One row through the pass ahead of the merge: the values it read, where it was in its shadow (the
-    ``n``-th row of its topic there), and what it gave (its temporal columns and messages)."""
-
-    inputs: tuple[Any, ...]
-    shadow: _Shadow
-    n: int
-    track_ids: list[int] | None
-    held: int | None
-    png: bytes | None
-    mean: float | None
-    messages: list[Message]
-
-
 class TemporalPass:
     """``apply(table)`` on a drive's rows, batch after batch in frame order: the table with the temporal
-    columns filled (and, asked for, each row's temporal messages).
-
-    ``ahead()`` takes a unit's rows as they are written, before the unit lands (a job's units in this
-    process, in order): when the merge comes to them, each row whose values and topic's states are
-    still those it was taken with gets what it gave then, and every other row is passed as usual, so
-    the results are the same either way. The pass is then mostly done when the last unit lands."""
+    columns filled (and, asked for, each row's temporal messages)."""
 
     def __init__(self, postproc: PostprocConfig, fusion: FusionConfig, reports: ReportsConfig) -> None:
         self.postproc, self.fusion, self.reports = postproc, fusion, reports
@@ -143,73 +79,6 @@ class TemporalPass:
         self._maps: dict[tuple[str, str], TemporalState] = {}
         self._counts: dict[tuple[str, str], CountState] = {}
         self._lane_source = lane_source(fusion.algorithms)
-        #: Rows taken ahead, by (source, topic, frame index), until the merge comes to them.
-        self._ahead: dict[tuple[str, str, int], _Done] = {}
-        #: Topics whose states are a shadow's after its n-th row of them, not made yet (``_materialise``).
-        self._at: dict[tuple[str, str], tuple[_Shadow, int]] = {}
-        #: Rows the merge took as they were passed ahead (for the tests and the benchmarks).
-        self.taken_ahead = 0
-
-    def ahead(self) -> Callable[[Mapping[str, Any]], None]:
-        """A unit's rows (``FRAMES_SCHEMA`` values, in frame order) through a copy of the pass as it is
-        now, kept for ``apply``: start it once the units before have landed."""
-        for key in list(self._at):
-            self._materialise(key)
-        shadow = _Shadow(self)
-
-        def take(row: Mapping[str, Any]) -> None:
-            key = (row["source"], row["topic"])
-            read = {name: row[name] for name in _READ}
-            grey = _decode(read["confidence_png"]) if _mapped(read) else None
-            fits, track_ids, temporal, held = shadow.pass_._step(read, grey)
-            compression = self.reports.png_compression
-            png = None if temporal is None else encode_png(confidence_to_u8(temporal), compression)
-            mean = None if temporal is None else _mean(temporal)
-            ok = png is not None and track_ids is not None
-            messages = shadow.pass_._messages(read, png, fits, track_ids) if ok else []  # type: ignore[arg-type]
-            shadow.rows.setdefault(key, []).append(read)
-            n = len(shadow.rows[key])
-            self._ahead[(*key, read["frame_index"])] = _Done(
-                _inputs(read), shadow, n, track_ids, held, png, mean, messages
-            )
-
-        return take
-
-    def _states(self, key: tuple[str, str]) -> _States:
-        return self._tracks.get(key), self._maps.get(key), self._counts.get(key)
-
-    def _restore(self, key: tuple[str, str], states: _States) -> None:
-        for kept, state in zip((self._tracks, self._maps, self._counts), states, strict=True):
-            if state is None:
-                kept.pop(key, None)
-            else:
-                kept[key] = state  # type: ignore[assignment]
-
-    def _materialise(self, key: tuple[str, str]) -> None:
-        """Make ``key``'s states real where rows taken ahead left them as a shadow's (before any row of
-        ``key`` is passed here)."""
-        if key in self._at:
-            shadow, n = self._at.pop(key)
-            self._restore(key, shadow.states_after(key, n))
-
-    def _taken(self, row: dict) -> _Done | None:
-        """The row as it was passed ahead, where its values and its topic's states are still those: the
-        first row of its topic in its shadow where the states are the shadow's start, a later one where
-        the row before it was taken too."""
-        key = (row["source"], row["topic"])
-        done = self._ahead.pop((*key, row["frame_index"]), None)
-        if done is None or done.inputs != _inputs(row):
-            return None
-        at = self._at.get(key)
-        if done.n == 1:
-            ok = at is None and _same(done.shadow.start.get(key, _NONE), self._states(key))
-        else:
-            ok = at is not None and at[0] is done.shadow and at[1] == done.n - 1
-        if not ok:
-            return None
-        self._at[key] = (done.shadow, done.n)
-        self.taken_ahead += 1
-        return done
 
     def _step(
         self, row: Mapping[str, Any], grey: np.ndarray | None, fits: list[LineFit] | None = None
@@ -232,32 +101,18 @@ class TemporalPass:
         ids: list[list[int] | None] = []
         held: list[int | None] = []
         done: list[tuple[bytes, float] | None] = []  # each row's temporal PNG and mean
-        written: list[list[Message] | None] = []  # None: made once the row's PNG is done
         fits = [_row_fits(row) for row in rows]  # for the tracks and for the messages
         with ThreadPoolExecutor(max(min(available_cores(), 4), 1), "temporal-png") as pool:
             for start in range(0, len(rows), _ROWS_IN_FLIGHT):  # a bounded number of maps held at once
                 chunk = rows[start : start + _ROWS_IN_FLIGHT]
-                ahead = [(r["source"], r["topic"], r["frame_index"]) in self._ahead for r in chunk]
-                maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) and not known else None
-                        for r, known in zip(chunk, ahead, strict=True)]  # fmt: skip
+                maps = [pool.submit(_decode, r["confidence_png"]) if _mapped(r) else None for r in chunk]
                 chunk_fits = fits[start : start + _ROWS_IN_FLIGHT]
                 pngs: list[tuple[bytes | Future[bytes], float] | None] = []
                 for row, row_fits, grey in zip(chunk, chunk_fits, maps, strict=True):
-                    taken = self._taken(row) if self._ahead else None
-                    if taken is not None:
-                        ids.append(taken.track_ids)
-                        held.append(taken.held)
-                        pngs.append(None if taken.png is None else (taken.png, taken.mean))  # type: ignore[arg-type]
-                        written.append(taken.messages)
-                        continue
                     decoded = grey.result() if grey is not None else None
-                    if decoded is None and _mapped(row):  # passed ahead, but no longer as it was
-                        decoded = _decode(row["confidence_png"])
-                    self._materialise((row["source"], row["topic"]))
                     _, track_ids, temporal, lanes_held = self._step(row, decoded, row_fits)
                     ids.append(track_ids)
                     held.append(lanes_held)
-                    written.append(None)
                     if temporal is None:
                         pngs.append(None)
                         continue
@@ -268,11 +123,11 @@ class TemporalPass:
                     done.append(None if p is None else (_result(p[0]), p[1]))
         encoded = [None if d is None else d[0] for d in done]  # type: ignore[index]
         means = [None if d is None else d[1] for d in done]  # type: ignore[index]
+        written: list[list[Message]] = []
         if messages:
             for k, (row, png, track_ids) in enumerate(zip(rows, encoded, ids, strict=True)):
-                if written[k] is None:
-                    ok = png is not None and track_ids is not None
-                    written[k] = self._messages(row, png, fits[k], track_ids) if ok else []  # type: ignore[arg-type]
+                ok = png is not None and track_ids is not None
+                written.append(self._messages(row, png, fits[k], track_ids) if ok else [])  # type: ignore[arg-type]
         out = table
         for name, values, kind in (
             ("lane_track_ids", ids, pa.list_(pa.int32())),

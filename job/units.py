@@ -11,12 +11,10 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from common.command import leave_to_exit
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
 from fusion.registry import get_algorithms
@@ -109,7 +107,7 @@ class UnitProcessor:
         self.cpu_stages = CpuStages(self.algorithms, config.fusion, config.reports, workers)
         self._on_frames, self._on_warmed_up = on_frames, on_warmed_up
         self._warmed_up = False
-        self._networks_left = False
+        self._networks_closed = False
         #: The next unit, begun by ``run_unit(then=...)`` (its first batch is in the networks) or decoding
         #: ahead of the networks (``ahead``).
         self._started: BegunUnit | None = ahead
@@ -119,13 +117,12 @@ class UnitProcessor:
         number: int,
         unit: WorkUnit,
         out_dir: Path,
-        on_row: Callable[[Mapping[str, Any]], None] | None = None,
         then: WorkUnit | None = None,
     ) -> UnitDone:
         """Process ``unit`` (number ``number`` of its drive) into its part files in ``out_dir``;
-        ``on_row``: given each row's values as it is written (the merge's pass ahead, in a job's process);
         ``then``: the unit to run next, whose first batch goes into the networks before this unit's last
-        is collected, so that they do not wait while this one is closed and lands (~0.15 s a unit)."""
+        is collected, so that they do not wait while this one is closed and lands (a measured share of
+        every unit: benchmarks/RESULTS.md)."""
         t0 = time.perf_counter()
         frames_name, mcap_name = part_names(number)
         started, self._started = self._started, None
@@ -135,7 +132,7 @@ class UnitProcessor:
         warnings_before = started.warnings_before if started is not None else list(self.drive.warnings)
         names = {"frames_name": frames_name, "mcap_name": mcap_name, "drive": self.config.drive_name}
         try:
-            outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, on_row=on_row, **names)
+            outputs = DriveOutputs(parts_dir(out_dir), self.config.reports, **names)
         except BaseException:
             if started is not None:
                 self._discard(started)
@@ -216,12 +213,11 @@ class UnitProcessor:
 
     def close(self, networks: bool = True) -> None:
         """Stop the CPU stages' workers and, with ``networks``, release the networks (waiting for any
-        batch a failure left in flight), unless the process is about to end (``leave_to_exit``)."""
+        batch a failure left in flight)."""
         if self._started is not None:  # a unit begun that did not run (the job stopped before it)
             self._discard(self._started)
             self._started = None
         self.cpu_stages.close()
-        if networks and not self._networks_left:
-            self._networks_left = leave_to_exit(self.runner)
-            if not self._networks_left:
-                self.runner.close()
+        if networks and not self._networks_closed:
+            self._networks_closed = True
+            self.runner.close()

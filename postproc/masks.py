@@ -10,6 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from common.horizon import horizon_rows
 from common.pixels import nonzero_pixels
 from postproc.errors import PostprocInputError
 
@@ -83,11 +84,6 @@ def road_mask(trainids: np.ndarray, road_class: int = 0) -> np.ndarray:
 
 
 # -- step 2: the horizon --------------------------------------------------------------------------------
-
-
-def horizon_rows(height: int, fraction: float) -> int:
-    """How many top rows are cleared for an image ``height`` rows tall: ``round(fraction * height)``."""
-    return min(height, round(fraction * height))
 
 
 def clear_top(mask: np.ndarray, fraction: float) -> np.ndarray:

@@ -12,10 +12,8 @@ from __future__ import annotations
 import queue
 import threading
 from collections import Counter
-from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
 from reports.config import ReportsConfig
 from reports.encoding import EncodedFrame, encode_frame
@@ -41,11 +39,8 @@ class DriveOutputs:
         frames_name: str = FRAMES_PARQUET,
         mcap_name: str = ANNOTATED_MCAP,
         drive: str = "",
-        on_row: Callable[[Mapping[str, Any]], None] | None = None,
     ) -> None:
-        """``on_row``: called with each row's values once written (on the writer thread, in order)."""
         self.config = config or ReportsConfig()
-        self._on_row = on_row
         self.out_dir = Path(out_dir)
         #: Records written per status (``ok`` or an error kind).
         self.status_counts: Counter[str] = Counter()
@@ -71,8 +66,6 @@ class DriveOutputs:
         encoded = item if isinstance(item, EncodedFrame) else encode_frame(item, self.config)
         self._parquet.write_row(encoded.row)
         self._mcap.write_messages(encoded.messages)
-        if self._on_row is not None:
-            self._on_row(encoded.row)
 
     def _run(self) -> None:
         assert self._queue is not None

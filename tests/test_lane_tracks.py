@@ -162,45 +162,11 @@ def test_the_temporal_pass_gives_the_same_rows_whole_or_in_batches(demo_jobs) ->
     assert whole.select(list(TEMPORAL_COLUMNS)).equals(stored.select(list(TEMPORAL_COLUMNS)))
 
 
-def _passed(temporal, table, ahead: list[dict] | None = None) -> list:
-    """The pass's columns and messages for ``table`` in the merge's batches of 16, ``ahead`` (rows) taken
-    ahead first."""
-    if ahead is not None:
-        take = temporal.ahead()
-        for row in ahead:
-            take(row)
-    out = []
-    for start in range(0, table.num_rows, 16):
-        columns, messages = temporal.apply(table.slice(start, 16), messages=True)
-        out.append((columns.select(list(TEMPORAL_COLUMNS)).to_pylist(), messages))
-    return out
-
-
-def test_rows_taken_ahead_give_what_the_pass_gives_and_a_changed_row_is_passed_anew(demo_jobs) -> None:
-    """A unit's rows taken through the pass as they are written: the merge then uses what they gave,
-    the same columns and messages to the byte; a row that is not what was taken (here another frame's
-    map) is passed as usual, and so is every later row of its topic (their states moved on)."""
-    from job.temporal_pass import TemporalPass
-
-    stored = pq.read_table(demo_jobs[0] / "frames.parquet")
-    rows = stored.to_pylist()
-    fresh = _passed(TemporalPass(CONFIG, FusionConfig(), ReportsConfig()), stored)
-    ahead = TemporalPass(CONFIG, FusionConfig(), ReportsConfig())
-    assert _passed(ahead, stored, rows) == fresh
-    assert ahead.taken_ahead == stored.num_rows
-    changed = next(k for k, r in enumerate(rows) if k >= 10 and r["confidence_png"] is not None)
-    png = rows[changed]["confidence_png"]
-    other = next(r["confidence_png"] for r in rows if r["confidence_png"] not in (None, png))
-    tampered = [*rows[:changed], {**rows[changed], "confidence_png": other}, *rows[changed + 1 :]]
-    partly = TemporalPass(CONFIG, FusionConfig(), ReportsConfig())
-    assert _passed(partly, stored, tampered) == fresh
-    assert partly.taken_ahead == changed  # the rows before the changed one
-
-
-def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(shared, tmp_path, monkeypatch):
-    """In a job's own process every row reaches the merge passed already (the writer's values are the
-    ones read back from the part), so the pass is done when the last unit lands; and each unit's first
-    batch is in the networks before the unit before it lands."""
+def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(shared, tmp_path,
+                                                                               monkeypatch):  # fmt: skip
+    """Each unit's first batch goes into the networks before the unit before it lands; the temporal pass
+    runs over every row in the merge (issue 38 removed the pass ahead of the merge, which saved a
+    fraction of a second a job), and a fusion re-run gives the same temporal columns."""
     from inference.config import InferenceConfig
     from job import JobConfig, run_job
     from job.drive_job import DriveJob
@@ -216,14 +182,12 @@ def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(sh
     inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1)
     config = JobConfig(inputs=(bag,), out_dir=tmp_path / "out", inference=inference, unit_frames=3,
                        progress="quiet")  # fmt: skip
-    seen: list[tuple[int, int]] = []
+    seen: list[int] = []
     apply = TemporalPass.apply
 
     def counted(self, table, messages=False):
-        before = self.taken_ahead
-        result = apply(self, table, messages)
-        seen.append((table.num_rows, self.taken_ahead - before))
-        return result
+        seen.append(table.num_rows)
+        return apply(self, table, messages)
 
     monkeypatch.setattr(TemporalPass, "apply", counted)
     events: list[tuple[str, int]] = []
@@ -233,7 +197,7 @@ def test_a_jobs_units_are_taken_through_the_temporal_pass_as_they_are_written(sh
     monkeypatch.setattr(DriveJob, "land", lambda self, done, save=True: (
         events.append(("land", done.number)), land(self, done, save))[1])  # fmt: skip
     run_job(config)
-    assert sum(n for n, _ in seen) == 7 and all(taken == n for n, taken in seen)
+    assert sum(seen) == 7  # every row through the pass, once
     # each unit's first frame went into the networks before the unit before it landed
     assert events.index(("frame", 3)) < events.index(("land", 0)) < events.index(("land", 1))
     assert events.index(("frame", 6)) < events.index(("land", 1)) < events.index(("land", 2))

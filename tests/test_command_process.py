@@ -1,6 +1,6 @@
-"""A command ends as soon as its work is done: OpenVINO's telemetry is off, and the process exits with its
-status once what it printed is flushed (``common.command.exit_now``), without the interpreter's
-teardown of the runtimes."""
+"""A command's process: OpenVINO's telemetry is off, the BLAS pools have one thread, and the job releases
+its networks before the process ends as any other (issue 38 removed the quick exit through ``os._exit``,
+which saved a fraction of a second a job)."""
 
 from __future__ import annotations
 
@@ -35,19 +35,9 @@ def test_openvino_is_imported_with_its_telemetry_off_unless_the_user_says_otherw
     assert _python(kept, OPENVINO_TELEMETRY_OPTOUT="0").stdout.strip() == "0"
 
 
-def test_exit_now_flushes_everything_printed_and_exits_with_the_status():
-    code = (
-        "import sys; from common.command import exit_now; "
-        "print('x' * 1_000_000); print('said', file=sys.stderr); exit_now(4)"
-    )
-    done = _python(code)
-    assert done.returncode == 4
-    assert done.stdout == "x" * 1_000_000 + "\n" and done.stderr == "said\n"
-
-
 BLAS_THREADS = """
 import os
-from common.command import run_then_exit
+from common.command import entry_point
 
 def main():
     import cv2, numpy  # each loads an OpenBLAS, whose pool starts its threads there
@@ -55,7 +45,7 @@ def main():
     print(len(os.listdir("/proc/self/task")), os.environ.get("OPENBLAS_NUM_THREADS", "unset"))
     return 0
 
-run_then_exit(main)
+entry_point(main)
 """
 
 
@@ -68,7 +58,7 @@ def test_a_command_runs_with_one_blas_thread_unless_the_user_says_otherwise():
     assert int(threads) > 1 or os.cpu_count() == 1
 
 
-LEFT_TO_EXIT = """
+AFTER_A_JOB = """
 import sys
 sys.path.insert(0, {root!r})
 import run_batch
@@ -84,7 +74,7 @@ def main():
 """
 
 
-def test_a_command_leaves_its_networks_to_the_exit_and_a_library_call_releases_them(shared, tmp_path):
+def test_a_command_and_a_library_call_both_release_their_networks(shared, tmp_path):
     import shutil
 
     folder = tmp_path / "frames"
@@ -92,13 +82,12 @@ def test_a_command_leaves_its_networks_to_the_exit_and_a_library_call_releases_t
     for n in (1, 2, 3):
         shutil.copy(shared / "frames" / "tusimple" / "clip_0601_1494452927854312215" / f"{n}.jpg", folder)
     said = {}
-    for call in ("command.run_then_exit(main)", "sys.exit(main())"):
+    for call in ("command.entry_point(main)", "sys.exit(main())"):
         out = tmp_path / call[:7]
-        code = LEFT_TO_EXIT.format(root=str(ROOT), folder=str(folder), out=str(out), call=call)
+        code = AFTER_A_JOB.format(root=str(ROOT), folder=str(folder), out=str(out), call=call)
         done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                               timeout=300)  # fmt: skip
         assert done.returncode == 0, done.stderr
         said[call] = done.stdout.strip().splitlines()[-1]
-    # run_batch.py's own way: the outputs are in place, the process ends without tearing them down
-    assert said["command.run_then_exit(main)"] == "networks still open: 2"
-    assert said["sys.exit(main())"] == "networks still open: 0"  # a caller that goes on gets them back
+    assert said["command.entry_point(main)"] == "networks still open: 0"  # run_batch.py's own way
+    assert said["sys.exit(main())"] == "networks still open: 0"
