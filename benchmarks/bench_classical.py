@@ -14,7 +14,7 @@ the 10 small 512×288 training frames). Printed, per frame and over all:
     ``--repeats`` times over, after a warm-up) against the networks' steady cost per frame
     (``NetworkRunner.run`` on the same frames, after a warm-up run), as a ratio, both in this run.
 
-Usage: python benchmarks/bench_classical.py [--shared ../shared] [--repeats 10]
+Usage: python -m benchmarks.bench_classical [--shared ../shared] [--repeats 10]
 """
 
 from __future__ import annotations
@@ -22,23 +22,21 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask
+from fusion import DEFAULT_FUSION, EnetRoad, LanenetLanes, fuse_frame, to_output
+from fusion.classical_lanes import ClassicalEgoLane
+from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms
+from inference.config import InferenceConfig
+from inference.runner import NetworkRunner
+from testkit.tusimple_labelled import labelled_frames
 
-from evaluation.tusimple_ego import ego_lane_polygon, mask_iou, polygon_mask  # noqa: E402
-from fusion import DEFAULT_FUSION, EnetRoad, LanenetLanes, fuse_frame, to_output  # noqa: E402
-from fusion.classical_lanes import ClassicalEgoLane  # noqa: E402
-from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms  # noqa: E402
-from inference.config import InferenceConfig  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from tests.tusimple_labelled import labelled_frames  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 FULL_SIZE = (720, 1280)
 

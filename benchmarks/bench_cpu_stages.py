@@ -5,30 +5,28 @@ The records come from the real networks (OpenVINO) on the real TuSimple clip at 
 over (60 frames); each is finished as the job finishes it (``job.frames.fuse_and_encode``) and the
 frames/s are timed, with the per-frame lane clustering (done beside the networks) measured apart.
 On a GPU host the networks leave ~3 ms of wall time per frame at 300 frames/s, so what matters is
-frames/s per core and how it scales with workers. Usage: python benchmarks/bench_cpu_stages.py
+frames/s per core and how it scales with workers. Usage: python -m benchmarks.bench_cpu_stages
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import cv2
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from fusion.config import FusionConfig
+from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms
+from inference import InferenceConfig
+from inference.runner import NetworkRunner
+from ingest import Frame
+from job.cpu_stages import CpuStages
+from job.frames import fuse_and_encode, records_of_results
+from reports.config import ReportsConfig
 
-from fusion.config import FusionConfig  # noqa: E402
-from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms  # noqa: E402
-from inference import InferenceConfig  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from ingest import Frame  # noqa: E402
-from job.cpu_stages import CpuStages  # noqa: E402
-from job.frames import fuse_and_encode, records_of_results  # noqa: E402
-from reports.config import ReportsConfig  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 

@@ -9,7 +9,7 @@ Two ratios, each measured side by side (alternating, ``--repeats`` times after a
 The target: each metric below 5 % of its network's time, and ``confusion_matrix`` faster than
 sklearn's; ``--check`` makes the exit status say whether both held.
 
-    .venv/bin/python benchmarks/bench_eval.py [--threads 2] [--repeats 5] [--check]
+    .venv/bin/python -m benchmarks.bench_eval [--threads 2] [--repeats 5] [--check]
 """
 
 from __future__ import annotations

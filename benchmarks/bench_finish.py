@@ -7,7 +7,7 @@ frames). From ``progress.json``'s session: the processing time (start-up and the
 (everything after the last unit landed: what the streaming finish had not done yet, run.json and the
 report). The goal: the finish at most 1 % of the processing time.
 
-    .venv/bin/python benchmarks/bench_finish.py [--shared ../shared] [--frames 400 4000] [--json F]
+    .venv/bin/python -m benchmarks.bench_finish [--shared ../shared] [--frames 400 4000] [--json F]
 """
 
 from __future__ import annotations
@@ -19,10 +19,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
 
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 DRIVER = """
 import json, sys, time

@@ -14,7 +14,7 @@ transfer and deserialisation of the tasks), as a share of the units' compute tim
 (2 x 54,000 frames at 15 frames/s): its frames/s from the per-machine rate measured here and the merge,
 which runs on the client, one drive at a time.
 
-Usage: python benchmarks/bench_fleet.py [--shared ../shared] [--json F]
+Usage: python -m benchmarks.bench_fleet [--shared ../shared] [--json F]
 """
 
 from __future__ import annotations
@@ -23,20 +23,18 @@ import argparse
 import itertools
 import json
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from inference import InferenceConfig
+from job import JobConfig, run_job
+from job.fleet import FleetConfig, run_fleet
+from reports.report import build_report
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
 
-from inference import InferenceConfig  # noqa: E402
-from job import JobConfig, run_job  # noqa: E402
-from job.fleet import FleetConfig, run_fleet  # noqa: E402
-from reports.report import build_report  # noqa: E402
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 

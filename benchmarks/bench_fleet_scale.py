@@ -17,7 +17,7 @@ unit, and from those the size of cluster the client could drive.
    carry per machine (each frame's part files written and read once by the merge, its outputs written
    once).
 
-    .venv/bin/python benchmarks/bench_fleet_scale.py [--shared ../shared] [--drives 2] [--frames 300]
+    .venv/bin/python -m benchmarks.bench_fleet_scale [--shared ../shared] [--drives 2] [--frames 300]
         [--workers 8] [--fleets 1x2,2x1] [--skip-client] [--skip-throughput] [--json F]
 """
 
@@ -36,14 +36,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from inference import InferenceConfig
+from job import JobConfig, run_job
+from job.fleet import FleetConfig, run_fleet
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import small_checkpoints
 
-from inference import InferenceConfig  # noqa: E402
-from job import JobConfig, run_job  # noqa: E402
-from job.fleet import FleetConfig, run_fleet  # noqa: E402
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag  # noqa: E402
-from tests.job_support import small_checkpoints  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 HOUR_TWO_CAMERAS = 2 * 54_000
 

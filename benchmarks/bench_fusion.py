@@ -7,7 +7,7 @@ normalising it to float32, timed in the same run so the ratio holds under whatev
 Inputs are the real network outputs in ../shared/models/expected/ (or $ROADCONF_SHARED), plus a
 synthetic worst case (a speckled road mask with hundreds of blobs and 10 lane lines).
 
-    .venv/bin/python benchmarks/bench_fusion.py [--repeats 30] [--threads 1]
+    .venv/bin/python -m benchmarks.bench_fusion [--repeats 30] [--threads 1]
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ without one.
    - 1): its run.json's steady and whole-job frames/s.
 
 Usage (on the GPU machine, from the project root):
-    python benchmarks/bench_gpu.py [--shared ../shared] [--frames 600] [--json gpu.json]
+    python -m benchmarks.bench_gpu [--shared ../shared] [--frames 600] [--json gpu.json]
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 
 

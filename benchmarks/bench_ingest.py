@@ -15,7 +15,7 @@ reference and the peak RSS of each process (and its growth over the process afte
 bags are in the page cache (just written, then read once), so the figures are decode cost, not disk
 speed.
 
-    .venv/bin/python benchmarks/bench_ingest.py [--frames 300] [--bgr-frames 150]
+    .venv/bin/python -m benchmarks.bench_ingest [--frames 300] [--bgr-frames 150]
 """
 
 from __future__ import annotations
@@ -29,10 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from testkit.peak_memory import status_kb
 
-from tests.peak_memory import status_kb  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _shared() -> Path:
@@ -81,7 +80,7 @@ MODES = ("frames", "batches", "reference")
 
 
 def _write_bags(folder: Path, frames: int, bgr_frames: int) -> dict[str, Path]:
-    from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
+    from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
 
     clip = tusimple_clip(_shared())
     assert clip[0].shape == (720, 1280, 3)

@@ -5,7 +5,7 @@ through ``run_job`` with the real checkpoints at a 64x32 input size (small, so t
 take a minute) in batches of 32. Each process reports its peak RSS after every unit of work and at the
 very end (after the merge, run.json and the report); the reference is the shortest drive's peak.
 
-    .venv/bin/python benchmarks/bench_job_memory.py [--shared ../shared] [--frames 500 2000 8000]
+    .venv/bin/python -m benchmarks.bench_job_memory [--shared ../shared] [--frames 500 2000 8000]
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import small_checkpoints
+from testkit.peak_memory import JOB_DRIVER as DRIVER
 
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag  # noqa: E402
-from tests.job_support import small_checkpoints  # noqa: E402
-from tests.test_job_memory import DRIVER  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ at the end. Their share of the job's wall time is the cost. Then the same job is
 last unit and resumed: the resume's time (start, checking the parts, merge, run.json, report) against
 the job's is what a crash just before the end costs.
 
-    .venv/bin/python benchmarks/bench_job_resume.py [--shared ../shared] [--repeat 1] [--unit-frames 4]
+    .venv/bin/python -m benchmarks.bench_job_resume [--shared ../shared] [--repeat 1] [--unit-frames 4]
                                                     [--threads N]
 """
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -28,18 +27,17 @@ from typing import Any
 
 import cv2
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+import job.drive_job as drive_job
+import job.finish
+import job.manifest
+import reports.mcap_writer
+import reports.parquet_writer
+from inference.config import InferenceConfig
+from job import JobConfig
+from job.workdir import PARTS_DIR
+from testkit.bagmaker import ImageStream, write_ros1_bag
 
-import job.drive_job as drive_job  # noqa: E402
-import job.finish  # noqa: E402
-import job.manifest  # noqa: E402
-import reports.mcap_writer  # noqa: E402
-import reports.parquet_writer  # noqa: E402
-from inference.config import InferenceConfig  # noqa: E402
-from job import JobConfig  # noqa: E402
-from job.workdir import PARTS_DIR  # noqa: E402
-from tests.bagmaker import ImageStream, write_ros1_bag  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 

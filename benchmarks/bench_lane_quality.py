@@ -19,7 +19,7 @@ same instance maps. Per method:
   count, per frame, on the job's own instance maps, alternating with the paper's lanes (medians of
   five passes).
 
-Usage: python benchmarks/bench_lane_quality.py [--shared ../shared] [--skip-cost]
+Usage: python -m benchmarks.bench_lane_quality [--shared ../shared] [--skip-cost]
 """
 
 from __future__ import annotations
@@ -29,31 +29,28 @@ import itertools
 import json
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from benchmarks.clip_job import clip_job, instance_maps
+from evaluation.config import EvaluationConfig
+from evaluation.culane import CulaneCounts, score_frame
+from evaluation.culane_files import read_lanes
+from evaluation.culane_run import instances_to_culane
+from evaluation.job_lanes import instances_to_lanes
+from evaluation.predict import LaneModel
+from evaluation.tusimple import TusimplePrediction, score_predictions
+from evaluation.tusimple_files import read_labels
+from inference.config import InferenceConfig
+from inference.runner import NetworkRunner
+from postproc import PostprocConfig, lanenet_lanes
+from postproc.lane_count import CountState, hold_count
+from postproc.tracks import TrackState, curve_distance, track_lines
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-
-from benchmarks.clip_job import clip_job, instance_maps  # noqa: E402
-from evaluation.config import EvaluationConfig  # noqa: E402
-from evaluation.culane import CulaneCounts, score_frame  # noqa: E402
-from evaluation.culane_files import read_lanes  # noqa: E402
-from evaluation.culane_run import instances_to_culane  # noqa: E402
-from evaluation.job_lanes import instances_to_lanes  # noqa: E402
-from evaluation.predict import LaneModel  # noqa: E402
-from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
-from evaluation.tusimple_files import read_labels  # noqa: E402
-from inference.config import InferenceConfig  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
-from postproc.lane_count import CountState, hold_count  # noqa: E402
-from postproc.tracks import TrackState, curve_distance, track_lines  # noqa: E402
 
 CLIPS = (
     "frames/tusimple/clip_0601_1494452927854312215",

@@ -8,7 +8,7 @@ and the median milliseconds of ``lanenet_lanes`` (alternating the two methods, a
 the robust method's extra time as a share of a full-size frame's wall time (``--frame-ms``, the
 steady frame time measured by ``bench_speed.py``).
 
-Usage: python benchmarks/bench_lanes.py [--shared ../shared] [--repeats 5] [--frame-ms 160]
+Usage: python -m benchmarks.bench_lanes [--shared ../shared] [--repeats 5] [--frame-ms 160]
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -25,16 +24,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from evaluation.config import EvaluationConfig
+from evaluation.job_lanes import instances_to_lanes
+from evaluation.predict import LaneModel
+from evaluation.tusimple import TusimplePrediction, score_predictions
+from evaluation.tusimple_files import read_labels
+from inference.config import InferenceConfig
+from postproc import PostprocConfig, lanenet_lanes
 
-from evaluation.config import EvaluationConfig  # noqa: E402
-from evaluation.job_lanes import instances_to_lanes  # noqa: E402
-from evaluation.predict import LaneModel  # noqa: E402
-from evaluation.tusimple import TusimplePrediction, score_predictions  # noqa: E402
-from evaluation.tusimple_files import read_labels  # noqa: E402
-from inference.config import InferenceConfig  # noqa: E402
-from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIPS = (
     "frames/tusimple/clip_0601_1494452927854312215",

@@ -8,7 +8,7 @@ alternately ``--repeats`` times after a warm-up; the report gives the median ms,
 (sklearn / ours) and the adjusted Rand index between the two. The target is >= 15x and ARI >= 0.99;
 ``--check`` makes the exit status say whether every case met it.
 
-    .venv/bin/python benchmarks/bench_meanshift.py [--threads 1,2] [--repeats 5] [--check]
+    .venv/bin/python -m benchmarks.bench_meanshift [--threads 1,2] [--repeats 5] [--check]
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ subnormal weights zeroed at load. The issue quotes the originals at 360-460 ms (
 (LaneNet) eager on this 2-core machine. Also reported: the runner's per-frame stage times on real
 frames, and the lane clustering (fast mean shift vs sklearn) on the expected embeddings.
 
-Usage: .venv/bin/python benchmarks/bench_networks.py [--threads 2] [--repeats 5] [--no-compile] [--json F]
+Usage: .venv/bin/python -m benchmarks.bench_networks [--threads 2] [--repeats 5] [--no-compile] [--json F]
 The machine is shared: the load average before and after is printed; don't run it repeatedly.
 """
 
@@ -18,7 +18,6 @@ import argparse
 import json
 import os
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,21 +26,20 @@ import cv2
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from benchmarks.reference_models import (  # noqa: E402
+from benchmarks.reference_models import (
     ReferenceLanes,
     ReferenceSegmentation,
     native_pooling,
     weights_as_stored,
 )
-from inference.checkpoints import load_model  # noqa: E402
-from inference.config import InferenceConfig, shared_models_dir  # noqa: E402
-from inference.meanshift import cluster_lane_pixels  # noqa: E402
-from inference.preprocess import preprocess  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from inference.torch_runtime import LaneHead, SegmentationHead  # noqa: E402
+from inference.checkpoints import load_model
+from inference.config import InferenceConfig, shared_models_dir
+from inference.meanshift import cluster_lane_pixels
+from inference.preprocess import preprocess
+from inference.runner import NetworkRunner
+from inference.torch_runtime import LaneHead, SegmentationHead
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FRAMES = (
     "frames/aveiro/aveiro_street.jpg",

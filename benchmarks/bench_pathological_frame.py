@@ -7,7 +7,7 @@ lane pixels). Timed: ``NetworkRunner.cluster_lanes`` (mean shift + assigning eve
 median of ``--repeats``, for the default cap (``InferenceConfig.max_cluster_points``), a smaller cap,
 and no cap, with the fast mean shift; scikit-learn's only under the cap (uncapped it takes minutes).
 
-    .venv/bin/python benchmarks/bench_pathological_frame.py [--shared ../shared] [--repeats 3]
+    .venv/bin/python -m benchmarks.bench_pathological_frame [--shared ../shared] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -24,13 +23,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from inference.config import InferenceConfig
+from inference.runner import NetworkRunner
+from postproc.config import PostprocConfig
+from testkit.job_support import all_lanes_checkpoint
 
-from inference.config import InferenceConfig  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from postproc.config import PostprocConfig  # noqa: E402
-from tests.job_support import all_lanes_checkpoint  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 FRAME = "frames/tusimple/clip_0601_1494452927854312215/20.jpg"
 

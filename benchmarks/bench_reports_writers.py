@@ -17,7 +17,7 @@ In each loop the share of wall time that is not network forward is (wall - sum o
 the issue's budget for everything besides the networks is 15 %. The forwards' slowdown against the
 forwards-only loop shows what the writer thread takes from the network when both share the cores.
 
-    .venv/bin/python benchmarks/bench_reports_writers.py [--frames 12] [--threads 1]
+    .venv/bin/python -m benchmarks.bench_reports_writers [--frames 12] [--threads 1]
 """
 
 from __future__ import annotations
@@ -26,23 +26,21 @@ import argparse
 import json
 import os
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+import torch
+
+from reports.config import ReportsConfig
+from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png
+from reports.mcap_writer import McapAnnotatedWriter
+from reports.outputs import DriveOutputs
+from reports.parquet_writer import ParquetFramesWriter
+from reports.row import png_row
+from testkit.recordmaker import clip_drive
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import torch  # noqa: E402
-
-from reports.config import ReportsConfig  # noqa: E402
-from reports.image_codec import colorize_confidence, confidence_to_u8, encode_jpeg, encode_png  # noqa: E402
-from reports.mcap_writer import McapAnnotatedWriter  # noqa: E402
-from reports.outputs import DriveOutputs  # noqa: E402
-from reports.parquet_writer import ParquetFramesWriter  # noqa: E402
-from reports.row import png_row  # noqa: E402
-from tests.recordmaker import clip_drive  # noqa: E402
 
 
 def shared_dir() -> Path | None:

@@ -7,7 +7,7 @@ to build it). The figure is the speed-up of running them at once: the one-after-
 at-once wall, ideally the number of jobs: 0.89-0.95x on two cores while OpenVINO pinned each
 process's stream to the same first core, 1.21-1.41x since (``benchmarks/RESULTS.md``).
 
-Usage: python benchmarks/bench_shared_machine.py [--shared ../shared] [--jobs N] [--rounds 2] [--json F]
+Usage: python -m benchmarks.bench_shared_machine [--shared ../shared] [--jobs N] [--rounds 2] [--json F]
 """
 
 from __future__ import annotations
@@ -23,10 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.clip_job import clip_folder
 
-from benchmarks.clip_job import clip_folder  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _command(folder: Path, out: Path, shared: Path) -> list[str]:

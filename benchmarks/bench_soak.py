@@ -11,7 +11,7 @@ progress.json at its largest (after the last unit) and at the end, and then the 
 of ``--resume`` (``run_job(resume=True)`` in a new process) on the finished job. The target: the peak
 at 100,000 frames within 10 % of the peak at 10,000.
 
-    .venv/bin/python benchmarks/bench_soak.py [--shared ../shared] [--frames 10000 100000]
+    .venv/bin/python -m benchmarks.bench_soak [--shared ../shared] [--frames 10000 100000]
 """
 
 from __future__ import annotations
@@ -24,16 +24,15 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import small_checkpoints
 
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag  # noqa: E402
-from tests.job_support import small_checkpoints  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 DRIVER = """
 import json, sys, time
 sys.path.insert(0, {root!r})
-from tests.peak_memory import peak_rss_kb
+from testkit.peak_memory import peak_rss_kb
 from pathlib import Path
 from fusion.config import FusionConfig
 from inference.config import InferenceConfig

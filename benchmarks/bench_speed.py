@@ -18,7 +18,7 @@ first with an empty model cache (it builds the OpenVINO models) and then again w
 The 5x target is judged on the median of ``--pairs`` alternating pairs (the exact job, then the
 reference): on these shared machines one process of either side can take 30 % longer than the next.
 
-Usage: python benchmarks/bench_speed.py [--shared ../shared] [--skip-reference] [--pairs 3] [--json F]
+Usage: python -m benchmarks.bench_speed [--shared ../shared] [--skip-reference] [--pairs 3] [--json F]
 """
 
 from __future__ import annotations
@@ -33,10 +33,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.clip_job import clip_folder
 
-from benchmarks.clip_job import clip_folder  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _floor(folder: Path, shared: Path, precision: str) -> None:

@@ -7,7 +7,7 @@ reading them). Also reported: writing a drive (render + Bayer mosaic + ROS1 seri
 frame at the bag's size, and the parts of one 1280x720 render. OpenCV's threads are set with
 ``--threads`` (numpy's element-wise work is single-threaded anyway).
 
-    .venv/bin/python benchmarks/bench_synthetic.py [--frames 12] [--threads 1] [--json out.json]
+    .venv/bin/python -m benchmarks.bench_synthetic [--frames 12] [--threads 1] [--json out.json]
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ Cost: the job at full size on the first clip three times over (60 frames), defau
 steady frame time from run.json; against it, the robust lanes' extra time over the paper's per frame,
 and the temporal pass (tracks, C_T, its PNG and messages) per frame, re-applied to the job's table.
 
-Usage: python benchmarks/bench_temporal.py [--shared ../shared] [--frames 60]
+Usage: python -m benchmarks.bench_temporal [--shared ../shared] [--frames 60]
 """
 
 from __future__ import annotations
@@ -25,26 +25,24 @@ import argparse
 import itertools
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.clip_job import clip_job, instance_maps
+from fusion import fuse_frame, paper_algorithms
+from fusion.config import DEFAULT_FUSION
+from fusion.temporal import TemporalState, blend
+from inference.config import InferenceConfig
+from inference.runner import NetworkRunner
+from job.temporal_pass import TemporalPass
+from postproc import PostprocConfig, lanenet_lanes
+from postproc.tracks import TrackState, curve_distance, track_lines
+from reports.config import ReportsConfig
 
-from benchmarks.clip_job import clip_job, instance_maps  # noqa: E402
-from fusion import fuse_frame, paper_algorithms  # noqa: E402
-from fusion.config import DEFAULT_FUSION  # noqa: E402
-from fusion.temporal import TemporalState, blend  # noqa: E402
-from inference.config import InferenceConfig  # noqa: E402
-from inference.runner import NetworkRunner  # noqa: E402
-from job.temporal_pass import TemporalPass  # noqa: E402
-from postproc import PostprocConfig, lanenet_lanes  # noqa: E402
-from postproc.tracks import TrackState, curve_distance, track_lines  # noqa: E402
-from reports.config import ReportsConfig  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIPS = (
     "frames/tusimple/clip_0601_1494452927854312215",

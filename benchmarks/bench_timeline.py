@@ -10,7 +10,7 @@ and the job is then timed in a process of its own: where Python writes no byteco
 (``PYTHONDONTWRITEBYTECODE``, as on the project's CI machines), a fresh checkout would otherwise compile
 every module again in each run, 0.15-0.25 s of its start-up that the other checkout does not pay.
 
-Usage: python benchmarks/bench_timeline.py [--tree DIR] -- INPUT --out OUT [run_batch.py flags]
+Usage: python -m benchmarks.bench_timeline [--tree DIR] -- INPUT --out OUT [run_batch.py flags]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ as ``train`` runs (deterministic algorithms, subnormals flushed), at the demo's 
 input, batch 8; ENet on 128x128 crops) on generated scenes, with 1 and with 2 CPU threads (on a
 machine shared with other jobs, 2 threads can be far slower than 1).
 
-Usage: .venv/bin/python benchmarks/bench_train.py [--steps 8] [--threads 1 2] [--json F]
+Usage: .venv/bin/python -m benchmarks.bench_train [--steps 8] [--threads 1 2] [--json F]
 The machine is shared: the load average before and after is printed; don't run it repeatedly.
 """
 
@@ -19,22 +19,20 @@ import argparse
 import json
 import os
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from inference.models import build_model
+from training.batches import StepBatches
+from training.demo import NETWORK_SIZE, RENDER_SIZE, TRAIN_SEED0, demo_configs
+from training.loop import _Run, deterministic
+from training.synthetic_data import SyntheticLanes, SyntheticSegmentation, render_pool
+from training.tasks import make_task
 
-from inference.models import build_model  # noqa: E402
-from training.batches import StepBatches  # noqa: E402
-from training.demo import NETWORK_SIZE, RENDER_SIZE, TRAIN_SEED0, demo_configs  # noqa: E402
-from training.loop import _Run, deterministic  # noqa: E402
-from training.synthetic_data import SyntheticLanes, SyntheticSegmentation, render_pool  # noqa: E402
-from training.tasks import make_task  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def median_ms(times: list[float]) -> float:

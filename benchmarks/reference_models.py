@@ -7,20 +7,18 @@ weights exactly as the file stores them (LaneNet's 17,328 subnormal values kept)
 from __future__ import annotations
 
 import contextlib
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+import inference.blocks as blocks
+from inference.checkpoints import load_model
+from inference.formats import EXTERNAL_FORMATS, match_state_dict
+from inference.models import build_model
 
-import inference.blocks as blocks  # noqa: E402
-from inference.checkpoints import load_model  # noqa: E402
-from inference.formats import EXTERNAL_FORMATS, match_state_dict  # noqa: E402
-from inference.models import build_model  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @contextlib.contextmanager

@@ -4,7 +4,7 @@ eager with PyTorch's own pooling and the weights as stored (``reference_models``
 scikit-learn's ``MeanShift(bandwidth=1.5, bin_seeding=True)`` on LaneNet's lane pixels below row 50.
 Nothing is written. Prints the medians per stage as JSON.
 
-Usage: python benchmarks/reference_pipeline.py FOLDER [--threads 2] [--shared ../shared]
+Usage: python -m benchmarks.reference_pipeline FOLDER [--threads 2] [--shared ../shared]
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -21,15 +20,14 @@ import numpy as np
 import torch
 from sklearn.cluster import MeanShift
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from benchmarks.reference_models import (  # noqa: E402
+from benchmarks.reference_models import (
     ReferenceLanes,
     ReferenceSegmentation,
     native_pooling,
     weights_as_stored,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 MEAN, STD = np.array([0.485, 0.456, 0.406], np.float32), np.array([0.229, 0.224, 0.225], np.float32)
 

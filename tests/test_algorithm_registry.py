@@ -24,8 +24,8 @@ from mcap.reader import make_reader
 from fusion import Detection, EnetRoad, LanenetLanes, Region, fuse_frame
 from fusion.errors import FusionConfigError
 from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms, list_algorithms
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import ROOT, small_checkpoints
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import ROOT, small_checkpoints
 
 #: The README's example plug-in, as a package of its own (plus one that fails on every other frame).
 PLUGIN = '''

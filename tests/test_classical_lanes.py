@@ -27,7 +27,7 @@ from fusion.ego_boundaries import ego_lane_between, vanishing_point
 from fusion.lane_markings import bonnet_top, working_image
 from postproc import road_mask
 from postproc.lane_fit import LineFit
-from tests.tusimple_labelled import labelled_frames
+from testkit.tusimple_labelled import labelled_frames
 
 #: Where the synthetic road's lines meet, as shares of the width and height.
 VANISH = (0.5, 0.375)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.job_support import roadconf, small_checkpoints
+from testkit.job_support import roadconf, small_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 DUCKIE = "bags/duckietown_compressed.bag"
@@ -190,7 +190,7 @@ def test_synth_says_the_seed_and_how_long_the_drive_lasts_and_logs_a_line_a_fram
 
 
 def test_info_says_a_bag_s_storage_id_and_serialization_as_ros2_bag_info_does(shared, tmp_path):
-    from tests.bagmaker import ImageStream, tusimple_clip, write_mcap, write_ros1_bag, write_ros2_bag
+    from testkit.bagmaker import ImageStream, tusimple_clip, write_mcap, write_ros1_bag, write_ros2_bag
 
     clip = tusimple_clip(shared, (64, 36))[:2]
     stream = ImageStream("/cam/image_raw", clip, "bgr8")

@@ -14,7 +14,7 @@ from evaluation.config import CulaneSettings
 from evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
 from evaluation.culane_files import read_lanes, read_list, write_lanes
 from evaluation.errors import EvaluationError
-from tests.job_support import roadconf
+from testkit.job_support import roadconf
 
 CULANE = "frames/more/culane"
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.job_support import roadconf
+from testkit.job_support import roadconf
 
 CULANE = "frames/more/culane"
 TUSIMPLE = "frames/tusimple/clip_0601_1494452927854312215"

@@ -23,10 +23,10 @@ import pytest
 from inference import InferenceConfig
 from job import JobConfig, run_job
 from job.fleet import FleetConfig, FleetError, run_fleet
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
+from testkit.job_support import ROOT, assert_same_outputs, job_outputs, landed_units, small_checkpoints
+from testkit.peak_memory import peak_rss_kb
 from tests.externals import run_chromium
-from tests.job_support import ROOT, assert_same_outputs, job_outputs, landed_units, small_checkpoints
-from tests.peak_memory import peak_rss_kb
 
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 GOOD = ("campus", "harbour", "roundabout")

@@ -26,7 +26,7 @@ from ingest.side_topics import calibration_topic
 from reports.parquet_reader import scalar_batches
 from reports.report_data import choose_samples
 from reports.route import read_fixes, route_of
-from tests.bagmaker import (
+from testkit.bagmaker import (
     ImageStream,
     camera_info_records,
     default_stamps,
@@ -34,8 +34,8 @@ from tests.bagmaker import (
     tusimple_clip,
     write_ros1_bag,
 )
+from testkit.job_support import clip_folder, run_cli, small_checkpoints
 from tests.externals import read_mcap_with_node, run_chromium
-from tests.job_support import clip_folder, run_cli, small_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 

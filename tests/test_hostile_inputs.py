@@ -4,7 +4,7 @@ non-UTF-8 file names, absurd time windows, damaged checkpoints, inputs given twi
 signals during start-up, and ``run.json``'s durability.
 
 The job runs as the user runs it (``run_batch.py`` in a process) where the moment matters: the input
-is changed on the Nth call of a function inside the job (``tests.job_support.on_call_driver``).
+is changed on the Nth call of a function inside the job (``testkit.job_support.on_call_driver``).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ import torch
 import run_batch
 from inference.checkpoints import load_model, save_checkpoint
 from inference.errors import CheckpointError
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import (
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import (
     ROOT,
     assert_same_outputs,
     job_outputs,

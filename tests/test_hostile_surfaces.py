@@ -23,7 +23,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from mcap.reader import make_reader
 
-from tests.bagmaker import (
+from testkit.bagmaker import (
     ImageStream,
     camera_info_records,
     default_stamps,
@@ -31,7 +31,7 @@ from tests.bagmaker import (
     tusimple_clip,
     write_ros1_bag,
 )
-from tests.job_support import ROOT, job_outputs, run_cli, small_checkpoints
+from testkit.job_support import ROOT, job_outputs, run_cli, small_checkpoints
 
 SIZE = (160, 90)
 
@@ -222,7 +222,7 @@ def _run_with_env(env: dict[str, str], *args: str) -> subprocess.CompletedProces
 def test_a_second_process_on_one_out_is_refused_saying_who_holds_it(hostile_side_bag, weights, tmp_path):
     import signal
 
-    from tests.job_support import landed_units, on_call_driver, one_sentence
+    from testkit.job_support import landed_units, on_call_driver, one_sentence
 
     out = tmp_path / "out"
     args = _args(weights, hostile_side_bag, out=out, unit_frames=2)
@@ -256,7 +256,7 @@ def test_a_second_process_on_one_out_is_refused_saying_who_holds_it(hostile_side
 
 
 def _all_failing_bag(path: Path, clip: list[np.ndarray]) -> Path:
-    from tests.bagmaker import RAW_IMAGE, RawRecord, image_message, serialize
+    from testkit.bagmaker import RAW_IMAGE, RawRecord, image_message, serialize
 
     records = []
     for i, stamp in enumerate(default_stamps(3)):
@@ -486,7 +486,7 @@ def _tampered(source: Path, dest: Path, table=None, run=None) -> Path:
 def test_a_tampered_job_is_refused_by_the_fusion_rerun(finished_job, clip, weights, tmp_path):
     import pyarrow as pa
 
-    from tests.job_support import one_sentence
+    from testkit.job_support import one_sentence
 
     def with_column(name: str, values: list, kind: pa.DataType):
         return lambda t: t.set_column(t.schema.get_field_index(name), name, pa.array(values, kind))

@@ -14,7 +14,7 @@ import pytest
 
 from inference import InferenceConfig
 from inference.runner import NetworkRunner
-from tests.job_support import ROOT
+from testkit.job_support import ROOT
 
 EXPECTED = {
     "aveiro_street": "frames/aveiro/aveiro_street.jpg",

@@ -7,7 +7,7 @@ import pytest
 
 from common import status
 from ingest import RAW_ENCODINGS, IngestConfig, IngestError, WorkUnit, open_drive
-from tests.bagmaker import (
+from testkit.bagmaker import (
     DRIVE_START_NS,
     PERIOD_NS,
     RECORD_DELAY_NS,

@@ -19,7 +19,7 @@ from ingest import (
     decode_raw,
 )
 from synthetic.mosaic import bayer_mosaic
-from tests.bagmaker import (
+from testkit.bagmaker import (
     compress,
     compressed_message,
     expected_bgr,

@@ -15,7 +15,7 @@ from mcap.writer import Writer as McapFileWriter
 from common import status
 from ingest import IngestConfig, IngestConfigError, IngestError, open_drive
 from ingest.cli import main
-from tests.bagmaker import (
+from testkit.bagmaker import (
     RECORD_DELAY_NS,
     ROS1_STORE,
     ImageStream,

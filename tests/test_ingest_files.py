@@ -8,7 +8,7 @@ import pytest
 
 from common import status
 from ingest import FOLDER_TOPIC, VIDEO_TOPIC, IngestConfig, IngestError, WorkUnit, open_drive
-from tests.bagmaker import TUSIMPLE_CLIP, ImageStream, compress, tusimple_clip, write_ros1_bag
+from testkit.bagmaker import TUSIMPLE_CLIP, ImageStream, compress, tusimple_clip, write_ros1_bag
 
 
 def test_a_tusimple_clip_folder_in_frame_order(shared):

@@ -11,7 +11,7 @@ from rosbags.rosbag1 import Reader as Reader1
 from common import status
 from ingest import IngestError, open_drive
 from ingest.cli import main
-from tests.bagmaker import ImageStream, imu_records, truncated_copy, tusimple_clip, write_ros1_bag
+from testkit.bagmaker import ImageStream, imu_records, truncated_copy, tusimple_clip, write_ros1_bag
 
 N = 40
 MSG_HEADER_BYTES = 4 + 38 + 4  # header length, op/conn/time fields, data length: fixed by the format

@@ -10,7 +10,7 @@ import pytest
 
 from ingest import IngestConfig, open_drive
 from ingest.prefetch import prefetch_batches
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag, write_ros2_bag
 
 
 def _wait_for(condition, timeout=5.0):

@@ -18,8 +18,8 @@ from inference.config import InferenceConfig
 from ingest import Drive, Frame, WorkUnit
 from ingest.accounting import AccountingError, account_frames
 from job import JobConfig, JobError, run_job
-from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
-from tests.job_support import all_lanes_checkpoint, assert_same_outputs, job_outputs, small_checkpoints
+from testkit.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
+from testkit.job_support import all_lanes_checkpoint, assert_same_outputs, job_outputs, small_checkpoints
 
 
 def _frame(index: int, topic: str = "/cam") -> Frame:

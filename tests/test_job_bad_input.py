@@ -3,7 +3,7 @@ traceback); a bad message is a row with its error (never a crash or a skipped ro
 or frame id never makes the job write outside ``--out``.
 
 The command line runs in this process (``run_batch.main``) except for one case run as a real process;
-frames go through the real checkpoints at a small input size (``tests.job_support``).
+frames go through the real checkpoints at a small input size (``testkit.job_support``).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import pytest
 from mcap.reader import make_reader
 
 import run_batch
-from tests.bagmaker import (
+from testkit.bagmaker import (
     ROS1_STORE,
     ImageStream,
     RawRecord,
@@ -35,7 +35,7 @@ from tests.bagmaker import (
     write_ros1_bag,
     write_ros2_bag,
 )
-from tests.job_support import one_sentence, run_cli, small_checkpoints
+from testkit.job_support import one_sentence, run_cli, small_checkpoints
 
 IMAGE, COMPRESSED = "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"
 

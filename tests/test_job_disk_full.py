@@ -20,8 +20,14 @@ import pytest
 import run_batch
 from inference.config import InferenceConfig
 from job import JobConfig, JobStopped, run_job
-from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
-from tests.job_support import assert_same_outputs, job_outputs, landed_units, one_sentence, small_checkpoints
+from testkit.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
+from testkit.job_support import (
+    assert_same_outputs,
+    job_outputs,
+    landed_units,
+    one_sentence,
+    small_checkpoints,
+)
 
 UNIT_FRAMES = 3
 

@@ -23,9 +23,9 @@ from inference.config import InferenceConfig
 from job import JobConfig, JobError, rerun_fusion, run_job
 from postproc.config import PostprocConfig
 from reports.parquet_reader import iter_masks
-from tests.bagmaker import ROS1_STORE, ImageStream, RawRecord, load_frame, serialize, write_ros1_bag
+from testkit.bagmaker import ROS1_STORE, ImageStream, RawRecord, load_frame, serialize, write_ros1_bag
+from testkit.job_support import assert_same_outputs, job_outputs
 from tests.externals import read_mcap_with_node, run_chromium
-from tests.job_support import assert_same_outputs, job_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIP = "clip_0601_1494452927854312215_20"

@@ -16,7 +16,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from tests.job_support import ROOT
+from testkit.job_support import ROOT
 
 TUSIMPLE_FRAMES = "frames/tusimple/clip_0601_1494452927854312215"
 
@@ -26,7 +26,7 @@ from pathlib import Path
 from inference.config import InferenceConfig
 from job import JobConfig
 from job.drive_job import run_job
-from tests.peak_memory import peak_rss_kb
+from testkit.peak_memory import peak_rss_kb
 
 folder, out, batch = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
 inference = InferenceConfig(batch_size=batch)

@@ -2,7 +2,7 @@
 
 Each job runs in its own process on a ROS1 bag of real TuSimple frames (JPEG, 256x144, the 20 frames
 of the clip over and over), through the real checkpoints at a 64x32 input size, in batches of 32 so
-that the test takes seconds; the process reports its peak RSS (``tests.peak_memory``) after every unit of
+that the test takes seconds; the process reports its peak RSS (``testkit.peak_memory``) after every unit of
 work and at the very end, after the merge, run.json and the report. A job that kept anything per
 frame (a decoded frame is 110 KB, its confidence map 8 KB) would grow by megabytes.
 """
@@ -15,42 +15,10 @@ import sys
 
 import pytest
 
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import ROOT, small_checkpoints
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import ROOT, small_checkpoints
+from testkit.peak_memory import JOB_DRIVER as DRIVER
 
-DRIVER = """
-import json, sys
-sys.path.insert(0, {root!r})
-from tests.peak_memory import peak_rss_kb
-from pathlib import Path
-from fusion.config import FusionConfig
-from inference.config import InferenceConfig
-from job import JobConfig
-from job.drive_job import run_job
-from job.units import UnitProcessor
-
-bag, out, enet, lanenet = map(Path, sys.argv[1:5])
-peaks = []
-run_unit = UnitProcessor.run_unit
-def measured(*args, **kwargs):
-    done = run_unit(*args, **kwargs)
-    peaks.append((done.number, done.rows, peak_rss_kb()))
-    return done
-UnitProcessor.run_unit = measured
-config = JobConfig(
-    inputs=(bag,),
-    out_dir=out,
-    inference=InferenceConfig(
-        enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1, batch_size=32
-    ),
-    fusion=FusionConfig(output_size=(64, 32)),
-    progress="quiet",
-)
-result = run_job(config)
-end = peak_rss_kb()
-progress = (out / "progress.json").stat().st_size
-print(json.dumps({{"units": peaks, "end_kb": end, "rows": result.total, "progress_bytes": progress}}))
-"""
 #: Growth allowed while units are processed, from 512 frames to 3,600 (the allocator's slack).
 PROCESSING_GROWTH_KB = 8 * 1024
 #: Growth allowed of the whole job's peak, 1,200 frames against 3,600 (merge, run.json and report too):

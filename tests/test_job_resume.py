@@ -28,7 +28,7 @@ from fusion.config import FusionConfig
 from inference.config import InferenceConfig
 from ingest.config import IngestConfig
 from job import JobConfig, JobError, run_job
-from tests.bagmaker import (
+from testkit.bagmaker import (
     ImageStream,
     RawRecord,
     default_stamps,
@@ -37,7 +37,7 @@ from tests.bagmaker import (
     tusimple_clip,
     write_ros1_bag,
 )
-from tests.job_support import (
+from testkit.job_support import (
     ROOT,
     assert_same_outputs,
     job_outputs,

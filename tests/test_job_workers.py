@@ -11,8 +11,8 @@ import pytest
 
 from inference import InferenceConfig
 from job import JobConfig, run_job
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import assert_same_outputs, job_outputs, small_checkpoints
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import assert_same_outputs, job_outputs, small_checkpoints
 
 
 @pytest.fixture(scope="module")

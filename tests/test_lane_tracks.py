@@ -172,8 +172,8 @@ def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(
     from job.drive_job import DriveJob
     from job.frames import BatchPipeline
     from job.temporal_pass import TemporalPass
-    from tests.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
-    from tests.job_support import small_checkpoints
+    from testkit.bagmaker import ImageStream, default_stamps, tusimple_clip, write_ros1_bag
+    from testkit.job_support import small_checkpoints
 
     enet, lanenet = small_checkpoints(shared, tmp_path, size=(128, 64))
     clip = tusimple_clip(shared, size=(320, 180))

@@ -24,8 +24,8 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from mcap.reader import make_reader
 
 from fusion.contract import MAX_POINTS
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import ROOT, small_checkpoints
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import ROOT, small_checkpoints
 
 PLUGIN = '''
 import sys

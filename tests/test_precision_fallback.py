@@ -11,8 +11,8 @@ import inference.hardware as hardware
 from inference.config import InferenceConfig
 from inference.hardware import Placement, cpu_has_bf16
 from job import JobConfig, run_job
-from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from tests.job_support import small_checkpoints
+from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+from testkit.job_support import small_checkpoints
 
 AVX2_ONLY = "processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma\n"
 

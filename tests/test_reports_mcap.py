@@ -23,8 +23,8 @@ from reports.image_codec import colorize_confidence, confidence_to_u8
 from reports.mcap_messages import STATS_JSON_SCHEMA, frame_id_for, message_time_ns
 from reports.mcap_writer import McapAnnotatedWriter
 from reports.records import FrameRecord
+from testkit.recordmaker import HOSTILE_TOPIC, clip_drive
 from tests.externals import read_mcap_with_node
-from tests.recordmaker import HOSTILE_TOPIC, clip_drive
 
 TOPIC = "/camera/front/image_raw"
 EXPECTED_SCHEMAS = {

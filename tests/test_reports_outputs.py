@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from reports.errors import ReportsError
 from reports.mcap_writer import McapAnnotatedWriter
 from reports.outputs import ANNOTATED_MCAP, FRAMES_PARQUET, DriveOutputs
-from tests.recordmaker import clip_drive
+from testkit.recordmaker import clip_drive
 
 
 @pytest.fixture(scope="module")

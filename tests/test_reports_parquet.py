@@ -19,7 +19,7 @@ from reports.image_codec import confidence_to_u8, decode_image, encode_png
 from reports.parquet_reader import iter_masks, open_frames, read_scalars
 from reports.parquet_schema import FRAMES_SCHEMA
 from reports.parquet_writer import ParquetFramesWriter
-from tests.recordmaker import CLIP_EXPECTED, HOSTILE_TOPIC, clip_drive
+from testkit.recordmaker import CLIP_EXPECTED, HOSTILE_TOPIC, clip_drive
 
 # The required columns of issue 5's table, with their types.
 REQUIRED = {

@@ -19,8 +19,8 @@ from reports.parquet_reader import read_scalars
 from reports.report import build_report
 from reports.report_data import choose_samples, summarise
 from reports.run_json import build_run_info, count_by_status, write_run_json
+from testkit.recordmaker import HOSTILE_TOPIC, clip_drive
 from tests.externals import run_chromium
-from tests.recordmaker import HOSTILE_TOPIC, clip_drive
 
 SECTIONS = ("summary", "failures", "regions", "lanes", "tracks", "timing", "samples", "run")
 

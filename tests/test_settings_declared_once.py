@@ -25,7 +25,7 @@ from job.identity import COMPUTE_NO_OUTPUT, dependencies, output_settings
 from job.options import SECTIONS, UsageError, add_job_settings, flag_of, job_config
 from postproc.config import PostprocConfig
 from postproc.errors import PostprocConfigError
-from tests.bagmaker import (
+from testkit.bagmaker import (
     ImageStream,
     camera_info_records,
     default_stamps,
@@ -33,7 +33,7 @@ from tests.bagmaker import (
     tusimple_clip,
     write_ros1_bag,
 )
-from tests.job_support import ROOT, small_checkpoints
+from testkit.job_support import ROOT, small_checkpoints
 
 
 @dataclass(frozen=True, slots=True)

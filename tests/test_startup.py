@@ -17,7 +17,7 @@ import run_batch
 from inference.config import InferenceConfig
 from job.config import JobConfig
 from job.networks_loading import NetworksLoading
-from tests.job_support import one_sentence, small_checkpoints
+from testkit.job_support import one_sentence, small_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from tests.job_support import ROOT, clip_folder, run_cli, small_checkpoints
+from testkit.job_support import ROOT, clip_folder, run_cli, small_checkpoints
 
 
 def test_a_mistyped_flag_is_one_sentence_that_points_to_help(tmp_path):

@@ -3,7 +3,7 @@
 Frames come from ``../shared/frames`` and are never copied into the project: tests write their bags
 into pytest's ``tmp_path``. Everything here is reusable by other stages' tests::
 
-    from tests.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
+    from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
     frames = tusimple_clip(shared, size=(320, 180))
     bag = write_ros1_bag(tmp_path / "drive.bag", ImageStream("/cam/image_raw", frames, "bayer_rggb8"))
 
@@ -430,7 +430,7 @@ def write_mcap(
     records = _records(streams, extra, ros1=False)
     with path.open("wb") as bio:
         writer = McapFileWriter(bio)
-        writer.start(profile="ros2", library="tests.bagmaker")
+        writer.start(profile="ros2", library="testkit.bagmaker")
         schemas: dict[str, int] = {}
         channels: dict[tuple[str, str], int] = {}
         for rec in records:
