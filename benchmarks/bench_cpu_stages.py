@@ -43,8 +43,20 @@ def main() -> None:
     for n in range(1, 21):
         data = (args.shared / CLIP / f"{n}.jpg").read_bytes()
         image = cv2.imread(str(args.shared / CLIP / f"{n}.jpg"))
-        frames.append(Frame(source="clip", topic="/cam", index=n - 1, stamp_ns=n, log_time_ns=n,
-                            encoding="jpeg", width=1280, height=720, image=image, jpeg=data))  # fmt: skip
+        frames.append(
+            Frame(
+                source="clip",
+                topic="/cam",
+                index=n - 1,
+                stamp_ns=n,
+                log_time_ns=n,
+                encoding="jpeg",
+                width=1280,
+                height=720,
+                image=image,
+                jpeg=data,
+            )
+        )
     results = runner.run_frames(frames)
     cluster_ms = sorted(r.outputs.timings.clustering_ms for r in results if r.outputs)[len(results) // 2]
     records = records_of_results(results, 0.0) * 3
@@ -57,7 +69,7 @@ def main() -> None:
     rows["in process (1 core)"] = len(records) / (time.perf_counter() - t0)
     for workers in (1, 2):
         stages = CpuStages(algorithms, fusion, reports, workers)
-        for record in records[:workers * 2]:  # start the workers (imports) before timing
+        for record in records[: workers * 2]:  # start the workers (imports) before timing
             stages.submit(record)
         list(stages.ready(wait=True))
         t0 = time.perf_counter()

@@ -56,8 +56,12 @@ def measure(shared: Path, frames: int, tmp: Path) -> dict:
     driver = tmp / "driver.py"
     driver.write_text(DRIVER.format(root=str(ROOT)), encoding="utf-8")
     out = tmp / f"out{frames}"
-    done = subprocess.run([sys.executable, str(driver), str(bag), str(out), str(shared / "models")],
-                          capture_output=True, text=True, check=True)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, str(driver), str(bag), str(out), str(shared / "models")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     processing = figures["wall_s"] - figures["finish_s"]
     figures["processing_s"] = round(processing, 2)
@@ -79,8 +83,11 @@ def main() -> None:
         for n in args.frames:
             results[n] = measure(args.shared.resolve(), n, where)
             r = results[n]
-            print(f"{n} frames: processing {r['processing_s']:.1f} s, finish {r['finish_s']:.2f} s "
-                  f"({100 * r['finish_share']:.2f} %): {json.dumps(r)}", flush=True)  # fmt: skip
+            print(
+                f"{n} frames: processing {r['processing_s']:.1f} s, finish {r['finish_s']:.2f} s "
+                f"({100 * r['finish_share']:.2f} %): {json.dumps(r)}",
+                flush=True,
+            )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
 

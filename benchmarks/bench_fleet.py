@@ -48,8 +48,12 @@ def make_drives(shared: Path, folder: Path) -> dict[str, tuple[Path, ...]]:
         (folder / name).mkdir()
         for n in range(1, 21):
             shutil.copy(shared / CLIP / f"{n}.jpg", folder / name / f"{n}.jpg")
-    return {"bag1": (folder / "bag1.bag",), "bag2": (folder / "bag2",),
-            "images3": (folder / "images3",), "images4": (folder / "images4",)}  # fmt: skip
+    return {
+        "bag1": (folder / "bag1.bag",),
+        "bag2": (folder / "bag2",),
+        "images3": (folder / "images3",),
+        "images4": (folder / "images4",),
+    }
 
 
 def dask_overhead(stream: list[dict]) -> float:
@@ -80,8 +84,11 @@ def main() -> None:
     from distributed import Client, LocalCluster
 
     models = args.shared.resolve() / "models"
-    inference = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
-                                lanenet_weights=models / "lanenet_tusimple.pth", device="cpu")  # fmt: skip
+    inference = InferenceConfig(
+        enet_weights=models / "enet_cityscapes.pth",
+        lanenet_weights=models / "lanenet_tusimple.pth",
+        device="cpu",
+    )
     results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp_path = Path(tmp)
@@ -95,8 +102,12 @@ def main() -> None:
         wall = time.perf_counter() - t0
         results["single"] = {"wall_s": round(wall, 2), "frames_per_s": round(frames / wall, 2)}
         for workers, threads in ((1, 2), (2, 1)):
-            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+            with (
+                LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                ) as cluster,
+                Client(cluster) as client,
+            ):
                 out = tmp_path / f"fleet{workers}"
                 where = {"scheduler": cluster.scheduler_address, "threads_per_worker": threads}
                 config = FleetConfig(drives=tmp_path / "drives", out_dir=out, job=job, **where)
@@ -106,8 +117,9 @@ def main() -> None:
                 wall = time.perf_counter() - t0
                 stream = client.get_task_stream()
             units = [t for t in stream if str(t.get("key", "")).startswith("roadconf-")]
-            compute = [p["stop"] - p["start"] for t in units for p in t["startstops"]
-                       if p["action"] == "compute"]  # fmt: skip
+            compute = [
+                p["stop"] - p["start"] for t in units for p in t["startstops"] if p["action"] == "compute"
+            ]
             runs = [json.loads((out / d / "run.json").read_text()) for d in drives]
             finish = [r["sessions"][-1]["finish_s"] for r in runs]
             t1 = time.perf_counter()

@@ -79,8 +79,11 @@ def _merge_ms_per_frame(out: Path) -> float:
 def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[tuple[int, int]]) -> dict:
     folder = _drives(shared, tmp / "drives", drives, frames, (512, 288))
     models = shared / "models"
-    inference = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
-                                lanenet_weights=models / "lanenet_tusimple.pth", device="cpu")  # fmt: skip
+    inference = InferenceConfig(
+        enet_weights=models / "enet_cityscapes.pth",
+        lanenet_weights=models / "lanenet_tusimple.pth",
+        device="cpu",
+    )
     job = JobConfig(inputs=(), out_dir=tmp / "x", inference=inference, progress="quiet")
     total = drives * frames
     results: dict = {}
@@ -88,9 +91,12 @@ def throughput(shared: Path, tmp: Path, drives: int, frames: int, fleets: list[t
     for bag in sorted(folder.glob("*.bag")):
         run_job(replace(job, inputs=(bag,), out_dir=tmp / "loop" / bag.stem, drive=bag.stem))
     wall = time.perf_counter() - t0
-    results["loop"] = {"wall_s": round(wall, 1), "frames_per_s": round(total / wall, 3),
-                       "finish_s_per_drive": _finishes(tmp / "loop"),
-                       "merge_ms_per_frame": _merge_ms_per_frame(tmp / "loop")}  # fmt: skip
+    results["loop"] = {
+        "wall_s": round(wall, 1),
+        "frames_per_s": round(total / wall, 3),
+        "finish_s_per_drive": _finishes(tmp / "loop"),
+        "merge_ms_per_frame": _merge_ms_per_frame(tmp / "loop"),
+    }
     print(json.dumps({"loop": results["loop"]}), flush=True)
     for workers, threads in fleets:
         out = tmp / f"fleet{workers}x{threads}"
@@ -119,12 +125,25 @@ def _dask_cluster(tmp: Path, workers: int) -> tuple[Path, list[subprocess.Popen]
     address = tmp / "scheduler.json"
     log = open(tmp / "dask.log", "ab")  # noqa: SIM115 (the processes' output, kept with them)
     start = {"stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
-    scheduler = subprocess.Popen([str(dask), "scheduler", "--scheduler-file", str(address), "--port", "0",
-                                  "--no-dashboard"], **start)  # fmt: skip
+    scheduler = subprocess.Popen(
+        [str(dask), "scheduler", "--scheduler-file", str(address), "--port", "0", "--no-dashboard"], **start
+    )
     while not address.exists():
         time.sleep(0.1)
-    worker = subprocess.Popen([str(dask), "worker", "--scheduler-file", str(address), "--nworkers",
-                               str(workers), "--nthreads", "1", "--no-dashboard"], **start)  # fmt: skip
+    worker = subprocess.Popen(
+        [
+            str(dask),
+            "worker",
+            "--scheduler-file",
+            str(address),
+            "--nworkers",
+            str(workers),
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+        ],
+        **start,
+    )
     return address, [worker, scheduler]
 
 
@@ -142,8 +161,9 @@ def client_cost(shared: Path, tmp: Path, workers: int, drives: int = 4, frames: 
     try:
         with Client(scheduler_file=str(address)) as client:
             client.wait_for_workers(workers, timeout=120)
-        config = FleetConfig(drives=folder, out_dir=tmp / "warm", job=job, scheduler=str(address),
-                             threads_per_worker=1)  # fmt: skip
+        config = FleetConfig(
+            drives=folder, out_dir=tmp / "warm", job=job, scheduler=str(address), threads_per_worker=1
+        )
         run_fleet(config)  # the workers' networks loaded
         for unit_frames in (1, 3):
             out = tmp / f"client{unit_frames}"
@@ -152,9 +172,13 @@ def client_cost(shared: Path, tmp: Path, workers: int, drives: int = 4, frames: 
             result = run_fleet(sized)
             cpu, wall = _cpu_s() - cpu0, time.perf_counter() - t0
             units = sum(r["units"] or 0 for r in result.rows)
-            runs[unit_frames] = {"units": units, "wall_s": round(wall, 2), "client_cpu_s": round(cpu, 3),
-                                 "client_cpu_ms_per_unit": round(1000 * cpu / units, 2),
-                                 "units_per_s": round(units / wall, 1)}  # fmt: skip
+            runs[unit_frames] = {
+                "units": units,
+                "wall_s": round(wall, 2),
+                "client_cpu_s": round(cpu, 3),
+                "client_cpu_ms_per_unit": round(1000 * cpu / units, 2),
+                "units_per_s": round(units / wall, 1),
+            }
     finally:
         for process in processes:
             with contextlib.suppress(ProcessLookupError):
@@ -182,10 +206,13 @@ def estimate(through: dict, client: dict, unit_frames: int = 64) -> dict:
     per_frame = through["output_bytes_per_frame"]
     # one drive's merge is serial (one actor): it takes frames in no faster than this
     merge_rate = 1000 / through["loop"]["merge_ms_per_frame"]
-    out = {"per_machine_frames_per_s": per_machine, "client_s_per_unit": cost,
-           "machines_at_which_the_client_is_busy_all_the_time": round(limit),
-           "one_drive_merge_frames_per_s": round(merge_rate, 1),
-           "machines_one_drive_s_merge_keeps_up_with": round(merge_rate / per_machine)}  # fmt: skip
+    out = {
+        "per_machine_frames_per_s": per_machine,
+        "client_s_per_unit": cost,
+        "machines_at_which_the_client_is_busy_all_the_time": round(limit),
+        "one_drive_merge_frames_per_s": round(merge_rate, 1),
+        "machines_one_drive_s_merge_keeps_up_with": round(merge_rate / per_machine),
+    }
     for machines in (10, 100):
         processing = HOUR_TWO_CAMERAS / (machines * per_machine)
         merged = HOUR_TWO_CAMERAS / merge_rate  # the hour as one drive: its merge the limit past that

@@ -63,10 +63,26 @@ def whole_job(shared: Path, frames: int, batch: int, workers: int, tmp: Path) ->
         for n in range(frames):
             shutil.copy(shared / CLIP / f"{n % 20 + 1}.jpg", folder / f"{n + 1}.jpg")
     out = tmp / f"job_b{batch}_w{workers}"
-    cmd = [sys.executable, "run_batch.py", str(folder), "--out", str(out), "--quiet", "--device", "cuda",
-           "--precision", "fp16", "--batch-size", str(batch), "--cpu-workers", str(workers),
-           "--enet-weights", str(shared / "models" / "enet_cityscapes.pth"),
-           "--lanenet-weights", str(shared / "models" / "lanenet_tusimple.pth")]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "run_batch.py",
+        str(folder),
+        "--out",
+        str(out),
+        "--quiet",
+        "--device",
+        "cuda",
+        "--precision",
+        "fp16",
+        "--batch-size",
+        str(batch),
+        "--cpu-workers",
+        str(workers),
+        "--enet-weights",
+        str(shared / "models" / "enet_cityscapes.pth"),
+        "--lanenet-weights",
+        str(shared / "models" / "lanenet_tusimple.pth"),
+    ]
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=ROOT, check=True)
     wall = time.perf_counter() - t0
@@ -100,8 +116,10 @@ def main() -> None:
                 row["frames_per_s"] = round(fps, 1)
                 result["networks"].append(row)
                 print(json.dumps(row), flush=True)
-    best = max((r for r in result["networks"] if r["precision"] == "fp16" and not r["compiled"]),
-               key=lambda r: r["frames_per_s"])  # fmt: skip
+    best = max(
+        (r for r in result["networks"] if r["precision"] == "fp16" and not r["compiled"]),
+        key=lambda r: r["frames_per_s"],
+    )
     cores = os.cpu_count() or 2
     with tempfile.TemporaryDirectory() as tmp:
         result["jobs"] = [

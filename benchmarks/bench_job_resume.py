@@ -97,9 +97,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = write_ros1_bag(Path(tmp) / "clip.bag", ImageStream("/camera/image_raw", frames, "bgr8"))
         config = JobConfig(
-            inputs=(bag,), out_dir=Path(tmp) / "job", inference=inference, unit_frames=args.unit_frames,
+            inputs=(bag,),
+            out_dir=Path(tmp) / "job",
+            inference=inference,
+            unit_frames=args.unit_frames,
             progress="quiet",
-        )  # fmt: skip
+        )
         t0 = time.perf_counter()
         result = drive_job.run_job(config)
         job_s = time.perf_counter() - t0

@@ -244,8 +244,11 @@ def main() -> int:
     parser.add_argument("--skip-cost", action="store_true")
     args = parser.parse_args()
     models = args.shared / "models"
-    config = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
-                             lanenet_weights=models / "lanenet_tusimple.pth", device="cpu")  # fmt: skip
+    config = InferenceConfig(
+        enet_weights=models / "enet_cityscapes.pth",
+        lanenet_weights=models / "lanenet_tusimple.pth",
+        device="cpu",
+    )
     runner = NetworkRunner(config)
     try:
         quality(args.shared, LaneModel(config), runner)

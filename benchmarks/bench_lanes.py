@@ -81,8 +81,10 @@ def main() -> int:
             for label, m in zip(labels, label_maps, strict=True)
         ]
         score = score_predictions(predictions, labels, config)
-        print(f"TuSimple {method:6s} over {len(labels)} frames: accuracy {score.accuracy:.4f} "
-              f"FP {score.fp:.4f} FN {score.fn:.4f}")  # fmt: skip
+        print(
+            f"TuSimple {method:6s} over {len(labels)} frames: accuracy {score.accuracy:.4f} "
+            f"FP {score.fp:.4f} FN {score.fn:.4f}"
+        )
 
     clips = [sorted((args.shared / c).glob("*.jpg"), key=lambda p: int(p.stem)) for c in CLIPS]
     aveiro = sorted(p for p in (args.shared / "frames").rglob("aveiro*/*") if p.suffix in (".jpg", ".png"))
@@ -104,9 +106,11 @@ def main() -> int:
                     changes += len(result.polygons) != previous
                 previous = len(result.polygons)
         clip_frames = sum(len(g) for g in maps[:-1]) - len(maps[:-1])
-        print(f"{method:6s}: {len(flat)} frames, overlapping lanes on {overlaps}, ego lane on {egos}, "
-              f"{lanes_total / len(flat):.2f} lanes/frame, lane count changed on {changes} of "
-              f"{clip_frames} consecutive clip frames")  # fmt: skip
+        print(
+            f"{method:6s}: {len(flat)} frames, overlapping lanes on {overlaps}, ego lane on {egos}, "
+            f"{lanes_total / len(flat):.2f} lanes/frame, lane count changed on {changes} of "
+            f"{clip_frames} consecutive clip frames"
+        )
 
     times: dict[str, list[float]] = {m: [] for m in METHODS}
     for inst in flat[:3]:
@@ -120,9 +124,11 @@ def main() -> int:
                 lanenet_lanes(inst, config)
             times[method].append(1e3 * (time.perf_counter() - t0) / len(flat))
     paper, robust = (statistics.median(times[m]) for m in METHODS)
-    print(f"lanenet_lanes median ms/frame: paper {paper:.2f}, robust {robust:.2f} "
-          f"(x{robust / paper:.2f}); robust's extra {robust - paper:.2f} ms = "
-          f"{100 * (robust - paper) / args.frame_ms:.1f} % of a {args.frame_ms:.0f} ms frame")  # fmt: skip
+    print(
+        f"lanenet_lanes median ms/frame: paper {paper:.2f}, robust {robust:.2f} "
+        f"(x{robust / paper:.2f}); robust's extra {robust - paper:.2f} ms = "
+        f"{100 * (robust - paper) / args.frame_ms:.1f} % of a {args.frame_ms:.0f} ms frame"
+    )
     return 0
 
 

@@ -29,9 +29,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _command(folder: Path, out: Path, shared: Path) -> list[str]:
-    return [sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
-            "--threads", "1", "--enet-weights", str(shared / "models" / "enet_cityscapes.pth"),
-            "--lanenet-weights", str(shared / "models" / "lanenet_tusimple.pth")]  # fmt: skip
+    return [
+        sys.executable,
+        str(ROOT / "run_batch.py"),
+        str(folder),
+        "--out",
+        str(out),
+        "--quiet",
+        "--threads",
+        "1",
+        "--enet-weights",
+        str(shared / "models" / "enet_cityscapes.pth"),
+        "--lanenet-weights",
+        str(shared / "models" / "lanenet_tusimple.pth"),
+    ]
 
 
 def _wall(commands: list[list[str]], at_once: bool, logs: Path) -> float:
@@ -70,10 +81,14 @@ def main() -> None:
                     shutil.rmtree(out, ignore_errors=True)
                 walls[key].append(round(_wall(commands, at_once, Path(tmp)), 2))
     results = {
-        "jobs": args.jobs, "threads_per_job": 1, "frames_per_job": 60, **walls,
-        "speed_up_at_once": round(statistics.median(walls["one_after_another_s"])
-                                  / statistics.median(walls["at_once_s"]), 2),
-    }  # fmt: skip
+        "jobs": args.jobs,
+        "threads_per_job": 1,
+        "frames_per_job": 60,
+        **walls,
+        "speed_up_at_once": round(
+            statistics.median(walls["one_after_another_s"]) / statistics.median(walls["at_once_s"]), 2
+        ),
+    }
     print(json.dumps(results, indent=1))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n")

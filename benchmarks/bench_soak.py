@@ -80,8 +80,10 @@ def _run(driver: Path, bag: Path, out: Path, enet: Path, lanenet: Path, *mode: s
     t0 = time.perf_counter()
     run = subprocess.run(
         [sys.executable, str(driver), str(bag), str(out), str(enet), str(lanenet), *mode],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if run.returncode != 0:
         raise SystemExit(f"the job in {out} failed: {run.stderr[-3000:]}")
     return {**json.loads(run.stdout.strip().splitlines()[-1]), "process_s": time.perf_counter() - t0}
@@ -124,13 +126,15 @@ def main() -> None:
                 f"most, {kib['progress_end_bytes']:.1f} KiB at the end; --resume of the finished job "
                 f"{r['resume_s']:.1f} s, peak RSS {mib['resume_peak_kb']:.1f} MiB",
                 flush=True,
-            )  # fmt: skip
+            )
             bag.unlink()
     base = rows[0]
     for r in rows[1:]:
         growth = r["peak_kb"] / base["peak_kb"] - 1
-        print(f"peak RSS at {r['frames']:,} frames is {100 * growth:+.1f} % of that at {base['frames']:,} "
-              f"(target: within 10 %)")  # fmt: skip
+        print(
+            f"peak RSS at {r['frames']:,} frames is {100 * growth:+.1f} % of that at {base['frames']:,} "
+            f"(target: within 10 %)"
+        )
 
 
 if __name__ == "__main__":

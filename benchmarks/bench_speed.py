@@ -78,9 +78,19 @@ def _run(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, str]
 
 
 def _job(folder: Path, out: Path, shared: Path, extra: list[str], env: dict[str, str]) -> dict:
-    cmd = [sys.executable, "run_batch.py", str(folder), "--out", str(out), "--quiet",
-           "--enet-weights", str(shared / "models" / "enet_cityscapes.pth"),
-           "--lanenet-weights", str(shared / "models" / "lanenet_tusimple.pth"), *extra]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "run_batch.py",
+        str(folder),
+        "--out",
+        str(out),
+        "--quiet",
+        "--enet-weights",
+        str(shared / "models" / "enet_cityscapes.pth"),
+        "--lanenet-weights",
+        str(shared / "models" / "lanenet_tusimple.pth"),
+        *extra,
+    ]
     wall, _ = _run(cmd, env)
     timing = json.loads((out / "run.json").read_text())["timing"]
     steady_ms = 1000 / timing["steady_frames_per_s"]
@@ -124,11 +134,23 @@ def main() -> None:
             results["pairs"] = []  # alternating, so that a drift of the machine hits both sides
             for pair in range(max(args.pairs, 1)):
                 exact = _job(folder, Path(tmp) / f"exact_pair{pair}", shared, [], env)
-                wall, out = _run([sys.executable, str(ROOT / "benchmarks" / "reference_pipeline.py"),
-                                  str(folder), "--shared", str(shared)])  # fmt: skip
+                wall, out = _run(
+                    [
+                        sys.executable,
+                        str(ROOT / "benchmarks" / "reference_pipeline.py"),
+                        str(folder),
+                        "--shared",
+                        str(shared),
+                    ]
+                )
                 stages = json.loads(out.strip().splitlines()[-1])
-                results["pairs"].append({"exact_s": exact["whole_process_s"], "reference_s": round(wall, 2),
-                                         "x": round(wall / exact["whole_process_s"], 2)})  # fmt: skip
+                results["pairs"].append(
+                    {
+                        "exact_s": exact["whole_process_s"],
+                        "reference_s": round(wall, 2),
+                        "x": round(wall / exact["whole_process_s"], 2),
+                    }
+                )
                 print("pair", json.dumps(results["pairs"][-1]), flush=True)
                 if pair == 0:
                     results["reference"] = stages  # its stages' ms a frame, from the first pair

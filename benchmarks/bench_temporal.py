@@ -106,8 +106,14 @@ def real_flicker(shared: Path) -> None:
             temporal = _temporal(
                 maps, [k * PERIOD_NS for k in range(len(maps))], DEFAULT_FUSION.temporal_alpha
             )
-            row = [changes, _switches(fits, by_place, size), _switches(fits, tracked, size),
-                   _flicker(maps), _flicker(temporal), len(fits)]  # fmt: skip
+            row = [
+                changes,
+                _switches(fits, by_place, size),
+                _switches(fits, tracked, size),
+                _flicker(maps),
+                _flicker(temporal),
+                len(fits),
+            ]
             for key, value in zip(("changes", "place", "track", "cm", "ct", "n"), row, strict=True):
                 totals.setdefault(f"{method}.{key}", []).append(value)
     for method in ("paper", "robust"):

@@ -35,11 +35,20 @@ def clip_job(shared: Path) -> tuple[float, pa.Table]:
         folder = clip_folder(shared, Path(tmp) / "clip")
         out = Path(tmp) / "out"
         subprocess.run(
-            [sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
-             "--enet-weights", str(shared / "models/enet_cityscapes.pth"),
-             "--lanenet-weights", str(shared / "models/lanenet_tusimple.pth")],
+            [
+                sys.executable,
+                str(ROOT / "run_batch.py"),
+                str(folder),
+                "--out",
+                str(out),
+                "--quiet",
+                "--enet-weights",
+                str(shared / "models/enet_cityscapes.pth"),
+                "--lanenet-weights",
+                str(shared / "models/lanenet_tusimple.pth"),
+            ],
             check=True,
-        )  # fmt: skip
+        )
         run = json.loads((out / "run.json").read_text())
         return 1000.0 / run["timing"]["steady_frames_per_s"], pq.read_table(out / "frames.parquet")
 
@@ -47,5 +56,7 @@ def clip_job(shared: Path) -> tuple[float, pa.Table]:
 def instance_maps(table: pa.Table, column: str = "lanenet_instances_png") -> list[np.ndarray]:
     """LaneNet's instance map of every row of the job's table (or another of its PNG maps: ENet's
     road, ``enet_road_png``)."""
-    return [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
-            for b in table.column(column).to_pylist()]  # fmt: skip
+    return [
+        cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)
+        for b in table.column(column).to_pylist()
+    ]

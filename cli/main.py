@@ -103,8 +103,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         close = difflib.get_close_matches(name, SUBCOMMANDS, n=1)
         hint = f"; did you mean {close[0]}?" if close else ""
-        print(f"roadconf: error: unknown subcommand {name!r}{hint} (one of {', '.join(SUBCOMMANDS)})",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"roadconf: error: unknown subcommand {name!r}{hint} (one of {', '.join(SUBCOMMANDS)})",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     _, entry = SUBCOMMANDS[name]
     style = roadconf_style(name)

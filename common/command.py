@@ -68,8 +68,11 @@ def guarded(main: Callable[[], int], prog: str) -> int:
     except UsageExit as exit_:
         return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
     except SystemExit as exit_:
-        print(f"{prog}: error: {_called_exit(exit_)}; the command did not finish and its outputs are "
-              "incomplete", file=sys.stderr)  # fmt: skip
+        print(
+            f"{prog}: error: {_called_exit(exit_)}; the command did not finish and its outputs are "
+            "incomplete",
+            file=sys.stderr,
+        )
         return EXIT_CANNOT_RUN
 
 

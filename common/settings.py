@@ -67,11 +67,13 @@ class Setting:
 _KEY = "roadconf.setting"
 
 
-def setting(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING,
-            **declared: Any) -> Any:  # fmt: skip
+def setting(
+    default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING, **declared: Any
+) -> Any:
     """A dataclass field that is a setting (``Setting``'s arguments), with its default."""
-    return dataclasses.field(default=default, default_factory=default_factory,
-                             metadata={_KEY: Setting(**declared)})  # fmt: skip
+    return dataclasses.field(
+        default=default, default_factory=default_factory, metadata={_KEY: Setting(**declared)}
+    )
 
 
 def declared(field: dataclasses.Field) -> Setting | None:

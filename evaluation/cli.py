@@ -126,10 +126,18 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         "--save-predictions", type=Path, metavar="DIR", help="write LaneNet's lanes as .lines.txt under DIR"
     )
     culane_defaults = CulaneSettings()
-    culane.add_argument("--width", type=_positive_int, default=culane_defaults.width,
-                        help="lane width in pixels at 1640x590 (30, CULane's)")  # fmt: skip
-    culane.add_argument("--iou", type=float, default=culane_defaults.iou_threshold,
-                        help="IoU a prediction needs to be a true positive (0.5, CULane's)")  # fmt: skip
+    culane.add_argument(
+        "--width",
+        type=_positive_int,
+        default=culane_defaults.width,
+        help="lane width in pixels at 1640x590 (30, CULane's)",
+    )
+    culane.add_argument(
+        "--iou",
+        type=float,
+        default=culane_defaults.iou_threshold,
+        help="IoU a prediction needs to be a true positive (0.5, CULane's)",
+    )
     _lane_settings(culane)
     _common(culane, 1)
     return parser
@@ -143,9 +151,14 @@ def _lane_settings(parser: argparse.ArgumentParser) -> None:
     """The lanes scored: the job's, under its own post-processing flags (``--lane-method``), and how
     many of its lines."""
     add_settings(parser, _JOB_SETTINGS, "eval")
-    parser.add_argument("--keep-lines", type=int, default=EvaluationConfig().keep_lines, metavar="N",
-                        help="score at most N of the job's lines, those of most pixels (4, as LaneNet's own "
-                        "evaluation; 0 = all)")  # fmt: skip
+    parser.add_argument(
+        "--keep-lines",
+        type=int,
+        default=EvaluationConfig().keep_lines,
+        metavar="N",
+        help="score at most N of the job's lines, those of most pixels (4, as LaneNet's own "
+        "evaluation; 0 = all)",
+    )
 
 
 def _lanes_config(args: argparse.Namespace, **values: object) -> EvaluationConfig:
@@ -204,9 +217,12 @@ def run_cityscapes(args: argparse.Namespace) -> int:
         from evaluation.cityscapes_run import find_pairs, prediction_path
 
         pairs = find_pairs(args.root, config.cityscapes_split)[: args.limit]
-        refuse_overwriting([prediction_path(args.save_predictions, p.name) for p in pairs],
-                           [path for p in pairs for path in (p.image, p.gt)], "--save-predictions",
-                           "images and label files")  # fmt: skip
+        refuse_overwriting(
+            [prediction_path(args.save_predictions, p.name) for p in pairs],
+            [path for p in pairs for path in (p.image, p.gt)],
+            "--save-predictions",
+            "images and label files",
+        )
     model = SegmentationModel(_inference_config(args, "enet_weights"))
     result = evaluate_folder(
         args.root,
@@ -238,8 +254,12 @@ def run_tusimple(args: argparse.Namespace) -> int:
         from evaluation.tusimple_files import find_image
 
         found = [] if args.root is None else [find_image(args.root, x, args.image_field) for x in labels]
-        refuse_overwriting([args.save_predictions], [*args.labels, *(i for i in found if i is not None)],
-                           "--save-predictions", "label files and images")  # fmt: skip
+        refuse_overwriting(
+            [args.save_predictions],
+            [*args.labels, *(i for i in found if i is not None)],
+            "--save-predictions",
+            "label files and images",
+        )
     if args.predictions is not None:
         predictions = read_predictions(args.predictions)
         if args.limit is not None:
@@ -288,22 +308,33 @@ def run_culane(args: argparse.Namespace) -> int:
         refuse_holding(args.save_predictions, args.root, "--save-predictions")
         listed = [args.root / image for image in images]
         read = [args.list, *listed, *map(lines_path, listed)]
-        refuse_overwriting([lines_path(args.save_predictions / image) for image in images], read,
-                           "--save-predictions", "list, images and label files")  # fmt: skip
+        refuse_overwriting(
+            [lines_path(args.save_predictions / image) for image in images],
+            read,
+            "--save-predictions",
+            "list, images and label files",
+        )
     model = None
     if args.predictions is not None:
         if not args.predictions.is_dir():
-            raise EvaluationError(f"--predictions {shown(args.predictions)} is not a folder (of .lines.txt "
-                                  "laid out as the dataset).")  # fmt: skip
+            raise EvaluationError(
+                f"--predictions {shown(args.predictions)} is not a folder (of .lines.txt "
+                "laid out as the dataset)."
+            )
         source = f"predictions in {args.predictions}"
     else:
-
         model = _lane_model(args, config)
         source = f"LaneNet {model.info.path.name} on {model.device}, {config.postproc.lane_method} lanes"
     result = evaluate_list(
-        images, args.root, model, config, settings, predictions=args.predictions,
-        save_predictions=args.save_predictions, progress=_progress(args, "images"),
-    )  # fmt: skip
+        images,
+        args.root,
+        model,
+        config,
+        settings,
+        predictions=args.predictions,
+        save_predictions=args.save_predictions,
+        progress=_progress(args, "images"),
+    )
     print(culane_table(result, f"CULane: {source}"))
     _write_json(args.json, {**result.to_dict(), "source": source, "lane_method": config.postproc.lane_method})
     return 0

@@ -66,7 +66,9 @@ class CulaneSettings:
         if self.width < 1:
             raise EvaluationError(f"the CULane lane width must be at least 1 pixel, got {self.width}.")
         if self.width > MAX_LANE_WIDTH:
-            raise EvaluationError(f"the CULane lane width must be at most {MAX_LANE_WIDTH} pixels (the width "
-                                  f"of its frames), got {self.width}.")  # fmt: skip
+            raise EvaluationError(
+                f"the CULane lane width must be at most {MAX_LANE_WIDTH} pixels (the width "
+                f"of its frames), got {self.width}."
+            )
         if not 0.0 < self.iou_threshold <= 1.0:
             raise EvaluationError(f"the CULane IoU threshold must be in (0, 1], got {self.iou_threshold:g}.")

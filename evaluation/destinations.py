@@ -28,8 +28,10 @@ def refuse_holding(destination: Path, root: Path, flag: str) -> None:
     it: predictions laid out as the dataset would lie among its files."""
     dest, data = _real(destination), _real(root)
     if data == dest or data.startswith(dest.rstrip(os.sep) + os.sep):
-        raise EvaluationUsageError(f"{flag} {destination} is or holds the dataset's folder {root}; write "
-                                   "the predictions outside the dataset")  # fmt: skip
+        raise EvaluationUsageError(
+            f"{flag} {destination} is or holds the dataset's folder {root}; write "
+            "the predictions outside the dataset"
+        )
 
 
 def refuse_overwriting(targets: Iterable[Path], read: Iterable[Path], flag: str, what: str) -> None:

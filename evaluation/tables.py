@@ -59,9 +59,12 @@ def tusimple_table(result: TusimpleResult, title: str, untimed: TusimpleResult |
         # the rule makes the headline depend on the machine's load: both are printed, always
         lines.append(
             f"  {result.n_over_time} of {result.n_frames} frame(s) took over {limit:g} ms"
-            + (" and score accuracy 0, FP 0, FN 1 as the official benchmark scores them"
-               if result.n_over_time else "")
-        )  # fmt: skip
+            + (
+                " and score accuracy 0, FP 0, FN 1 as the official benchmark scores them"
+                if result.n_over_time
+                else ""
+            )
+        )
         if untimed is not None:
             lines.append(
                 f"TuSimple (no run-time limit): accuracy {untimed.accuracy:.4f}  FP {untimed.fp:.4f}  "
@@ -83,8 +86,10 @@ def culane_table(result: CulaneResult, title: str) -> str:
         c = f.counts
         ious = " ".join(f"{iou:.2f}" for iou in f.ious)
         note = f"  error: {f.error}" if f.error else ""
-        lines.append(f"{f.image:<{width}}  {c.tp:>3} {c.fp:>3} {c.fn:>3}  "
-                     f"{f'{f.n_predicted}/{f.n_labels}':>10}  {ious}{note}")  # fmt: skip
+        lines.append(
+            f"{f.image:<{width}}  {c.tp:>3} {c.fp:>3} {c.fn:>3}  "
+            f"{f'{f.n_predicted}/{f.n_labels}':>10}  {ious}{note}"
+        )
     c, s = result.counts, result.settings
     scored = sum(1 for f in result.frames if f.scored)
     lines.append(

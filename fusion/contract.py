@@ -151,5 +151,11 @@ def _wrote_into_inputs(error: BaseException) -> bool:
     return isinstance(error, TypeError | ValueError | cv2.error) and any(w in text for w in writes)
 
 
-__all__ = ["MAX_POINTS", "bounded_points", "checked_detection", "checked_weight", "points_problem",
-           "third_party"]  # fmt: skip
+__all__ = [
+    "MAX_POINTS",
+    "bounded_points",
+    "checked_detection",
+    "checked_weight",
+    "points_problem",
+    "third_party",
+]

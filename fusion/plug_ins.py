@@ -45,11 +45,15 @@ def _scan(group: str, built_in: frozenset[str]) -> tuple[dict[str, metadata.Entr
     for ep in _installed().select(group=group):
         where = f"{ep.value}" + (f" of {ep.dist.name}" if getattr(ep, "dist", None) is not None else "")
         if ep.name in built_in:
-            notes.append(f"the plug-in entry point {ep.name!r} ({where}, group {group}) has a built-in's "
-                         "name and is not used; rename it to offer it")  # fmt: skip
+            notes.append(
+                f"the plug-in entry point {ep.name!r} ({where}, group {group}) has a built-in's "
+                "name and is not used; rename it to offer it"
+            )
         elif not NAME_PATTERN.fullmatch(ep.name):
-            notes.append(f"the plug-in entry point {shown(ep.name)} ({where}, group {group}) is not offered: "
-                         f"a name must be {NAME_RULE}")  # fmt: skip
+            notes.append(
+                f"the plug-in entry point {shown(ep.name)} ({where}, group {group}) is not offered: "
+                f"a name must be {NAME_RULE}"
+            )
         else:
             found.setdefault(ep.name, ep)
     return found, tuple(notes)
@@ -71,16 +75,21 @@ def load(kind: str, name: str, ep: metadata.EntryPoint, check: Callable[[Any], A
     try:
         made = ep.load()()
     except (Exception, SystemExit) as exc:  # its import or factory: its own failure, in one sentence
-        why = f"it called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else \
-            f"{type(exc).__name__}: {exc}"  # fmt: skip
+        why = (
+            f"it called sys.exit({exc.code!r})"
+            if isinstance(exc, SystemExit)
+            else f"{type(exc).__name__}: {exc}"
+        )
         raise FusionConfigError(f"the {kind} plug-in {name!r} ({ep.value}) does not load: {why}") from None
     try:
         return check(made)
     except FusionConfigError:
         raise
     except (Exception, SystemExit) as exc:  # an attribute that raises when read
-        raise FusionConfigError(f"the {kind} plug-in {name!r} ({ep.value}) does not load: reading what it "
-                                f"declares raised {type(exc).__name__}: {exc}") from None  # fmt: skip
+        raise FusionConfigError(
+            f"the {kind} plug-in {name!r} ({ep.value}) does not load: reading what it "
+            f"declares raised {type(exc).__name__}: {exc}"
+        ) from None
 
 
 __all__ = ["NAME_PATTERN", "NAME_RULE", "entry_points", "load", "notes", "shown"]

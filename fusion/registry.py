@@ -80,8 +80,11 @@ def legacy_columns() -> dict[str, tuple[str, str]]:
     """The count columns of ``frames.parquet`` that predate the registry, kept for compatibility: each
     column's algorithm and what it counts ("regions" or "lines"), as the built-in algorithms declare
     (their ``legacy_columns``)."""
-    return {column: (name, what) for name, factory in _BUILT_IN.items()
-            for what, column in getattr(factory, "legacy_columns", {}).items()}  # fmt: skip
+    return {
+        column: (name, what)
+        for name, factory in _BUILT_IN.items()
+        for what, column in getattr(factory, "legacy_columns", {}).items()
+    }
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,8 +161,9 @@ def algorithm_info(name: str) -> AlgorithmInfo:
     try:
         return describe(get_algorithm(name))
     except FusionConfigError:
-        return AlgorithmInfo(name, name, PALETTE[zlib.crc32(name.encode()) % len(PALETTE)], "#888888", False,
-                             "region")  # fmt: skip
+        return AlgorithmInfo(
+            name, name, PALETTE[zlib.crc32(name.encode()) % len(PALETTE)], "#888888", False, "region"
+        )
 
 
 def lane_source(names: Sequence[str]) -> str | None:
@@ -203,9 +207,11 @@ def check_algorithms(names: Sequence[str]) -> None:
         if name in _BUILT_IN:
             continue
         if not isinstance(name, str) or not plug_ins.NAME_PATTERN.fullmatch(name):
-            raise FusionConfigError(f"{plug_ins.shown(str(name))} is not an algorithm's name (a name is "
-                                    f"{plug_ins.NAME_RULE}); the algorithms are "
-                                    f"{', '.join(list_algorithms(loadable=True))}.")  # fmt: skip
+            raise FusionConfigError(
+                f"{plug_ins.shown(str(name))} is not an algorithm's name (a name is "
+                f"{plug_ins.NAME_RULE}); the algorithms are "
+                f"{', '.join(list_algorithms(loadable=True))}."
+            )
         if name not in _plug_ins():
             raise FusionConfigError(
                 f"unknown algorithm {name!r}; the algorithms are {', '.join(list_algorithms(loadable=True))}."
@@ -226,8 +232,10 @@ def _check_plug_in(name: str, made: Any) -> RoadAlgorithm:
     needs = made.needs
     if not isinstance(needs, tuple | list) or not all(isinstance(n, str) for n in needs):
         declared = plug_ins.shown(needs, 40)
-        raise FusionConfigError(f"the algorithm plug-in {name!r} declares needs = {declared}, not a tuple of "
-                                f"the frame's inputs ({', '.join(FRAME_INPUTS)}).")  # fmt: skip
+        raise FusionConfigError(
+            f"the algorithm plug-in {name!r} declares needs = {declared}, not a tuple of "
+            f"the frame's inputs ({', '.join(FRAME_INPUTS)})."
+        )
     unknown = [n for n in needs if n not in FRAME_INPUTS]
     if unknown:
         raise FusionConfigError(
@@ -285,7 +293,20 @@ def provenance(algorithm: RoadAlgorithm, checkpoints: Mapping[str, Mapping[str, 
 
 
 __all__ = [
-    "ALGORITHMS_GROUP", "DEFAULT_ALGORITHMS", "FRAME_INPUTS", "AlgorithmInfo", "algorithm_info",
-    "check_algorithms", "describe", "get_algorithm", "get_algorithms", "is_built_in", "lane_source",
-    "legacy_columns", "list_algorithms", "plug_in_notes", "provenance", "register",
-]  # fmt: skip
+    "ALGORITHMS_GROUP",
+    "DEFAULT_ALGORITHMS",
+    "FRAME_INPUTS",
+    "AlgorithmInfo",
+    "algorithm_info",
+    "check_algorithms",
+    "describe",
+    "get_algorithm",
+    "get_algorithms",
+    "is_built_in",
+    "lane_source",
+    "legacy_columns",
+    "list_algorithms",
+    "plug_in_notes",
+    "provenance",
+    "register",
+]

@@ -77,8 +77,9 @@ def check_rule_name(name: str) -> None:
     """Raise ``FusionConfigError`` (one sentence, naming the rules there are) unless a rule is named
     ``name``; whether a plug-in's loads is ``get_rule``'s to say."""
     if name not in BUILT_IN_RULES and name not in _plug_ins():
-        raise FusionConfigError(f"unknown fusion rule {plug_ins.shown(name)}; the rules are "
-                                f"{', '.join(rule_names())}.")  # fmt: skip
+        raise FusionConfigError(
+            f"unknown fusion rule {plug_ins.shown(name)}; the rules are {', '.join(rule_names())}."
+        )
 
 
 def _check_plug_in(name: str, rule: Any) -> FusionRule:
@@ -99,5 +100,14 @@ def get_rule(name: str) -> FusionRule:
     return _plugged[name]
 
 
-__all__ = ["BUILT_IN_RULES", "RULES_GROUP", "FusionRule", "SolidityRule", "UniformRule", "check_rule_name",
-           "get_rule", "plug_in_notes", "rule_names"]  # fmt: skip
+__all__ = [
+    "BUILT_IN_RULES",
+    "RULES_GROUP",
+    "FusionRule",
+    "SolidityRule",
+    "UniformRule",
+    "check_rule_name",
+    "get_rule",
+    "plug_in_notes",
+    "rule_names",
+]

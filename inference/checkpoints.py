@@ -32,6 +32,8 @@ from inference.preprocess import Preprocessing
 from inference.variant import ENetVariant
 
 OWN_FORMAT = "roadconf/v1"
+
+
 @dataclass(frozen=True, slots=True)
 class LoadedModel:
     """A model in eval mode on the CPU with what it is (``info.meta.preprocessing`` says how to feed it,
@@ -130,8 +132,19 @@ def _own_meta(raw: Mapping[str, object], label: str) -> ModelMeta:
         raise CheckpointError(
             f"{label} is of format {raw.get('format')!r}; this version reads {OWN_FORMAT!r}."
         )
-    missing = [k for k in ("arch", "variant", "class_names", "input_size", "color_order", "normalisation",
-                           "state_dict") if k not in raw]  # fmt: skip
+    missing = [
+        k
+        for k in (
+            "arch",
+            "variant",
+            "class_names",
+            "input_size",
+            "color_order",
+            "normalisation",
+            "state_dict",
+        )
+        if k not in raw
+    ]
     if missing:
         raise CheckpointError(f"{label} lacks the field {missing[0]!r} of the {OWN_FORMAT} format.")
     arch = raw["arch"]

@@ -33,8 +33,11 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         f"  {prog} export-onnx enet.pth enet.onnx --size 1024x512",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    info = sub.add_parser("info", help="what a checkpoint holds",
-                          epilog=f"examples:\n  {prog} info lanenet.pth\n  {prog} info enet.pth")  # fmt: skip
+    info = sub.add_parser(
+        "info",
+        help="what a checkpoint holds",
+        epilog=f"examples:\n  {prog} info lanenet.pth\n  {prog} info enet.pth",
+    )
     info.add_argument("checkpoint")
     convert = sub.add_parser(
         "convert",
@@ -68,8 +71,10 @@ def _info(path: str) -> None:
     print(f"{path}: {meta.arch_name} ({meta.source_format}), {meta.num_classes} classes: {classes}")
     if meta.embedding_dim:
         print(f"  embedding: {meta.embedding_dim} dimensions")
-    print(f"  input: {pre.input_size[0]}x{pre.input_size[1]} {pre.color_order.upper()}, x * {pre.scale:.6g}, "
-          f"mean {pre.mean}, std {pre.std}")  # fmt: skip
+    print(
+        f"  input: {pre.input_size[0]}x{pre.input_size[1]} {pre.color_order.upper()}, x * {pre.scale:.6g}, "
+        f"mean {pre.mean}, std {pre.std}"
+    )
     print(f"  layout: {meta.variant}")
     if loaded.subnormals_zeroed:
         print(f"  {loaded.subnormals_zeroed} subnormal weights set to 0 (speed on x86 CPUs)")
@@ -91,8 +96,10 @@ def _export(args: argparse.Namespace) -> None:
             images.append(image)
         check = check_onnx(loaded, path, images, input_size=args.size)
         verdict = "matches" if check.ok else "DOES NOT match"
-        print(f"onnxruntime {verdict} PyTorch: argmax agreement {check.argmax_agreement:.5f}, "
-              f"max |diff| {check.max_abs_diff}, 99th percentile {check.p99_abs_diff}")  # fmt: skip
+        print(
+            f"onnxruntime {verdict} PyTorch: argmax agreement {check.argmax_agreement:.5f}, "
+            f"max |diff| {check.max_abs_diff}, 99th percentile {check.p99_abs_diff}"
+        )
         if not check.ok:
             raise InferenceError("the ONNX export does not reproduce PyTorch's outputs.")
 

@@ -37,6 +37,8 @@ DEMO_LANENET = DEMO_WEIGHTS_DIR / "lanenet_demo.pth"
 #: Environment variables that name the checkpoints once, for every job that names none (the command
 #: line's and the Python API's alike: the dataclass reads them).
 WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROADCONF_LANENET_WEIGHTS"}
+
+
 def naming_weights_env(message: str, config: InferenceConfig) -> str:
     """``message`` (about a checkpoint) with the environment variable that named the checkpoint, where
     one did (``WEIGHTS_ENV``): a bad ``$ROADCONF_ENET_WEIGHTS`` is found where it is set, not in a flag."""
@@ -153,8 +155,13 @@ class InferenceConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "enet_weights", Path(self.enet_weights))
         object.__setattr__(self, "lanenet_weights", Path(self.lanenet_weights))
-        for name, allowed in (("device", DEVICES), ("runtime", RUNTIMES), ("precision", PRECISIONS),
-                              ("clustering", CLUSTERING), ("embedding_dtype", EMBEDDING_DTYPES)):  # fmt: skip
+        for name, allowed in (
+            ("device", DEVICES),
+            ("runtime", RUNTIMES),
+            ("precision", PRECISIONS),
+            ("clustering", CLUSTERING),
+            ("embedding_dtype", EMBEDDING_DTYPES),
+        ):
             value = getattr(self, name)
             if value not in allowed:
                 raise named(ConfigError(f"{name} must be one of {', '.join(allowed)}, got {value!r}."), name)

@@ -24,9 +24,26 @@ ARCHS = {ENET: "ENet", LANENET: "LaneNet"}
 
 #: Cityscapes' 19 train ids, in order (road = 0).
 CITYSCAPES_CLASSES = (
-    "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign", "vegetation",
-    "terrain", "sky", "person", "rider", "car", "truck", "bus", "train", "motorcycle", "bicycle",
-)  # fmt: skip
+    "road",
+    "sidewalk",
+    "building",
+    "wall",
+    "fence",
+    "pole",
+    "traffic light",
+    "traffic sign",
+    "vegetation",
+    "terrain",
+    "sky",
+    "person",
+    "rider",
+    "car",
+    "truck",
+    "bus",
+    "train",
+    "motorcycle",
+    "bicycle",
+)
 #: LaneNet's binary branch: class 1 marks lane-line pixels.
 LANE_CLASSES = ("background", "lane")
 

@@ -42,9 +42,20 @@ from inference.openvino_import import convert_model, ov
 
 #: The modules whose source decides the converted graph: a change to any rebuilds the cache.
 GRAPH_MODULES = (
-    "blocks", "pooling", "stages", "enet", "lanenet", "variant", "formats", "checkpoints", "meta",
-    "models", "preprocess", "torch_runtime", "model_cache",
-)  # fmt: skip
+    "blocks",
+    "pooling",
+    "stages",
+    "enet",
+    "lanenet",
+    "variant",
+    "formats",
+    "checkpoints",
+    "meta",
+    "models",
+    "preprocess",
+    "torch_runtime",
+    "model_cache",
+)
 #: What an entry's ``info.json`` says it is; another format is an entry to rebuild.
 ENTRY_FORMAT = "roadconf.model-cache/2"
 #: The files of an entry whose digests its ``info.json`` records.
@@ -85,8 +96,9 @@ def _cpu_features() -> str:
 def _read_checkpoint_identity(path: Path) -> tuple[str, int, str]:
     """(sha256, size, serialisation format) of a checkpoint file."""
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist." if not path.exists() else
-                              f"checkpoint {path} is not a file.")  # fmt: skip
+        raise CheckpointError(
+            f"checkpoint {path} does not exist." if not path.exists() else f"checkpoint {path} is not a file."
+        )
     try:
         with open(path, "rb") as f:
             head = f.read(16)

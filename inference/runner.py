@@ -179,7 +179,7 @@ class NetworkRunner:
 
     @property
     def device(self) -> str:
-        """"cpu" or "cuda", for reports."""
+        """ "cpu" or "cuda", for reports."""
         return self.placement.device
 
     @property
@@ -216,7 +216,9 @@ class NetworkRunner:
                         cluster_capped=clusters.capped,
                         image_size=(int(image.shape[1]), int(image.shape[0])),
                         timings=Timings(
-                            enet.preprocess_ms + lanes.preprocess_ms, enet.forward_ms, lanes.forward_ms,
+                            enet.preprocess_ms + lanes.preprocess_ms,
+                            enet.forward_ms,
+                            lanes.forward_ms,
                             clusters.ms,
                         ),
                     )

@@ -109,8 +109,9 @@ class TorchNetwork(Network):
             t1 = time.perf_counter()
             out = self.module(x)
             outputs = out if isinstance(out, tuple) else (out,)
-            arrays = tuple(o[:n].float().cpu().numpy() if o.is_floating_point() else o[:n].cpu().numpy()
-                           for o in outputs)  # type: ignore[union-attr]  # fmt: skip
+            arrays = tuple(
+                o[:n].float().cpu().numpy() if o.is_floating_point() else o[:n].cpu().numpy() for o in outputs
+            )  # type: ignore[union-attr]
             t2 = time.perf_counter()
         pre = preprocess_ms + 1000.0 * (t1 - t0) / n
         return Done(BatchOutputs(arrays, pre, 1000.0 * (t2 - t1) / n))

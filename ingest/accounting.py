@@ -22,9 +22,13 @@ class AccountingError(Exception):
 def missing_frame(unit: WorkUnit, index: int, log_time_ns: int) -> Frame:
     """The record of a selected message the reader never returned."""
     return Frame(
-        source=unit.source, topic=unit.topic, index=index, log_time_ns=log_time_ns,
-        status=status.READ_ERROR, error=f"message {index} of {unit.topic} was not returned by the reader",
-    )  # fmt: skip
+        source=unit.source,
+        topic=unit.topic,
+        index=index,
+        log_time_ns=log_time_ns,
+        status=status.READ_ERROR,
+        error=f"message {index} of {unit.topic} was not returned by the reader",
+    )
 
 
 def account_frames(

@@ -65,20 +65,32 @@ class IngestConfig:
     """
 
     topics: tuple[str, ...] | None = setting(
-        None, flag="--topic", aliases=("--topics",), repeat=True, metavar="TOPIC", commands=_READS,
+        None,
+        flag="--topic",
+        aliases=("--topics",),
+        repeat=True,
+        metavar="TOPIC",
+        commands=_READS,
         help="an image topic to read; repeat it or give a comma list (default: every image topic)",
     )
-    start_s: float | None = setting(None, flag="--start", metavar="S", commands=_READS,
-                                    help="seconds from the drive's start")
-    end_s: float | None = setting(None, flag="--end", metavar="S", commands=_READS,
-                                  help="seconds from the drive's start")
-    every: int = setting(1, flag="--every", metavar="N", commands=_READS,
-                         help="keep every N-th frame of a topic")
+    start_s: float | None = setting(
+        None, flag="--start", metavar="S", commands=_READS, help="seconds from the drive's start"
+    )
+    end_s: float | None = setting(
+        None, flag="--end", metavar="S", commands=_READS, help="seconds from the drive's start"
+    )
+    every: int = setting(
+        1, flag="--every", metavar="N", commands=_READS, help="keep every N-th frame of a topic"
+    )
     prefetch_batches: int = setting(2, output=False, commands=_READS)
     max_pixels: int = DEFAULT_MAX_PIXELS
     folder_fps: float = 10.0
     start_time_s: float | None = setting(
-        None, flag="--start-time", metavar="TIME", parse=seconds_since_1970, commands=_READS,
+        None,
+        flag="--start-time",
+        metavar="TIME",
+        parse=seconds_since_1970,
+        commands=_READS,
         help="when the first frame of an image folder or video was taken (they carry no time): seconds "
         "since 1970 or an ISO 8601 date and time, e.g. 2026-12-17T09:30:00+00:00 (default: the "
         "modification time of its first file)",
@@ -91,24 +103,30 @@ class IngestConfig:
         if self.every < 1:
             raise named(IngestConfigError(f"every must be >= 1, got {self.every}"), "every")
         if self.prefetch_batches < 1:
-            raise named(IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}"),
-                        "prefetch_batches")  # fmt: skip
+            raise named(
+                IngestConfigError(f"prefetch_batches must be >= 1, got {self.prefetch_batches}"),
+                "prefetch_batches",
+            )
         if self.max_pixels < 1:
             raise named(IngestConfigError(f"max_pixels must be >= 1, got {self.max_pixels}"), "max_pixels")
         if self.start_time_s is not None and not 0 <= self.start_time_s <= MAX_WINDOW_S * 10:
             message = f"start_time_s must be seconds since 1970, got {self.start_time_s}"
             raise named(IngestConfigError(message), "start_time_s")
         if not (math.isfinite(self.folder_fps) and self.folder_fps > 0):
-            raise named(IngestConfigError(f"folder_fps must be a number > 0, got {self.folder_fps}"),
-                        "folder_fps")  # fmt: skip
+            raise named(
+                IngestConfigError(f"folder_fps must be a number > 0, got {self.folder_fps}"), "folder_fps"
+            )
         for name in ("start_s", "end_s"):
             value = getattr(self, name)
             if value is not None and not 0 <= value <= MAX_WINDOW_S:  # NaN fails this too
                 message = f"{name} must be a number of seconds from 0 to {MAX_WINDOW_S:g}, got {value}"
                 raise named(IngestConfigError(message), name)
         if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
-            raise named(IngestConfigError(f"end_s ({self.end_s}) must be after start_s ({self.start_s})"),
-                        "end_s", "start_s")  # fmt: skip
+            raise named(
+                IngestConfigError(f"end_s ({self.end_s}) must be after start_s ({self.start_s})"),
+                "end_s",
+                "start_s",
+            )
 
     @property
     def start_ns(self) -> int | None:

@@ -149,8 +149,14 @@ def pnm_size(data: bytes) -> tuple[int, int] | None:
 
 #: Where the size lies at the latest, for the kinds whose header is at a fixed place.
 _HEADERS_WITHIN = {"png": 24, "webp": 30, "bmp": 26}
-_SIZES = {"jpeg": jpeg_size, "png": png_size, "webp": webp_size, "tiff": tiff_size, "bmp": bmp_size,
-          "pnm": pnm_size}  # fmt: skip
+_SIZES = {
+    "jpeg": jpeg_size,
+    "png": png_size,
+    "webp": webp_size,
+    "tiff": tiff_size,
+    "bmp": bmp_size,
+    "pnm": pnm_size,
+}
 
 
 def declared_size(kind: str, buf: np.ndarray | bytes) -> tuple[int, int] | None:

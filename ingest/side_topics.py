@@ -89,8 +89,11 @@ class SideCounts:
         self.left_out.update(other.left_out)
 
     def as_json(self) -> dict[str, Any]:
-        return {"read": self.read, "used": self.read - sum(self.left_out.values()),
-                "left_out": dict(sorted(self.left_out.items()))}  # fmt: skip
+        return {
+            "read": self.read,
+            "used": self.read - sum(self.left_out.values()),
+            "left_out": dict(sorted(self.left_out.items())),
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,8 +130,9 @@ def _field(msg: Any, name: str) -> Any:
     return getattr(msg, name) if hasattr(msg, name) else getattr(msg, name.upper())
 
 
-def calibration_problem(width: int, height: int, d: Sequence[float], k: Sequence[float],
-                        r: Sequence[float], p: Sequence[float]) -> str | None:  # fmt: skip
+def calibration_problem(
+    width: int, height: int, d: Sequence[float], k: Sequence[float], r: Sequence[float], p: Sequence[float]
+) -> str | None:
     """Why a camera_info's values cannot describe a camera, as words for run.json; ``None`` when sound."""
     if width < 1 or height < 1 or width * height > MAX_CALIBRATION_PIXELS:
         return "its image size is 0 or larger than 8K UHD"
@@ -153,8 +157,14 @@ def _calibration(topic: str, msg: Any) -> tuple[Calibration | None, str | None]:
     problem = calibration_problem(width, height, **values)
     if problem is not None:
         return None, problem
-    return Calibration(topic=topic, frame_id=str(msg.header.frame_id), width=width, height=height,
-                       distortion_model=str(msg.distortion_model), **values), None  # fmt: skip
+    return Calibration(
+        topic=topic,
+        frame_id=str(msg.header.frame_id),
+        width=width,
+        height=height,
+        distortion_model=str(msg.distortion_model),
+        **values,
+    ), None
 
 
 def read_calibrations(source: SideReader, image_topic: str) -> tuple[CalibrationTimeline | None, SideCounts]:
@@ -207,8 +217,14 @@ def read_gps(source: SideReader) -> tuple[list[GpsFix], SideCounts]:
             if msg is None:
                 counts.add(UNREADABLE)
                 continue
-            fix = GpsFix(topic, int(time_ns), float(msg.latitude), float(msg.longitude),
-                         float(msg.altitude), int(msg.status.status))  # fmt: skip
+            fix = GpsFix(
+                topic,
+                int(time_ns),
+                float(msg.latitude),
+                float(msg.longitude),
+                float(msg.altitude),
+                int(msg.status.status),
+            )
             problem = fix_problem(fix)
             counts.add(problem)
             if problem is None:

@@ -68,15 +68,22 @@ class JobConfig:
     reports: ReportsConfig = field(default_factory=ReportsConfig)
     progress: ProgressMode = setting("auto", output=False, commands=("run", "fleet", "rerun"))
     log_every_s: float = setting(30.0, output=False, commands=("run", "fleet", "rerun"))
-    unit_frames: int = setting(64, flag="--unit-frames", metavar="N",
-                               help="frames per unit of work, the most a crash can cost")
+    unit_frames: int = setting(
+        64, flag="--unit-frames", metavar="N", help="frames per unit of work, the most a crash can cost"
+    )
     cpu_workers: int | None = setting(
-        None, flag="--cpu-workers", metavar="N", output=False,
+        None,
+        flag="--cpu-workers",
+        metavar="N",
+        output=False,
         help="worker processes for post-processing, fusion and encoding (default: none with the networks "
         "on the CPU, which keep every core busy; one per core but one, at most 8, with them on CUDA)",
     )
     drive: str | None = setting(
-        None, flag="--drive-name", metavar="NAME", commands=("run", "rerun"),
+        None,
+        flag="--drive-name",
+        metavar="NAME",
+        commands=("run", "rerun"),
         help="the drive's name in every row of frames.parquet (default: its first input's name)",
     )
 
@@ -99,10 +106,14 @@ class JobConfig:
         """What the user must hear before trusting the outputs: the demo checkpoints on a real drive, and
         plug-ins installed that are not offered (a built-in's name, an unsafe name)."""
         plugged = [*algorithm_plug_in_notes(), *rule_plug_in_notes()]
-        demo = [name for name, path, default in (
-            ("ENet", self.inference.enet_weights, DEMO_ENET),
-            ("LaneNet", self.inference.lanenet_weights, DEMO_LANENET),
-        ) if Path(path).resolve() == default.resolve()]  # fmt: skip
+        demo = [
+            name
+            for name, path, default in (
+                ("ENet", self.inference.enet_weights, DEMO_ENET),
+                ("LaneNet", self.inference.lanenet_weights, DEMO_LANENET),
+            )
+            if Path(path).resolve() == default.resolve()
+        ]
         synthetic = all(Path(p).name.startswith(DEMO_DRIVE_PREFIX) for p in self.inputs)
         if not demo or synthetic or not self.inputs:
             return plugged

@@ -51,8 +51,10 @@ def check_picklable(algorithms: Sequence[RoadAlgorithm]) -> None:
             pickle.dumps(algorithm)
         except Exception as exc:  # a plug-in holding a lock, a file, a lambda: what pickle says of it
             why = f"{type(exc).__name__}: {exc}"
-            raise JobError(f"the algorithm {algorithm.name!r} cannot go to the --cpu-workers processes: it "
-                           f"does not pickle ({why}); run without --cpu-workers") from None  # fmt: skip
+            raise JobError(
+                f"the algorithm {algorithm.name!r} cannot go to the --cpu-workers processes: it "
+                f"does not pickle ({why}); run without --cpu-workers"
+            ) from None
 
 
 class CpuStages:

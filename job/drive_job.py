@@ -183,9 +183,14 @@ class DriveJob:
                 self.processor.close()
         timing = job_timing(manifest.sessions, manifest.status_counts().get("ok", 0))
         return JobResult(  # its time run.json's: the terminal says what run.json and the report say
-            self.out_dir, manifest.status_counts(), timing["whole_s"], files, len(self.units), reused,
+            self.out_dir,
+            manifest.status_counts(),
+            timing["whole_s"],
+            files,
+            len(self.units),
+            reused,
             timing=timing,
-        )  # fmt: skip
+        )
 
     def todo(self) -> list[int]:
         """The numbers of the units not done yet, in order."""
@@ -278,10 +283,17 @@ class DriveJob:
         from job.finish import run_record
 
         return run_record(
-            out_dir=self.out_dir, config=self.config, inputs=self.identity.inputs, topics=self.drive.topics,
-            checkpoints=self.identity.checkpoints, libraries=self.identity.libraries,
-            device=self.identity.device, algorithms=self.identity.algorithms,
-            started=parse_time(self.manifest.first_started, now), finished=now, status_counts=counts,
+            out_dir=self.out_dir,
+            config=self.config,
+            inputs=self.identity.inputs,
+            topics=self.drive.topics,
+            checkpoints=self.identity.checkpoints,
+            libraries=self.identity.libraries,
+            device=self.identity.device,
+            algorithms=self.identity.algorithms,
+            started=parse_time(self.manifest.first_started, now),
+            finished=now,
+            status_counts=counts,
             timing=job_timing(self.manifest.sessions, counts.get("ok", 0), now),
             warnings=[*open_warnings, *(w for p in parts for w in p.unit.warnings)],
             side_topics=self.side_topics,
@@ -290,7 +302,7 @@ class DriveJob:
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
                 "sessions": self.manifest.sessions,
             },
-        )  # fmt: skip
+        )
 
     def _stopped(self, exc: BaseException) -> JobError:
         """The one sentence for an error that stopped a running job, saying what is kept and what to do."""
@@ -323,8 +335,13 @@ class DriveJob:
             remove_parts(out_dir)  # a job killed while it removed them
         except OSError as exc:
             raise JobError(f"cannot remove the parts left in {out_dir}: {exc.strerror or exc}") from exc
-        names = {"frames": FRAMES_PARQUET, "mcap": ANNOTATED_MCAP, "layout": FOXGLOVE_LAYOUT, "run": RUN_JSON,
-                 "report": REPORT_HTML}  # fmt: skip
+        names = {
+            "frames": FRAMES_PARQUET,
+            "mcap": ANNOTATED_MCAP,
+            "layout": FOXGLOVE_LAYOUT,
+            "run": RUN_JSON,
+            "report": REPORT_HTML,
+        }
         files = {key: out_dir / name for key, name in names.items() if (out_dir / name).exists()}
         try:
             read_run_json(files["run"])

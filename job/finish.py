@@ -176,8 +176,15 @@ def run_record(
     whole = timing.get("whole_s") or 0.0
     ok, total = status_counts.get("ok", 0), sum(status_counts.values())
     return build_run_info(
-        inputs=inputs, topics=list(topics), settings=config.settings(), checkpoints=checkpoints,
-        libraries=libraries, device=device, started=started, finished=finished, status_counts=status_counts,
+        inputs=inputs,
+        topics=list(topics),
+        settings=config.settings(),
+        checkpoints=checkpoints,
+        libraries=libraries,
+        device=device,
+        started=started,
+        finished=finished,
+        status_counts=status_counts,
         extra={
             "warnings": list(dict.fromkeys(warnings)),
             "algorithms": list(algorithms),
@@ -189,4 +196,4 @@ def run_record(
             "frames_considered_per_s": round(total / whole, 3) if whole > 0 else None,
             **(extra or {}),
         },
-    )  # fmt: skip
+    )

@@ -133,9 +133,13 @@ class _Fleet:
         config = replace(self.base, inputs=drive.inputs, out_dir=out, drive=drive.name)
         try:
             job, _ = open_drive_job(
-                config, lambda: (models, self.placement), resume=self.resume, started_at=self.started_at,
-                leave_out=self.config.out_dir, what="drive's output directory",
-            )  # fmt: skip
+                config,
+                lambda: (models, self.placement),
+                resume=self.resume,
+                started_at=self.started_at,
+                leave_out=self.config.out_dir,
+                what="drive's output directory",
+            )
         except Exception as exc:
             self.rows[drive.name] = failed_row(drive.name, inputs, _sentence(exc))
             return
@@ -166,9 +170,14 @@ class _Fleet:
         run = read_run_json(job.out_dir / RUN_JSON)  # its whole time: from the fleet's start
         wall = float(run.get("timing", {}).get("whole_s") or run.get("wall_s") or 0.0)
         return drive_row(
-            name, [str(p) for p in job.config.inputs], job.out_dir,
-            units=len(job.units), wall_s=wall, fleet_dir=self.config.out_dir, frames=frames,
-        )  # fmt: skip
+            name,
+            [str(p) for p in job.config.inputs],
+            job.out_dir,
+            units=len(job.units),
+            wall_s=wall,
+            fleet_dir=self.config.out_dir,
+            frames=frames,
+        )
 
     def fail(self, name: str, why: str, outcome: str = FAILED) -> None:
         """End a drive's part in the fleet: ``failed``, or ``stopped`` (resumable)."""
@@ -198,10 +207,16 @@ class _Fleet:
         for priority, (name, job) in enumerate(self.jobs.items()):
             for number in job.todo():
                 future = self.cluster.client.submit(
-                    run_unit_task, job.config, number, job.units[number], job.identity.inputs,
+                    run_unit_task,
+                    job.config,
+                    number,
+                    job.units[number],
+                    job.identity.inputs,
                     key=f"roadconf-{name}-unit{number:05d}-{int(self.started_at * 1000)}",
-                    retries=2, priority=-priority, pure=False,
-                )  # fmt: skip
+                    retries=2,
+                    priority=-priority,
+                    pure=False,
+                )
                 futures[future] = (name, number)
         for name, job in list(self.jobs.items()):
             if not job.todo():  # every unit landed before a kill: merge now
@@ -245,8 +260,9 @@ class _Fleet:
                     "for one (start it with `dask worker ADDRESS`)"
                 )
 
-    def _landed(self, future: Any, name: str, number: int, futures: Mapping[Any, tuple[str, int]],
-                progress: Progress) -> bool:  # fmt: skip
+    def _landed(
+        self, future: Any, name: str, number: int, futures: Mapping[Any, tuple[str, int]], progress: Progress
+    ) -> bool:
         """Take one finished unit (False: its result was lost and it is computed again)."""
         if name not in self.jobs:
             return True  # its drive stopped
@@ -375,8 +391,10 @@ def _unwritten(out_dir: Path, exc: OSError) -> JobError:
     """The sentence for the fleet's own files that could not be written: on a full disk, resumable."""
     what = f"the fleet's {DRIVES_PARQUET}, {FLEET_JSON} and {FLEET_HTML} could not be written"
     if is_disk_full(exc):
-        return JobStopped(f"the disk holding {out_dir} is full ({what}); free some space and rerun with "
-                          "--resume to continue")  # fmt: skip
+        return JobStopped(
+            f"the disk holding {out_dir} is full ({what}); free some space and rerun with "
+            "--resume to continue"
+        )
     return FleetError(f"{what} ({exc.strerror or exc}); rerun with --resume once it is fixed")
 
 
@@ -410,9 +428,14 @@ def _write_start(out_dir: Path, config: FleetConfig, fingerprint: dict[str, Any]
             return  # a resumed fleet keeps its record until it finishes again
     except ReportsError:
         pass
-    record = {"schema_version": "1", "drives_source": str(config.drives), "fingerprint": fingerprint,
-              "settings": json_safe(config.job.settings()),
-              "started": datetime.fromtimestamp(started_at, UTC).isoformat(), "finished": None}  # fmt: skip
+    record = {
+        "schema_version": "1",
+        "drives_source": str(config.drives),
+        "fingerprint": fingerprint,
+        "settings": json_safe(config.job.settings()),
+        "started": datetime.fromtimestamp(started_at, UTC).isoformat(),
+        "finished": None,
+    }
     try:
         write_run_json(out_dir / FLEET_JSON, record)
     except (OSError, ReportsError) as exc:

@@ -32,13 +32,21 @@ class FleetConfig:
     out_dir: Path
     job: JobConfig
     workers: int | None = setting(
-        None, flag="--workers", metavar="N", commands=_FLEET, output=False,
+        None,
+        flag="--workers",
+        metavar="N",
+        commands=_FLEET,
+        output=False,
         help="worker processes of the local Dask cluster (default: as many as fill the cores with --threads "
         "each)",
     )
     threads_per_worker: int | None = None
     scheduler: str | None = setting(
-        None, flag="--scheduler", metavar="ADDRESS", commands=_FLEET, output=False,
+        None,
+        flag="--scheduler",
+        metavar="ADDRESS",
+        commands=_FLEET,
+        output=False,
         help="join this Dask cluster (tcp://HOST:8786 or a scheduler file) instead of a local one",
     )
     connect_timeout_s: float = 10.0

@@ -30,9 +30,14 @@ from reports.records import FrameRecord
 NETWORK_ERRORS = (InferenceError, RuntimeError, ValueError)
 #: Fusion statistics the record stores as they are (its map statistics it derives from the map).
 _FROM_STATS = (
-    "region_source", "region_area", "region_solidity", "region_weight", "over_lane_limit", "ego_lane",
+    "region_source",
+    "region_area",
+    "region_solidity",
+    "region_weight",
+    "over_lane_limit",
+    "ego_lane",
     "agreement_min",
-)  # fmt: skip
+)
 
 
 def fused_fields(fused: FusedFrame, width: int, height: int) -> dict[str, Any]:

@@ -142,8 +142,12 @@ class _Tally:
         return self
 
     def totals(self) -> dict[str, Any]:
-        return {"rows": self.rows, "messages": self.messages, "cluster_capped": self.capped,
-                "status_counts": dict(self.counts)}  # fmt: skip
+        return {
+            "rows": self.rows,
+            "messages": self.messages,
+            "cluster_capped": self.capped,
+            "status_counts": dict(self.counts),
+        }
 
 
 def now_iso() -> str:

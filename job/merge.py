@@ -109,10 +109,12 @@ class RowMerge:
         for source in sources:
             mine = [s for s in by_number if s.source == source]
             topics = sorted({s.topic for s in mine})
-            self._sources.append([
-                _TopicStream(t, [s.number for s in sorted(mine, key=lambda s: s.start) if s.topic == t])
-                for t in topics
-            ])  # fmt: skip
+            self._sources.append(
+                [
+                    _TopicStream(t, [s.number for s in sorted(mine, key=lambda s: s.start) if s.topic == t])
+                    for t in topics
+                ]
+            )
         self._landed: dict[int, Part] = {}
         self.total = len(by_number)
 

@@ -38,8 +38,12 @@ def open_runner(
 ) -> NetworkRunner:
     """The networks of a job (raises ``InferenceError`` with one sentence); ``cached``: their OpenVINO
     model-cache entries, where they were just checked; ``placement``: where they run, resolved."""
-    return NetworkRunner(config.inference, horizon_fraction=config.postproc.horizon_fraction, cached=cached,
-                         placement=placement)  # fmt: skip
+    return NetworkRunner(
+        config.inference,
+        horizon_fraction=config.postproc.horizon_fraction,
+        cached=cached,
+        placement=placement,
+    )
 
 
 class NetworksLoading:

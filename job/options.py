@@ -27,8 +27,9 @@ JOB = "job"
 def sections(cls: type = JobConfig) -> dict[str, type]:
     """``JobConfig``'s stage configs by their field names, and ``"job"``: the job's own settings."""
     hints = typing.get_type_hints(cls)
-    found = {f.name: hints[f.name] for f in dataclasses.fields(cls)
-             if dataclasses.is_dataclass(hints[f.name])}  # fmt: skip
+    found = {
+        f.name: hints[f.name] for f in dataclasses.fields(cls) if dataclasses.is_dataclass(hints[f.name])
+    }
     return {**found, JOB: cls}
 
 
@@ -58,8 +59,9 @@ def in_fingerprint(path: str, where: Mapping[str, type] = SECTIONS) -> bool:
     return found is None or found.output
 
 
-def add_job_settings(parser: argparse.ArgumentParser, commands: str | Sequence[str],
-                     where: Mapping[str, type] = SECTIONS) -> None:  # fmt: skip
+def add_job_settings(
+    parser: argparse.ArgumentParser, commands: str | Sequence[str], where: Mapping[str, type] = SECTIONS
+) -> None:
     """Every setting that acts in one of ``commands``, as a flag of ``parser``."""
     add_settings(parser, where, commands)
 

@@ -85,10 +85,19 @@ def _whole(outputs: DriveOutputs, frames: Path, mcap: Path) -> Part:
     """The re-run's rows and messages, written in the drive's order already, as the one part of the merge."""
     counts = dict(outputs.status_counts)
     done = UnitDone(
-        number=0, source="", topic="", start=0, stop=0, rows=sum(counts.values()), status_counts=counts,
-        cluster_capped=outputs.cluster_capped, messages=outputs.message_count, time_range=outputs.time_range,
-        parquet_bytes=frames.stat().st_size, mcap_bytes=mcap.stat().st_size,
-    )  # fmt: skip
+        number=0,
+        source="",
+        topic="",
+        start=0,
+        stop=0,
+        rows=sum(counts.values()),
+        status_counts=counts,
+        cluster_capped=outputs.cluster_capped,
+        messages=outputs.message_count,
+        time_range=outputs.time_range,
+        parquet_bytes=frames.stat().st_size,
+        mcap_bytes=mcap.stat().st_size,
+    )
     return Part(done, frames, mcap)
 
 
@@ -123,23 +132,28 @@ def _warnings(source: RefusionSource, config: JobConfig, algorithms: list[RoadAl
     readers = [a.name for a in algorithms if "image" in a.needs]
     if readers:
         names = ", ".join(repr(n) for n in readers)
-        said.append(f"{names} read the frames as {source.folder}/{ANNOTATED_MCAP} holds them (a raw frame "
-                    f"stored as a JPEG of quality {config.reports.jpeg_quality}; a JPEG frame as recorded), "
-                    "not the drive's own: on raw frames its regions can differ from those of a run on the "
-                    "drive")  # fmt: skip
+        said.append(
+            f"{names} read the frames as {source.folder}/{ANNOTATED_MCAP} holds them (a raw frame "
+            f"stored as a JPEG of quality {config.reports.jpeg_quality}; a JPEG frame as recorded), "
+            "not the drive's own: on raw frames its regions can differ from those of a run on the "
+            "drive"
+        )
     return [*said, *config.warnings()]
 
 
-def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: float,
-           settings: Mapping[str, Any]) -> JobResult:  # fmt: skip
+def _rerun(
+    source: RefusionSource, config: JobConfig, started: datetime, t0: float, settings: Mapping[str, Any]
+) -> JobResult:
     from_dir, out_dir = source.folder, Path(config.out_dir)
     total, stored_drive, old_run, mcap = source.rows, source.drive, source.run, source.mcap
     algorithms = open_algorithms(config)
     if mcap is None:
         blind = [a.name for a in algorithms if "image" in a.needs]
         if blind:
-            raise JobError(f"cannot re-run fusion from {from_dir}: the algorithm {blind[0]!r} needs the "
-                           f"frames, and it has no {ANNOTATED_MCAP}")  # fmt: skip
+            raise JobError(
+                f"cannot re-run fusion from {from_dir}: the algorithm {blind[0]!r} needs the "
+                f"frames, and it has no {ANNOTATED_MCAP}"
+            )
     progress = Progress(total, config.progress, config.log_every_s)
     counts: Counter[str] = Counter()
     frames_part, mcap_part = part_paths(out_dir, 0)  # one part, then the job's merge with the temporal pass
@@ -174,15 +188,22 @@ def _rerun(source: RefusionSource, config: JobConfig, started: datetime, t0: flo
         remove_parts(out_dir)  # done with, or what a failure left
     finished = datetime.now(UTC)
     info = run_record(
-        out_dir=out_dir, config=config,
-        inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}], topics=source.topics,
+        out_dir=out_dir,
+        config=config,
+        inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}],
+        topics=source.topics,
         checkpoints=old_run["checkpoints"],  # the stored masks are their networks'
-        libraries=library_versions(), device="none (fusion re-run from stored masks)",
-        algorithms=[provenance(a, old_run["checkpoints"]) for a in algorithms], started=started,
-        finished=finished, status_counts=counts, timing={"whole_s": round(time.perf_counter() - t0, 3)},
-        warnings=_warnings(source, config, algorithms), side_topics=side.counts,
+        libraries=library_versions(),
+        device="none (fusion re-run from stored masks)",
+        algorithms=[provenance(a, old_run["checkpoints"]) for a in algorithms],
+        started=started,
+        finished=finished,
+        status_counts=counts,
+        timing={"whole_s": round(time.perf_counter() - t0, 3)},
+        warnings=_warnings(source, config, algorithms),
+        side_topics=side.counts,
         extra={"fusion_rerun_from": str(from_dir), "rerun": dict(settings), "original_run": old_run},
-    )  # fmt: skip
+    )
     try:
         files["run"] = write_run_json(out_dir / RUN_JSON, info)
         files["report"] = build_report(out_dir, config.reports)

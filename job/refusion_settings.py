@@ -35,8 +35,9 @@ def _source_values(run: Mapping[str, Any], section: str) -> dict[str, Any]:
     return {name: _as_field(value) for name, value in recorded.items() if name in names}
 
 
-def from_source(run: Mapping[str, Any], config: JobConfig, given: Mapping[str, Mapping[str, Any]],
-                folder: object) -> JobConfig:  # fmt: skip
+def from_source(
+    run: Mapping[str, Any], config: JobConfig, given: Mapping[str, Mapping[str, Any]], folder: object
+) -> JobConfig:
     """``config`` with each of ``RERUN_SECTIONS`` made from the source job's recorded settings and the
     ones ``given`` (section: {field: value}, the command line's) on top; ``JobError`` (one sentence)
     when the source's cannot be used or the given ones do not go with them."""
@@ -46,14 +47,17 @@ def from_source(run: Mapping[str, Any], config: JobConfig, given: Mapping[str, M
         try:
             source = cls(**_source_values(run, section))
         except (TypeError, ValueError) as exc:
-            raise JobError(f"cannot re-run fusion from {folder}: its run.json's {section} settings are not "
-                           f"this program's ({exc})") from None  # fmt: skip
+            raise JobError(
+                f"cannot re-run fusion from {folder}: its run.json's {section} settings are not "
+                f"this program's ({exc})"
+            ) from None
         try:
             stages[section] = dataclasses.replace(source, **given.get(section, {}))
         except ValueError as exc:
             said = naming(exc, lambda name, s=section: flag_of(f"{s}.{name}"))
-            raise JobError(f"the settings given do not go with those of the job in {folder}: "
-                           f"{said}") from None  # fmt: skip
+            raise JobError(
+                f"the settings given do not go with those of the job in {folder}: {said}"
+            ) from None
     return dataclasses.replace(config, **stages)
 
 
@@ -61,8 +65,9 @@ def _plain(value: Any) -> Any:
     return [_plain(v) for v in value] if isinstance(value, tuple | list) else value
 
 
-def settings_record(run: Mapping[str, Any], config: JobConfig,
-                    given: Mapping[str, Mapping[str, Any]] | None) -> dict[str, Any]:  # fmt: skip
+def settings_record(
+    run: Mapping[str, Any], config: JobConfig, given: Mapping[str, Mapping[str, Any]] | None
+) -> dict[str, Any]:
     """For the re-run's run.json: the settings (``section.field``) that are the source job's, those given
     (None: the Python API's, which gives a whole config), and each changed: {"source": ..., "rerun": ...}."""
     as_source, changed = [], {}

@@ -77,8 +77,9 @@ def _check_run(folder: Path, run: dict[str, Any]) -> None:
     """run.json of the shape this program writes, for what a re-run reads of it."""
     checkpoints = run.get("checkpoints", {})
     if not isinstance(checkpoints, dict) or not all(isinstance(v, dict) for v in checkpoints.values()):
-        raise _refuse(folder, f"its {RUN_JSON} is not one this program writes (its checkpoints are not a "
-                              "mapping)")  # fmt: skip
+        raise _refuse(
+            folder, f"its {RUN_JSON} is not one this program writes (its checkpoints are not a mapping)"
+        )
     frames = run.get("frames")
     counts = frames.get("by_status") if isinstance(frames, dict) else None
     if not isinstance(counts, dict) or not all(type(v) is int for v in counts.values()):
@@ -104,14 +105,16 @@ def _check_rows(folder: Path, frames: pq.ParquetFile, run: dict[str, Any]) -> No
             key = (log_time, topic, index)
             if row_source != source:
                 if row_source in seen_sources:
-                    raise _refuse(folder, f"its rows are not in the drive's order (row {n} goes back to "
-                                          f"{row_source})")  # fmt: skip
+                    raise _refuse(
+                        folder, f"its rows are not in the drive's order (row {n} goes back to {row_source})"
+                    )
                 seen_sources.add(row_source)
                 source, last = row_source, None
             elif last is not None and key <= last:
                 what = "is there twice" if key == last else "comes before the row above it"
-                raise _refuse(folder, f"its rows are not in the drive's order (row {n}, {topic} #{index}, "
-                                      f"{what})")  # fmt: skip
+                raise _refuse(
+                    folder, f"its rows are not in the drive's order (row {n}, {topic} #{index}, {what})"
+                )
             last, n = key, n + 1
     if dict(counts) != {k: v for k, v in by_status.items() if v}:
         raise _refuse(folder, f"its {FRAMES_PARQUET}'s rows by status are not those its {RUN_JSON} counts")
@@ -130,8 +133,11 @@ def _check_mcap(folder: Path, mcap: Path, run: dict[str, Any]) -> None:
         raise _refuse(folder, f"its {ANNOTATED_MCAP} cannot be read ({type(exc).__name__})") from None
     messages = None if summary is None or summary.statistics is None else summary.statistics.message_count
     if (size, messages) != (described.get("bytes"), described.get("messages")):
-        raise _refuse(folder, f"its {ANNOTATED_MCAP} is not the one its {RUN_JSON} describes (another "
-                              "size or message count): the frames and the maps would not belong together")
+        raise _refuse(
+            folder,
+            f"its {ANNOTATED_MCAP} is not the one its {RUN_JSON} describes (another "
+            "size or message count): the frames and the maps would not belong together",
+        )
 
 
 def open_source(folder: Path | str) -> RefusionSource:
@@ -155,8 +161,11 @@ def row_problem(stored: StoredMasks) -> str | None:
     if stored.status not in status.ROW_STATUSES:
         return f"its stored status {stored.status!r} is not one this program writes"
     if stored.ok:
-        missing = [name for name in ("enet_road", "lanenet_binary", "lanenet_instances")
-                   if getattr(stored, name) is None]  # fmt: skip
+        missing = [
+            name
+            for name in ("enet_road", "lanenet_binary", "lanenet_instances")
+            if getattr(stored, name) is None
+        ]
         if missing:
             return f"it is processed but its stored {missing[0]} mask is missing"
     return None
@@ -164,5 +173,8 @@ def row_problem(stored: StoredMasks) -> str | None:
 
 def missing_frame(folder: Path) -> JobError:
     """The refusal for a processed row whose frame its MCAP does not hold."""
-    return _refuse(folder, f"its {ANNOTATED_MCAP} does not hold the frames of its {FRAMES_PARQUET} "
-                           "(another job's?): the frames and the maps would not belong together")
+    return _refuse(
+        folder,
+        f"its {ANNOTATED_MCAP} does not hold the frames of its {FRAMES_PARQUET} "
+        "(another job's?): the frames and the maps would not belong together",
+    )

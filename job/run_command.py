@@ -85,11 +85,17 @@ def build_run_parser(prog: str) -> CommandParser:
     from ingest.cli import add_inputs
     from job.options import add_job_settings
 
-    p = CommandParser(prog=prog, description=RUN_DESCRIPTION,
-                      epilog=RUN_EPILOG.format(prog=prog, statuses=EXIT_STATUSES))  # fmt: skip
+    p = CommandParser(
+        prog=prog, description=RUN_DESCRIPTION, epilog=RUN_EPILOG.format(prog=prog, statuses=EXIT_STATUSES)
+    )
     add_inputs(p, optional=True)
-    p.add_argument("--out", required=True, type=Path, metavar="DIR",
-                   help="output directory; must be new or empty, unless --resume")  # fmt: skip
+    p.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="output directory; must be new or empty, unless --resume",
+    )
     p.add_argument(
         "--resume",
         action="store_true",
@@ -97,16 +103,24 @@ def build_run_parser(prog: str) -> CommandParser:
         "settings; a new or empty DIR starts the job; a finished one is left as it is)",
     )
     add_job_settings(p, ("run", FLEET), _sections(with_fleet=True))
-    p.add_argument("--rerun-fusion", type=Path, metavar="FROM_DIR",
-                   help="re-run post-processing and fusion from FROM_DIR's stored masks, without the "
-                   "networks (no INPUT; the post-processing and fusion settings apply; as roadconf "
-                   "rerun)")  # fmt: skip
+    p.add_argument(
+        "--rerun-fusion",
+        type=Path,
+        metavar="FROM_DIR",
+        help="re-run post-processing and fusion from FROM_DIR's stored masks, without the "
+        "networks (no INPUT; the post-processing and fusion settings apply; as roadconf "
+        "rerun)",
+    )
     p.add_argument("--refuse", type=Path, metavar="FROM_DIR", dest="refuse_alias", help=argparse.SUPPRESS)
-    p.add_argument("--fleet", type=Path, metavar="DRIVES",
-                   help="process a fleet of drives on a Dask cluster: DRIVES is a folder of drives (each "
-                   "bag, ROS2 bag folder, .mcap, video or folder of split bags or images is one) or a "
-                   ".toml/.json manifest; each drive's outputs go to DIR/<drive>/, with DIR/drives.parquet, "
-                   "fleet.json and fleet.html")  # fmt: skip
+    p.add_argument(
+        "--fleet",
+        type=Path,
+        metavar="DRIVES",
+        help="process a fleet of drives on a Dask cluster: DRIVES is a folder of drives (each "
+        "bag, ROS2 bag folder, .mcap, video or folder of split bags or images is one) or a "
+        ".toml/.json manifest; each drive's outputs go to DIR/<drive>/, with DIR/drives.parquet, "
+        "fleet.json and fleet.html",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
@@ -115,8 +129,11 @@ def build_rerun_parser(prog: str) -> CommandParser:
     """``roadconf rerun``'s parser: the settings that act in a fusion re-run, and nothing else."""
     from job.options import add_job_settings
 
-    p = CommandParser(prog=prog, description=RERUN_DESCRIPTION,
-                      epilog=RERUN_EPILOG.format(prog=prog, statuses=EXIT_STATUSES))  # fmt: skip
+    p = CommandParser(
+        prog=prog,
+        description=RERUN_DESCRIPTION,
+        epilog=RERUN_EPILOG.format(prog=prog, statuses=EXIT_STATUSES),
+    )
     p.add_argument("rerun_fusion", type=Path, metavar="FROM_DIR", help="a finished job's output directory")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="a new output directory")
     add_job_settings(p, "rerun", _sections(with_fleet=False))
@@ -146,8 +163,11 @@ def _guarded(argv: Sequence[str], style: CommandStyle, rerun: bool) -> int:
     except BaseException as exc:
         if not _interrupted(exc):
             raise
-        print(f"{style.prog}: interrupted while starting; rerun the command (with --resume if a job had "
-              "begun in --out)", file=sys.stderr)  # fmt: skip
+        print(
+            f"{style.prog}: interrupted while starting; rerun the command (with --resume if a job had "
+            "begun in --out)",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     finally:
         restore()
@@ -179,17 +199,22 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
     parser = build_run_parser(style.prog)
     args = parser.parse_args(argv)
     if args.refuse_alias is not None:
-        print(f"{style.prog}: warning: --refuse is deprecated and will go in the next release; use "
-              "--rerun-fusion FROM_DIR", file=sys.stderr)  # fmt: skip
+        print(
+            f"{style.prog}: warning: --refuse is deprecated and will go in the next release; use "
+            "--rerun-fusion FROM_DIR",
+            file=sys.stderr,
+        )
         args.rerun_fusion = args.rerun_fusion or args.refuse_alias
     if args.rerun_fusion is not None:
         if args.paths:
             parser.error("--rerun-fusion reads FROM_DIR's outputs; give no INPUT with it")
         if args.resume:
-            parser.error("--resume continues a job of the networks; --rerun-fusion jobs are rerun from "
-                         "scratch")  # fmt: skip
-        _refuse_out_of_scope(parser, args, "rerun", "in a fusion re-run (it runs no network and reads no "
-                             "drive)")  # fmt: skip
+            parser.error(
+                "--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch"
+            )
+        _refuse_out_of_scope(
+            parser, args, "rerun", "in a fusion re-run (it runs no network and reads no drive)"
+        )
         return _rerun(parser, args, style)
     if args.fleet is not None:
         if args.paths:
@@ -204,8 +229,11 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
             style.fail(busy)
             return EXIT_CANNOT_RUN
         if not args.quiet:
-            print(f"{style.prog}: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
-                  "generated once into the cache)", file=sys.stderr)  # fmt: skip
+            print(
+                f"{style.prog}: no INPUT: processing the demo drive ({DEMO_FRAMES} synthetic frames, "
+                "generated once into the cache)",
+                file=sys.stderr,
+            )
         args.paths = [str(demo_drive())]
         # the README's first command, run again: the demo's job in --out is continued, or found done
         args.resume = args.resume or _holds_a_job(Path(args.out))
@@ -241,8 +269,9 @@ def _job_config(parser: CommandParser, args: argparse.Namespace, inputs: Sequenc
     from job.options import UsageError, job_config
 
     try:
-        return job_config(args, [Path(p) for p in inputs], args.out,
-                          progress="quiet" if args.quiet else "auto")  # fmt: skip
+        return job_config(
+            args, [Path(p) for p in inputs], args.out, progress="quiet" if args.quiet else "auto"
+        )
     except UsageError as exc:
         parser.error(str(exc))
 
@@ -298,8 +327,10 @@ def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
 
 def _kept(args: argparse.Namespace, style: CommandStyle) -> int:
     """What a job or a fleet interrupted says: its work is kept, ``--resume`` continues it."""
-    print(f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume to continue",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"{style.prog}: interrupted; what is done is kept in {args.out}: rerun with --resume to continue",
+        file=sys.stderr,
+    )
     return EXIT_INTERRUPTED
 
 
@@ -324,8 +355,9 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
 
     job = _job_config(parser, args, ())
     own = given(args, {FLEET: FleetConfig})[FLEET]
-    config = FleetConfig(drives=args.fleet, out_dir=args.out, job=job,
-                         threads_per_worker=job.inference.threads, **own)  # fmt: skip
+    config = FleetConfig(
+        drives=args.fleet, out_dir=args.out, job=job, threads_per_worker=job.inference.threads, **own
+    )
     try:
         result = run_fleet(config, resume=args.resume, started_at=process_start())
     except JobStopped as exc:
@@ -341,8 +373,10 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
         cluster = result.cluster
         complete = len(result.rows) - len(result.failed)
         where = f"{cluster['workers']} worker(s) x {cluster['threads_per_worker']} thread(s)"
-        print(f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
-              f"on {where} -> {result.out_dir}")  # fmt: skip
+        print(
+            f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
+            f"on {where} -> {result.out_dir}"
+        )
     for row in result.failed:
         style.fail(f"drive {row['drive']} {row['outcome']}: {row['error']}")
     if result.stopped:  # resumable: what a single job's stop says

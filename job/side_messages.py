@@ -41,8 +41,14 @@ class SideMessages:
 
     #: The row columns ``calibration`` reads.
     COLUMNS: ClassVar[tuple[str, ...]] = (
-        "source", "topic", "frame_index", "stamp_ns", "log_time_ns", "status", "frame_id",
-    )  # fmt: skip
+        "source",
+        "topic",
+        "frame_index",
+        "stamp_ns",
+        "log_time_ns",
+        "status",
+        "frame_id",
+    )
 
     fixes: list[Message] = field(default_factory=list)
     counts: dict[str, Any] = field(default_factory=dict)

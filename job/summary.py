@@ -37,12 +37,16 @@ def summary_lines(result: JobResult) -> list[str]:
         run, summary = {}, None
     if summary is not None and summary.frames_ok:
         lanes = " · ".join(f"{k}: {100 * summary.lane_shares[k]:.0f} %" for k in LANE_CLASSES)
-        lines.append(f"with a map {100 * (summary.share_with_map or 0):.1f} % of processed frames; "
-                     f"lanes per frame {lanes}")  # fmt: skip
+        lines.append(
+            f"with a map {100 * (summary.share_with_map or 0):.1f} % of processed frames; "
+            f"lanes per frame {lanes}"
+        )
     t = result.timing
     if t.get("steady_frames_per_s"):
-        lines.append(f"start-up {t['startup_s']:.1f} s, steady {t['steady_frames_per_s']:.2f} frames/s, "
-                     f"whole job {t['frames_per_s']:.2f} frames/s")  # fmt: skip
+        lines.append(
+            f"start-up {t['startup_s']:.1f} s, steady {t['steady_frames_per_s']:.2f} frames/s, "
+            f"whole job {t['frames_per_s']:.2f} frames/s"
+        )
     checkpoints = _checkpoints(run)
     if checkpoints:
         lines += ["checkpoints:", *checkpoints]

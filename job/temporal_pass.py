@@ -43,8 +43,21 @@ from reports.mcap_messages import (
 #: Rows whose maps are decoded and encoded ahead at once (what the pass holds, whatever the table's size).
 _ROWS_IN_FLIGHT = 32
 
-_READ = ("source", "topic", "frame_index", "stamp_ns", "log_time_ns", "width", "height", "status",
-         "frame_id", "line_fit", "line_rows", "confidence_png", "algorithm_regions")  # fmt: skip
+_READ = (
+    "source",
+    "topic",
+    "frame_index",
+    "stamp_ns",
+    "log_time_ns",
+    "width",
+    "height",
+    "status",
+    "frame_id",
+    "line_fit",
+    "line_rows",
+    "confidence_png",
+    "algorithm_regions",
+)
 
 
 def _row_fits(row: dict) -> list[LineFit]:

@@ -39,6 +39,7 @@ def job_timing(
         else:
             end = now if i == len(sessions) - 1 else parse_time(s.get("updated"), start)
         whole += max((end - start).total_seconds(), 0.0)
+
     def total(key: str) -> float:
         return sum(float(s.get(key, 0.0)) for s in sessions)
 

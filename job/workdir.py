@@ -259,8 +259,11 @@ def open_job(
             continue
         unit = units[number] if number < len(units) else None
         same = unit is not None and (unit.source, unit.topic, unit.start, unit.stop) == (
-            done.source, done.topic, done.start, done.stop,
-        )  # fmt: skip
+            done.source,
+            done.topic,
+            done.start,
+            done.stop,
+        )
         problem = None if same and done.number == number else "it is not the unit this drive has there"
         problem = problem or part_problem(out_dir, done)
         if problem:

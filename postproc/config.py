@@ -53,10 +53,17 @@ class PostprocConfig:
     min_blob_pixels_ref: float = 4500
     ref_size: tuple[int, int] = (1280, 720)
     connectivity: int = 8
-    max_lanes: int = setting(3, flag="--max-lanes", metavar="N", commands=_FUSES,
-                             help="flag frames where LaneNet finds more lanes than the road can have")
+    max_lanes: int = setting(
+        3,
+        flag="--max-lanes",
+        metavar="N",
+        commands=_FUSES,
+        help="flag frames where LaneNet finds more lanes than the road can have",
+    )
     lane_method: LaneMethod = setting(
-        "robust", flag="--lane-method", commands=(*_FUSES, "eval"),
+        "robust",
+        flag="--lane-method",
+        commands=(*_FUSES, "eval"),
         help="how lane lines become lanes: robust (a cluster holding two lines split, every line fitted "
         "x(y), lanes that follow both curves and never cross, the ego lane marked) or paper (the paper's "
         "exactly: lines by centroid, four-corner polygons)",
@@ -70,8 +77,11 @@ class PostprocConfig:
         checks = (
             ("horizon_fraction", 0.0 <= self.horizon_fraction < 1.0, "must be in [0, 1)"),
             ("min_blob_pixels_ref", self.min_blob_pixels_ref >= 0, "must be >= 0"),
-            ("ref_size", len(self.ref_size) == 2 and min(self.ref_size) > 0,
-             "must be a positive (width, height)"),
+            (
+                "ref_size",
+                len(self.ref_size) == 2 and min(self.ref_size) > 0,
+                "must be a positive (width, height)",
+            ),
             ("connectivity", self.connectivity in (4, 8), "must be 4 or 8"),
             ("max_lanes", self.max_lanes >= 0, "must be >= 0"),
             ("lane_method", self.lane_method in LANE_METHODS, f"must be one of {', '.join(LANE_METHODS)}"),

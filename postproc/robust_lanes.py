@@ -40,9 +40,10 @@ def robust_lines(cleaned: np.ndarray, degree: int = 2) -> tuple[list[LaneLine], 
     their lane in two) is left out."""
     height = cleaned.shape[0]
     lines = [
-        line for line in sort_lines(split_lines(cleaned))
+        line
+        for line in sort_lines(split_lines(cleaned))
         if DEFAULT_SPLIT.is_line(line.n_pixels, float(line.ys.max() - line.ys.min() + 1), height)
-    ]  # fmt: skip
+    ]
     fits = [fit_line(line.xs, line.ys, degree) for line in lines]
     bottom = cleaned.shape[0] - 1.0
     order = sorted(range(len(lines)), key=lambda i: (float(fits[i].x_at(bottom)), lines[i].instance_id))
@@ -121,8 +122,10 @@ def _lanes(fits: Sequence[LineFit], shape: tuple[int, int]) -> list[LanePolygon]
     columns = np.arange(width, dtype=np.float64)[None, :]
     sides = [side_exit(fit, shape) for fit in fits]
     # the lowest row of each line's boundary: the image's bottom below a line that leaves through a side
-    lowest = [height - 1 if side is not None else int(np.floor(f.bottom))
-              for f, side in zip(fits, sides, strict=True)]  # fmt: skip
+    lowest = [
+        height - 1 if side is not None else int(np.floor(f.bottom))
+        for f, side in zip(fits, sides, strict=True)
+    ]
     polygons = []
     for index, (left, right) in enumerate(itertools.pairwise(fits)):
         top = max(int(np.ceil(left.top)), int(np.ceil(right.top)), 0)

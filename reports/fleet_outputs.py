@@ -73,9 +73,15 @@ def frames_fields(folder: Path) -> dict[str, Any]:
 
 
 def drive_row(
-    name: str, inputs: Sequence[str], folder: Path, *, units: int, wall_s: float, fleet_dir: Path,
+    name: str,
+    inputs: Sequence[str],
+    folder: Path,
+    *,
+    units: int,
+    wall_s: float,
+    fleet_dir: Path,
     frames: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """The row of a drive whose job completed in ``folder``, from ``frames`` (``frames_fields``, read now
     when not given): ``failed`` when every frame failed (the outcome a single job's exit status 1 gives)."""
     fields = dict(frames) if frames is not None else frames_fields(folder)

@@ -329,7 +329,7 @@ def _disagreement(pictures: Sequence[Picture]) -> str:
         '<section id="disagreement"><h2>Where the algorithms disagree most</h2><p>The frames whose '
         "algorithms agree least on where the road is (the lowest IoU of any two of them, "
         "<code>agreement_min</code>), lowest first: the frames to review first. The per-pixel disagreement "
-        f"is <code>T/disagreement</code> in the MCAP.</p><div class=\"strip\">{figures}</div></section>"
+        f'is <code>T/disagreement</code> in the MCAP.</p><div class="strip">{figures}</div></section>'
     )
 
 

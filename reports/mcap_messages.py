@@ -121,9 +121,7 @@ def counts_text(rec: FrameRecord) -> str:
     return f"{' · '.join(parts)} · {conf}{flags}"
 
 
-def image_annotations(
-    rec: FrameRecord, ns: int, size: tuple[int, int] | None = None
-) -> ImageAnnotations:
+def image_annotations(rec: FrameRecord, ns: int, size: tuple[int, int] | None = None) -> ImageAnnotations:
     """Outlines, point strips and the counts text, in the input image's pixel coordinates, or in those
     of an image of ``size`` (width, height) showing the same view (the confidence map's, so that they
     line up on ``T/confidence`` too)."""
@@ -154,7 +152,12 @@ def image_annotations(
                 alpha = min(1.0, 2 * LANE_FILL_ALPHA) if ego else LANE_FILL_ALPHA
                 points(PointsAnnotation.LINE_LOOP, outline, _color(c), _color(c, alpha))
             else:
-                points(PointsAnnotation.LINE_LOOP, outline, _color(info.color), _color(info.color, REGION_FILL_ALPHA))
+                points(
+                    PointsAnnotation.LINE_LOOP,
+                    outline,
+                    _color(info.color),
+                    _color(info.color, REGION_FILL_ALPHA),
+                )
     for info in drawn:
         for i, line in enumerate(rec.lines.get(info.name, ())):
             points(PointsAnnotation.LINE_STRIP, line, _color(lane_color(i) if info.palette else info.color))
@@ -213,18 +216,27 @@ def track_annotations(
 def camera_calibration(ns: int, frame_id: str, calibration: Calibration) -> CameraCalibration:
     """``T/calibration``: the camera's intrinsics at a frame's time, in its image's ``frame_id``."""
     return CameraCalibration(
-        timestamp=timestamp(ns), frame_id=frame_id, width=calibration.width, height=calibration.height,
-        distortion_model=calibration.distortion_model, D=calibration.d, K=calibration.k, R=calibration.r,
+        timestamp=timestamp(ns),
+        frame_id=frame_id,
+        width=calibration.width,
+        height=calibration.height,
+        distortion_model=calibration.distortion_model,
+        D=calibration.d,
+        K=calibration.k,
+        R=calibration.r,
         P=calibration.p,
-    )  # fmt: skip
+    )
 
 
 def location_fix(fix: GpsFix) -> LocationFix:
     """A GPS fix for Foxglove's Map panel (no covariance: NavSatFix's is often unset)."""
     return LocationFix(
-        timestamp=timestamp(fix.time_ns), frame_id="gps", latitude=fix.latitude, longitude=fix.longitude,
+        timestamp=timestamp(fix.time_ns),
+        frame_id="gps",
+        latitude=fix.latitude,
+        longitude=fix.longitude,
         altitude=fix.altitude,
-    )  # fmt: skip
+    )
 
 
 def _finite(value: Any) -> Any:
@@ -252,8 +264,16 @@ def stats_json(rec: FrameRecord) -> bytes:
                 strict=True,
             )
         ]
-    dropped = ("region_source", "region_area", "region_solidity", "region_weight", "source_bytes",
-               "lane_track_ids", "lanes_held", "confidence_temporal_mean")  # fmt: skip
+    dropped = (
+        "region_source",
+        "region_area",
+        "region_solidity",
+        "region_weight",
+        "source_bytes",
+        "lane_track_ids",
+        "lanes_held",
+        "confidence_temporal_mean",
+    )
     for name in dropped:  # the regions as a list below; a path's bytes stay the Parquet's, and the
         del row[name]  # temporal pass's results are T/lane_tracks and T/confidence_temporal
     for name in ("algorithm_regions", "agreement_iou"):  # the Parquet's maps, as JSON objects

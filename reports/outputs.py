@@ -94,8 +94,8 @@ class DriveOutputs:
         if self._closed:
             raise ReportsError(f"the outputs in {self.out_dir} are already closed")
         self.status_counts[item.status] += 1
-        self.cluster_capped += item.cluster_capped if isinstance(item, EncodedFrame) else bool(
-            item.ok and item.cluster_capped
+        self.cluster_capped += (
+            item.cluster_capped if isinstance(item, EncodedFrame) else bool(item.ok and item.cluster_capped)
         )
         if self._queue is None:
             self._write_now(item)

@@ -69,8 +69,11 @@ PNG_COLUMNS: dict[str, str] = {
 
 #: The temporal pass's columns (``job.temporal_pass``): null in the parts, filled as they are merged.
 TEMPORAL_COLUMNS: tuple[str, ...] = (
-    "lane_track_ids", "lanes_held", "confidence_temporal_png", "confidence_temporal_mean",
-)  # fmt: skip
+    "lane_track_ids",
+    "lanes_held",
+    "confidence_temporal_png",
+    "confidence_temporal_mean",
+)
 
 TIMING_COLUMNS: tuple[str, ...] = tuple(f"t_{stage}_ms" for stage in STAGES)
 #: The columns that say how a run went rather than what a frame holds: its times, and whether it was

@@ -71,8 +71,13 @@ def _new_figure(layout: Layout) -> tuple[Figure, np.ndarray]:
     axes = fig.subplots(layout.nrows, 1, squeeze=False)
     (w, h), gap = layout.figsize, layout.gap
     panel = (h - layout.top - layout.bottom) / layout.nrows
-    fig.subplots_adjust(left=layout.left / w, right=1 - layout.right / w, top=1 - layout.top / h,
-                        bottom=layout.bottom / h, hspace=gap / max(panel - gap, 0.1))  # fmt: skip
+    fig.subplots_adjust(
+        left=layout.left / w,
+        right=1 - layout.right / w,
+        top=1 - layout.top / h,
+        bottom=layout.bottom / h,
+        hspace=gap / max(panel - gap, 0.1),
+    )
     return fig, axes
 
 
@@ -222,8 +227,11 @@ def track_lifetimes(summary: DriveSummary, dpi: int = 100) -> bytes:
     ax.bar(labels, counts, color=LANES_COLOR)
     ax.set_xlabel("frames a lane track was seen in")
     ax.set_ylabel("lane tracks")
-    _title(ax, f"{summary.tracks} tracks; median {summary.median_track_frames()} frames, longest {longest}",
-           fontsize=10)  # fmt: skip
+    _title(
+        ax,
+        f"{summary.tracks} tracks; median {summary.median_track_frames()} frames, longest {longest}",
+        fontsize=10,
+    )
     ax.grid(axis="y", alpha=0.3)
     return _png(fig, dpi)
 
@@ -233,8 +241,9 @@ def route(route: Route, dpi: int = 100) -> bytes:
     fig = Figure(figsize=(6.4, 5.0), layout="constrained")
     ax = fig.subplots()
     ax.plot(route.longitude, route.latitude, color="0.8", lw=1, zorder=1)
-    dots = ax.scatter(route.longitude, route.latitude, c=route.confidence, cmap="turbo", vmin=0, vmax=0.5,
-                      s=12, zorder=2)  # fmt: skip
+    dots = ax.scatter(
+        route.longitude, route.latitude, c=route.confidence, cmap="turbo", vmin=0, vmax=0.5, s=12, zorder=2
+    )
     fig.colorbar(dots, ax=ax, label="frame's mean road confidence")
     if route.latitude.size and np.isfinite(route.latitude).all():
         ax.set_aspect(1 / max(np.cos(np.radians(float(np.mean(route.latitude)))), 1e-6))

@@ -222,8 +222,12 @@ def build_report(out_dir: Path | str, config: ReportsConfig | None = None) -> Pa
     if summary.sources:
         names = ", ".join(Path(s).name for s in summary.sources[:3])
         title += f": {names}" + (" …" if len(summary.sources) > 3 else "")
-    key = Picture("report_colour_key.png", colour_key_png(config.confidence_colormap), "image/png",
-                  "confidence colour key, 0 to 1")  # fmt: skip
+    key = Picture(
+        "report_colour_key.png",
+        colour_key_png(config.confidence_colormap),
+        "image/png",
+        "confidence colour key, 0 to 1",
+    )
     page = render_page(
         title=title,
         summary=summary,

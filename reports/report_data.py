@@ -138,12 +138,16 @@ def lane_class(lanes: int) -> str:
 def _stage_times(times: dict[str, Times]) -> tuple[StageTime, ...]:
     return tuple(
         StageTime(
-            stage=stage, frames=t.count, mean_ms=t.mean_ms, median_ms=t.percentile(50),
-            p95_ms=t.percentile(95), total_s=t.total_ms / 1000.0,
+            stage=stage,
+            frames=t.count,
+            mean_ms=t.mean_ms,
+            median_ms=t.percentile(50),
+            p95_ms=t.percentile(95),
+            total_s=t.total_ms / 1000.0,
         )
         for stage, t in times.items()
         if t.count
-    )  # fmt: skip
+    )
 
 
 class _Summing:
@@ -257,12 +261,16 @@ class _Summing:
         failures = sorted(self.failures.items(), key=lambda kv: (-kv[1][0], kv[0]))
         series = [
             TopicSeries(
-                topic=topic, frames=frames.frames, bin_frames=frames.bin_frames, starts=frames.starts,
-                low={a: e.low for a, e in envelopes.items()}, high={a: e.high for a, e in envelopes.items()},
+                topic=topic,
+                frames=frames.frames,
+                bin_frames=frames.bin_frames,
+                starts=frames.starts,
+                low={a: e.low for a, e in envelopes.items()},
+                high={a: e.high for a, e in envelopes.items()},
                 failed=frames.missing,
             )
             for topic, (frames, envelopes) in self.topics.items()
-        ]  # fmt: skip
+        ]
         return DriveSummary(
             frames_read=self.rows,
             frames_ok=n_ok,
@@ -288,14 +296,22 @@ class _Summing:
 #: The columns ``summarise`` reads (not the region lists or line fits: a drive's worth of nested values
 #: costs memory to decode and says nothing the summary shows).
 SUMMARY_COLUMNS: tuple[str, ...] = (
-    "source", "topic", "frame_index", "status", "error", "has_map", "over_lane_limit", "confidence_mean",
-    "algorithm_regions", "warm_up", "lane_track_ids", *(f"t_{stage}_ms" for stage in STAGES),
-)  # fmt: skip
+    "source",
+    "topic",
+    "frame_index",
+    "status",
+    "error",
+    "has_map",
+    "over_lane_limit",
+    "confidence_mean",
+    "algorithm_regions",
+    "warm_up",
+    "lane_track_ids",
+    *(f"t_{stage}_ms" for stage in STAGES),
+)
 
 
-def summarise(
-    rows: pa.Table | Iterable[pa.RecordBatch], max_points: int = MAX_SERIES_POINTS
-) -> DriveSummary:
+def summarise(rows: pa.Table | Iterable[pa.RecordBatch], max_points: int = MAX_SERIES_POINTS) -> DriveSummary:
     """Counts, shares, timings and per-topic series of ``frames.parquet``'s scalar columns: a table, or
     its batches of rows one at a time (``reports.parquet_reader.scalar_batches``), in memory that does
     not grow with the drive."""
@@ -324,8 +340,11 @@ def _counts(row: dict[str, Any]) -> dict[str, int]:
     (from before the registry) its count columns."""
     if "algorithm_regions" in row:
         return dict(row["algorithm_regions"] or ())
-    return {name: row[column] for column, (name, what) in legacy_columns().items()
-            if what == "regions" and row.get(column) is not None}  # fmt: skip
+    return {
+        name: row[column]
+        for column, (name, what) in legacy_columns().items()
+        if what == "regions" and row.get(column) is not None
+    }
 
 
 def _caption(row: dict[str, Any]) -> str:

@@ -23,15 +23,17 @@ from typing import Any
 _WHERE = {
     **dict.fromkeys(("ABSENT", "h_samples_for"), "synthetic.truth"),
     **dict.fromkeys(("DEFAULT_CONFIG", "SyntheticConfig"), "synthetic.config"),
-    **dict.fromkeys(("Building", "Camera", "Light", "Pole", "Road", "SceneParams", "Tree", "Vehicle"),
-                    "synthetic.scene"),
-    **dict.fromkeys(("DriveSpec", "drive_scene", "drive_spec", "random_scene", "scene_at"),
-                    "synthetic.layout"),
+    **dict.fromkeys(
+        ("Building", "Camera", "Light", "Pole", "Road", "SceneParams", "Tree", "Vehicle"), "synthetic.scene"
+    ),
+    **dict.fromkeys(
+        ("DriveSpec", "drive_scene", "drive_spec", "random_scene", "scene_at"), "synthetic.layout"
+    ),
     **dict.fromkeys(("SyntheticFrame", "render_frame"), "synthetic.render"),
     **dict.fromkeys(("WrittenDrive", "write_drive"), "synthetic.bag"),
     "SyntheticError": "synthetic.errors",
     "bayer_mosaic": "synthetic.mosaic",
-}  # fmt: skip
+}
 
 __all__ = sorted([*_WHERE, "classes"])
 

@@ -28,8 +28,9 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
     parser.add_argument("out", help="the .bag file to write")
     parser.add_argument("--frames", type=int, required=True, metavar="N", help="number of frames")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="which drive (default 0)")
-    parser.add_argument("--size", type=size_argument, default=(1280, 720), metavar="WxH",
-                        help="default 1280x720")  # fmt: skip
+    parser.add_argument(
+        "--size", type=size_argument, default=(1280, 720), metavar="WxH", help="default 1280x720"
+    )
     parser.add_argument("--fps", type=float, help=f"frame rate (default {DEFAULT_CONFIG.fps:g})")
     parser.add_argument("--topic", help=f"image topic (default {DEFAULT_CONFIG.image_topic})")
     parser.add_argument("--truth", metavar="DIR", help="also write the ground truth into DIR")

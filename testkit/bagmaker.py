@@ -312,10 +312,14 @@ def fix_records(
     for i, (latitude, longitude, state) in enumerate(points):
         t = start_ns + i * period_ns
         msg = fix(
-            header=_header(t, "gps", ros1), status=status(status=state, service=1),
-            latitude=latitude, longitude=longitude, altitude=10.0,
-            position_covariance=np.zeros(9, np.float64), position_covariance_type=0,
-        )  # fmt: skip
+            header=_header(t, "gps", ros1),
+            status=status(status=state, service=1),
+            latitude=latitude,
+            longitude=longitude,
+            altitude=10.0,
+            position_covariance=np.zeros(9, np.float64),
+            position_covariance_type=0,
+        )
         out.append(
             RawRecord(
                 topic, "sensor_msgs/msg/NavSatFix", serialize(msg, "sensor_msgs/msg/NavSatFix", ros1), t
@@ -348,13 +352,24 @@ def camera_info_records(
     k = np.array([focal, 0, w / 2, 0, focal, h / 2, 0, 0, 1]) if k is None else k
     p = np.array([focal, 0, w / 2, 0, 0, focal, h / 2, 0, 0, 0, 1, 0])
     d = np.zeros(5) if d is None else d
-    fields = {"D": d, "K": k, "R": np.eye(3).ravel(), "P": p} if ros1 else {
-        "d": d, "k": k, "r": np.eye(3).ravel(), "p": p}  # fmt: skip
+    fields = (
+        {"D": d, "K": k, "R": np.eye(3).ravel(), "P": p}
+        if ros1
+        else {"d": d, "k": k, "r": np.eye(3).ravel(), "p": p}
+    )
     topic = topic or image_topic.rsplit("/", 1)[0] + "/camera_info"
     out = []
     for t in times_ns:
-        msg = info(header=_header(t, frame_id, ros1), height=h, width=w, distortion_model="plumb_bob",
-                   binning_x=0, binning_y=0, roi=roi, **fields)  # fmt: skip
+        msg = info(
+            header=_header(t, frame_id, ros1),
+            height=h,
+            width=w,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+            **fields,
+        )
         out.append(
             RawRecord(
                 topic, "sensor_msgs/msg/CameraInfo", serialize(msg, "sensor_msgs/msg/CameraInfo", ros1), t

@@ -59,9 +59,13 @@ ROADCONF = Path(sys.executable).with_name("roadconf")
 def roadconf(*args: object, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     """``roadconf ARGS`` as the user runs it."""
     return subprocess.run(
-        [str(ROADCONF), *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+        [str(ROADCONF), *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
         env={**os.environ, **(env or {})},
-    )  # fmt: skip
+    )
 
 
 def run_cli(*args: Any, timeout: float = 300) -> subprocess.CompletedProcess:

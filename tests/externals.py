@@ -75,6 +75,5 @@ def official_cityscapes_evaluation():
     try:
         return importlib.import_module("cityscapesscripts.evaluation.evalPixelLevelSemanticLabeling")
     except ImportError:
-        _missing("cityscapesscripts (the official evaluation) is not installed",
-                 "CI must compare against it")  # fmt: skip
+        _missing("cityscapesscripts (the official evaluation) is not installed", "CI must compare against it")
         raise AssertionError("unreachable") from None

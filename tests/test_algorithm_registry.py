@@ -121,13 +121,29 @@ def _run(site: Path | None, *args: object) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     if site is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *map(str, args)], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), *map(str, args)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def _job(weights, *inputs: object) -> list[object]:
-    return [*inputs, "--enet-weights", weights[0], "--lanenet-weights", weights[1], "--unit-frames", 4,
-            "--threads", 1, "--quiet"]  # fmt: skip
+    return [
+        *inputs,
+        "--enet-weights",
+        weights[0],
+        "--lanenet-weights",
+        weights[1],
+        "--unit-frames",
+        4,
+        "--threads",
+        1,
+        "--quiet",
+    ]
 
 
 def test_the_registry_names_the_built_in_algorithms_and_refuses_others():
@@ -194,14 +210,16 @@ def test_a_plug_in_takes_part_in_a_job_and_a_rerun_with_its_weight_a_third(
         reader = make_reader(f)
         found = reader.iter_messages(topics=["/front/image_raw/annotations"])
         annotations = [ImageAnnotations.FromString(m.data) for _, _, m in found]
-    colours = {(p.outline_color.r, p.outline_color.g, p.outline_color.b) for a in annotations
-               for p in a.points}  # fmt: skip
+    colours = {
+        (p.outline_color.r, p.outline_color.g, p.outline_color.b) for a in annotations for p in a.points
+    }
     assert (1.0, 0.0, 1.0) in colours  # the plug-in's own colour
     assert "lower_half" in (out / "report.html").read_text()
     # the re-run told to drop the plug-in: N is 2 again, and every weight is recomputed
     again = tmp_path / "two"
-    rerun = _run(plugin_site, "--rerun-fusion", out, "--out", again, "--algorithms", "enet,lanenet",
-                 "--quiet")  # fmt: skip
+    rerun = _run(
+        plugin_site, "--rerun-fusion", out, "--out", again, "--algorithms", "enet,lanenet", "--quiet"
+    )
     assert rerun.returncode == 0, rerun.stderr
     two = pq.read_table(again / "frames.parquet").to_pylist()
     assert all("lower_half" not in r["region_source"] for r in two)
@@ -241,9 +259,24 @@ def test_a_plug_in_takes_part_in_a_fleet(plugin_site, weights, bag, tmp_path):
     drives.mkdir()
     (drives / "d.bag").symlink_to(bag)
     out = tmp_path / "fleet"
-    done = _run(plugin_site, "--fleet", drives, "--out", out, "--algorithms", "enet,lanenet,lower_half",
-                "--enet-weights", weights[0], "--lanenet-weights", weights[1], "--workers", 1, "--threads", 1,
-                "--quiet")  # fmt: skip
+    done = _run(
+        plugin_site,
+        "--fleet",
+        drives,
+        "--out",
+        out,
+        "--algorithms",
+        "enet,lanenet,lower_half",
+        "--enet-weights",
+        weights[0],
+        "--lanenet-weights",
+        weights[1],
+        "--workers",
+        1,
+        "--threads",
+        1,
+        "--quiet",
+    )
     assert done.returncode == 0, done.stderr
     rows = pq.read_table(out / "d" / "frames.parquet", columns=["algorithm_regions"]).to_pylist()
     assert all(dict(r["algorithm_regions"])["lower_half"] == 1 for r in rows)

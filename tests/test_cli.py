@@ -68,8 +68,19 @@ def test_a_topic_flag_never_swallows_the_inputs(shared, weights, tmp_path) -> No
     enet, lanenet = weights
     bag = shared / DUCKIE
     out = tmp_path / "out"
-    run = roadconf("run", "--topics", "/gym/observations", bag, "--out", out, "--quiet",
-                   "--enet-weights", enet, "--lanenet-weights", lanenet)  # fmt: skip
+    run = roadconf(
+        "run",
+        "--topics",
+        "/gym/observations",
+        bag,
+        "--out",
+        out,
+        "--quiet",
+        "--enet-weights",
+        enet,
+        "--lanenet-weights",
+        lanenet,
+    )
     assert run.returncode == 0, run.stderr
     inputs = json.loads((out / "run.json").read_text())["inputs"]
     assert [Path(i["path"]).name for i in inputs] == [bag.name]  # not the demo drive
@@ -97,8 +108,18 @@ def test_a_selection_holding_no_frame_writes_nothing_and_says_what_the_drive_hol
 ) -> None:
     enet, lanenet = weights
     out = tmp_path / "o"
-    run = roadconf("run", shared / DUCKIE, "--out", out, "--start", "100",
-                   "--enet-weights", enet, "--lanenet-weights", lanenet)  # fmt: skip
+    run = roadconf(
+        "run",
+        shared / DUCKIE,
+        "--out",
+        out,
+        "--start",
+        "100",
+        "--enet-weights",
+        enet,
+        "--lanenet-weights",
+        lanenet,
+    )
     assert run.returncode == 3
     line = _one_error(run, "roadconf run: error: ")
     assert "holds no frame" in line and "/gym/observations (1)" in line and "0.0 s long" in line
@@ -134,8 +155,9 @@ def test_checkpoints_set_once_in_the_environment_are_used(shared, weights, tmp_p
     assert "checkpoints:" in run.stdout and enet.name in run.stdout
     assert "1 frames (1 ok)" in run.stdout and "with a map" in run.stdout
     assert (out / "report.html").resolve().as_uri() in run.stdout
-    missing = roadconf("run", shared / DUCKIE, "--out", tmp_path / "p",
-                       env={"ROADCONF_ENET_WEIGHTS": "/no/such/enet.pth"})  # fmt: skip
+    missing = roadconf(
+        "run", shared / DUCKIE, "--out", tmp_path / "p", env={"ROADCONF_ENET_WEIGHTS": "/no/such/enet.pth"}
+    )
     assert missing.returncode == 3 and "/no/such/enet.pth" in missing.stderr
 
 
@@ -166,12 +188,24 @@ def test_the_module_entry_points_follow_the_one_table(shared) -> None:
     assert old.returncode == 3 and old.stderr.startswith("python -m ingest: error: ")
 
 
-@pytest.mark.parametrize("command", [
-    ("run",), ("rerun",), ("info",), ("synth",),
-    ("eval", "tusimple"), ("eval", "culane"), ("eval", "cityscapes"),
-    ("checkpoint", "info"), ("checkpoint", "convert"), ("checkpoint", "export-onnx"),
-    ("train", "enet"), ("train", "lanenet"), ("train", "demo"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("run",),
+        ("rerun",),
+        ("info",),
+        ("synth",),
+        ("eval", "tusimple"),
+        ("eval", "culane"),
+        ("eval", "cityscapes"),
+        ("checkpoint", "info"),
+        ("checkpoint", "convert"),
+        ("checkpoint", "export-onnx"),
+        ("train", "enet"),
+        ("train", "lanenet"),
+        ("train", "demo"),
+    ],
+)
 def test_every_command_s_help_ends_with_examples_of_itself(command):
     run = roadconf(*command, "--help")
     assert run.returncode == 0, run.stderr

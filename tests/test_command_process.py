@@ -18,8 +18,14 @@ _OWN = ("OPENVINO_TELEMETRY_OPTOUT", "OPENBLAS_NUM_THREADS")
 
 def _python(code: str, **env: str) -> subprocess.CompletedProcess:
     environ = {k: v for k, v in os.environ.items() if k not in _OWN}
-    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120, env={**environ, **env})  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**environ, **env},
+    )
 
 
 def test_openvino_is_imported_with_its_telemetry_off_unless_the_user_says_otherwise():
@@ -85,8 +91,9 @@ def test_a_command_and_a_library_call_both_release_their_networks(shared, tmp_pa
     for call in ("command.entry_point(main)", "sys.exit(main())"):
         out = tmp_path / call[:7]
         code = AFTER_A_JOB.format(root=str(ROOT), folder=str(folder), out=str(out), call=call)
-        done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                              timeout=300)  # fmt: skip
+        done = subprocess.run(
+            [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300
+        )
         assert done.returncode == 0, done.stderr
         said[call] = done.stdout.strip().splitlines()[-1]
     assert said["command.entry_point(main)"] == "networks still open: 0"  # run_batch.py's own way

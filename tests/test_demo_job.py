@@ -25,8 +25,14 @@ ROOT = Path(__file__).resolve().parents[1]
 def demo_out(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("demo")
     env = {**os.environ, "ROADCONF_CACHE": str(base / "cache")}
-    run = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--out", str(base / "out")],
-                         capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), "--out", str(base / "out")],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=ROOT,
+        env=env,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     assert "demo drive" in run.stderr
     return base / "out"
@@ -59,8 +65,14 @@ def test_demo_finds_the_road_and_the_lanes(demo_out):
 def test_the_readme_command_run_again_finds_its_job_done(demo_out):
     before = {p.name: p.read_bytes() for p in demo_out.iterdir() if p.is_file()}
     env = {**os.environ, "ROADCONF_CACHE": str(demo_out.parent / "cache")}
-    run = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--out", str(demo_out)],
-                         capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), "--out", str(demo_out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=ROOT,
+        env=env,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     assert "is complete already; nothing was done" in run.stdout + run.stderr
     assert {p.name: p.read_bytes() for p in demo_out.iterdir() if p.is_file()} == before

@@ -102,9 +102,25 @@ def test_roadconf_eval_culane_scores_lanenet_on_the_real_frames(
 ) -> None:
     root, listed = culane_root
     out = tmp_path / "f1.json"
-    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--weights",
-                     shared / "models/lanenet_tusimple.pth", "--lane-method", method, "--json", out,
-                     "--threads", 2, "--quiet", "--save-predictions", tmp_path / "preds")  # fmt: skip
+    done = roadconf(
+        "eval",
+        "culane",
+        "--list",
+        listed,
+        "--root",
+        root,
+        "--weights",
+        shared / "models/lanenet_tusimple.pth",
+        "--lane-method",
+        method,
+        "--json",
+        out,
+        "--threads",
+        2,
+        "--quiet",
+        "--save-predictions",
+        tmp_path / "preds",
+    )
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
     assert result["benchmark"] == "culane" and result["lane_method"] == method
@@ -117,8 +133,18 @@ def test_roadconf_eval_culane_scores_lanenet_on_the_real_frames(
     assert sum(f["n_predicted_lanes"] for f in result["frames"]) == tp + fp
     assert f"F1 {result['f1']:.4f}" in done.stdout
     # what it saved scores the same, as a submission folder
-    again = roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", tmp_path / "preds",
-                      "--json", tmp_path / "again.json")  # fmt: skip
+    again = roadconf(
+        "eval",
+        "culane",
+        "--list",
+        listed,
+        "--root",
+        root,
+        "--predictions",
+        tmp_path / "preds",
+        "--json",
+        tmp_path / "again.json",
+    )
     assert again.returncode == 0, again.stderr
     assert json.loads((tmp_path / "again.json").read_text())["f1"] == pytest.approx(result["f1"], abs=1e-9)
 
@@ -132,8 +158,18 @@ def test_the_labels_scored_as_predictions_are_perfect_and_bad_input_is_one_sente
     partial = tmp_path / "partial.txt"
     partial.write_text(listed.read_text() + "/driver_100_30frame/clip.MP4/gone.jpg\n")
     (root / "driver_100_30frame/clip.MP4/gone.lines.txt").write_text("1 590 2 580\n")
-    done = roadconf("eval", "culane", "--list", partial, "--root", root, "--predictions", root,
-                     "--json", tmp_path / "p.json")  # fmt: skip
+    done = roadconf(
+        "eval",
+        "culane",
+        "--list",
+        partial,
+        "--root",
+        root,
+        "--predictions",
+        root,
+        "--json",
+        tmp_path / "p.json",
+    )
     assert done.returncode == 0, done.stderr
     result = json.loads((tmp_path / "p.json").read_text())
     assert (result["tp"], result["fn"], result["n_errors"]) == (7, 1, 1)

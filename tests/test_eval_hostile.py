@@ -85,25 +85,45 @@ def test_tusimple_saves_a_submission_whole_and_an_unwritable_one_is_one_sentence
     submission = tmp_path / "sub.json"
     submission.write_text(json.dumps({"raw_file": raw_file, "lanes": [], "run_time": 5}) + "\n")
     saved = tmp_path / "saved.json"
-    done = roadconf("eval", "tusimple", "--labels", labels, "--predictions", submission, "--save-predictions",
-                    saved, "--quiet")  # fmt: skip
+    done = roadconf(
+        "eval",
+        "tusimple",
+        "--labels",
+        labels,
+        "--predictions",
+        submission,
+        "--save-predictions",
+        saved,
+        "--quiet",
+    )
     assert done.returncode == 0, done.stderr
     assert json.loads(saved.read_text())["raw_file"] == raw_file
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     (tmp_path / "a-file").write_text("")
-    done = roadconf("eval", "tusimple", "--labels", labels, "--predictions", submission, "--save-predictions",
-                    tmp_path / "a-file" / "saved.json", "--quiet")  # fmt: skip
+    done = roadconf(
+        "eval",
+        "tusimple",
+        "--labels",
+        labels,
+        "--predictions",
+        submission,
+        "--save-predictions",
+        tmp_path / "a-file" / "saved.json",
+        "--quiet",
+    )
     assert "cannot write" in _one_sentence(done, 3)
 
 
 @pytest.mark.parametrize(
     ("text", "said"),
     [
-        ('{"lanes": ' + "[" * 100_000 + "]" * 100_000 + ', "h_samples": [1], "raw_file": "a"}',
-         "nested too deep"),
+        (
+            '{"lanes": ' + "[" * 100_000 + "]" * 100_000 + ', "h_samples": [1], "raw_file": "a"}',
+            "nested too deep",
+        ),
         ('{"lanes": [], "h_samples": [' + "9" * 400 + '], "raw_file": "a"}', "must be a list of numbers"),
     ],
-)  # fmt: skip
+)
 def test_hostile_tusimple_labels_are_one_sentence(tmp_path, text, said):
     labels = tmp_path / "labels.json"
     labels.write_text(text + "\n")
@@ -117,14 +137,16 @@ def test_hostile_paths_and_settings_are_one_sentence(culane_root, tmp_path):
     done = roadconf("eval", "tusimple", "--labels", long_path, "--predictions", long_path)
     said = _one_sentence(done, 3)
     assert "does not exist or is not a file" in said and len(said) < 400
-    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--predictions", root, "--width",
-                    100000)  # fmt: skip
+    done = roadconf(
+        "eval", "culane", "--list", listed, "--root", root, "--predictions", root, "--width", 100000
+    )
     assert "lane width must be at most 1640 pixels" in _one_sentence(done, 2)
 
 
 def _png_header_only(width: int, height: int) -> bytes:
     """A PNG that declares ``width``×``height`` and holds one byte of data (what a decoder would allocate
     all of before it finds out)."""
+
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
@@ -141,12 +163,25 @@ def test_images_too_big_or_cut_short_are_frames_with_their_error(shared, culane_
     (folder / "cut.jpg").write_bytes(jpeg[: len(jpeg) // 2])
     for name in ("huge", "cut"):
         shutil.copy(folder / "00600.lines.txt", folder / f"{name}.lines.txt")
-    listed.write_text(listed.read_text() + "/driver_100_30frame/clip.MP4/huge.png\n"
-                      "/driver_100_30frame/clip.MP4/cut.jpg\n")  # fmt: skip
+    listed.write_text(
+        listed.read_text() + "/driver_100_30frame/clip.MP4/huge.png\n/driver_100_30frame/clip.MP4/cut.jpg\n"
+    )
     out = tmp_path / "f1.json"
-    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--weights",
-                    shared / "models/lanenet_tusimple.pth", "--json", out, "--threads", 2,
-                    "--quiet")  # fmt: skip
+    done = roadconf(
+        "eval",
+        "culane",
+        "--list",
+        listed,
+        "--root",
+        root,
+        "--weights",
+        shared / "models/lanenet_tusimple.pth",
+        "--json",
+        out,
+        "--threads",
+        2,
+        "--quiet",
+    )
     assert done.returncode == 0, done.stderr
     frames = {Path(f["image"]).name: f for f in json.loads(out.read_text())["frames"]}
     assert "over the limit" in frames["huge.png"]["error"]
@@ -157,8 +192,19 @@ def test_images_too_big_or_cut_short_are_frames_with_their_error(shared, culane_
 def test_no_temporary_file_is_left_where_predictions_are_saved(culane_root, tmp_path):
     root, listed = culane_root
     preds = tmp_path / "preds"
-    done = roadconf("eval", "culane", "--list", listed, "--root", root, "--save-predictions", preds,
-                    "--quiet", "--threads", 2)  # fmt: skip
+    done = roadconf(
+        "eval",
+        "culane",
+        "--list",
+        listed,
+        "--root",
+        root,
+        "--save-predictions",
+        preds,
+        "--quiet",
+        "--threads",
+        2,
+    )
     assert done.returncode == 0, done.stderr
     written = sorted(str(p.relative_to(preds)) for p in preds.rglob("*") if p.is_file())
     assert written == [f"driver_100_30frame/clip.MP4/{n}.lines.txt" for n in ("00600", "00720")]

@@ -149,8 +149,10 @@ def test_the_table_gives_the_score_with_and_without_the_run_time_rule_and_the_fr
     # the rule makes the headline depend on the machine's load: both scores, always, and the count
     labels = [_label("a.jpg", [vertical(300)]), _label("b.jpg", [vertical(300)])]
     for slow_ms, over in ((10.0, 0), (300.0, 1)):
-        preds = [TusimplePrediction("a.jpg", (tuple(vertical(300)),), slow_ms),
-                 TusimplePrediction("b.jpg", (tuple(vertical(300)),), 10.0)]  # fmt: skip
+        preds = [
+            TusimplePrediction("a.jpg", (tuple(vertical(300)),), slow_ms),
+            TusimplePrediction("b.jpg", (tuple(vertical(300)),), 10.0),
+        ]
         table = tusimple_table(
             score_predictions(preds, labels), "t", score_predictions(preds, labels, UNTIMED)
         )

@@ -49,8 +49,11 @@ def fleet(shared, tmp_path_factory):
     (drives / "broken.bag").write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 64)  # a header, then nothing
     inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1)
     job = JobConfig(inputs=(), out_dir=folder / "x", inference=inference, unit_frames=2, progress="quiet")
-    inputs = {"campus": (drives / "campus.bag",), "harbour": (drives / "harbour",),
-              "roundabout": (drives / "roundabout",)}  # fmt: skip
+    inputs = {
+        "campus": (drives / "campus.bag",),
+        "harbour": (drives / "harbour",),
+        "roundabout": (drives / "roundabout",),
+    }
     references = {}
     for name in GOOD:
         config = replace(job, inputs=inputs[name], out_dir=folder / "single" / name, drive=name)
@@ -83,9 +86,13 @@ def test_a_fleet_on_two_worker_processes_gives_each_drive_its_single_job_outputs
         assert row["wall_s"] > 0 and row["frames_per_s"] > 0 and (out / row["report"]).is_file()
     fleet_json = json.loads((out / "fleet.json").read_text())
     assert fleet_json["totals"] == {
-        "drives": 4, "complete": 3, "failed": 1, "frames_total": 42, "frames_ok": 42,
+        "drives": 4,
+        "complete": 3,
+        "failed": 1,
+        "frames_total": 42,
+        "frames_ok": 42,
         "frames_per_s": fleet_json["totals"]["frames_per_s"],
-    }  # fmt: skip
+    }
     assert fleet_json["cluster"]["threads_per_worker"] == 1
     # one query over every frame of the fleet, the drive in a column
     per_drive = duckdb.sql(
@@ -112,8 +119,10 @@ def test_a_worker_killed_mid_fleet_costs_only_its_unit(fleet, tmp_path):
 
     drives, job, references = fleet
     out = tmp_path / "fleet"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:  # fmt: skip
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         pids = sorted(client.run(os.getpid).values())
         killed = []
 
@@ -125,8 +134,9 @@ def test_a_worker_killed_mid_fleet_costs_only_its_unit(fleet, tmp_path):
 
         watcher = threading.Thread(target=kill_one_worker_once_a_unit_landed, daemon=True)
         watcher.start()
-        config = FleetConfig(drives=drives, out_dir=out, job=job, scheduler=cluster.scheduler_address,
-                             threads_per_worker=1)  # fmt: skip
+        config = FleetConfig(
+            drives=drives, out_dir=out, job=job, scheduler=cluster.scheduler_address, threads_per_worker=1
+        )
         result = run_fleet(config)
         watcher.join(timeout=5)
         assert killed and killed[0] not in client.run(os.getpid).values()  # it died (and was replaced)
@@ -138,8 +148,9 @@ def _dask(*args: str, log: Path) -> subprocess.Popen:
     """Dask's own command-line tool, as a user starts a cluster: a process group of its own."""
     dask = Path(sys.executable).parent / "dask"
     with open(log, "ab") as out:
-        return subprocess.Popen([str(dask), *args], cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)  # fmt: skip
+        return subprocess.Popen(
+            [str(dask), *args], cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+        )
 
 
 def _stop(process: subprocess.Popen) -> None:
@@ -184,11 +195,31 @@ def test_a_cluster_started_with_dask_s_own_tools_survives_a_killed_worker(fleet,
 def _fleet_cli(drives: Path, out: Path, job: JobConfig, *extra: str) -> subprocess.Popen:
     inference = job.inference
     return subprocess.Popen(
-        [sys.executable, str(ROOT / "run_batch.py"), "--fleet", str(drives), "--out", str(out), "--quiet",
-         "--enet-weights", str(inference.enet_weights), "--lanenet-weights", str(inference.lanenet_weights),
-         "--unit-frames", str(job.unit_frames), "--workers", "2", "--threads", "1", *extra],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            "--fleet",
+            str(drives),
+            "--out",
+            str(out),
+            "--quiet",
+            "--enet-weights",
+            str(inference.enet_weights),
+            "--lanenet-weights",
+            str(inference.lanenet_weights),
+            "--unit-frames",
+            str(job.unit_frames),
+            "--workers",
+            "2",
+            "--threads",
+            "1",
+            *extra,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def test_the_client_killed_then_resumed_redoes_only_what_had_not_landed(fleet, tmp_path):
@@ -214,17 +245,29 @@ def test_the_client_killed_then_resumed_redoes_only_what_had_not_landed(fleet, t
 
 def test_a_scheduler_that_does_not_answer_is_one_sentence(fleet, tmp_path):
     drives, job, _ = fleet
-    config = FleetConfig(drives=drives, out_dir=tmp_path / "out", job=job, scheduler="tcp://127.0.0.1:9",
-                         connect_timeout_s=2)  # fmt: skip
+    config = FleetConfig(
+        drives=drives, out_dir=tmp_path / "out", job=job, scheduler="tcp://127.0.0.1:9", connect_timeout_s=2
+    )
     t0 = time.monotonic()
     with pytest.raises(FleetError, match=r"the Dask scheduler tcp://127\.0\.0\.1:9 does not answer") as err:
         run_fleet(config)
     assert time.monotonic() - t0 < 30 and "\n" not in str(err.value)
     run = subprocess.run(
-        [sys.executable, str(ROOT / "run_batch.py"), "--fleet", str(drives), "--out", str(tmp_path / "o"),
-         "--scheduler", "tcp://127.0.0.1:9"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            "--fleet",
+            str(drives),
+            "--out",
+            str(tmp_path / "o"),
+            "--scheduler",
+            "tcp://127.0.0.1:9",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 3 and "Traceback" not in run.stderr
     assert run.stderr.strip().splitlines()[-1].startswith("run_batch.py: error: the Dask scheduler")
 
@@ -241,11 +284,18 @@ def test_a_workers_memory_does_not_grow_with_the_units_it_has_done(fleet, shared
         for i in range(n):
             shutil.copy(shared / CLIP / f"{i % 20 + 1}.jpg", folder / f"{i + 1}.jpg")
     peaks = {}
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:  # fmt: skip
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         for name in sizes:
-            config = FleetConfig(drives=tmp_path / name, out_dir=tmp_path / f"out_{name}", job=job,
-                                 scheduler=cluster.scheduler_address, threads_per_worker=1)  # fmt: skip
+            config = FleetConfig(
+                drives=tmp_path / name,
+                out_dir=tmp_path / f"out_{name}",
+                job=job,
+                scheduler=cluster.scheduler_address,
+                threads_per_worker=1,
+            )
             run_fleet(config)
             (peak,) = client.run(peak_rss_kb).values()
             peaks[name] = peak

@@ -43,8 +43,12 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("foxglove") / "out"
-    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--out", str(out), "--quiet"], check=True,
-                   cwd=ROOT, timeout=600)  # fmt: skip
+    subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), "--out", str(out), "--quiet"],
+        check=True,
+        cwd=ROOT,
+        timeout=600,
+    )
     return out
 
 
@@ -92,8 +96,9 @@ def test_frames_keep_their_own_frame_id(demo) -> None:
 
 
 def test_the_report_keys_its_colours_opens_full_frames_and_explains_the_lane_limit(demo, tmp_path) -> None:
-    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
-                       (demo / "report.html").as_uri())  # fmt: skip
+    dom = run_chromium(
+        tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", (demo / "report.html").as_uri()
+    )
     assert dom.returncode == 0
     assert 'class="key"' in dom.stdout and "road confidence C" in dom.stdout
     links = re.findall(r'href="(report_sample_\d+_full\.jpg)"', dom.stdout)
@@ -105,12 +110,28 @@ def test_the_report_keys_its_colours_opens_full_frames_and_explains_the_lane_lim
 
 def test_typical_samples_are_never_frames_the_flags_single_out() -> None:
     rows = [
-        {"source": "s", "topic": "/t", "frame_index": i, "stamp_ns": i, "log_time_ns": i, "width": 8,
-         "height": 8, "encoding": "bgr8", "status": "ok", "error": "", "frame_id": "", "source_bytes": None,
-         "has_map": i % 3 != 0, "over_lane_limit": i % 4 == 0, "lanenet_lanes": 4 if i % 4 == 0 else 2,
-         "lanenet_lines": 3, "enet_regions": 1, "confidence_mean": 0.5}
+        {
+            "source": "s",
+            "topic": "/t",
+            "frame_index": i,
+            "stamp_ns": i,
+            "log_time_ns": i,
+            "width": 8,
+            "height": 8,
+            "encoding": "bgr8",
+            "status": "ok",
+            "error": "",
+            "frame_id": "",
+            "source_bytes": None,
+            "has_map": i % 3 != 0,
+            "over_lane_limit": i % 4 == 0,
+            "lanenet_lanes": 4 if i % 4 == 0 else 2,
+            "lanenet_lines": 3,
+            "enet_regions": 1,
+            "confidence_mean": 0.5,
+        }
         for i in range(40)
-    ]  # fmt: skip
+    ]
     choices = choose_samples(pa.Table.from_pylist(rows), total=12, worst=2)
     by_index = {r["frame_index"]: r for r in rows}
     typical = [by_index[c.frame.index] for c in choices if c.reason == "typical"]
@@ -126,14 +147,30 @@ def drive_with_gps(shared, tmp_path_factory) -> tuple[Path, Path, int]:
     frames = tusimple_clip(shared, (320, 180))[:10]
     topic = "/front/image_raw"
     stream = ImageStream(topic, frames, "jpeg", frame_id="front_optical")
-    extra = [*camera_info_records(topic, default_stamps(10), (320, 180), ros1=True, frame_id="front_optical"),
-             *gps_records(8, ros1=True)]  # fmt: skip
+    extra = [
+        *camera_info_records(topic, default_stamps(10), (320, 180), ros1=True, frame_id="front_optical"),
+        *gps_records(8, ros1=True),
+    ]
     bag = write_ros1_bag(root / "drive.bag", stream, extra=extra)
     enet, lanenet = small_checkpoints(shared, root)
     out = root / "out"
-    subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(bag), "--out", str(out), "--quiet",
-                    "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)], check=True, cwd=ROOT,
-                   timeout=600)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            str(bag),
+            "--out",
+            str(out),
+            "--quiet",
+            "--enet-weights",
+            str(enet),
+            "--lanenet-weights",
+            str(lanenet),
+        ],
+        check=True,
+        cwd=ROOT,
+        timeout=600,
+    )
     return out, bag, 8
 
 
@@ -171,13 +208,16 @@ def test_the_report_draws_the_route_by_confidence(drive_with_gps, tmp_path) -> N
     assert (out / "report_route.png").is_file()
     route = cv2.imread(str(out / "report_route.png"))
     assert route is not None and route.std() > 10
-    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
-                       (out / "report.html").as_uri())  # fmt: skip
+    dom = run_chromium(
+        tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", (out / "report.html").as_uri()
+    )
     assert 'id="route"' in dom.stdout and 'data-file="report_route.png"' in dom.stdout
     # the frames inside the GPS's time span are placed on it, between its first and last fix
     fixes = read_fixes(out / "annotated.mcap")
-    on_route = route_of(fixes, scalar_batches(out / "frames.parquet", ("stamp_ns", "log_time_ns", "status",
-                                                                         "confidence_mean")))  # fmt: skip
+    on_route = route_of(
+        fixes,
+        scalar_batches(out / "frames.parquet", ("stamp_ns", "log_time_ns", "status", "confidence_mean")),
+    )
     assert on_route is not None and on_route.latitude.size > 0
     assert fixes[:, 1].min() <= on_route.latitude.min() <= on_route.latitude.max() <= fixes[:, 1].max()
 
@@ -185,11 +225,18 @@ def test_the_report_draws_the_route_by_confidence(drive_with_gps, tmp_path) -> N
 def test_gps_fixes_outside_every_processed_frame_draw_no_route() -> None:
     # two fixes, both before the drive's frames: no frame on the route, no empty axes at 0, 0
     fixes = np.array([[1e9, 40.63, -8.65], [2e9, 40.64, -8.66]])
-    batch = pa.RecordBatch.from_pydict({"stamp_ns": [5_000_000_000, 6_000_000_000], "log_time_ns": [0, 0],
-                                        "status": ["ok", "ok"], "confidence_mean": [0.5, 0.6]})  # fmt: skip
+    batch = pa.RecordBatch.from_pydict(
+        {
+            "stamp_ns": [5_000_000_000, 6_000_000_000],
+            "log_time_ns": [0, 0],
+            "status": ["ok", "ok"],
+            "confidence_mean": [0.5, 0.6],
+        }
+    )
     assert route_of(fixes, [batch]) is None
-    inside = pa.RecordBatch.from_pydict({"stamp_ns": [1_500_000_000], "log_time_ns": [0], "status": ["ok"],
-                                         "confidence_mean": [0.5]})  # fmt: skip
+    inside = pa.RecordBatch.from_pydict(
+        {"stamp_ns": [1_500_000_000], "log_time_ns": [0], "status": ["ok"], "confidence_mean": [0.5]}
+    )
     on_route = route_of(fixes, [inside])
     assert on_route is not None and on_route.latitude.tolist() == pytest.approx([40.635])
 
@@ -208,9 +255,24 @@ def test_an_image_folder_lands_on_its_own_day_not_in_1970(shared, tmp_path) -> N
     times = {}
     for name, extra in (("mtime", []), ("given", ["--start-time", "2026-12-17T09:30:00+00:00"])):
         out = tmp_path / name
-        subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(folder), "--out", str(out), "--quiet",
-                        "--enet-weights", str(enet), "--lanenet-weights", str(lanenet), *extra],
-                       check=True, cwd=ROOT, timeout=600)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "run_batch.py"),
+                str(folder),
+                "--out",
+                str(out),
+                "--quiet",
+                "--enet-weights",
+                str(enet),
+                "--lanenet-weights",
+                str(lanenet),
+                *extra,
+            ],
+            check=True,
+            cwd=ROOT,
+            timeout=600,
+        )
         node = read_mcap_with_node(out / "annotated.mcap")
         assert node.returncode == 0, node.stderr
         channels = json.loads(node.stdout)["channels"]
@@ -223,8 +285,17 @@ def test_an_image_folder_lands_on_its_own_day_not_in_1970(shared, tmp_path) -> N
 def _small_job(shared: Path, tmp_path: Path, drive: Path, *extra: str) -> subprocess.CompletedProcess:
     """``run_batch.py DRIVE --out TMP/out EXTRA`` with the real checkpoints cut small, finished."""
     enet, lanenet = small_checkpoints(shared, tmp_path)
-    run = run_cli(drive, "--out", tmp_path / "out", "--enet-weights", enet, "--lanenet-weights", lanenet,
-                  *extra, timeout=600)  # fmt: skip
+    run = run_cli(
+        drive,
+        "--out",
+        tmp_path / "out",
+        "--enet-weights",
+        enet,
+        "--lanenet-weights",
+        lanenet,
+        *extra,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     return run
 
@@ -241,14 +312,18 @@ def test_a_bag_of_compressed_images_gets_its_camera_calibration(shared, tmp_path
     frames = tusimple_clip(shared, (320, 180))[:6]
     topic = "/front/image_raw/compressed"
     stream = ImageStream(topic, frames, "jpeg", frame_id="front_optical")
-    info = camera_info_records(topic, default_stamps(6), (320, 180), ros1=True, frame_id="front_optical",
-                               topic="/front/camera_info")  # fmt: skip
+    info = camera_info_records(
+        topic, default_stamps(6), (320, 180), ros1=True, frame_id="front_optical", topic="/front/camera_info"
+    )
     bag = write_ros1_bag(tmp_path / "drive.bag", stream, extra=info)
     _small_job(shared, tmp_path, bag, "--quiet")
     out = tmp_path / "out"
     with open(out / "annotated.mcap", "rb") as f:
-        found = [CameraCalibration.FromString(m.data) for _, c, m in make_reader(f).iter_messages()
-                 if c.topic == topic + "/calibration"]  # fmt: skip
+        found = [
+            CameraCalibration.FromString(m.data)
+            for _, c, m in make_reader(f).iter_messages()
+            if c.topic == topic + "/calibration"
+        ]
     assert len(found) == 6 and {c.frame_id for c in found} == {"front_optical"}
     assert (found[0].width, found[0].height) == (320, 180)
     run = json.loads((out / "run.json").read_text())
@@ -274,8 +349,9 @@ def test_the_mcap_says_which_job_made_it(drive_with_gps) -> None:
 
 
 def test_the_sample_frames_heading_and_colour_key_say_what_the_pictures_show(demo, tmp_path) -> None:
-    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
-                       (demo / "report.html").as_uri()).stdout  # fmt: skip
+    dom = run_chromium(
+        tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", (demo / "report.html").as_uri()
+    ).stdout
     section = dom.split('id="samples"', 1)[1].split("</section>")[0]
     tags = re.findall(r'<span class="tag[^"]*">([^<]+)</span>', section)
     assert tags, "no sample frame"
@@ -291,8 +367,9 @@ def test_the_sample_frames_heading_and_colour_key_say_what_the_pictures_show(dem
 def test_a_one_frame_drive_s_report_has_no_empty_timing_chart(shared, tmp_path) -> None:
     _small_job(shared, tmp_path, clip_folder(shared, tmp_path / "frames", 1), "--quiet")
     out = tmp_path / "out"
-    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
-                       (out / "report.html").as_uri()).stdout  # fmt: skip
+    dom = run_chromium(
+        tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", (out / "report.html").as_uri()
+    ).stdout
     timing = dom.split('id="timing"', 1)[1].split("</section>")[0]
     assert "No timings beyond the warm-up batch's" in timing
     assert "<img" not in timing
@@ -304,11 +381,14 @@ def test_the_terminal_run_json_and_the_report_give_the_same_times(shared, tmp_pa
     run = json.loads((out / "run.json").read_text())
     timing = run["timing"]
     assert f"8 frames (8 ok) in {timing['whole_s']:.1f} s" in said
-    assert (f"start-up {timing['startup_s']:.1f} s, steady {timing['steady_frames_per_s']:.2f} frames/s, "
-            f"whole job {run['frames_per_s']:.2f} frames/s") in said  # fmt: skip
+    assert (
+        f"start-up {timing['startup_s']:.1f} s, steady {timing['steady_frames_per_s']:.2f} frames/s, "
+        f"whole job {run['frames_per_s']:.2f} frames/s"
+    ) in said
     assert run["frames_per_s"] == timing["frames_per_s"]
-    dom = run_chromium(tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000",
-                       (out / "report.html").as_uri()).stdout  # fmt: skip
+    dom = run_chromium(
+        tmp_path / "profile", "--dump-dom", "--virtual-time-budget=3000", (out / "report.html").as_uri()
+    ).stdout
     found = re.findall(r'<div class="v">([^<]*)</div><div class="k">([^<]*)</div>', dom)
     cards = {k: v for v, k in found}
     assert cards["steady frames / s"] == f"{timing['steady_frames_per_s']:.2f}"
@@ -322,9 +402,24 @@ def test_the_records_name_the_input_by_its_absolute_path_whatever_was_typed(shar
     clip_folder(shared, tmp_path / "frames", 2)
     enet, lanenet = small_checkpoints(shared, tmp_path)
     (tmp_path / "work").mkdir()
-    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "../frames", "--out", "../out",
-                           "--quiet", "--enet-weights", str(enet), "--lanenet-weights", str(lanenet)],
-                          cwd=tmp_path / "work", capture_output=True, text=True, timeout=600)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            "../frames",
+            "--out",
+            "../out",
+            "--quiet",
+            "--enet-weights",
+            str(enet),
+            "--lanenet-weights",
+            str(lanenet),
+        ],
+        cwd=tmp_path / "work",
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     absolute = str(tmp_path / "frames")
     assert set(pq.read_table(tmp_path / "out" / "frames.parquet").column("source").to_pylist()) == {absolute}

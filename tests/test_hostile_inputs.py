@@ -59,9 +59,20 @@ def _folder(path: Path, frames: list[np.ndarray]) -> Path:
 
 
 def _args(weights: tuple[Path, Path], *inputs: Path, out: Path) -> list[str]:
-    return [*map(str, inputs), "--out", str(out), "--enet-weights", str(weights[0]),
-            "--lanenet-weights", str(weights[1]), "--unit-frames", str(UNIT_FRAMES),
-            "--threads", "1", "--quiet"]  # fmt: skip
+    return [
+        *map(str, inputs),
+        "--out",
+        str(out),
+        "--enet-weights",
+        str(weights[0]),
+        "--lanenet-weights",
+        str(weights[1]),
+        "--unit-frames",
+        str(UNIT_FRAMES),
+        "--threads",
+        "1",
+        "--quiet",
+    ]
 
 
 def _run_driver(driver: str, args: list[str]) -> subprocess.CompletedProcess:
@@ -196,8 +207,15 @@ def test_every_format_of_an_image_folder_has_its_size_read_first(clip):
     from ingest.image_header import declared_size, image_kind
 
     frame = clip[0]
-    kinds = {".webp": "webp", ".tiff": "tiff", ".bmp": "bmp", ".ppm": "pnm", ".pgm": "pnm", ".png": "png",
-             ".jpg": "jpeg"}  # fmt: skip
+    kinds = {
+        ".webp": "webp",
+        ".tiff": "tiff",
+        ".bmp": "bmp",
+        ".ppm": "pnm",
+        ".pgm": "pnm",
+        ".png": "png",
+        ".jpg": "jpeg",
+    }
     for suffix, kind in kinds.items():
         pixels = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if suffix == ".pgm" else frame
         data = cv2.imencode(suffix, pixels)[1].tobytes()
@@ -248,8 +266,10 @@ def test_stored_masks_of_the_wrong_size_or_declaring_a_bomb_become_error_rows(tm
     tiny = cv2.imencode(".png", np.ones((3, 7), np.uint8))[1].tobytes()
     huge = bytearray(cv2.imencode(".png", np.ones((8, 8), np.uint8))[1].tobytes())
     huge[16:24] = (20000).to_bytes(4, "big") * 2  # IHDR: 20000 x 20000, a few bytes of data
-    cases = {"tiny": ("enet_road_png", tiny, "bad_size", "7x3, not the 128x64"),
-             "bomb": ("lanenet_instances_png", bytes(huge), "bad_size", "declares 20000x20000")}  # fmt: skip
+    cases = {
+        "tiny": ("enet_road_png", tiny, "bad_size", "7x3, not the 128x64"),
+        "bomb": ("lanenet_instances_png", bytes(huge), "bad_size", "declares 20000x20000"),
+    }
     for name, (column, png, kind, words) in cases.items():
         source = _with_mask(out, tmp_path / name, 1, column, png)
         again = tmp_path / f"{name}_again"
@@ -298,8 +318,7 @@ def test_a_drive_whose_path_is_not_utf8_is_stored_losslessly(tmp_path, clip, wei
 # -- 5. absurd time windows ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("flag", [["--start", "nan"], ["--end", "inf"], ["--start", "1e300"],
-                                  ["--end=-inf"]])  # fmt: skip
+@pytest.mark.parametrize("flag", [["--start", "nan"], ["--end", "inf"], ["--start", "1e300"], ["--end=-inf"]])
 def test_non_finite_time_windows_are_usage_errors(tmp_path, clip, capsys, flag):
     drive = _folder(tmp_path / "drive", clip[:2])
     with pytest.raises(SystemExit) as exit_:
@@ -374,8 +393,11 @@ def test_a_signal_while_starting_ends_with_one_sentence_and_130(tmp_path, clip, 
     drive = _folder(tmp_path / "drive", clip * 10)
     proc = subprocess.Popen(
         [sys.executable, str(ROOT / "run_batch.py"), *_args(weights, drive, out=tmp_path / "out")],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(after_s)
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)

@@ -47,9 +47,20 @@ def clip(shared) -> list[np.ndarray]:
 
 
 def _args(weights: tuple[Path, Path], *inputs: Path, out: Path, unit_frames: int = 4) -> list[str]:
-    return [*map(str, inputs), "--out", str(out), "--enet-weights", str(weights[0]),
-            "--lanenet-weights", str(weights[1]), "--unit-frames", str(unit_frames),
-            "--threads", "1", "--quiet"]  # fmt: skip
+    return [
+        *map(str, inputs),
+        "--out",
+        str(out),
+        "--enet-weights",
+        str(weights[0]),
+        "--lanenet-weights",
+        str(weights[1]),
+        "--unit-frames",
+        str(unit_frames),
+        "--threads",
+        "1",
+        "--quiet",
+    ]
 
 
 def _messages(mcap: Path, topic: str) -> list[bytes]:
@@ -87,16 +98,21 @@ def test_nan_gps_fixes_and_hostile_camera_info_are_counted_and_left_out(hostile_
     done = run_cli(*_args(weights, hostile_side_bag, out=out))
     assert done.returncode == 0, done.stderr
     run = json.loads((out / "run.json").read_text())
-    left_out = {"its latitude or longitude is not finite": 2, "its latitude or longitude is out of range": 1,
-                "the receiver had no fix": 1}  # fmt: skip
+    left_out = {
+        "its latitude or longitude is not finite": 2,
+        "its latitude or longitude is out of range": 1,
+        "the receiver had no fix": 1,
+    }
     assert run["side_topics"]["gps_fixes"] == {"read": 9, "used": 5, "left_out": left_out}
     left_out = run["side_topics"]["calibrations"]["left_out"]
     assert run["side_topics"]["calibrations"]["read"] == 14 and sum(left_out.values()) == 4, left_out
     fixes = [LocationFix.FromString(m) for m in _messages(out / "annotated.mcap", "/gps/fix")]
     assert [(f.latitude, f.longitude) for f in fixes] == [(a, b) for a, b, _ in GOOD_FIXES]
     # each frame has the calibration in force when it was recorded: focal 800 for 0-4, then 900
-    calibrations = [CameraCalibration.FromString(m)
-                    for m in _messages(out / "annotated.mcap", "/front/image_raw/calibration")]  # fmt: skip
+    calibrations = [
+        CameraCalibration.FromString(m)
+        for m in _messages(out / "annotated.mcap", "/front/image_raw/calibration")
+    ]
     assert [c.K[0] for c in calibrations] == [800.0] * 5 + [900.0] * 5
     assert all(len(c.D) == 5 and (c.width, c.height) == SIZE for c in calibrations)
     assert (out / "report_route.png").is_file() and 'id="route"' in (out / "report.html").read_text()
@@ -139,8 +155,9 @@ def test_a_cache_entry_that_is_not_what_its_key_names_is_found_out(weights, tmp_
     assert cache.entry_problem(entry, sha) == "it holds another checkpoint's model"
 
 
-def test_a_cache_entry_replaced_by_a_file_or_a_link_is_built_again_with_a_warning(weights, tmp_path,
-                                                                                  monkeypatch):  # fmt: skip
+def test_a_cache_entry_replaced_by_a_file_or_a_link_is_built_again_with_a_warning(
+    weights, tmp_path, monkeypatch
+):
     import inference.model_cache as cache
 
     monkeypatch.setenv("ROADCONF_CACHE", str(tmp_path / "cache"))
@@ -200,8 +217,9 @@ def test_a_cache_that_cannot_be_written_builds_for_the_run_alone_and_says_so(wei
     for i, frame in enumerate(clip[:2]):
         (folder / f"{i}.jpg").write_bytes(cv2.imencode(".jpg", frame)[1].tobytes())
     (tmp_path / "a-file").write_text("not a folder")
-    done = _run_with_env({"ROADCONF_CACHE": str(tmp_path / "a-file" / "cache")},
-                         *_args(weights, folder, out=tmp_path / "out"))  # fmt: skip
+    done = _run_with_env(
+        {"ROADCONF_CACHE": str(tmp_path / "a-file" / "cache")}, *_args(weights, folder, out=tmp_path / "out")
+    )
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     run = json.loads((tmp_path / "out" / "run.json").read_text())
@@ -212,8 +230,14 @@ def test_a_cache_that_cannot_be_written_builds_for_the_run_alone_and_says_so(wei
 def _run_with_env(env: dict[str, str], *args: str) -> subprocess.CompletedProcess:
     import os
 
-    return subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *args], capture_output=True, text=True,
-                          timeout=600, cwd=ROOT, env={**os.environ, **env})  # fmt: skip
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+        env={**os.environ, **env},
+    )
 
 
 # -- 3: one process per --out ----------------------------------------------------------------------------
@@ -227,8 +251,9 @@ def test_a_second_process_on_one_out_is_refused_saying_who_holds_it(hostile_side
     out = tmp_path / "out"
     args = _args(weights, hostile_side_bag, out=out, unit_frames=2)
     driver = on_call_driver("job.drive_job:DriveJob.land", 2, "import time; time.sleep(12)")
-    first = subprocess.Popen([sys.executable, "-c", driver, *args], cwd=ROOT, stderr=subprocess.PIPE,
-                             text=True)  # fmt: skip
+    first = subprocess.Popen(
+        [sys.executable, "-c", driver, *args], cwd=ROOT, stderr=subprocess.PIPE, text=True
+    )
     deadline = time.monotonic() + 120
     while landed_units(out) < 1 and time.monotonic() < deadline and first.poll() is None:
         time.sleep(0.1)
@@ -244,8 +269,9 @@ def test_a_second_process_on_one_out_is_refused_saying_who_holds_it(hostile_side
     kill = "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"
     driver = on_call_driver("job.drive_job:DriveJob.land", 2, kill)
     killed_args = _args(weights, hostile_side_bag, out=killed, unit_frames=2)
-    victim = subprocess.run([sys.executable, "-c", driver, *killed_args], cwd=ROOT, capture_output=True,
-                            timeout=300)  # fmt: skip
+    victim = subprocess.run(
+        [sys.executable, "-c", driver, *killed_args], cwd=ROOT, capture_output=True, timeout=300
+    )
     assert victim.returncode == -signal.SIGKILL
     resumed = run_cli(*killed_args, "--resume")
     assert resumed.returncode == 0, resumed.stderr
@@ -267,8 +293,23 @@ def _all_failing_bag(path: Path, clip: list[np.ndarray]) -> Path:
 
 
 def _fleet_args(weights: tuple[Path, Path], drives: Path, out: Path) -> list[str]:
-    return ["--fleet", str(drives), "--out", str(out), "--enet-weights", str(weights[0]), "--lanenet-weights",
-            str(weights[1]), "--unit-frames", "4", "--workers", "1", "--threads", "1", "--quiet"]  # fmt: skip
+    return [
+        "--fleet",
+        str(drives),
+        "--out",
+        str(out),
+        "--enet-weights",
+        str(weights[0]),
+        "--lanenet-weights",
+        str(weights[1]),
+        "--unit-frames",
+        "4",
+        "--workers",
+        "1",
+        "--threads",
+        "1",
+        "--quiet",
+    ]
 
 
 def test_hostile_manifest_entries_and_a_failing_drive_are_rows_and_the_others_complete(
@@ -293,9 +334,14 @@ def test_hostile_manifest_entries_and_a_failing_drive_are_rows_and_the_others_co
     rows = {r["drive"]: r for r in pq.read_table(out / "drives.parquet").to_pylist()}
     assert len(rows) == len(entries)
     assert rows["gps"]["outcome"] == "complete" and rows["gps"]["frames_ok"] == 10
-    words = {"nul": "NUL byte", "long": "longer than the system allows", "n" * 200: "longer than 200",
-             "types": "must be paths (strings), not NoneType, dict, int", "(drive 6)": "has no name",
-             "failing": "all 3 frames failed"}  # fmt: skip
+    words = {
+        "nul": "NUL byte",
+        "long": "longer than the system allows",
+        "n" * 200: "longer than 200",
+        "types": "must be paths (strings), not NoneType, dict, int",
+        "(drive 6)": "has no name",
+        "failing": "all 3 frames failed",
+    }
     for name, expected in words.items():
         (row,) = [r for n, r in rows.items() if n.startswith(name)]
         assert row["outcome"] == "failed" and expected in row["error"], row
@@ -394,8 +440,13 @@ def test_scheduler_values_that_are_not_a_scheduler_are_one_sentence(weights, tmp
     job = JobConfig(inputs=(), out_dir=tmp_path / "x", inference=inference, progress="quiet")
 
     def fleet(scheduler: str, out: str = "out") -> str:
-        config = FleetConfig(drives=tmp_path / "drives", out_dir=tmp_path / out, job=job, scheduler=scheduler,
-                             connect_timeout_s=2.0)  # fmt: skip
+        config = FleetConfig(
+            drives=tmp_path / "drives",
+            out_dir=tmp_path / out,
+            job=job,
+            scheduler=scheduler,
+            connect_timeout_s=2.0,
+        )
         with pytest.raises(FleetError) as refused:
             run_fleet(config)
         return str(refused.value)
@@ -445,8 +496,13 @@ def test_a_scheduler_with_no_workers_is_said_every_wait(clip, weights, tmp_path,
     inference = InferenceConfig(enet_weights=weights[0], lanenet_weights=weights[1], device="cpu", threads=1)
     job = JobConfig(inputs=(), out_dir=tmp_path / "x", inference=inference, progress="log")
     with LocalCluster(n_workers=0, processes=True, dashboard_address=None) as cluster:
-        config = FleetConfig(drives=drives, out_dir=tmp_path / "out", job=job,
-                             scheduler=cluster.scheduler_address, threads_per_worker=1)  # fmt: skip
+        config = FleetConfig(
+            drives=drives,
+            out_dir=tmp_path / "out",
+            job=job,
+            scheduler=cluster.scheduler_address,
+            threads_per_worker=1,
+        )
         results = []
         runner = threading.Thread(target=lambda: results.append(run_fleet(config)))
         runner.start()
@@ -474,8 +530,10 @@ def finished_job(hostile_side_bag, weights, tmp_path_factory) -> Path:
 def _tampered(source: Path, dest: Path, table=None, run=None) -> Path:
     shutil.copytree(source, dest)
     if table is not None:
-        pq.write_table(table(pq.read_table(source / "frames.parquet")) if callable(table) else table,
-                       dest / "frames.parquet")  # fmt: skip
+        pq.write_table(
+            table(pq.read_table(source / "frames.parquet")) if callable(table) else table,
+            dest / "frames.parquet",
+        )
     if run is not None:
         info = json.loads((source / "run.json").read_text())
         run(info)
@@ -504,20 +562,35 @@ def test_a_tampered_job_is_refused_by_the_fusion_rerun(finished_job, clip, weigh
 
     as_strings = with_column("frame_index", [str(i) for i in range(n)], pa.string())
     cases = {
-        "dropped a column": (lambda t: t.drop_columns(["confidence_mean"]), None,
-                             "has no column confidence_mean"),
+        "dropped a column": (
+            lambda t: t.drop_columns(["confidence_mean"]),
+            None,
+            "has no column confidence_mean",
+        ),
         "frame_index as strings": (as_strings, None, "its column frame_index is string, not int64"),
-        "checkpoints not a mapping": (None, lambda r: r.update(checkpoints="x"),
-                                      "checkpoints are not a mapping"),
+        "checkpoints not a mapping": (
+            None,
+            lambda r: r.update(checkpoints="x"),
+            "checkpoints are not a mapping",
+        ),
         "a row dropped": (lambda t: t.slice(0, n - 1), None, "has 9 rows where its run.json counts 10"),
-        "a row twice": (lambda t: pa.concat_tables([t.slice(0, 5), t.slice(4, n - 4)]), None,
-                        "has 11 rows where its run.json counts 10"),
-        "a row twice, counts too": (lambda t: pa.concat_tables([t.slice(0, 5), t.slice(4, n - 5)]),
-                                    lambda r: None, "is there twice"),
-        "rows reversed": (lambda t: t.take(list(range(n - 1, -1, -1))), None,
-                          "comes before the row above it"),
+        "a row twice": (
+            lambda t: pa.concat_tables([t.slice(0, 5), t.slice(4, n - 4)]),
+            None,
+            "has 11 rows where its run.json counts 10",
+        ),
+        "a row twice, counts too": (
+            lambda t: pa.concat_tables([t.slice(0, 5), t.slice(4, n - 5)]),
+            lambda r: None,
+            "is there twice",
+        ),
+        "rows reversed": (
+            lambda t: t.take(list(range(n - 1, -1, -1))),
+            None,
+            "comes before the row above it",
+        ),
         "a status of ours no more": (statuses, None, "rows by status are not those its run.json counts"),
-    }  # fmt: skip
+    }
     for name, (table, run, words) in cases.items():
         source = _tampered(finished_job, tmp_path / name.replace(" ", "_").replace(",", ""), table, run)
         refused = run_cli("--rerun-fusion", source, "--out", tmp_path / f"{source.name}_again", "--quiet")
@@ -529,8 +602,12 @@ def test_a_tampered_job_is_refused_by_the_fusion_rerun(finished_job, clip, weigh
     refused = run_cli("--rerun-fusion", mixed, "--out", tmp_path / "mixed_again", "--quiet")
     assert refused.returncode == 3 and "would not belong together" in one_sentence(refused.stderr)
     # a processed row with its masks gone is a damaged row: an error row, and the others are fused
-    masks = [None if i == 2 else v for i, v in enumerate(pq.read_table(finished_job / "frames.parquet")
-                                                         .column("enet_road_png").to_pylist())]  # fmt: skip
+    masks = [
+        None if i == 2 else v
+        for i, v in enumerate(
+            pq.read_table(finished_job / "frames.parquet").column("enet_road_png").to_pylist()
+        )
+    ]
     hollow = _tampered(finished_job, tmp_path / "hollow", with_column("enet_road_png", masks, pa.binary()))
     again = run_cli("--rerun-fusion", hollow, "--out", tmp_path / "hollow_again", "--quiet")
     assert again.returncode == 0, again.stderr

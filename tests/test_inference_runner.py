@@ -95,8 +95,15 @@ def test_cap_and_sklearn_reference_are_used(shared, outputs) -> None:
 def test_run_frames_keeps_bad_frames_as_records(runner, images) -> None:
     def frame(i: int, image: object, status: str = "ok", error: str = "") -> Frame:
         return Frame(
-            source="drive.bag", topic="/cam", index=i, stamp_ns=i, log_time_ns=i, encoding="bgr8",
-            image=image, status=status, error=error,  # type: ignore[arg-type]
+            source="drive.bag",
+            topic="/cam",
+            index=i,
+            stamp_ns=i,
+            log_time_ns=i,
+            encoding="bgr8",
+            image=image,
+            status=status,
+            error=error,  # type: ignore[arg-type]
         )
 
     frames = [

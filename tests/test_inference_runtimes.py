@@ -25,10 +25,11 @@ EXPECTED = {
 def real_frames(shared: Path) -> dict[str, np.ndarray]:
     """Every camera frame in ``../shared/frames`` (labels and ground-truth images left out)."""
     paths = [
-        p for p in sorted((shared / "frames").rglob("*"))
-        if p.suffix in (".jpg", ".png") and not any(k in p.parts for k in ("gt_binary_image",
-                                                                         "gt_instance_image", "gtFine"))
-    ]  # fmt: skip
+        p
+        for p in sorted((shared / "frames").rglob("*"))
+        if p.suffix in (".jpg", ".png")
+        and not any(k in p.parts for k in ("gt_binary_image", "gt_instance_image", "gtFine"))
+    ]
     return {str(p.relative_to(shared)): cv2.imread(str(p)) for p in paths}
 
 

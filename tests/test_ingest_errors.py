@@ -174,8 +174,16 @@ def test_undecodable_messages_are_records_in_place(tmp_path, clip):
     cam = [f for f in frames if f.topic == "/cam"]
     assert [f.index for f in cam] == list(range(9))
     assert [f.status for f in cam] == [
-        "ok", status.BAD_MESSAGE, "ok", status.BAD_SIZE, "ok", status.BAD_ENCODING, "ok", "ok", "ok",
-    ]  # fmt: skip
+        "ok",
+        status.BAD_MESSAGE,
+        "ok",
+        status.BAD_SIZE,
+        "ok",
+        status.BAD_ENCODING,
+        "ok",
+        "ok",
+        "ok",
+    ]
     assert all(f.image is None and f.error for f in cam if not f.ok)
     assert "3 bytes do not deserialize" in cam[1].error
     assert (cam[3].encoding, cam[3].width, cam[3].height, cam[3].stamp_ns) == ("rgb8", 64, 36, stamps[1])

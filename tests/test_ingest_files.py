@@ -72,7 +72,6 @@ def test_broken_files_in_a_folder_are_records(shared, tmp_path):
     np.testing.assert_array_equal(frames[3].image, clip[3])
 
 
-
 def test_symlinks_that_lead_nowhere_in_a_folder_are_rows_not_silence(shared, tmp_path):
     clip = tusimple_clip(shared, size=(64, 36))
     (tmp_path / "a.png").write_bytes(compress(clip[0], "png"))
@@ -88,6 +87,7 @@ def test_symlinks_that_lead_nowhere_in_a_folder_are_rows_not_silence(shared, tmp
     assert frames[2].error == "c.png cannot be read (Too many levels of symbolic links)"
     np.testing.assert_array_equal(frames[3].image, clip[0])
     assert warnings == [f"1 file(s) of {tmp_path} are not images by their names and are left out: notes"]
+
 
 @pytest.fixture(scope="module")
 def video(shared, tmp_path_factory):

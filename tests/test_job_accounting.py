@@ -24,7 +24,13 @@ from testkit.job_support import all_lanes_checkpoint, assert_same_outputs, job_o
 
 def _frame(index: int, topic: str = "/cam") -> Frame:
     return Frame(
-        source="bag", topic=topic, index=index, log_time_ns=1000 + index, encoding="bgr8", width=1, height=1,
+        source="bag",
+        topic=topic,
+        index=index,
+        log_time_ns=1000 + index,
+        encoding="bgr8",
+        width=1,
+        height=1,
         image=np.zeros((1, 1, 3), np.uint8),
     )
 
@@ -34,8 +40,11 @@ def test_skipped_messages_become_read_error_rows_in_their_place():
     frames = [_frame(6), _frame(10)]
     out = list(account_frames(frames, unit, 2, lambda i: 1000 + i))
     assert [(f.index, f.status) for f in out] == [
-        (4, status.READ_ERROR), (6, "ok"), (8, status.READ_ERROR), (10, "ok"),
-    ]  # fmt: skip
+        (4, status.READ_ERROR),
+        (6, "ok"),
+        (8, status.READ_ERROR),
+        (10, "ok"),
+    ]
     assert out[0].log_time_ns == 1004 and "was not returned by the reader" in out[0].error
 
 

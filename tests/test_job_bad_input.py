@@ -284,9 +284,7 @@ def test_hostile_topic_names_and_frame_ids_stay_inside_out(tmp_path, clip, weigh
     names = {p.name for p in out.iterdir()}
     outputs = {"frames.parquet", "annotated.mcap", "run.json", "progress.json", "report.html"}
     outputs.add("foxglove_layout.json")
-    assert names <= outputs | {
-        n for n in names if n.startswith("report_")
-    }
+    assert names <= outputs | {n for n in names if n.startswith("report_")}
     rows = pq.read_table(out / "frames.parquet").to_pylist()
     assert sorted(r["topic"] for r in rows) == sorted(topics)  # the names are kept, as data
     with open(out / "annotated.mcap", "rb") as f:

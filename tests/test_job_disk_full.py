@@ -71,10 +71,19 @@ def test_a_small_file_system_fills_up_then_the_job_resumes(drive, tmp_path, caps
     try:
         out = disk / "out"
         argv = [
-            *map(str, config.inputs), "--out", str(out), "--unit-frames", str(UNIT_FRAMES), "--threads", "1",
-            "--enet-weights", str(config.inference.enet_weights),
-            "--lanenet-weights", str(config.inference.lanenet_weights), "--quiet",
-        ]  # fmt: skip
+            *map(str, config.inputs),
+            "--out",
+            str(out),
+            "--unit-frames",
+            str(UNIT_FRAMES),
+            "--threads",
+            "1",
+            "--enet-weights",
+            str(config.inference.enet_weights),
+            "--lanenet-weights",
+            str(config.inference.lanenet_weights),
+            "--quiet",
+        ]
         assert run_batch.main(argv) == run_batch.EXIT_STOPPED
         line = one_sentence(capsys.readouterr().err)
         assert f"the disk holding {out} is full" in line and "rerun with --resume" in line
@@ -165,10 +174,22 @@ def test_a_fleet_on_a_full_disk_stops_resumably_and_quietly(drive, tmp_path):
     try:
         out = disk / "fleet"
         argv = [
-            "--fleet", str(drives), "--out", str(out), "--unit-frames", str(UNIT_FRAMES), "--workers", "1",
-            "--threads", "1", "--enet-weights", str(config.inference.enet_weights),
-            "--lanenet-weights", str(config.inference.lanenet_weights), "--quiet",
-        ]  # fmt: skip
+            "--fleet",
+            str(drives),
+            "--out",
+            str(out),
+            "--unit-frames",
+            str(UNIT_FRAMES),
+            "--workers",
+            "1",
+            "--threads",
+            "1",
+            "--enet-weights",
+            str(config.inference.enet_weights),
+            "--lanenet-weights",
+            str(config.inference.lanenet_weights),
+            "--quiet",
+        ]
         run = [sys.executable, str(Path(run_batch.__file__))]
         done = subprocess.run([*run, *argv], capture_output=True, text=True, timeout=600)
         assert done.returncode == run_batch.EXIT_STOPPED, done.stderr

@@ -55,20 +55,33 @@ def drive_bag(shared, tmp_path_factory) -> Path:
     stamp = ROS1_STORE.types["builtin_interfaces/msg/Time"]
 
     def jpeg(data: bytes, sec: int) -> bytes:
-        msg = compressed(header=header(seq=0, stamp=stamp(sec=sec, nanosec=0), frame_id="front"),
-                         format="jpeg", data=np.frombuffer(data, np.uint8))  # fmt: skip
+        msg = compressed(
+            header=header(seq=0, stamp=stamp(sec=sec, nanosec=0), frame_id="front"),
+            format="jpeg",
+            data=np.frombuffer(data, np.uint8),
+        )
         return serialize(msg, "sensor_msgs/msg/CompressedImage", ros1=True)
 
     image = ROS1_STORE.types["sensor_msgs/msg/Image"]
-    short = image(header=header(seq=2, stamp=stamp(sec=1, nanosec=200_000_000), frame_id="cam"),
-                  height=720, width=1280, encoding="bgr8", is_bigendian=0, step=3840,
-                  data=np.zeros(100, np.uint8))  # fmt: skip
+    short = image(
+        header=header(seq=2, stamp=stamp(sec=1, nanosec=200_000_000), frame_id="cam"),
+        height=720,
+        width=1280,
+        encoding="bgr8",
+        is_bigendian=0,
+        step=3840,
+        data=np.zeros(100, np.uint8),
+    )
     extra = [
-        RawRecord(RAW_TOPIC, "sensor_msgs/msg/Image", serialize(short, "sensor_msgs/msg/Image", ros1=True),
-                  1_200_000_000),
+        RawRecord(
+            RAW_TOPIC,
+            "sensor_msgs/msg/Image",
+            serialize(short, "sensor_msgs/msg/Image", ros1=True),
+            1_200_000_000,
+        ),
         RawRecord(JPEG_TOPIC, "sensor_msgs/msg/CompressedImage", jpeg(aveiro_jpeg, 1), 1_010_000_000),
         RawRecord(JPEG_TOPIC, "sensor_msgs/msg/CompressedImage", jpeg(aveiro_jpeg[:10], 1), 1_110_000_000),
-    ]  # fmt: skip
+    ]
     return write_ros1_bag(tmp_path_factory.mktemp("bag") / "drive.bag", raw, compression="lz4", extra=extra)
 
 
@@ -96,8 +109,12 @@ def test_one_row_per_image_message_in_order(job):
     rows = table.select(["topic", "frame_index", "status", "error", "stamp_ns"]).to_pylist()
     # In record order across topics, indices counted per topic.
     assert [(r["topic"], r["frame_index"]) for r in rows] == [
-        (RAW_TOPIC, 0), (JPEG_TOPIC, 0), (RAW_TOPIC, 1), (JPEG_TOPIC, 1), (RAW_TOPIC, 2),
-    ]  # fmt: skip
+        (RAW_TOPIC, 0),
+        (JPEG_TOPIC, 0),
+        (RAW_TOPIC, 1),
+        (JPEG_TOPIC, 1),
+        (RAW_TOPIC, 2),
+    ]
     statuses = [r["status"] for r in rows]
     assert statuses[:3] == ["ok", "ok", "ok"]
     assert statuses[3] == "decode_error" and rows[3]["error"]
@@ -202,8 +219,13 @@ def test_an_output_directory_in_use_is_refused(job):
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *args],
-                          capture_output=True, text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
 
 
 def test_cli_help_and_bad_input_is_one_sentence(tmp_path):

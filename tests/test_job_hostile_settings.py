@@ -37,9 +37,14 @@ print(peak_rss_kb())
 
 def _peak_job(folder: Path, out: Path, batch: int) -> int:
     """The peak RSS (KiB) of a job in its own process: the demo checkpoints, at their full input sizes."""
-    done = subprocess.run([sys.executable, "-c", PEAK, str(folder), str(out), str(batch)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", PEAK, str(folder), str(out), str(batch)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert done.returncode == 0, done.stderr
     return int(done.stdout.split()[-1])
 
@@ -62,9 +67,21 @@ def test_a_batch_size_beyond_the_drive_costs_only_the_frames_it_holds(four_frame
 
 @pytest.mark.parametrize("value", ["100000", "257", "0"])
 def test_a_batch_size_that_cannot_make_sense_is_one_sentence(four_frames, tmp_path, value):
-    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(four_frames), "--out",
-                           str(tmp_path / "out"), "--batch-size", value], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            str(four_frames),
+            "--out",
+            str(tmp_path / "out"),
+            "--batch-size",
+            value,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
         f"run_batch.py: error: --batch-size must be from 1 to 256 (the frames of a batch are all in memory), "
@@ -79,16 +96,42 @@ def test_drives_named_like_the_fleets_own_files_get_folders_of_their_own(four_fr
     shutil.copytree(four_frames, drives / "drives.parquet")  # a folder of images, named as the table
     shutil.copytree(four_frames, drives / "fleet.html")
     manifest = tmp_path / "manifest.json"
-    manifest.write_text(json.dumps({"drives": [
-        {"name": "fleet.json", "inputs": [str(four_frames)]},
-        {"name": "drives.parquet.partial", "inputs": [str(four_frames)]},
-    ]}))  # fmt: skip
-    for source, names in ((drives, ["drive_drives.parquet", "drive_fleet.html"]),
-                          (manifest, ["drive_fleet.json", "drive_drives.parquet.partial"])):  # fmt: skip
+    manifest.write_text(
+        json.dumps(
+            {
+                "drives": [
+                    {"name": "fleet.json", "inputs": [str(four_frames)]},
+                    {"name": "drives.parquet.partial", "inputs": [str(four_frames)]},
+                ]
+            }
+        )
+    )
+    for source, names in (
+        (drives, ["drive_drives.parquet", "drive_fleet.html"]),
+        (manifest, ["drive_fleet.json", "drive_drives.parquet.partial"]),
+    ):
         out = tmp_path / f"out_{source.name}"
-        done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), "--fleet", str(source), "--out",
-                               str(out), "--workers", "1", "--threads", "1", "--unit-frames", "4", "--quiet"],
-                              cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
+        done = subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "run_batch.py"),
+                "--fleet",
+                str(source),
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+                "--threads",
+                "1",
+                "--unit-frames",
+                "4",
+                "--quiet",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert done.returncode == 0, done.stderr
         rows = pq.read_table(out / "drives.parquet").to_pylist()
         assert sorted(r["drive"] for r in rows) == sorted(names)
@@ -100,9 +143,14 @@ def test_drives_named_like_the_fleets_own_files_get_folders_of_their_own(four_fr
 
 def test_a_rerun_changes_only_the_settings_given(four_frames, tmp_path):
     source, again, same = tmp_path / "source", tmp_path / "paper", tmp_path / "same"
+
     def run(*args: object) -> None:
-        done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *map(str, args), "--quiet"],
-                              capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+        done = subprocess.run(
+            [sys.executable, str(ROOT / "run_batch.py"), *map(str, args), "--quiet"],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
         assert done.returncode == 0, done.stderr
 
     run(four_frames, "--out", source, "--max-lanes", 5, "--algorithms", "enet,lanenet,classical")
@@ -133,9 +181,21 @@ def test_a_rerun_changes_only_the_settings_given(four_frames, tmp_path):
 
 def test_a_bad_weights_variable_is_named_in_the_sentence(four_frames, tmp_path):
     env = {**os.environ, "ROADCONF_ENET_WEIGHTS": str(tmp_path / "gone.pth")}
-    done = subprocess.run([sys.executable, str(ROOT / "run_batch.py"), str(four_frames), "--out",
-                           str(tmp_path / "out"), "--quiet"], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run_batch.py"),
+            str(four_frames),
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 3
     assert done.stderr.strip().splitlines() == [
         f"run_batch.py: error: checkpoint {tmp_path / 'gone.pth'} does not exist (the checkpoint "
@@ -149,14 +209,31 @@ def test_resume_clears_what_a_kill_left_in_a_finished_job_and_fleet(four_frames,
     shutil.copytree(four_frames, drives / "clip")
     job, fleet = tmp_path / "job", tmp_path / "fleet"
     run = [sys.executable, str(ROOT / "run_batch.py")]
-    commands = {"job": [*run, str(four_frames), "--out", str(job), "--quiet"],
-                "fleet": [*run, "--fleet", str(drives), "--out", str(fleet), "--workers", "1", "--threads",
-                          "1", "--quiet"]}  # fmt: skip
+    commands = {
+        "job": [*run, str(four_frames), "--out", str(job), "--quiet"],
+        "fleet": [
+            *run,
+            "--fleet",
+            str(drives),
+            "--out",
+            str(fleet),
+            "--workers",
+            "1",
+            "--threads",
+            "1",
+            "--quiet",
+        ],
+    }
     for command in commands.values():
         assert subprocess.run(command, cwd=ROOT, capture_output=True, timeout=600).returncode == 0
-    left = [job / ".report.html.4242.tmp", job / ".parts" / "00000.mcap", fleet / ".fleet.html.4242.tmp",
-            fleet / ".drives.parquet.4242.tmp", fleet / "clip" / ".parts" / "00000.mcap",
-            fleet / "clip" / ".report.html.4242.tmp"]  # fmt: skip
+    left = [
+        job / ".report.html.4242.tmp",
+        job / ".parts" / "00000.mcap",
+        fleet / ".fleet.html.4242.tmp",
+        fleet / ".drives.parquet.4242.tmp",
+        fleet / "clip" / ".parts" / "00000.mcap",
+        fleet / "clip" / ".report.html.4242.tmp",
+    ]
     for path in left:  # what a kill -9 during a write, or before the parts were removed, leaves
         path.parent.mkdir(exist_ok=True)
         path.write_bytes(b"partial")

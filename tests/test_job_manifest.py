@@ -12,8 +12,20 @@ from job.manifest import JobManifest, UnitDone
 
 def _unit(n: int) -> UnitDone:
     status = {"ok": 60 + n % 5, "decode_error": n % 3} if n % 3 else {"ok": 64}
-    return UnitDone(n, "a.bag", "/cam", 64 * n, 64 * n + 64, sum(status.values()), status, n % 2,
-                    5 * sum(status.values()), (n, n + 1), 1000, 2000)  # fmt: skip
+    return UnitDone(
+        n,
+        "a.bag",
+        "/cam",
+        64 * n,
+        64 * n + 64,
+        sum(status.values()),
+        status,
+        n % 2,
+        5 * sum(status.values()),
+        (n, n + 1),
+        1000,
+        2000,
+    )
 
 
 def _from_scratch(units: list[UnitDone]) -> dict:
@@ -30,9 +42,13 @@ def _from_scratch(units: list[UnitDone]) -> dict:
             counts[k] = counts.get(k, 0) + v
     return {
         "done": ranges,
-        "totals": {"rows": sum(u.rows for u in units), "messages": sum(u.messages for u in units),
-                   "cluster_capped": sum(u.cluster_capped for u in units), "status_counts": counts},
-    }  # fmt: skip
+        "totals": {
+            "rows": sum(u.rows for u in units),
+            "messages": sum(u.messages for u in units),
+            "cluster_capped": sum(u.cluster_capped for u in units),
+            "status_counts": counts,
+        },
+    }
 
 
 def test_ranges_and_totals_as_units_land_out_of_order_and_twice(tmp_path):

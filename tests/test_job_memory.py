@@ -91,8 +91,22 @@ def test_a_drive_of_more_units_than_open_files_merges(setup):
         "import run_batch; sys.exit(run_batch.main(sys.argv[1:]))"
     )
     out = folder / "out_units"
-    args = [str(bags[1200]), "--out", str(out), "--unit-frames", "2", "--end", "26.65", "--enet-weights",
-            str(enet), "--lanenet-weights", str(lanenet), "--threads", "1", "--quiet"]  # fmt: skip
+    args = [
+        str(bags[1200]),
+        "--out",
+        str(out),
+        "--unit-frames",
+        "2",
+        "--end",
+        "26.65",
+        "--enet-weights",
+        str(enet),
+        "--lanenet-weights",
+        str(lanenet),
+        "--threads",
+        "1",
+        "--quiet",
+    ]
     run = subprocess.run([sys.executable, "-c", limited, *args], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     progress = json.loads((out / "progress.json").read_text())

@@ -77,8 +77,20 @@ def job_args(drive_bag, weights) -> Callable[[Path], list[str]]:
     enet, lanenet = weights
 
     def args(out: Path) -> list[str]:
-        return [str(drive_bag), "--out", str(out), "--enet-weights", str(enet), "--lanenet-weights",
-                str(lanenet), "--unit-frames", str(UNIT_FRAMES), "--threads", "1", "--quiet"]  # fmt: skip
+        return [
+            str(drive_bag),
+            "--out",
+            str(out),
+            "--enet-weights",
+            str(enet),
+            "--lanenet-weights",
+            str(lanenet),
+            "--unit-frames",
+            str(UNIT_FRAMES),
+            "--threads",
+            "1",
+            "--quiet",
+        ]
 
     return args
 
@@ -277,9 +289,12 @@ def test_the_merge_keeps_up_with_the_units_and_takes_them_in_any_order(
 
     enet, lanenet = weights
     config = JobConfig(
-        inputs=(drive_bag,), out_dir=tmp_path / "job", unit_frames=UNIT_FRAMES, progress="quiet",
+        inputs=(drive_bag,),
+        out_dir=tmp_path / "job",
+        unit_frames=UNIT_FRAMES,
+        progress="quiet",
         inference=InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, threads=1),
-    )  # fmt: skip
+    )
     written: list[tuple[int, int]] = []  # (rows landed, rows merged) after each unit
     land, finish = drive_job.DriveJob.land, drive_job.DriveJob.finish
 

@@ -23,8 +23,14 @@ def drive(shared, tmp_path_factory):
     streams = [ImageStream("/cam/raw", clip[:10], "bayer_rggb8"), ImageStream("/cam/jpeg", clip[10:], "jpeg")]
     bag = write_ros1_bag(folder / "drive.bag", streams)
     inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", batch_size=2)
-    config = JobConfig(inputs=(bag,), out_dir=folder / "inline", inference=inference, unit_frames=4,
-                       progress="quiet", cpu_workers=0)  # fmt: skip
+    config = JobConfig(
+        inputs=(bag,),
+        out_dir=folder / "inline",
+        inference=inference,
+        unit_frames=4,
+        progress="quiet",
+        cpu_workers=0,
+    )
     return config, run_job(config)
 
 

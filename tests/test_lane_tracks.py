@@ -162,8 +162,9 @@ def test_the_temporal_pass_gives_the_same_rows_whole_or_in_batches(demo_jobs) ->
     assert whole.select(list(TEMPORAL_COLUMNS)).equals(stored.select(list(TEMPORAL_COLUMNS)))
 
 
-def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(shared, tmp_path,
-                                                                               monkeypatch):  # fmt: skip
+def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(
+    shared, tmp_path, monkeypatch
+):
     """Each unit's first batch goes into the networks before the unit before it lands; the temporal pass
     runs over every row in the merge (issue 38 removed the pass ahead of the merge, which saved a
     fraction of a second a job), and a fusion re-run gives the same temporal columns."""
@@ -180,8 +181,9 @@ def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(
     stream = ImageStream("/cam", clip[:7], "bgr8", stamps_ns=default_stamps(7))
     bag = write_ros1_bag(tmp_path / "drive.bag", [stream])
     inference = InferenceConfig(enet_weights=enet, lanenet_weights=lanenet, device="cpu", threads=1)
-    config = JobConfig(inputs=(bag,), out_dir=tmp_path / "out", inference=inference, unit_frames=3,
-                       progress="quiet")  # fmt: skip
+    config = JobConfig(
+        inputs=(bag,), out_dir=tmp_path / "out", inference=inference, unit_frames=3, progress="quiet"
+    )
     seen: list[int] = []
     apply = TemporalPass.apply
 
@@ -192,10 +194,19 @@ def test_each_units_first_batch_is_in_the_networks_before_the_unit_before_lands(
     monkeypatch.setattr(TemporalPass, "apply", counted)
     events: list[tuple[str, int]] = []
     push, land = BatchPipeline.push, DriveJob.land
-    monkeypatch.setattr(BatchPipeline, "push", lambda self, batch, wait_ms: (
-        events.extend(("frame", f.index) for f in batch), push(self, batch, wait_ms))[1])  # fmt: skip
-    monkeypatch.setattr(DriveJob, "land", lambda self, done, save=True: (
-        events.append(("land", done.number)), land(self, done, save))[1])  # fmt: skip
+    monkeypatch.setattr(
+        BatchPipeline,
+        "push",
+        lambda self, batch, wait_ms: (
+            events.extend(("frame", f.index) for f in batch),
+            push(self, batch, wait_ms),
+        )[1],
+    )
+    monkeypatch.setattr(
+        DriveJob,
+        "land",
+        lambda self, done, save=True: (events.append(("land", done.number)), land(self, done, save))[1],
+    )
     run_job(config)
     assert sum(seen) == 7  # every row through the pass, once
     # each unit's first frame went into the networks before the unit before it landed
@@ -256,4 +267,3 @@ def test_the_least_cost_assignment_is_scipys():
     assert [len(a) for a in least_cost_assignment(np.zeros((0, 3)))] == [0, 0]
     with pytest.raises(ValueError, match="finite"):
         least_cost_assignment(np.array([[np.inf, 1.0]]))
-

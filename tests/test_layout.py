@@ -12,8 +12,19 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The common base, the data's path first to last, then the tools where their imports put them (the
 #: synthetic drives below the job, which makes its demo from them; evaluation above the job's outputs;
 #: training above evaluation) and the command line above all; a package may import the ones before it.
-ORDER = ("common", "ingest", "inference", "postproc", "fusion", "reports", "synthetic", "job", "evaluation",
-         "training", "cli")
+ORDER = (
+    "common",
+    "ingest",
+    "inference",
+    "postproc",
+    "fusion",
+    "reports",
+    "synthetic",
+    "job",
+    "evaluation",
+    "training",
+    "cli",
+)
 
 
 def _imports(package: str) -> set[tuple[str, str]]:
@@ -67,6 +78,12 @@ def test_no_module_imports_the_top_level_script():
 def test_no_two_modules_import_each_other():
     graph = _module_imports()
     nested = lambda a, b: b.startswith(f"{a}.") or a.startswith(f"{b}.")  # noqa: E731 - a package, its module
-    mutual = sorted({tuple(sorted((a, b))) for a, targets in graph.items() for b in targets
-                     if a in graph.get(b, set()) and not nested(a, b)})  # fmt: skip
+    mutual = sorted(
+        {
+            tuple(sorted((a, b)))
+            for a, targets in graph.items()
+            for b in targets
+            if a in graph.get(b, set()) and not nested(a, b)
+        }
+    )
     assert not mutual, f"modules that import each other: {mutual}"

@@ -72,14 +72,19 @@ def test_the_share_is_a_checked_setting():
 def real_outputs(shared):
     """ENet's road and LaneNet's instances on the Aveiro street and the 8 labelled TuSimple frames."""
     train = shared / "frames/tusimple/train_examples"
-    paths = [shared / "frames/aveiro/aveiro_street.jpg",
-             shared / "frames/tusimple/clip_0601_1494452927854312215/20.jpg",
-             shared / "frames/more/tusimple/clip_0601_1494453683523055480/20.jpg"]  # fmt: skip
+    paths = [
+        shared / "frames/aveiro/aveiro_street.jpg",
+        shared / "frames/tusimple/clip_0601_1494452927854312215/20.jpg",
+        shared / "frames/more/tusimple/clip_0601_1494453683523055480/20.jpg",
+    ]
     labels = (train / "labels.json").read_text().splitlines()
     paths += [train / json.loads(line)["maybeshewill_image"] for line in labels]
     models = shared / "models"
-    config = InferenceConfig(enet_weights=models / "enet_cityscapes.pth",
-                             lanenet_weights=models / "lanenet_tusimple.pth", device="cpu")  # fmt: skip
+    config = InferenceConfig(
+        enet_weights=models / "enet_cityscapes.pth",
+        lanenet_weights=models / "lanenet_tusimple.pth",
+        device="cpu",
+    )
     runner = NetworkRunner(config)
     try:
         outputs = runner.run([cv2.imread(str(p)) for p in paths])

@@ -258,13 +258,32 @@ def bag(shared, tmp_path_factory) -> Path:
 
 def _run(site: Path, *args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     environ = {**os.environ, **(env or {}), "PYTHONPATH": str(site)}
-    return subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *map(str, args)], cwd=ROOT,
-                          env=environ, capture_output=True, text=True, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), *map(str, args)],
+        cwd=ROOT,
+        env=environ,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def _job(weights, bag, out: Path, *more: object) -> list[object]:
-    return [bag, "--out", out, "--enet-weights", weights[0], "--lanenet-weights", weights[1], "--unit-frames",
-            4, "--threads", 1, "--quiet", *more]  # fmt: skip
+    return [
+        bag,
+        "--out",
+        out,
+        "--enet-weights",
+        weights[0],
+        "--lanenet-weights",
+        weights[1],
+        "--unit-frames",
+        4,
+        "--threads",
+        1,
+        "--quiet",
+        *more,
+    ]
 
 
 def _rows(out: Path) -> list[dict]:
@@ -292,8 +311,9 @@ def test_a_plug_in_that_writes_into_its_inputs_changes_nothing_else(plugin_site,
             assert "algorithm 'vandal'" in after["error"] and "read-only" in after["error"]
             continue
         assert after["enet_road_png"] == before["enet_road_png"]  # the networks' masks as they were
-        others = [(s, a) for s, a in zip(after["region_source"], after["region_area"], strict=True)
-                  if s != "vandal"]  # fmt: skip
+        others = [
+            (s, a) for s, a in zip(after["region_source"], after["region_area"], strict=True) if s != "vandal"
+        ]
         assert others == list(zip(before["region_source"], before["region_area"], strict=True))
         assert dict(after["algorithm_regions"])["vandal"] == 1
     assert sum(r["status"] == "ok" for r in _rows(vandalised)) == FRAMES // 2
@@ -334,8 +354,9 @@ def test_each_misbehaviour_per_frame_is_that_frames_error(plugin_site, weights, 
         ("rule_write", "the fusion rule 'rule_write' failed on this frame: it tried to change its inputs"),
     ],
 )
-def test_a_fusion_rule_that_returns_no_number_is_each_frames_error(plugin_site, weights, bag, tmp_path, rule,
-                                                                    said):  # fmt: skip
+def test_a_fusion_rule_that_returns_no_number_is_each_frames_error(
+    plugin_site, weights, bag, tmp_path, rule, said
+):
     out = tmp_path / rule
     done = _run(plugin_site, *_job(weights, bag, out, "--fusion-rule", rule))
     # every frame with a region failed: exit 1 (all failed) or 0, never a traceback
@@ -349,25 +370,50 @@ def test_a_fusion_rule_that_returns_no_number_is_each_frames_error(plugin_site, 
 @pytest.mark.parametrize(
     ("args", "env", "said"),
     [
-        (["--algorithms", "enet,exits"], {}, "the algorithm plug-in 'exits' (roadconf_bad_plugins:make_exit) "
-         "does not load: it called sys.exit(0)"),
-        (["--algorithms", "enet,vandal"], {"ROADCONF_TEST_EXIT_AT_IMPORT": "1"}, "the algorithm plug-in "
-         "'vandal' (roadconf_bad_plugins:make_vandal) does not load: it called sys.exit(2)"),
-        (["--algorithms", "enet,no_needs"], {}, "the algorithm plug-in 'no_needs' declares needs = None, "
-         "not a tuple of the frame's inputs"),
-        (["--algorithms", "enet,red"], {}, "the algorithm 'red' declares color = 'red', not 4 numbers "
-         "(RGBA)"),
-        (["--algorithms", "enet,bad_plot"], {}, "the algorithm 'bad_plot' declares plot_color = "
-         "'not-a-colour', not a colour matplotlib reads"),
-        (["--algorithms", "enet,unpicklable", "--cpu-workers", "1"], {}, "the algorithm 'unpicklable' cannot "
-         "go to the --cpu-workers processes"),
-        (["--fusion-rule", "rule_broken"], {}, "the fusion rule plug-in 'rule_broken' "
-         "(roadconf_bad_plugins:make_rule_broken) does not load: ImportError: the rule's model file is "
-         "missing"),
+        (
+            ["--algorithms", "enet,exits"],
+            {},
+            "the algorithm plug-in 'exits' (roadconf_bad_plugins:make_exit) "
+            "does not load: it called sys.exit(0)",
+        ),
+        (
+            ["--algorithms", "enet,vandal"],
+            {"ROADCONF_TEST_EXIT_AT_IMPORT": "1"},
+            "the algorithm plug-in "
+            "'vandal' (roadconf_bad_plugins:make_vandal) does not load: it called sys.exit(2)",
+        ),
+        (
+            ["--algorithms", "enet,no_needs"],
+            {},
+            "the algorithm plug-in 'no_needs' declares needs = None, not a tuple of the frame's inputs",
+        ),
+        (
+            ["--algorithms", "enet,red"],
+            {},
+            "the algorithm 'red' declares color = 'red', not 4 numbers (RGBA)",
+        ),
+        (
+            ["--algorithms", "enet,bad_plot"],
+            {},
+            "the algorithm 'bad_plot' declares plot_color = 'not-a-colour', not a colour matplotlib reads",
+        ),
+        (
+            ["--algorithms", "enet,unpicklable", "--cpu-workers", "1"],
+            {},
+            "the algorithm 'unpicklable' cannot go to the --cpu-workers processes",
+        ),
+        (
+            ["--fusion-rule", "rule_broken"],
+            {},
+            "the fusion rule plug-in 'rule_broken' "
+            "(roadconf_bad_plugins:make_rule_broken) does not load: ImportError: the rule's model file is "
+            "missing",
+        ),
     ],
-)  # fmt: skip
-def test_a_plug_in_that_cannot_load_is_one_sentence_and_exit_3(plugin_site, weights, bag, tmp_path, args, env,
-                                                                said):  # fmt: skip
+)
+def test_a_plug_in_that_cannot_load_is_one_sentence_and_exit_3(
+    plugin_site, weights, bag, tmp_path, args, env, said
+):
     done = _run(plugin_site, *_job(weights, bag, tmp_path / "out", *args), env=env)
     assert done.returncode == 3, done.stderr
     lines = done.stderr.strip().splitlines()
@@ -396,7 +442,9 @@ def test_unsafe_and_shadowing_names_are_not_offered_and_the_job_says_so(plugin_s
     unknown = _run(plugin_site, *_job(weights, bag, tmp_path / "u", "--algorithms", "enet," + "z" * 5000))
     assert unknown.returncode == 2 and len(unknown.stderr.strip().splitlines()) == 1
     assert len(unknown.stderr) < 400
-    assert "the algorithms are enet, lanenet, classical, chaos, none_colors, unpicklable, vandal " \
-        in unknown.stderr  # not bad_plot, exits, no_needs or red, which do not load  # fmt: skip
+    assert (
+        "the algorithms are enet, lanenet, classical, chaos, none_colors, unpicklable, vandal "
+        in unknown.stderr
+    )  # not bad_plot, exits, no_needs or red, which do not load
     piped = _run(plugin_site, *_job(weights, bag, tmp_path / "p", "--algorithms", "enet,x|y"))
     assert piped.returncode == 2 and "'x|y' is not an algorithm's name" in piped.stderr

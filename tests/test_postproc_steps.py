@@ -154,8 +154,12 @@ def test_the_nonzero_pixels_are_numpys_in_its_order():
     from common.pixels import flat_nonzero, nonzero_pixels
 
     rng = np.random.default_rng(3)
-    maps = [np.where(rng.random((256, 512)) < 0.05, rng.integers(1, 6, (256, 512)), 0).astype(np.uint8),
-            rng.random((90, 17)) < 0.3, np.zeros((4, 9), np.uint8), np.ones((3, 5), bool)]  # fmt: skip
+    maps = [
+        np.where(rng.random((256, 512)) < 0.05, rng.integers(1, 6, (256, 512)), 0).astype(np.uint8),
+        rng.random((90, 17)) < 0.3,
+        np.zeros((4, 9), np.uint8),
+        np.ones((3, 5), bool),
+    ]
     maps.append(maps[0][::2, 1::3])  # not contiguous
     for mask in maps:
         for want, got in zip(np.nonzero(mask), nonzero_pixels(mask), strict=True):

@@ -12,9 +12,7 @@ from reports.records import FrameRecord
 
 
 def _base(**kw):
-    fields = dict(
-        source="a.bag", topic="/cam", index=3, stamp_ns=10, log_time_ns=11, width=64, height=32
-    )
+    fields = dict(source="a.bag", topic="/cam", index=3, stamp_ns=10, log_time_ns=11, width=64, height=32)
     fields.update(kw)
     return FrameRecord(**fields)
 
@@ -35,8 +33,15 @@ def test_confidence_statistics_are_derived_from_the_map():
 def test_from_frame_copies_identity_and_failed_drops_results():
     img = np.zeros((32, 64, 3), np.uint8)
     frame = Frame(
-        source="s.bag", topic="/t", index=7, stamp_ns=100, log_time_ns=101, encoding="rgb8", width=64,
-        height=32, image=img,
+        source="s.bag",
+        topic="/t",
+        index=7,
+        stamp_ns=100,
+        log_time_ns=101,
+        encoding="rgb8",
+        width=64,
+        height=32,
+        image=img,
     )
     rec = FrameRecord.of(
         frame,
@@ -61,8 +66,16 @@ def test_from_frame_copies_identity_and_failed_drops_results():
 
 def test_from_a_failed_ingest_frame():
     frame = Frame(
-        source="s.bag", topic="/t", index=2, stamp_ns=5, log_time_ns=6, encoding="rgb8", width=640,
-        height=480, status="decode_error", error="30 bytes for 640×480 rgb8",
+        source="s.bag",
+        topic="/t",
+        index=2,
+        stamp_ns=5,
+        log_time_ns=6,
+        encoding="rgb8",
+        width=640,
+        height=480,
+        status="decode_error",
+        error="30 bytes for 640×480 rgb8",
     )
     rec = FrameRecord.of(frame)
     assert rec.status == "decode_error" and rec.error.startswith("30 bytes") and rec.image is None

@@ -246,8 +246,12 @@ def test_plots_on_figures_prepared_ahead_are_the_same_pictures(out_dir):
     assert len(summary.series) >= 1
 
     def drawn() -> list[bytes]:
-        return [plots.regions_per_frame(summary), plots.lanes_histogram(summary),
-                plots.stage_times(summary.stage_times), plots.track_lifetimes(summary)]  # fmt: skip
+        return [
+            plots.regions_per_frame(summary),
+            plots.lanes_histogram(summary),
+            plots.stage_times(summary.stage_times),
+            plots.track_lifetimes(summary),
+        ]
 
     fresh = drawn()
     layouts = plots.report_layouts(len(summary.series))

@@ -40,10 +40,12 @@ from testkit.job_support import ROOT, small_checkpoints
 class WobblyPostproc(PostprocConfig):
     """A post-processing config with one more setting, declared as every other is."""
 
-    wobble: int = setting(3, flag="--wobble", metavar="N", commands=("run", "rerun"),
-                          help="how much the lanes wobble")  # fmt: skip
-    sway: Literal["left", "right"] = setting("left", flag="--sway", output=False, commands=("run",),
-                                             help="which way they sway")  # fmt: skip
+    wobble: int = setting(
+        3, flag="--wobble", metavar="N", commands=("run", "rerun"), help="how much the lanes wobble"
+    )
+    sway: Literal["left", "right"] = setting(
+        "left", flag="--sway", output=False, commands=("run",), help="which way they sway"
+    )
 
     def __post_init__(self) -> None:
         PostprocConfig.__post_init__(self)
@@ -98,8 +100,9 @@ def test_the_command_line_and_the_python_api_have_the_same_defaults(monkeypatch,
 
 def test_each_subcommand_offers_exactly_the_settings_that_act_in_it(tmp_path):
     def roadconf(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=ROOT, capture_output=True,
-                              text=True, timeout=120)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "cli.main", *args], cwd=ROOT, capture_output=True, text=True, timeout=120
+        )
 
     rerun = roadconf("rerun", "--help")
     assert rerun.returncode == 0
@@ -144,8 +147,13 @@ def drive(shared, tmp_path_factory):
 
 
 def _cli(*args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "run_batch.py"), *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run_batch.py"), *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def _side(mcap: Path) -> list[tuple[str, int, bytes]]:
@@ -160,8 +168,18 @@ def _side(mcap: Path) -> list[tuple[str, int, bytes]]:
 def test_a_refused_resume_names_the_flag_and_the_rerun_carries_calibrations_and_gps_over(drive, tmp_path):
     bag, (enet, lanenet) = drive
     out = tmp_path / "job"
-    args = [bag, "--out", out, "--enet-weights", enet, "--lanenet-weights", lanenet, "--quiet",
-            "--unit-frames", 3]  # fmt: skip
+    args = [
+        bag,
+        "--out",
+        out,
+        "--enet-weights",
+        enet,
+        "--lanenet-weights",
+        lanenet,
+        "--quiet",
+        "--unit-frames",
+        3,
+    ]
     assert _cli(*args).returncode == 0
     refused = _cli(*args, "--resume", "--every", "2")
     assert refused.returncode == 3 and "the setting --every changed (1 then, 2 now)" in refused.stderr

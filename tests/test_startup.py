@@ -67,9 +67,19 @@ def test_an_early_start_builds_nothing_and_compiles_from_a_warm_cache(tmp_path, 
 
 def test_a_refused_input_is_said_before_a_bad_checkpoint_loading_early(tmp_path, weights, capsys):
     missing = tmp_path / "no-such-drive.bag"
-    code = run_batch.main([str(missing), "--out", str(tmp_path / "out"), "--threads", "1",
-                           "--enet-weights", str(tmp_path / "no-such-enet.pth"),
-                           "--lanenet-weights", str(weights[1])])  # fmt: skip
+    code = run_batch.main(
+        [
+            str(missing),
+            "--out",
+            str(tmp_path / "out"),
+            "--threads",
+            "1",
+            "--enet-weights",
+            str(tmp_path / "no-such-enet.pth"),
+            "--lanenet-weights",
+            str(weights[1]),
+        ]
+    )
     line = one_sentence(capsys.readouterr().err)
     assert code == run_batch.EXIT_CANNOT_RUN
     assert "no-such-drive.bag" in line and "no-such-enet" not in line
@@ -77,9 +87,19 @@ def test_a_refused_input_is_said_before_a_bad_checkpoint_loading_early(tmp_path,
 
 def test_a_bad_checkpoint_found_early_is_one_sentence_once_the_inputs_check_out(tmp_path, weights, capsys):
     config = _config(tmp_path, weights)
-    code = run_batch.main([str(config.inputs[0]), "--out", str(tmp_path / "out"), "--threads", "1",
-                           "--enet-weights", str(tmp_path / "no-such-enet.pth"),
-                           "--lanenet-weights", str(weights[1])])  # fmt: skip
+    code = run_batch.main(
+        [
+            str(config.inputs[0]),
+            "--out",
+            str(tmp_path / "out"),
+            "--threads",
+            "1",
+            "--enet-weights",
+            str(tmp_path / "no-such-enet.pth"),
+            "--lanenet-weights",
+            str(weights[1]),
+        ]
+    )
     line = one_sentence(capsys.readouterr().err)
     assert code == run_batch.EXIT_CANNOT_RUN
     assert "no-such-enet.pth does not exist" in line

@@ -47,9 +47,21 @@ def test_demo_lanenet_finds_the_lane_lines_on_unseen_scenes(heldout_scores: dict
 
 def test_demo_command_end_to_end_at_a_toy_size(tmp_path: Path) -> None:
     args = [
-        "demo", "--out", str(tmp_path / "weights"), "--frames", "3", "--enet-steps", "2",
-        "--lanenet-steps", "2", "--heldout", "1", "--work", str(tmp_path / "work"), "--no-progress",
-    ]  # fmt: skip
+        "demo",
+        "--out",
+        str(tmp_path / "weights"),
+        "--frames",
+        "3",
+        "--enet-steps",
+        "2",
+        "--lanenet-steps",
+        "2",
+        "--heldout",
+        "1",
+        "--work",
+        str(tmp_path / "work"),
+        "--no-progress",
+    ]
     assert main(args) == 0
     report = json.loads((tmp_path / "weights" / REPORT_NAME).read_text())
     assert report["enet"]["steps"] == 2 and report["lanenet"]["steps"] == 2

@@ -242,8 +242,23 @@ def test_cli_trains_with_a_progress_bar_showing_the_losses(
     shared: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     data = shared / "frames" / "more" / "tusimple" / "small_512x288"
-    args = ["lanenet", "--data", str(data), "--out", str(tmp_path), "--steps", "2", "--batch-size", "2",
-            "--input-size", "64x32", "--threads", "1", "--checkpoint-every", "1"]  # fmt: skip
+    args = [
+        "lanenet",
+        "--data",
+        str(data),
+        "--out",
+        str(tmp_path),
+        "--steps",
+        "2",
+        "--batch-size",
+        "2",
+        "--input-size",
+        "64x32",
+        "--threads",
+        "1",
+        "--checkpoint-every",
+        "1",
+    ]
     assert main(args) == 0
     captured = capsys.readouterr()
     assert "dice=" in captured.err and "dist=" in captured.err  # tqdm's bar, on stderr

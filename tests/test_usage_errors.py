@@ -33,8 +33,16 @@ def test_a_missing_argument_and_a_bad_value_are_one_sentence_each(tmp_path):
 def test_a_finished_job_is_refused_as_finished_with_where_its_report_is(tmp_path, shared):
     folder = clip_folder(shared, tmp_path / "frames", 2)
     enet, lanenet = small_checkpoints(shared, tmp_path)
-    args = (str(folder), "--out", str(tmp_path / "out"), "--quiet", "--enet-weights", str(enet),
-            "--lanenet-weights", str(lanenet))  # fmt: skip
+    args = (
+        str(folder),
+        "--out",
+        str(tmp_path / "out"),
+        "--quiet",
+        "--enet-weights",
+        str(enet),
+        "--lanenet-weights",
+        str(lanenet),
+    )
     assert run_cli(*args).returncode == 0
     again = run_cli(*args)
     assert again.returncode == 3
@@ -72,9 +80,14 @@ def test_the_demo_on_a_folder_in_use_is_refused_before_the_demo_drive_is_made(tm
     out, cache = tmp_path / "out", tmp_path / "cache"
     out.mkdir()
     with FolderLock(out):  # a job of this folder running in another process (this one)
-        run = subprocess.run([sys.executable, "run_batch.py", "--out", str(out), "--resume"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=120,
-                             env={**os.environ, "ROADCONF_CACHE": str(cache)})  # fmt: skip
+        run = subprocess.run(
+            [sys.executable, "run_batch.py", "--out", str(out), "--resume"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "ROADCONF_CACHE": str(cache)},
+        )
     assert run.returncode == 3
     assert f"is in use by process {os.getpid()}" in run.stderr and "demo drive" not in run.stderr
     assert not list(cache.glob("**/*.bag"))  # refused before making the demo drive

@@ -25,7 +25,6 @@ PROG = "python -m training"
 DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
 
 
-
 def _common(parser: argparse.ArgumentParser) -> None:
     d = DEFAULTS
     parser.add_argument("--data", type=Path, required=True, help="the dataset folder")
@@ -60,9 +59,12 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     d = DEFAULTS
-    enet = sub.add_parser("enet", help="ENet on a Cityscapes-layout folder",
-                          epilog=f"examples:\n  {prog} enet --data cityscapes/ --out runs/enet\n"
-                          f"  {prog} enet --data cityscapes/ --out runs/enet --resume")  # fmt: skip
+    enet = sub.add_parser(
+        "enet",
+        help="ENet on a Cityscapes-layout folder",
+        epilog=f"examples:\n  {prog} enet --data cityscapes/ --out runs/enet\n"
+        f"  {prog} enet --data cityscapes/ --out runs/enet --resume",
+    )
     _common(enet)
     enet.add_argument(
         "--split", default=d["split"], help="split of leftImg8bit/ and gtFine/ (default %(default)s)"
