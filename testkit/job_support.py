@@ -15,6 +15,7 @@ import os
 import shutil
 import subprocess
 import sys
+import textwrap
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -79,6 +80,8 @@ def run_cli(*args: Any, timeout: float = 300) -> subprocess.CompletedProcess:
     )
 
 
+#: The shared CULane frames (two 1640x590 frames with their .lines.txt).
+CULANE = "frames/more/culane"
 #: The shared real TuSimple clip (20 frames, 1280x720, and its label.json).
 TUSIMPLE_CLIP_DIR = "frames/tusimple/clip_0601_1494452927854312215"
 
@@ -190,3 +193,31 @@ def assert_same_outputs(got: JobOutputs, want: JobOutputs) -> None:
     assert len(got.messages) == len(want.messages), (len(got.messages), len(want.messages))
     for i, (a, b) in enumerate(zip(got.messages, want.messages, strict=True)):
         assert a == b, f"message {i} differs: {a[:4]} vs {b[:4]}"
+
+
+def install_plugin(site: Path, module: str, source: str, entry_points: str) -> Path:
+    """``site`` made a folder holding an installed plug-in package, as ``pip install`` leaves one: the
+    module ``module`` (its ``source``) and its ``.dist-info`` with ``entry_points`` (the text of an
+    ``entry_points.txt``); put ``site`` on ``PYTHONPATH`` to install it."""
+    (site / f"{module}.py").write_text(textwrap.dedent(source))
+    info = site / f"{module}-1.0.dist-info"
+    info.mkdir()
+    name = module.replace("_", "-")
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(entry_points)
+    (info / "RECORD").write_text("")
+    return site
+
+
+def culane_layout(shared: Path, root: Path) -> tuple[Path, Path]:
+    """The shared CULane frames laid out under ``root`` as CULane is (a driver folder), with a list as
+    CULane's: (the root, the list)."""
+    folder = root / "driver_100_30frame" / "clip.MP4"
+    folder.mkdir(parents=True)
+    names = sorted(p.stem for p in (shared / CULANE).glob("*.jpg"))
+    for name in names:
+        shutil.copy(shared / CULANE / f"{name}.jpg", folder / f"{name}.jpg")
+        shutil.copy(shared / CULANE / f"{name}.lines.txt", folder / f"{name}.lines.txt")
+    listed = root / "test.txt"
+    listed.write_text("".join(f"/driver_100_30frame/clip.MP4/{name}.jpg\n" for name in names))
+    return root, listed

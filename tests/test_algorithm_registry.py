@@ -11,7 +11,6 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ from fusion import Detection, EnetRoad, LanenetLanes, Region, fuse_frame
 from fusion.errors import FusionConfigError
 from fusion.registry import DEFAULT_ALGORITHMS, get_algorithms, list_algorithms
 from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from testkit.job_support import ROOT, small_checkpoints
+from testkit.job_support import ROOT, install_plugin, small_checkpoints
 
 #: The README's example plug-in, as a package of its own (plus one that fails on every other frame).
 PLUGIN = '''
@@ -95,14 +94,7 @@ half = roadconf_test_plugin:make_half
 @pytest.fixture(scope="module")
 def plugin_site(tmp_path_factory) -> Path:
     """A folder holding an installed plug-in package: its module and its ``.dist-info``."""
-    site = tmp_path_factory.mktemp("site")
-    (site / "roadconf_test_plugin.py").write_text(textwrap.dedent(PLUGIN))
-    info = site / "roadconf_test_plugin-1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: roadconf-test-plugin\nVersion: 1.0\n")
-    (info / "entry_points.txt").write_text(ENTRY_POINTS)
-    (info / "RECORD").write_text("")
-    return site
+    return install_plugin(tmp_path_factory.mktemp("site"), "roadconf_test_plugin", PLUGIN, ENTRY_POINTS)
 
 
 @pytest.fixture(scope="module")

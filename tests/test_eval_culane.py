@@ -4,7 +4,6 @@ LaneNet on the shared CULane frames, through the command line."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +13,7 @@ from evaluation.config import CulaneSettings
 from evaluation.culane import CULANE_SIZE, CulaneCounts, draw_lane, score_frame
 from evaluation.culane_files import read_lanes, read_list, write_lanes
 from evaluation.errors import EvaluationError
-from testkit.job_support import roadconf
-
-CULANE = "frames/more/culane"
+from testkit.job_support import culane_layout, roadconf
 
 
 def _vertical(x: float) -> list[tuple[float, float]]:
@@ -84,16 +81,7 @@ def test_the_list_and_lane_files_are_read_as_culane_writes_them(tmp_path) -> Non
 @pytest.fixture(scope="module")
 def culane_root(shared, tmp_path_factory) -> tuple[Path, Path]:
     """The shared CULane frames laid out as CULane is (a driver folder), with a list as CULane's."""
-    root = tmp_path_factory.mktemp("culane")
-    folder = root / "driver_100_30frame" / "clip.MP4"
-    folder.mkdir(parents=True)
-    names = sorted(p.stem for p in (shared / CULANE).glob("*.jpg"))
-    for name in names:
-        shutil.copy(shared / CULANE / f"{name}.jpg", folder / f"{name}.jpg")
-        shutil.copy(shared / CULANE / f"{name}.lines.txt", folder / f"{name}.lines.txt")
-    listed = root / "test.txt"
-    listed.write_text("".join(f"/driver_100_30frame/clip.MP4/{name}.jpg\n" for name in names))
-    return root, listed
+    return culane_layout(shared, tmp_path_factory.mktemp("culane"))
 
 
 @pytest.mark.parametrize("method", ["robust", "paper"])

@@ -12,24 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from testkit.job_support import roadconf
+from testkit.job_support import culane_layout, roadconf
 
-CULANE = "frames/more/culane"
 TUSIMPLE = "frames/tusimple/clip_0601_1494452927854312215"
 
 
 @pytest.fixture()
 def culane_root(shared, tmp_path) -> tuple[Path, Path]:
-    root = tmp_path / "culane"
-    folder = root / "driver_100_30frame" / "clip.MP4"
-    folder.mkdir(parents=True)
-    names = sorted(p.stem for p in (shared / CULANE).glob("*.jpg"))
-    for name in names:
-        shutil.copy(shared / CULANE / f"{name}.jpg", folder / f"{name}.jpg")
-        shutil.copy(shared / CULANE / f"{name}.lines.txt", folder / f"{name}.lines.txt")
-    listed = root / "test.txt"
-    listed.write_text("".join(f"/driver_100_30frame/clip.MP4/{name}.jpg\n" for name in names))
-    return root, listed
+    return culane_layout(shared, tmp_path / "culane")
 
 
 @pytest.fixture()

@@ -15,7 +15,6 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -25,7 +24,7 @@ from mcap.reader import make_reader
 
 from fusion.contract import MAX_POINTS
 from testkit.bagmaker import ImageStream, tusimple_clip, write_ros1_bag
-from testkit.job_support import ROOT, small_checkpoints
+from testkit.job_support import ROOT, install_plugin, small_checkpoints
 
 PLUGIN = '''
 import sys
@@ -234,14 +233,8 @@ FRAMES = 8
 
 @pytest.fixture(scope="module")
 def plugin_site(tmp_path_factory) -> Path:
-    site = tmp_path_factory.mktemp("site")
-    (site / "roadconf_bad_plugins.py").write_text(textwrap.dedent(PLUGIN))
-    info = site / "roadconf_bad_plugins-1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: roadconf-bad-plugins\nVersion: 1.0\n")
-    (info / "entry_points.txt").write_text(ENTRY_POINTS)
-    (info / "RECORD").write_text("")
-    return site
+    """A folder holding an installed plug-in package: its module and its ``.dist-info``."""
+    return install_plugin(tmp_path_factory.mktemp("site"), "roadconf_bad_plugins", PLUGIN, ENTRY_POINTS)
 
 
 @pytest.fixture(scope="module")
