@@ -72,4 +72,4 @@ def test_demo_command_end_to_end_at_a_toy_size(tmp_path: Path) -> None:
     assert main(args) == 0
     # states trained on other scenes (the generator changed since) are not resumed
     (tmp_path / "work" / "pool.sha256").write_text("0" * 64 + "\n")
-    assert main(args) == 2
+    assert main(args) == 3  # could not run (issue 38: the one exit table)
