@@ -73,6 +73,9 @@ class ImageFilesSource(Source):
             return None
         return what_changed(self.files[raw.payload], self._states[raw.payload], growing_ok=False)
 
+    def file_of(self, raw: RawMessage) -> str:
+        return str(self.files[raw.payload])
+
     def _load_timelines(self, topics: Sequence[str]) -> dict[str, np.ndarray]:
         times = self.start_ns + np.round(np.arange(len(self.files)) * self._period_ns).astype(np.int64)
         return {t: times for t in topics}

@@ -33,6 +33,9 @@ class FrameInfo:
     error: str = ""
     #: The message's ``header.frame_id`` (the camera's coordinate frame), "" when it has none.
     frame_id: str = ""
+    #: The file the frame was read from: an image folder's image file, the source itself otherwise (a
+    #: bag, a video, an image); what a frame is matched to its label by (``evaluation.road_labels``).
+    file: str = ""
 
     @property
     def ok(self) -> bool:

@@ -29,11 +29,13 @@ MAX_RESTARTS = 64
 
 def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> Frame:
     """Decode one message into a ``Frame``; any failure becomes the frame's status."""
+    file = source.file_of(raw)
     try:
         d = source.decode(raw, max_pixels)
     except FrameError as err:
         return Frame(
             source=source.path,
+            file=file,
             topic=raw.topic,
             index=index,
             stamp_ns=err.stamp_ns,
@@ -47,6 +49,7 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
     except Exception as err:  # whatever else a malformed message trips over is its own record too
         return Frame(
             source=source.path,
+            file=file,
             topic=raw.topic,
             index=index,
             log_time_ns=raw.log_time_ns,
@@ -55,6 +58,7 @@ def make_frame(source: Source, raw: RawMessage, index: int, max_pixels: int) -> 
         )
     return Frame(
         source=source.path,
+        file=file,
         topic=raw.topic,
         index=index,
         stamp_ns=d.stamp_ns,

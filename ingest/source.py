@@ -148,6 +148,10 @@ class Source(ABC):
     def read(self, topics: Sequence[str], start_ns: int, stop_ns: int) -> Iterator[RawMessage]:
         """Messages of ``topics`` with ``start_ns <= log time < stop_ns``, in record-time order."""
 
+    def file_of(self, raw: RawMessage) -> str:
+        """The file ``raw`` is read from: the source itself (an image folder names its image's)."""
+        return self.path
+
     @abstractmethod
     def decode(self, raw: RawMessage, max_pixels: int) -> Decoded:
         """Pixels of one message; raises ``FrameError`` when it cannot be decoded."""

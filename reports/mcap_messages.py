@@ -313,6 +313,7 @@ STATS_JSON_SCHEMA: dict[str, Any] = {
         "height": {"type": "integer"},
         "encoding": {"type": "string"},
         "frame_id": {"type": "string"},
+        "file": {"type": "string"},
         "status": {"type": "string"},
         "error": {"type": "string"},
         "enet_regions": _nullable("integer"),

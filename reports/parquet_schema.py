@@ -11,6 +11,7 @@ r"""The columns of ``frames.parquet``: one row per image message considered, in 
 | `width`, `height` | int32 | input image size |
 | `encoding` | string | the message's image encoding (`bgr8`, `jpeg`, ...) |
 | `frame_id` | string | the message's `header.frame_id` (the camera's coordinate frame; `""` for folders, videos and messages without one) |
+| `file` | string | the file the frame was read from: an image folder's image file, else the source itself (a bag, a video); as valid Unicode, as `source` |
 | `status`, `error` | string | `ok`, or an error kind with its message (`""` when ok) |
 | `enet_road_png` | binary | PNG, 1-bit (1 = road; OpenCV reads it as 0/255), ENet's road-class mask at the network's output size, before post-processing |
 | `lanenet_binary_png` | binary | PNG, 1-bit (1 = lane; OpenCV reads it as 0/255), LaneNet's binary argmax at its output size, before post-processing |
@@ -56,8 +57,8 @@ import pyarrow as pa
 from reports.records import STAGES
 
 #: 2: the drive and warm_up columns; 3: source_bytes; 4: ego_lane, line_fit, line_rows and the
-#: temporal pass's columns; 5: algorithm_regions and the algorithms' agreement; 6: lanes_held.
-SCHEMA_VERSION = "6"
+#: temporal pass's columns; 5: algorithm_regions and the algorithms' agreement; 6: lanes_held; 7: file.
+SCHEMA_VERSION = "7"
 
 #: The binary PNG columns and the record field each one encodes.
 PNG_COLUMNS: dict[str, str] = {
@@ -93,6 +94,7 @@ FRAMES_SCHEMA: pa.Schema = pa.schema(
         pa.field("height", pa.int32(), nullable=False),
         pa.field("encoding", pa.string(), nullable=False),
         pa.field("frame_id", pa.string(), nullable=False),
+        pa.field("file", pa.string(), nullable=False),
         pa.field("status", pa.string(), nullable=False),
         pa.field("error", pa.string(), nullable=False),
         *(pa.field(name, pa.binary()) for name in PNG_COLUMNS),

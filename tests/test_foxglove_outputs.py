@@ -122,6 +122,7 @@ def test_typical_samples_are_never_frames_the_flags_single_out() -> None:
             "status": "ok",
             "error": "",
             "frame_id": "",
+            "file": "s",
             "source_bytes": None,
             "has_map": i % 3 != 0,
             "over_lane_limit": i % 4 == 0,

@@ -88,7 +88,7 @@ def test_every_encoding_in_every_container(container, clip, tmp_path):
     by_stream = {s.topic: s for s in streams}
     for frame in frames:
         stream = by_stream[frame.topic]
-        assert frame.source == str(path)
+        assert frame.source == frame.file == str(path)  # a bag's frames are read from the bag itself
         assert frame.stamp_ns == stream.stamps[frame.index]
         assert frame.log_time_ns == stream.stamps[frame.index] + RECORD_DELAY_NS
         assert frame.encoding == stream.encoding

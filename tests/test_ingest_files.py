@@ -25,6 +25,7 @@ def test_a_tusimple_clip_folder_in_frame_order(shared):
         start = (folder / "1.jpg").stat().st_mtime_ns
         assert frame.stamp_ns == frame.log_time_ns == start + frame.index * 100_000_000
         assert (frame.encoding, frame.width, frame.height, frame.source) == ("jpeg", 1280, 720, str(folder))
+        assert frame.file == str(folder / f"{frame.index + 1}.jpg")  # the frame's own file (issue 39)
 
 
 def test_files_not_named_as_images_are_left_out_and_said(shared):

@@ -30,6 +30,7 @@ REQUIRED = {
     "log_time_ns": pa.int64(),
     "width": pa.int32(),
     "height": pa.int32(),
+    "file": pa.string(),
     "status": pa.string(),
     "error": pa.string(),
     "enet_road_png": pa.binary(),
@@ -65,8 +66,8 @@ def test_schema_has_the_required_columns_and_types(written):
         assert pa.types.is_list(schema.field(name).type)
     assert schema.remove_metadata().equals(FRAMES_SCHEMA.remove_metadata())
     # 2: the warm_up column; 3: source_bytes; 4: ego_lane, line fits, tracks and the temporal map;
-    # 5: regions per algorithm and the algorithms' agreement
-    assert schema.metadata[b"roadconf.schema_version"] == b"6"
+    # 5: regions per algorithm and the algorithms' agreement; 6: lanes_held; 7: file (issue 39)
+    assert schema.metadata[b"roadconf.schema_version"] == b"7"
 
 
 def test_one_row_per_record_in_order_and_in_row_groups(written, drive):
