@@ -12,10 +12,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
 from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, EXIT_USAGE, CommandParser, CommandStyle
-from common.settings import add_settings, given
+from common.settings import add_settings, comma_list, given
 from evaluation.config import CulaneSettings, EvaluationConfig
 from evaluation.destinations import refuse_holding, refuse_overwriting
 from evaluation.errors import EvaluationError, EvaluationUsageError
+from evaluation.road_labels import FORMATS
 from evaluation.text_files import shown
 from inference.config import InferenceConfig
 from inference.errors import InferenceError
@@ -53,12 +54,55 @@ LEGACY = CommandStyle("python -m evaluation")
 def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
     parser = CommandParser(
         prog=prog,
-        description="Benchmark the networks: Cityscapes mIoU (ENet), TuSimple or CULane lanes (LaneNet).",
-        epilog=f"examples:\n  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
+        description="Benchmark the networks (Cityscapes mIoU of ENet, TuSimple or CULane lanes of LaneNet), "
+        "or score a finished job's road confidence maps against road labels (road).",
+        epilog=f"examples:\n  {prog} road out/drive --labels kitti/training --format kitti --json road.json\n"
+        f"  {prog} tusimple --labels test_label.json --root tusimple/ --weights "
         f"lanenet.pth\n  {prog} culane --list list/test.txt --root CULane/ --weights lanenet.pth\n"
         f"  {prog} cityscapes --root cityscapes/ --weights enet.pth --json miou.json",
     )
     sub = parser.add_subparsers(dest="benchmark", required=True)
+    road = sub.add_parser(
+        "road",
+        help="a finished job's maps (or a fleet's, drive by drive) scored against road labels, as KITTI's "
+        "road benchmark scores them: MaxF, AP, IoU, ECE",
+        epilog=f"examples:\n  {prog} road out/drive --labels kitti/training --format kitti --json road.json "
+        f"--html road.html\n  {prog} road out/demo --format synthetic --json demo.json   (the demo's truth)\n"
+        f"  {prog} road out/drive --labels masks/ --format mask --pairs pairs.csv --json road.json\n"
+        f"  {prog} road out/clip --labels label.json --format tusimple --json lanes.json   (the lanes task)",
+    )
+    road.add_argument("job_dir", type=Path, metavar="JOB_DIR", help="a finished job's (or fleet's) folder")
+    road.add_argument("--format", required=True, choices=tuple(FORMATS), help="the labels' format")
+    road.add_argument(
+        "--labels",
+        type=Path,
+        metavar="PATH",
+        help="the labels: a folder (kitti, cityscapes, mask, synthetic, culane) or TuSimple label "
+        "file; synthetic: the truth beside the job's drive by default",
+    )
+    road.add_argument("--json", type=Path, required=True, metavar="OUT", help="write the scores here")
+    road.add_argument(
+        "--html", type=Path, metavar="OUT", help="also write a page: curves, reliability, worst frames"
+    )
+    road.add_argument(
+        "--rules",
+        type=comma_list,
+        default=(),
+        metavar="RULE[,RULE...]",
+        help="also score the map made again under each of these fusion rules",
+    )
+    road.add_argument(
+        "--pairs",
+        type=Path,
+        metavar="CSV",
+        help="a bag's frames and their labels: columns topic, frame_index (or stamp_ns), label",
+    )
+    road.add_argument(
+        "--stored-only",
+        action="store_true",
+        help="score the stored maps alone (fused, temporal): no map made again from the masks",
+    )
+    road.add_argument("--quiet", action="store_true", help="no progress on stderr")
     city = sub.add_parser(
         "cityscapes",
         help="per-class IoU and mIoU over the 19 train ids",
@@ -340,7 +384,60 @@ def run_culane(args: argparse.Namespace) -> int:
     return 0
 
 
-_RUNS = {"cityscapes": run_cityscapes, "tusimple": run_tusimple, "culane": run_culane}
+def run_road(args: argparse.Namespace) -> int:
+    from evaluation.road_labels import LabelSet, default_labels
+    from evaluation.road_maps import MapMaker
+    from evaluation.road_report import result_json, table, write_page
+    from evaluation.road_run import job_folders, job_inputs, score_drive
+
+    folders = job_folders(args.job_dir)
+    labels_path = args.labels or default_labels(args.format, job_inputs(folders))
+    if labels_path is None:
+        raise EvaluationUsageError(f"give --labels (the {args.format} labels' folder or file)")
+    labels = LabelSet(args.format, labels_path, pairs=args.pairs)
+    matched: set[str] = set()
+    drives, makers, paths = {}, [], {}
+    shown_progress = _progress(args, "frames")
+    done = [0]
+
+    def progress(n: int) -> None:
+        done[0] += n
+        if shown_progress is not None:
+            print(f"\rframes: {done[0]}", end="", file=sys.stderr, flush=True)
+
+    for folder in folders:
+        name = folder.name
+        score, maker = score_drive(
+            folder,
+            labels,
+            lambda run, f=folder: MapMaker(run, f, args.rules, not args.stored_only),
+            matched,
+            progress,
+        )
+        drives[name], paths[name] = score, folder
+        makers.append(maker)
+    if shown_progress is not None:
+        print(file=sys.stderr)
+    if not matched:
+        raise EvaluationError(
+            f"no frame of {shown(args.job_dir)} has a {args.format} label in {shown(labels_path)}: check "
+            "--format and --labels (or --pairs for a bag's frames)."
+        )
+    specs = makers[0].specs
+    result = result_json(labels.task, args.format, drives, specs, labels, matched)
+    from reports.durable import write_bytes_durably
+
+    try:
+        write_bytes_durably(args.json, (json.dumps(result, indent=1, allow_nan=False) + "\n").encode())
+        if args.html is not None:
+            write_page(args.html, result, drives, specs, paths, labels)
+    except OSError as exc:
+        raise EvaluationError(f"cannot write {shown(args.json)} ({exc.strerror or exc}).") from None
+    print(table(result))
+    return 0
+
+
+_RUNS = {"cityscapes": run_cityscapes, "tusimple": run_tusimple, "culane": run_culane, "road": run_road}
 
 
 def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int:

@@ -91,6 +91,17 @@ def _detect(algorithm: RoadAlgorithm, inputs: Mapping[str, Any]) -> Detection:
     return checked_detection(detection, name)
 
 
+def detect_all(inputs: Mapping[str, Any], algorithms: Sequence[RoadAlgorithm]) -> dict[str, Detection]:
+    """Each algorithm's ``Detection`` of one frame, by name, in their order (see ``fuse_frame``)."""
+    inputs = read_only(inputs)
+    detections: dict[str, Detection] = {}
+    for algorithm in algorithms:
+        if algorithm.name in detections:
+            raise FusionInputError(f"two algorithms are both named {algorithm.name!r}; names must be unique.")
+        detections[algorithm.name] = _detect(algorithm, inputs)
+    return detections
+
+
 def fuse_frame(
     inputs: Mapping[str, Any],
     algorithms: Sequence[RoadAlgorithm] | None = None,
@@ -107,12 +118,7 @@ def fuse_frame(
     """
     algorithms = get_algorithms(DEFAULT_ALGORITHMS) if algorithms is None else algorithms
     start = time.perf_counter()
-    inputs = read_only(inputs)
-    detections: dict[str, Detection] = {}
-    for algorithm in algorithms:
-        if algorithm.name in detections:
-            raise FusionInputError(f"two algorithms are both named {algorithm.name!r}; names must be unique.")
-        detections[algorithm.name] = _detect(algorithm, inputs)
+    detections = detect_all(inputs, algorithms)
     postproc_done = time.perf_counter()
     size = config.output_size
     outlines = {n: [scale_points(r.outline, d.shape, size) for r in d.regions] for n, d in detections.items()}

@@ -176,6 +176,16 @@ def _decode(data: bytes | None, column: str) -> np.ndarray | None:
     return arr
 
 
+def stored_map(data: bytes | None, column: str) -> np.ndarray | None:
+    """A stored single-channel PNG of a row (a map, a mask) decoded under the same guard as
+    ``iter_masks``'s (its size read from its header first); ``OutputReadError`` saying why it is not
+    one, None for a null."""
+    try:
+        return _decode(data, column)
+    except _BadMasks as bad:
+        raise OutputReadError(f"the stored {bad}") from None
+
+
 def _check_sizes(masks: Mapping[str, np.ndarray | None], sizes: dict[str, tuple[int, int]]) -> None:
     """Each network's masks at its output size; the first good row sets the sizes not given."""
     for field, network in MASK_NETWORK.items():
