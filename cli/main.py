@@ -63,7 +63,10 @@ SUBCOMMANDS: dict[str, tuple[str, Main]] = {
     "run": ("process drives (or a --fleet of them) into confidence maps, Parquet, MCAP and a report", _run),
     "rerun": ("FROM_DIR --out DIR: re-run lanes and fusion from a finished job's stored masks", _rerun),
     "info": ("what a drive holds: duration, topics, counts, frequencies, image sizes", _info),
-    "eval": ("benchmark a network: TuSimple or CULane lanes (LaneNet), Cityscapes mIoU (ENet)", _eval),
+    "eval": (
+        "score a job's road maps against labels (road), or benchmark a network: TuSimple, CULane, Cityscapes",
+        _eval,
+    ),
     "train": ("train ENet or LaneNet, or remake the demo checkpoints", _train),
     "synth": ("write a synthetic drive with exact truth as a ROS1 bag", _synth),
     "checkpoint": ("inspect, convert or export (ONNX) a checkpoint", _checkpoint),
@@ -80,6 +83,7 @@ examples:
   roadconf info drive.bag
   roadconf run drive.bag --out out/drive --enet-weights enet.pth --lanenet-weights lanenet.pth
   roadconf rerun out/drive --lane-method paper --out out/paper
+  roadconf eval road out/drive --labels gt_image_2/ --format kitti --json road.json
   roadconf eval tusimple --labels test_label.json --root tusimple/ --weights lanenet.pth
 
 {statuses}

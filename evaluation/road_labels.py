@@ -33,6 +33,7 @@ from itertools import pairwise
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+import cv2
 import numpy as np
 
 from evaluation.cityscapes_labels import label_ids_to_train_ids
@@ -55,6 +56,11 @@ FORMATS: dict[str, str] = {
     "culane": LANES,
 }
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: A mask's values and what each says: road, not road, ignored.
+_MASK_VALUES = {255: 1, 0: 0, 128: IGNORED}
+_MASK_TABLE = np.zeros(256, np.uint8)
+for _value, _meaning in _MASK_VALUES.items():
+    _MASK_TABLE[_value] = _meaning
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,15 +260,14 @@ class LabelSet:
     def _read_mask(self, stored: np.ndarray, label: Label) -> np.ndarray:
         if stored.ndim != 2:
             raise EvaluationError(f"the mask {shown(label.path)} has more than one channel.")
-        odd = np.setdiff1d(np.unique(stored), [0, 128, 255])
+        present = np.flatnonzero(cv2.calcHist([stored], [0], None, [256], [0, 256]).ravel())
+        odd = np.setdiff1d(present, tuple(_MASK_VALUES))
         if odd.size:
             raise EvaluationError(
                 f"the mask {shown(label.path)} holds the value {int(odd[0])}: a mask holds 255 (road), "
                 "0 (not road) and 128 (ignored) only."
             )
-        out = (stored == 255).astype(np.uint8)
-        out[stored == 128] = IGNORED
-        return out
+        return cv2.LUT(stored, _MASK_TABLE)
 
     def _read_synthetic(self, stored: np.ndarray, label: Label) -> np.ndarray:
         if stored.ndim != 2:

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 
 #: A label's value for a pixel that is not scored (KITTI's outside the valid area, Cityscapes' void).
@@ -31,6 +32,7 @@ HALF = 128
 #: The devkit's recall levels for the interpolated AP.
 RECALL_LEVELS = np.linspace(0.0, 1.0, 11)
 ECE_BINS = 10
+_EXACT_COUNTS = (1 << 24) - 1
 
 
 @dataclass
@@ -60,11 +62,16 @@ class Histogram:
 
 def frame_histogram(values: np.ndarray, label: np.ndarray) -> Histogram:
     """One frame's ``Histogram``: its map's 8-bit ``values`` against its ``label``, the same shape."""
-    if values.shape != label.shape:
-        raise ValueError(f"a map of {values.shape} cannot be scored against a label of {label.shape}")
-    values, label = values.ravel().astype(np.int64), label.ravel()
-    counts = np.bincount(values[label == 1], minlength=256), np.bincount(values[label == 0], minlength=256)
-    return Histogram(counts[0].astype(np.int64), counts[1].astype(np.int64))
+    if values.shape != label.shape or values.dtype != np.uint8:
+        raise ValueError(
+            f"a {values.dtype} map of {values.shape} cannot be scored against a label of {label.shape}"
+        )
+    counts = np.zeros((256, 2), np.int64)
+    rows = max(1, _EXACT_COUNTS // max(values.shape[1], 1))
+    for top in range(0, values.shape[0], rows):  # calcHist counts in float32: exact below 2**24
+        strip = values[top : top + rows], label[top : top + rows]
+        counts += cv2.calcHist(strip, [0, 1], None, [256, 2], [0, 256, 0, 2]).astype(np.int64)
+    return Histogram(counts[:, 1].copy(), counts[:, 0].copy())
 
 
 def _at_levels(hist: Histogram) -> tuple[np.ndarray, np.ndarray]:

@@ -71,6 +71,18 @@ def _row(file: str, w: int = 4, h: int = 4, topic: str = "/images", index: int =
     }
 
 
+def test_a_large_map_is_counted_exactly_strip_by_strip(monkeypatch):
+    # calcHist counts in float32; a map of more pixels than it holds exactly is counted in strips
+    rng = np.random.default_rng(2)
+    values = rng.integers(0, 256, (301, 70), dtype=np.uint8)
+    label = rng.choice(np.array([0, 1, IGNORED], np.uint8), (301, 70))
+    monkeypatch.setattr("evaluation.road_scores._EXACT_COUNTS", 1000)
+    got = frame_histogram(values, label)
+    flat, kind = values.ravel().astype(np.int64), label.ravel()
+    assert (got.road == np.bincount(flat[kind == 1], minlength=256)).all()
+    assert (got.other == np.bincount(flat[kind == 0], minlength=256)).all()
+
+
 def test_each_label_format_read_from_small_files(tmp_path):
     # KITTI: magenta road, red not road, black outside the valid area
     gt = np.zeros((2, 3, 3), np.uint8)
