@@ -1,7 +1,8 @@
 """What every command of the project shares: its exit statuses (the one table), its error prefix, an
 argument parser that names a mistyped flag with the closest real one (messages name the flags typed
 through the settings' declarations, ``common.settings``), and how its process starts and ends
-(``entry_point``: one BLAS thread, no numpy warnings, a ``SystemExit`` never taken for the parser's).
+(``entry_point``: one BLAS thread, no numpy warnings, a ``SystemExit`` never taken for the parser's,
+and an end without the interpreter's teardown: ``end_process``).
 
 Every command follows these statuses, the ``roadconf`` subcommands and the module entry points
 (``python -m ingest``, ``python -m evaluation`` …) alike, and says its errors as ``PROG: error: ...``.
@@ -10,7 +11,9 @@ Every command follows these statuses, the ``roadconf`` subcommands and the modul
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
+import logging
 import os
 import sys
 import warnings
@@ -92,7 +95,20 @@ def entry_point(main: Callable[[], int], prog: str | None = None) -> NoReturn:
     for name, value in {**ONE_BLAS_THREAD, **QUIET_WARNINGS}.items():
         os.environ.setdefault(name, value)
     warnings.filterwarnings("ignore", category=RuntimeWarning)
-    sys.exit(guarded(main, prog or os.path.basename(sys.argv[0])))
+    end_process(guarded(main, prog or os.path.basename(sys.argv[0])))
+
+
+def end_process(status: int) -> NoReturn:
+    """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
+    teardown. Every output is closed and on the disk by then, and the teardown is where the native
+    runtimes fail: a job interrupted while it starts ended in an abort or a segfault after its last
+    sentence in 7 of 18 runs on a loaded machine without this, none of 26 with it (benchmarks/RESULTS.md).
+    For the entry points only; ``main`` functions return their status."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``): nothing to flush to
+            stream.flush()
+    os._exit(status)
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,6 +1,7 @@
-"""A command's process: OpenVINO's telemetry is off, the BLAS pools have one thread, and the job releases
-its networks before the process ends as any other (issue 38 removed the quick exit through ``os._exit``,
-which saved a fraction of a second a job)."""
+"""A command's process: OpenVINO's telemetry is off, the BLAS pools have one thread, the job releases its
+networks, and the process ends with its status once what it printed is flushed, without the
+interpreter's teardown (``common.command.end_process``: where the native runtimes crashed after a job
+interrupted while starting)."""
 
 from __future__ import annotations
 
@@ -39,6 +40,16 @@ def test_openvino_is_imported_with_its_telemetry_off_unless_the_user_says_otherw
     kept = "import os, inference.openvino_runtime; print(os.environ['OPENVINO_TELEMETRY_OPTOUT'])"
     assert _python(kept).stdout.strip() == "1"
     assert _python(kept, OPENVINO_TELEMETRY_OPTOUT="0").stdout.strip() == "0"
+
+
+def test_end_process_flushes_everything_printed_and_exits_with_the_status():
+    code = (
+        "import sys; from common.command import end_process; "
+        "print('x' * 1_000_000); print('said', file=sys.stderr); end_process(4)"
+    )
+    done = _python(code)
+    assert done.returncode == 4
+    assert done.stdout == "x" * 1_000_000 + "\n" and done.stderr == "said\n"
 
 
 BLAS_THREADS = """
