@@ -101,9 +101,9 @@ def entry_point(main: Callable[[], int], prog: str | None = None) -> NoReturn:
 def end_process(status: int) -> NoReturn:
     """End a command's process with ``status`` once what it printed is flushed, without the interpreter's
     teardown. Every output is closed and on the disk by then, and the teardown is where the native
-    runtimes fail: a job interrupted while it starts ended in an abort or a segfault after its last
-    sentence in 7 of 18 runs on a loaded machine without this, none of 26 with it (benchmarks/RESULTS.md).
-    For the entry points only; ``main`` functions return their status."""
+    runtimes fail: a job interrupted while it starts could abort, segfault or hang there after its last
+    sentence (how often: benchmarks/RESULTS.md). For the entry points only; ``main`` functions return
+    their status."""
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``): nothing to flush to

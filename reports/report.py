@@ -56,8 +56,9 @@ def prepare_plotting(panels: int = 1) -> None:
     """Import and warm up what the finish uses (matplotlib, its fonts; ``pyarrow.compute``) and make the
     plots' blank figures (a drive of ``panels`` topics) on a background thread, once: a job that waits
     on its networks does it for free, and its merge and report are then done sooner. Not a daemon: a
-    process that ends early (a job stopped, interrupted) waits for it rather than exiting while the
-    thread is inside matplotlib's C++ code, which aborts the process."""
+    process that ends through the interpreter's exit (a library caller's) waits for it rather than
+    exiting while the thread is inside matplotlib's C++ code, which aborts the process. The commands end
+    through ``common.command.end_process``, which neither waits for it nor tears anything down."""
     if not _warming:
         _warming.append(
             threading.Thread(target=_warm_up_plots, args=(panels,), name="report-warm-up", daemon=False)

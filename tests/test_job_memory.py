@@ -23,11 +23,15 @@ from testkit.peak_memory import JOB_DRIVER as DRIVER
 PROCESSING_GROWTH_KB = 8 * 1024
 #: Growth allowed of the whole job's peak, 1,200 frames against 3,600 (merge, run.json and report too):
 #: both are past the lengths that fill what the finish holds at most (a row group of 1,024 rows being
-#: merged, a batch of rows of the report, an MCAP chunk read back for its samples). Measured: -2 to
-#: -3 MiB (3,600 frames peaked lower than 1,200), in three runs.
-#: It grew by 13 MiB from 500 to 2,000 frames when the report read every row's numbers at once and
-#: plotted every frame. Drives of 10,000 and 100,000 frames: benchmarks/bench_soak.py.
-JOB_GROWTH_KB = 4 * 1024
+#: merged, a batch of rows of the report, an MCAP chunk read back for its samples). The whole job's
+#: peak is most often the processing's, so it is allowed the processing's slack: on EPYC-Zen3 the
+#: processing peak steps up by 4-8 MiB somewhere in the first 4,000 frames and is flat after (a
+#: 9,600-frame drive: the same peak from frame 4,096 to its end), at the session's start (d86218e) as
+#: now, which a 4 MiB allowance failed in 2 of 3 runs. A job keeping a decoded frame (110 KB) or a map
+#: (8 KB) per frame would grow by 264 or 19 MB here. It grew by 13 MiB from 500 to 2,000 frames when
+#: the report read every row's numbers at once and plotted every frame. Drives of 10,000 and 100,000
+#: frames: benchmarks/bench_soak.py.
+JOB_GROWTH_KB = PROCESSING_GROWTH_KB
 
 
 @pytest.fixture(scope="module")
