@@ -19,11 +19,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CLIP = "frames/tusimple/clip_0601_1494452927854312215"
 
 
-def clip_folder(shared: Path, folder: Path) -> Path:
-    """``folder`` made an image folder of the real clip three times over (001.jpg to 060.jpg)."""
+def clip_folder(shared: Path, folder: Path, times: int = 3) -> Path:
+    """``folder`` made an image folder of the real clip ``times`` over (001.jpg to 060.jpg for three;
+    at most 49)."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = sorted((shared / CLIP).glob("*.jpg"), key=lambda p: int(p.stem))
-    for rep in range(3):
+    for rep in range(times):
         for p in paths:
             shutil.copy(p, folder / f"{rep * 20 + int(p.stem):03d}.jpg")
     return folder

@@ -40,6 +40,12 @@ def _eval(argv: Sequence[str], style: CommandStyle) -> int:
     return main(argv, style)
 
 
+def _compare(argv: Sequence[str], style: CommandStyle) -> int:
+    from comparison.cli import main
+
+    return main(argv, style)
+
+
 def _train(argv: Sequence[str], style: CommandStyle) -> int:
     from training.cli import main
 
@@ -67,6 +73,7 @@ SUBCOMMANDS: dict[str, tuple[str, Main]] = {
         "score a job's road maps against labels (road), or benchmark a network: TuSimple, CULane, Cityscapes",
         _eval,
     ),
+    "compare": ("RUN_A RUN_B --out DIR: what changed between two runs of a drive (or two fleets)", _compare),
     "train": ("train ENet or LaneNet, or remake the demo checkpoints", _train),
     "synth": ("write a synthetic drive with exact truth as a ROS1 bag", _synth),
     "checkpoint": ("inspect, convert or export (ONNX) a checkpoint", _checkpoint),
@@ -83,6 +90,7 @@ examples:
   roadconf info drive.bag
   roadconf run drive.bag --out out/drive --enet-weights enet.pth --lanenet-weights lanenet.pth
   roadconf rerun out/drive --lane-method paper --out out/paper
+  roadconf compare out/drive out/drive_classical --out out/compare
   roadconf eval road out/drive --labels gt_image_2/ --format kitti --json road.json
   roadconf eval tusimple --labels test_label.json --root tusimple/ --weights lanenet.pth
 

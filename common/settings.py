@@ -27,7 +27,7 @@ from typing import Any
 
 #: The commands a setting can act in: a drive's job, a fleet's, a fusion re-run, ``info`` (what a drive
 #: holds, which reads the ingest settings) and ``eval`` (the lane benchmarks, which score the job's lanes).
-COMMANDS: tuple[str, ...] = ("run", "fleet", "rerun", "info", "eval")
+COMMANDS: tuple[str, ...] = ("run", "fleet", "rerun", "info", "eval", "compare")
 #: Where a setting acts unless it says: where the networks run on frames.
 NETWORK_COMMANDS: tuple[str, ...] = ("run", "fleet")
 

@@ -192,13 +192,23 @@ def job_folders(job_dir: Path) -> list[Path]:
     return [job_dir]
 
 
-def job_inputs(folders: Sequence[Path]) -> list[str]:
-    """The inputs of the jobs in ``folders``, as their run.json lists them (for labels beside them)."""
+def job_inputs(folders: Sequence[Path], depth: int = 0) -> list[str]:
+    """The inputs of the jobs in ``folders``, as their run.json lists them (for labels beside them); a
+    re-run's input, its source's frames.parquet, stands for the source's own inputs."""
     out = []
     for folder in folders:
         try:
             run = read_run_json(folder / RUN_JSON)
         except OutputReadError:
             continue
-        out += [str(i.get("path")) for i in run.get("inputs", []) if isinstance(i, dict) and i.get("path")]
+        inputs = [i.get("path") for i in run.get("inputs", []) if isinstance(i, dict)]
+        for path in [str(p) for p in inputs if p]:
+            if Path(path).name == FRAMES_PARQUET and depth < _RERUN_DEPTH:
+                out += job_inputs([Path(path).parent], depth + 1)
+            else:
+                out.append(path)
     return out
+
+
+#: How many re-runs of re-runs are followed back to the drive's own inputs.
+_RERUN_DEPTH = 8

@@ -13,10 +13,9 @@ import json
 import logging
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from inference.hardware import available_cores
-from job.fleet_config import FleetConfig
 from job.result import JobError
 
 
@@ -24,10 +23,19 @@ class FleetError(JobError):
     """The fleet could not run (no drives, a cluster that does not answer): one sentence."""
 
 
+class ClusterSettings(Protocol):
+    """What a cluster is made from: a ``FleetConfig``, or another command's (``roadconf compare``'s)."""
+
+    scheduler: str | None
+    workers: int | None
+    threads_per_worker: int | None
+    connect_timeout_s: float
+
+
 class Cluster:
     """A Dask client on a local cluster of our own, or on an existing one (``FleetConfig.scheduler``)."""
 
-    def __init__(self, config: FleetConfig) -> None:
+    def __init__(self, config: ClusterSettings) -> None:
         from distributed import Client, LocalCluster
 
         self.cluster = None

@@ -8,8 +8,8 @@ from pathlib import Path
 from common.settings import setting
 from job.config import JobConfig
 
-#: The fleet's own settings act there alone.
-_FLEET = ("fleet",)
+#: The cluster's settings: where a fleet runs, and where two fleets are compared.
+_CLUSTER = ("fleet", "compare")
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,17 +35,17 @@ class FleetConfig:
         None,
         flag="--workers",
         metavar="N",
-        commands=_FLEET,
+        commands=_CLUSTER,
         output=False,
-        help="worker processes of the local Dask cluster (default: as many as fill the cores with --threads "
-        "each)",
+        help="worker processes of the local Dask cluster (default: as many as fill the cores, a fleet's "
+        "with --threads each)",
     )
     threads_per_worker: int | None = None
     scheduler: str | None = setting(
         None,
         flag="--scheduler",
         metavar="ADDRESS",
-        commands=_FLEET,
+        commands=_CLUSTER,
         output=False,
         help="join this Dask cluster (tcp://HOST:8786 or a scheduler file) instead of a local one",
     )

@@ -114,10 +114,14 @@ def _wheel_versions() -> dict[str, str]:
 
 
 def library_versions(names: Iterable[str] | None = None) -> dict[str, str | None]:
-    """Installed versions of ``names`` (default: the project's dependencies) plus Python and the
-    platform; ``None`` for a name not installed."""
+    """Installed versions of ``names`` (default: the project's dependencies) plus the project's own,
+    Python's and the platform; ``None`` for a name not installed."""
     names = dependencies() if names is None else names
-    out: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
+    out: dict[str, str | None] = {
+        PROJECT: project_version(),  # what made the outputs: a comparison of two runs says it (issue 40)
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
     wheels = _wheel_versions()
     for name in names:
         out[name] = wheels.get(_canonical(name))
@@ -189,7 +193,7 @@ class JobIdentity:
             "checkpoints": {name: c["sha256"] for name, c in self.checkpoints.items()},
             "algorithms": [{k: a.get(k) for k in ("name", "version")} for a in self.algorithms],
             "device": {k: self.device.get(k) for k in ("name", "runtime", "precision", "gpu", "threads")},
-            "libraries": {PROJECT: project_version(), **libraries},
+            "libraries": libraries,
         }
 
 

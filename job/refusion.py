@@ -117,6 +117,8 @@ def rerun_fusion(
     source = open_source(from_dir)
     if given is not None:
         config = from_source(source.run, config, given, from_dir)
+    if not config.drive:  # the source's drive, in the rows and in run.json, whatever the folders' names
+        config = replace(config, drive=source.drive)
     lock = lock_out_dir(out_dir)
     try:
         check_new_out_dir(out_dir)
@@ -145,7 +147,7 @@ def _rerun(
     source: RefusionSource, config: JobConfig, started: datetime, t0: float, settings: Mapping[str, Any]
 ) -> JobResult:
     from_dir, out_dir = source.folder, Path(config.out_dir)
-    total, stored_drive, old_run, mcap = source.rows, source.drive, source.run, source.mcap
+    total, old_run, mcap = source.rows, source.run, source.mcap
     algorithms = open_algorithms(config)
     if mcap is None:
         blind = [a.name for a in algorithms if "image" in a.needs]
@@ -165,7 +167,7 @@ def _rerun(
             written,
             frames_name=frames_part.name,
             mcap_name=mcap_part.name,
-            drive=config.drive or stored_drive,
+            drive=config.drive,
         ) as outputs:
             rows = iter_masks(from_dir / FRAMES_PARQUET, network_sizes=source.network_sizes())
             for chunk in _chunks(rows):

@@ -30,22 +30,24 @@ MAX_CAMERAS = 3
 PLOTTED = ("lanenet_lanes", "enet_regions", "confidence_mean", "agreement_min")
 
 
-def _image(topic: str, annotations: Sequence[str], calibration: str | None = None) -> dict[str, Any]:
+def image_panel(topic: str, annotations: Sequence[str], calibration: str | None = None) -> dict[str, Any]:
+    """An Image panel's config: ``topic`` with ``annotations`` over it."""
     mode: dict[str, Any] = {"imageTopic": topic, "annotations": {a: {"visible": True} for a in annotations}}
     if calibration is not None:
         mode["calibrationTopic"] = calibration
     return {"imageMode": mode}
 
 
-def _split(first: Any, second: Any, direction: str, percent: float) -> dict[str, Any]:
+def split(first: Any, second: Any, direction: str, percent: float) -> dict[str, Any]:
+    """Two parts of a layout, ``first`` taking ``percent`` of a ``row`` or a ``column``."""
     return {"first": first, "second": second, "direction": direction, "splitPercentage": percent}
 
 
-def _row(panels: list[str]) -> Any:
+def side_by_side(panels: list[str]) -> Any:
     """Panels side by side, each the same width."""
     if len(panels) == 1:
         return panels[0]
-    return _split(panels[0], _row(panels[1:]), "row", 100 / len(panels))
+    return split(panels[0], side_by_side(panels[1:]), "row", 100 / len(panels))
 
 
 def layout_for(
@@ -61,12 +63,12 @@ def layout_for(
     for k, topic in enumerate(topics[:MAX_CAMERAS]):
         frame, conf, temporal = f"Image!frame{k}", f"Image!confidence{k}", f"Image!temporal{k}"
         calibration = topic + CALIBRATION_SUFFIX if topic in calibrated else None
-        config[frame] = _image(
+        config[frame] = image_panel(
             topic + IMAGE_SUFFIX, [topic + ANNOTATIONS_SUFFIX, topic + TRACKS_SUFFIX], calibration
         )
-        config[conf] = _image(topic + CONFIDENCE_SUFFIX, [topic + CONFIDENCE_ANNOTATIONS_SUFFIX])
-        config[temporal] = _image(topic + TEMPORAL_SUFFIX, [])
-        columns.append(_split(frame, _split(conf, temporal, "row", 50), "column", 60))
+        config[conf] = image_panel(topic + CONFIDENCE_SUFFIX, [topic + CONFIDENCE_ANNOTATIONS_SUFFIX])
+        config[temporal] = image_panel(topic + TEMPORAL_SUFFIX, [])
+        columns.append(split(frame, split(conf, temporal, "row", 50), "column", 60))
         plot_paths += [
             {"value": f"{topic}{STATS_SUFFIX}.{field}", "enabled": True, "timestampMethod": "receiveTime"}
             for field in PLOTTED
@@ -75,14 +77,19 @@ def layout_for(
     bottom: Any = "Plot!counts"
     if gps:
         config["map!route"] = {"layer": "map", "disabledTopics": []}
-        bottom = _split("Plot!counts", "map!route", "row", 60)
-    body = _row(columns) if columns else None
+        bottom = split("Plot!counts", "map!route", "row", 60)
+    body = side_by_side(columns) if columns else None
+    return layout_document(config, split(body, bottom, "column", 75) if body is not None else bottom)
+
+
+def layout_document(config: dict[str, Any], layout: Any) -> dict[str, Any]:
+    """A whole layout: its panels' ``config`` (by id) arranged as ``layout``."""
     return {
         "configById": config,
         "globalVariables": {},
         "userNodes": {},
         "playbackConfig": {"speed": 1},
-        "layout": _split(body, bottom, "column", 75) if body is not None else bottom,
+        "layout": layout,
     }
 
 

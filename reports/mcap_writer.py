@@ -16,7 +16,7 @@ import json
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -127,6 +127,15 @@ class McapAnnotatedWriter(PartialFile):
         self.message_counts[topic] += 1
         lo, hi = self.time_range or (log_time, log_time)
         self.time_range = (min(lo, log_time), max(hi, log_time))
+
+    def add_json_kind(self, kind: str, name: str, schema: Mapping[str, Any]) -> None:
+        """Messages of another JSON schema, written as ``kind`` from now on (a file other than the job's
+        own, ``roadconf compare``'s, adds its per-frame figures so)."""
+        if kind not in self._kinds:
+            schema_id = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+            )
+            self._kinds[kind] = (schema_id, "json")
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A ``Metadata`` record (``mcap info`` and Foxglove show it): ``name`` and its string pairs."""

@@ -22,6 +22,7 @@ ORDER = (
     "synthetic",
     "job",
     "evaluation",
+    "comparison",
     "training",
     "cli",
 )
