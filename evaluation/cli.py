@@ -89,7 +89,8 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         type=comma_list,
         default=(),
         metavar="RULE[,RULE...]",
-        help="also score the map made again under each of these fusion rules",
+        help="also score the map made again under each of these fusion rules (learned:RULE.json: the "
+        "learned rule of that file, from roadconf train fusion)",
     )
     road.add_argument(
         "--pairs",

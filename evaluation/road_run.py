@@ -28,7 +28,7 @@ from evaluation.road_scores import Histogram, frame_histogram
 from evaluation.text_files import shown
 from reports.errors import OutputReadError
 from reports.layout import ANNOTATED_MCAP, DRIVES_PARQUET, FRAMES_PARQUET, RUN_JSON
-from reports.parquet_reader import iter_masks, open_frames, stored_map
+from reports.parquet_reader import StoredMasks, iter_masks, open_frames, stored_map
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages
 
@@ -100,27 +100,27 @@ def _key(row: Mapping[str, Any]) -> str:
     return f"{row['file'] or row['source']}|{row['topic']}|{row['frame_index']}"
 
 
-def score_drive(
-    folder: Path,
-    labels: LabelSet,
-    maker_for: Callable[[dict[str, Any]], MapMaker],
-    matched: set[str],
-    progress: Progress | None = None,
-) -> tuple[DriveScore, MapMaker]:
-    """Score one job's folder (see the module docstring); ``matched`` gathers the labels used."""
+def open_scored_job(folder: Path, maker_for: Callable[[dict[str, Any]], MapMaker]) -> MapMaker:
+    """The maps of the finished job in ``folder`` (``maker_for`` its run.json); one sentence when there
+    is none, or its MCAP is missing where an algorithm reads the frames."""
     try:
         run = read_run_json(folder / RUN_JSON)
     except OutputReadError as exc:
         raise EvaluationError(f"{shown(folder)} holds no finished job: {exc}") from None
     maker = maker_for(run)
-    frames_path, mcap = folder / FRAMES_PARQUET, folder / ANNOTATED_MCAP
-    if maker.reads_frames and not mcap.is_file():
+    if maker.reads_frames and not (folder / ANNOTATED_MCAP).is_file():
         raise EvaluationError(
             f"{shown(folder)} has no {ANNOTATED_MCAP}, whose frames {maker.reads_frames[0]!r} reads"
         )
-    pooled = {name: Histogram() for name in maker.names}
-    frames: list[FrameScore] = []
-    without: list[str] = []
+    return maker
+
+
+def labelled_frames(
+    folder: Path, labels: LabelSet, maker: MapMaker, progress: Progress | None = None
+) -> Iterator[tuple[dict[str, Any], Label | None, StoredMasks | None, np.ndarray | None]]:
+    """Every row of the job in ``folder`` with its label (None: none), its stored masks (where the
+    maps are made again) and its frame (where an algorithm reads it), in the table's order."""
+    frames_path, mcap = folder / FRAMES_PARQUET, folder / ANNOTATED_MCAP
     try:
         rows = _rows(frames_path)
         masks = iter_masks(frames_path) if maker.recompute else None
@@ -135,16 +135,31 @@ def score_drive(
                     next(found).image if label is not None and m.ok else None
                     for m, label in zip(stored, paired, strict=True)
                 ]
-            for row, label, masks_of, image in zip(chunk, paired, stored, images, strict=True):
-                if label is None:
-                    without.append(_key(row))
-                    continue
-                matched.add(label.key)
-                frames.append(_score_frame(folder.name, row, label, labels, maker, masks_of, image, pooled))
+            yield from zip(chunk, paired, stored, images, strict=True)
             if progress is not None:
                 progress(len(chunk))
     except OutputReadError as exc:
         raise EvaluationError(f"the job in {shown(folder)} cannot be read: {exc}") from None
+
+
+def score_drive(
+    folder: Path,
+    labels: LabelSet,
+    maker_for: Callable[[dict[str, Any]], MapMaker],
+    matched: set[str],
+    progress: Progress | None = None,
+) -> tuple[DriveScore, MapMaker]:
+    """Score one job's folder (see the module docstring); ``matched`` gathers the labels used."""
+    maker = open_scored_job(folder, maker_for)
+    pooled = {name: Histogram() for name in maker.names}
+    frames: list[FrameScore] = []
+    without: list[str] = []
+    for row, label, masks_of, image in labelled_frames(folder, labels, maker, progress):
+        if label is None:
+            without.append(_key(row))
+            continue
+        matched.add(label.key)
+        frames.append(_score_frame(folder.name, row, label, labels, maker, masks_of, image, pooled))
     return DriveScore(pooled, frames, without), maker
 
 

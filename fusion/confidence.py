@@ -8,6 +8,9 @@ disjoint regions (ENet's connected components, lanes that only touch) this is ex
 sum; where one algorithm's own regions overlap (the shared edge of two adjacent lanes, crossing
 lines) it keeps that algorithm from voting twice for the same pixel. As every w_i <= 1/N and at most
 N algorithms add, the map stays in [0, 1].
+
+A map rule (``learned``: ``fusion.learned_rule``) makes C from every algorithm's regions at once
+instead; each region's weight is then the paper's s_i / N, kept for reference.
 """
 
 from __future__ import annotations
@@ -19,8 +22,9 @@ import numpy as np
 
 from fusion.config import DEFAULT_FUSION, FusionConfig
 from fusion.contract import checked_weight, third_party
-from fusion.errors import FusionInputError
-from fusion.rules import BUILT_IN_RULES, get_rule
+from fusion.errors import FusionConfigError, FusionInputError
+from fusion.learned_rule import LEARNED, learned_map, read_rule
+from fusion.rules import BUILT_IN_RULES, MAP_RULES, get_rule
 from fusion.solidity import solidity
 from fusion.stats import RegionStat
 from postproc.region import Region
@@ -52,6 +56,7 @@ def region_weight(
     0 when N = 0."""
     if n_representations <= 0:
         return 0.0
+    rule = "solidity" if rule in MAP_RULES else rule  # a map rule's regions: the paper's, for reference
     chosen = get_rule(rule)
     mask = mask if mask is not None else np.zeros((0, 0), np.bool_)
     if rule in BUILT_IN_RULES:
@@ -69,6 +74,17 @@ def _region_mask(region: object, name: str) -> np.ndarray:
     if not isinstance(mask, np.ndarray) or mask.ndim != 2 or mask.dtype != np.bool_ or mask.size == 0:
         raise FusionInputError(f"algorithm {name!r} returned a region without a non-empty 2-D boolean mask.")
     return mask
+
+
+def measured_regions(
+    representations: Mapping[str, Sequence[Region]], config: FusionConfig = DEFAULT_FUSION
+) -> dict[str, list[tuple[np.ndarray, float]]]:
+    """Each algorithm's regions as the map measures them: (mask at the map's resolution, its solidity)."""
+    out: dict[str, list[tuple[np.ndarray, float]]] = {}
+    for name, regions in representations.items():
+        masks = [to_output(_region_mask(region, name), config.output_size) for region in regions]
+        out[name] = [(mask, solidity(mask)) for mask in masks]
+    return out
 
 
 def count_representations(representations: Mapping[str, Sequence[Region]], count_empty: bool) -> int:
@@ -100,17 +116,33 @@ def confidence_layers(
     total = np.zeros((height, width), np.float32)
     stats: list[RegionStat] = []
     roads: dict[str, np.ndarray] = {}
-    for name, regions in representations.items():
+    measured = measured_regions(representations, config)
+    for name, regions in measured.items():
         layer = np.zeros((height, width), np.float32)
         road = np.zeros((height, width), np.bool_)
-        for region in regions:
-            mask = to_output(_region_mask(region, name), config.output_size)
-            shape_score = solidity(mask)
+        for mask, shape_score in regions:
             weight = region_weight(shape_score, n, config.rule, mask)
             np.maximum(layer, mask * np.float32(weight), out=layer)
             road |= mask
             stats.append(RegionStat(name, int(np.count_nonzero(mask)), shape_score, weight))
         total += layer
         roads[name] = road
+    if config.rule == LEARNED:
+        total = _learned(config, measured, (height, width))
     np.clip(total, 0.0, 1.0, out=total)
     return total, stats, roads
+
+
+def _learned(
+    config: FusionConfig, measured: Mapping[str, list[tuple[np.ndarray, float]]], shape: tuple[int, int]
+) -> np.ndarray:
+    """The learned rule's map; the frame's error when its algorithms are not the rule's."""
+    if config.model is None:
+        raise FusionConfigError("the learned fusion rule needs its rule file (--fusion-model RULE.json).")
+    rule = read_rule(config.model)
+    if set(measured) != set(rule.algorithm_names):
+        raise FusionInputError(
+            f"the learned rule weighs {', '.join(rule.algorithm_names)}; "
+            f"this frame has {', '.join(measured)}."
+        )
+    return learned_map(rule, measured, shape)

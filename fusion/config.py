@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from common.settings import named, setting
 from fusion.errors import FusionConfigError
+from fusion.learned_rule import LEARNED
 from fusion.plug_ins import shown
 from fusion.registry import DEFAULT_ALGORITHMS, check_algorithms
 from fusion.rules import BUILT_IN_RULES, check_rule_name, rule_names
@@ -25,7 +27,10 @@ class FusionConfig:
       names (``fusion.registry``: ``classical`` and any plug-in's too); N is their number.
     - ``rule = "solidity"``: each region weighs w_i = s_i / N (s_i its solidity, N the number of
       representations taking part), the paper's method. ``"uniform"``: w_i = 1 / N, the older method
-      the paper improves on; a plug-in's rule by its name (``fusion.rules``).
+      the paper improves on; ``"learned"``: C per pixel from every algorithm's regions by the model of
+      ``model``, a rule file of ``roadconf train fusion`` (``fusion.learned_rule``); a plug-in's rule by
+      its name (``fusion.rules``).
+    - ``model = None``: the learned rule's file (its sha256, not its path, is in a job's fingerprint).
     - ``output_size = (512, 256)`` (width, height): resolution of the map, LaneNet's working size;
       every region mask is resized to it with nearest-neighbour first, and its area and solidity are
       measured there (so all regions are measured in the same pixels, whatever their source).
@@ -54,7 +59,16 @@ class FusionConfig:
         metavar="RULE",
         commands=_FUSES,
         help="weight of a region: solidity (its solidity / N, the paper's), uniform (1 / N, the older "
-        "method) or an installed plug-in's (entry-point group roadconf.fusion_rules)",
+        "method), learned (C per pixel from all the regions by a rule fitted to labels: roadconf train "
+        "fusion; with --fusion-model) or an installed plug-in's (entry-point group roadconf.fusion_rules)",
+    )
+    model: Path | None = setting(
+        None,
+        flag="--fusion-model",
+        metavar="RULE.json",
+        commands=_FUSES,
+        output=False,  # its sha256 is in the fingerprint: a rule file moved is the same rule
+        help="the learned rule's file (--fusion-rule learned), written by roadconf train fusion",
     )
     output_size: tuple[int, int] = (512, 256)
     count_empty: bool = True
@@ -63,6 +77,8 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "algorithms", tuple(self.algorithms))
+        if self.model is not None:  # as run.json gives it back: text
+            object.__setattr__(self, "model", Path(self.model))
         check_algorithms(self.algorithms)  # its sentences name algorithms, not the setting
         if self.rule not in BUILT_IN_RULES:  # a plug-in's that does not load: the job's to say (exit 3)
             try:
@@ -70,6 +86,12 @@ class FusionConfig:
             except FusionConfigError:
                 message = f"rule must be one of {', '.join(rule_names())}, got {shown(self.rule)}."
                 raise named(FusionConfigError(message), "rule") from None
+        if self.rule == LEARNED and self.model is None:
+            message = "rule learned needs model: the file roadconf train fusion writes."
+            raise named(FusionConfigError(message), "rule", "model")
+        if self.model is not None and self.rule != LEARNED:
+            message = f"model is for rule learned only, and rule is {shown(self.rule)}."
+            raise named(FusionConfigError(message), "model", "rule")
         if len(self.output_size) != 2 or min(self.output_size) <= 0:
             message = f"output_size must be a positive (width, height), got {self.output_size}."
             raise named(FusionConfigError(message), "output_size")

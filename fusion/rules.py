@@ -6,6 +6,10 @@ descriptors and weightings as the next step. A rule is an object with a ``name``
 ``weight(mask, solidity, n) -> float`` (the region's mask at the map's resolution, its solidity there,
 N); a weight above 1 / N is held to 1 / N, so the map stays in [0, 1] whatever the rule.
 
+A map rule computes C per pixel from every algorithm's regions at once instead: ``learned``
+(``fusion.learned_rule``, fitted to labels) is one; its regions keep the paper's s / N as their
+weight, for reference.
+
 Third-party rules register through the entry-point group ``roadconf.fusion_rules``
 (``NAME = module:factory``, ``factory()`` returning the rule), as algorithms do (``fusion.registry``);
 a plug-in's ``weight`` sees a read-only mask, and what it raises or returns that is not a number is
@@ -15,12 +19,14 @@ that frame's error (``fusion.contract``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from fusion import plug_ins
 from fusion.errors import FusionConfigError
+from fusion.learned_rule import LEARNED, read_rule
 
 RULES_GROUP = "roadconf.fusion_rules"
 
@@ -56,6 +62,8 @@ class UniformRule:
 
 
 BUILT_IN_RULES: dict[str, FusionRule] = {rule.name: rule for rule in (SolidityRule(), UniformRule())}
+#: The rules that make the whole map (``fusion.learned_rule``), not a region's weight.
+MAP_RULES: tuple[str, ...] = (LEARNED,)
 _plugged: dict[str, FusionRule] = {}
 
 
@@ -69,14 +77,14 @@ def plug_in_notes() -> list[str]:
 
 
 def rule_names() -> tuple[str, ...]:
-    """Every rule that can be named: the built-in ones, then the installed plug-ins'."""
-    return (*BUILT_IN_RULES, *sorted(_plug_ins()))
+    """Every rule that can be named: the built-in ones, the map rules, then the installed plug-ins'."""
+    return (*BUILT_IN_RULES, *MAP_RULES, *sorted(_plug_ins()))
 
 
 def check_rule_name(name: str) -> None:
     """Raise ``FusionConfigError`` (one sentence, naming the rules there are) unless a rule is named
     ``name``; whether a plug-in's loads is ``get_rule``'s to say."""
-    if name not in BUILT_IN_RULES and name not in _plug_ins():
+    if name not in BUILT_IN_RULES and name not in MAP_RULES and name not in _plug_ins():
         raise FusionConfigError(
             f"unknown fusion rule {plug_ins.shown(name)}; the rules are {', '.join(rule_names())}."
         )
@@ -89,10 +97,12 @@ def _check_plug_in(name: str, rule: Any) -> FusionRule:
 
 
 def get_rule(name: str) -> FusionRule:
-    """The rule named ``name``; raises ``FusionConfigError`` (one sentence, naming the rules there
-    are) for a name no rule has, or a plug-in that does not load."""
+    """The rule named ``name`` (a map rule's regions weigh as the paper's); raises ``FusionConfigError``
+    (one sentence, naming the rules there are) for a name no rule has, or a plug-in that does not load."""
     if name in BUILT_IN_RULES:
         return BUILT_IN_RULES[name]
+    if name in MAP_RULES:
+        return BUILT_IN_RULES["solidity"]
     if name not in _plugged:
         check_rule_name(name)
         ep = _plug_ins()[name]
@@ -100,13 +110,30 @@ def get_rule(name: str) -> FusionRule:
     return _plugged[name]
 
 
+def describe_rule(name: str, model: str | Path | None = None) -> dict[str, Any]:
+    """What made a job's map, for run.json, the report and the MCAP: the rule's name and kind (a
+    region's weight, or the whole map), and for the learned rule its file, the file's sha256 and its
+    body's (``fusion.learned_rule``)."""
+    if name not in MAP_RULES:
+        return {"name": name, "kind": "region"}
+    out: dict[str, Any] = {"name": name, "kind": "map"}
+    if model is not None:
+        rule = read_rule(model)
+        out.update(
+            model=str(Path(model).resolve()), sha256=rule.sha256, body_sha256=rule.document["body_sha256"]
+        )
+    return out
+
+
 __all__ = [
     "BUILT_IN_RULES",
+    "MAP_RULES",
     "RULES_GROUP",
     "FusionRule",
     "SolidityRule",
     "UniformRule",
     "check_rule_name",
+    "describe_rule",
     "get_rule",
     "plug_in_notes",
     "rule_names",

@@ -298,6 +298,7 @@ class DriveJob:
             warnings=[*open_warnings, *(w for p in parts for w in p.unit.warnings)],
             side_topics=self.side_topics,
             extra={
+                "fusion_rule": self.identity.fusion_rule,
                 "cluster_capped": sum(p.unit.cluster_capped for p in parts),
                 "units": {"total": self.manifest.units_total, "unit_frames": self.config.unit_frames},
                 "sessions": self.manifest.sessions,

@@ -88,8 +88,9 @@ JOB_METADATA = "roadconf.job"
 
 def mcap_metadata(drive: str, info: Mapping[str, Any]) -> dict[str, str]:
     """What a reviewer opening the MCAP should see of the job (strings, as MCAP metadata holds; the
-    nested ones as JSON): the drive, its inputs, the settings, the checkpoints with their sha256, the
-    device and the libraries' versions. Nothing that changes from one run of the same job to the next."""
+    nested ones as JSON): the drive, its inputs, the settings, the rule that made the map, the
+    checkpoints with their sha256, the device and the libraries' versions. Nothing that changes from
+    one run of the same job to the next."""
     as_json = lambda value: json.dumps(value, sort_keys=True, allow_nan=False)  # noqa: E731
     checkpoints = info.get("checkpoints") or {}
     data = {
@@ -97,6 +98,7 @@ def mcap_metadata(drive: str, info: Mapping[str, Any]) -> dict[str, str]:
         "program": f"{PROJECT} {project_version()}",
         "inputs": as_json([i.get("path") for i in info.get("inputs") or ()]),
         "settings": as_json(info.get("settings") or {}),
+        "fusion_rule": as_json(info.get("fusion_rule") or {}),
         "device": as_json(info.get("device") or {}),
         "libraries": as_json(info.get("libraries") or {}),
     }

@@ -22,11 +22,15 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from fusion.errors import FusionConfigError
+from fusion.learned_rule import check_algorithms, read_rule
 from fusion.registry import get_algorithms, provenance
+from fusion.rules import describe_rule
 from inference.hardware import Placement
 from inference.meta import ModelInfo
 from job.config import JobConfig
 from job.options import in_fingerprint, sections
+from job.result import JobError
 from reports.run_json import json_safe
 
 PROJECT = "atlascar-roadconf"
@@ -180,6 +184,8 @@ class JobIdentity:
     libraries: dict[str, str | None]
     #: The algorithms taking part, in order, each with what computed it (``fusion.registry.provenance``).
     algorithms: list[dict[str, Any]] = field(default_factory=list)
+    #: The rule that made the map (``fusion.rules.describe_rule``): for run.json, the report, the MCAP.
+    fusion_rule: dict[str, Any] = field(default_factory=dict)
 
     def fingerprint(self, config: JobConfig) -> dict[str, Any]:
         """The fingerprint of a job about to run ``config`` on this identity."""
@@ -187,7 +193,7 @@ class JobIdentity:
         # the libraries that compute none
         left_out = {"platform", *COMPUTE_NO_OUTPUT}
         libraries = {k: v for k, v in self.libraries.items() if k not in left_out}
-        return {
+        found = {
             "inputs": self.inputs,
             "settings": output_settings(config),
             "checkpoints": {name: c["sha256"] for name, c in self.checkpoints.items()},
@@ -195,6 +201,9 @@ class JobIdentity:
             "device": {k: self.device.get(k) for k in ("name", "runtime", "precision", "gpu", "threads")},
             "libraries": libraries,
         }
+        if self.fusion_rule.get("sha256"):  # the learned rule's file, by its content
+            found["fusion_model"] = self.fusion_rule["sha256"]
+        return found
 
 
 def identify_job(
@@ -205,14 +214,30 @@ def identify_job(
     part of an input (a fleet's, inside a drive folder, holds the other drives' outputs too)."""
     skip = config.out_dir if leave_out is None else leave_out
     checkpoints = {name: model.describe() for name, model in models.items()}
-    algorithms = get_algorithms(config.fusion.algorithms, config.postproc)
+    algorithms = [
+        provenance(a, checkpoints) for a in get_algorithms(config.fusion.algorithms, config.postproc)
+    ]
     return JobIdentity(
         inputs=[describe_input(p, leave_out=skip) for p in config.inputs],
         checkpoints=checkpoints,
         device=describe_device(placement),
         libraries=library_versions(),
-        algorithms=[provenance(a, checkpoints) for a in algorithms],
+        algorithms=algorithms,
+        fusion_rule=fusion_rule_of(config, algorithms),
     )
+
+
+def fusion_rule_of(config: JobConfig, algorithms: list[dict[str, Any]]) -> dict[str, Any]:
+    """The job's fusion rule described (``fusion.rules.describe_rule``); a learned rule's file that
+    cannot be read, or was fitted on other algorithms (``algorithms``: the job's provenance), is one
+    sentence (``JobError``)."""
+    fusion = config.fusion
+    try:
+        if fusion.model is not None:
+            check_algorithms(read_rule(fusion.model), algorithms, fusion.model)
+        return describe_rule(fusion.rule, fusion.model)
+    except FusionConfigError as exc:
+        raise JobError(str(exc)) from None
 
 
 def _leaves(value: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:

@@ -27,7 +27,7 @@ from fusion.registry import provenance
 from job.config import JobConfig
 from job.finish import merge_outputs, run_record
 from job.frames import fused_record
-from job.identity import library_versions
+from job.identity import fusion_rule_of, library_versions
 from job.manifest import UnitDone
 from job.memory import use_system_allocator
 from job.merge import Part
@@ -149,6 +149,9 @@ def _rerun(
     from_dir, out_dir = source.folder, Path(config.out_dir)
     total, old_run, mcap = source.rows, source.run, source.mcap
     algorithms = open_algorithms(config)
+    checkpoints = old_run["checkpoints"]  # the stored masks are their networks'
+    made_by = [provenance(a, checkpoints) for a in algorithms]
+    fusion_rule = fusion_rule_of(config, made_by)
     if mcap is None:
         blind = [a.name for a in algorithms if "image" in a.needs]
         if blind:
@@ -194,17 +197,22 @@ def _rerun(
         config=config,
         inputs=[{"path": str((from_dir / FRAMES_PARQUET).resolve()), "kind": "file"}],
         topics=source.topics,
-        checkpoints=old_run["checkpoints"],  # the stored masks are their networks'
+        checkpoints=checkpoints,
         libraries=library_versions(),
         device="none (fusion re-run from stored masks)",
-        algorithms=[provenance(a, old_run["checkpoints"]) for a in algorithms],
+        algorithms=made_by,
         started=started,
         finished=finished,
         status_counts=counts,
         timing={"whole_s": round(time.perf_counter() - t0, 3)},
         warnings=_warnings(source, config, algorithms),
         side_topics=side.counts,
-        extra={"fusion_rerun_from": str(from_dir), "rerun": dict(settings), "original_run": old_run},
+        extra={
+            "fusion_rule": fusion_rule,
+            "fusion_rerun_from": str(from_dir),
+            "rerun": dict(settings),
+            "original_run": old_run,
+        },
     )
     try:
         files["run"] = write_run_json(out_dir / RUN_JSON, info)

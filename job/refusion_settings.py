@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
+from pathlib import PurePath
 from typing import Any
 
 from common.settings import naming
+from fusion.learned_rule import LEARNED
 from job.config import JobConfig
 from job.options import SECTIONS, flag_of
 from job.result import JobError
@@ -51,8 +53,11 @@ def from_source(
                 f"cannot re-run fusion from {folder}: its run.json's {section} settings are not "
                 f"this program's ({exc})"
             ) from None
+        changes = dict(given.get(section, {}))
+        if section == "fusion" and changes.get("rule", LEARNED) != LEARNED and "model" not in changes:
+            changes["model"] = None  # another rule given: the source's rule file goes with its rule
         try:
-            stages[section] = dataclasses.replace(source, **given.get(section, {}))
+            stages[section] = dataclasses.replace(source, **changes)
         except ValueError as exc:
             said = naming(exc, lambda name, s=section: flag_of(f"{s}.{name}"))
             raise JobError(
@@ -62,6 +67,8 @@ def from_source(
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, PurePath):
+        return str(value)
     return [_plain(v) for v in value] if isinstance(value, tuple | list) else value
 
 

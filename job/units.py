@@ -17,6 +17,7 @@ from pathlib import Path
 
 from fusion import RoadAlgorithm
 from fusion.errors import FusionConfigError
+from fusion.learned_rule import read_rule
 from fusion.registry import get_algorithms
 from fusion.rules import get_rule
 from inference.hardware import available_cores
@@ -70,10 +71,13 @@ def decode_ahead(drive: Drive, unit: WorkUnit, batch_size: int) -> BegunUnit:
 
 
 def open_algorithms(config: JobConfig) -> list[RoadAlgorithm]:
-    """The job's algorithms, in its order (``fusion.registry``), with its fusion rule loaded; a plug-in
-    of either that does not load is one sentence (``JobError``)."""
+    """The job's algorithms, in its order (``fusion.registry``), with its fusion rule loaded (and the
+    learned rule's file read); a plug-in of either that does not load, or a rule file that is not one,
+    is one sentence (``JobError``)."""
     try:
         get_rule(config.fusion.rule)
+        if config.fusion.model is not None:
+            read_rule(config.fusion.model)
         algorithms = get_algorithms(config.fusion.algorithms, config.postproc)
     except FusionConfigError as exc:
         raise JobError(str(exc)) from None

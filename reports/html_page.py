@@ -333,6 +333,25 @@ def _disagreement(pictures: Sequence[Picture]) -> str:
     )
 
 
+def _fusion_rule(run: Mapping[str, Any]) -> str:
+    """Which rule made the map, in words (run.json's ``fusion_rule``, or its settings')."""
+    rule = run.get("fusion_rule") or {}
+    name = rule.get("name") or ((run.get("settings") or {}).get("fusion") or {}).get("rule") or "solidity"
+    said = {
+        "solidity": "each region weighs its solidity / N (the paper's rule)",
+        "uniform": "each region weighs 1 / N (the older method)",
+    }.get(str(name), "a plug-in's rule")
+    if rule.get("kind") == "map":
+        said = (
+            f"C per pixel from every algorithm's regions by the rule fitted to labels in "
+            f"<code>{esc(rule.get('model'))}</code> "
+            f"(sha256 <code>{esc(str(rule.get('sha256'))[:12])}…</code>); "
+            "each region's weight is its solidity / N, for reference"
+        )
+        return f"Fusion rule: <b>{esc(name)}</b>: {said}."
+    return f"Fusion rule: <b>{esc(name)}</b>: {esc(said)}."
+
+
 def _run(run: Mapping[str, Any] | None) -> str:
     if run is None:
         return '<section id="run"><h2>Run</h2><p class="note">run.json was not found.</p></section>'
@@ -350,6 +369,7 @@ def _run(run: Mapping[str, Any] | None) -> str:
     return (
         '<section id="run"><h2>Run</h2>'
         f"<p>Started {esc(run.get('started'))}, finished {esc(run.get('finished'))}.</p>"
+        f"<p>{_fusion_rule(run)}</p>"
         f"<table><tr><th>input</th><th>kind</th><th>bytes</th></tr>{inputs}</table>"
         f"<table><tr><th>checkpoint</th><th>path</th><th>format</th><th>sha256</th></tr>{checkpoints}</table>"
         "<details><summary>Settings, libraries, device, frame counts</summary>"

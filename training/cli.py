@@ -3,6 +3,8 @@
 - ``enet --data CITYSCAPES_ROOT --out DIR``: ENet on a Cityscapes-layout folder.
 - ``lanenet --data TUSIMPLE_ROOT --out DIR``: LaneNet on a TuSimple-layout folder (or one label file).
 - ``demo [--out inference/demo_weights]``: both networks on generated scenes (``training.demo``).
+- ``fusion JOB_DIR... --format F --out RULE.json``: the learned fusion rule, fitted to road labels
+  (``training.fusion_fit``).
 
 ``--resume`` continues the run in ``--out`` exactly where its last state was saved. A bad folder,
 setting or state prints one sentence and exits 2; Ctrl-C exits 130 saying how to resume.
@@ -15,6 +17,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, CommandParser, CommandStyle, size_argument
 from inference.errors import InferenceError
@@ -50,10 +53,75 @@ def _common(parser: argparse.ArgumentParser) -> None:
 LEGACY = CommandStyle(PROG)
 
 
+def _fusion_parser(sub: Any, prog: str) -> None:
+    from evaluation.road_labels import FORMATS, ROAD
+    from training.fusion_fit import MODELS, FitConfig
+
+    d = {f.name: f.default for f in fields(FitConfig)}
+    fusion = sub.add_parser(
+        "fusion",
+        help="a fusion rule learned from road labels (--fusion-rule learned), cross-validated",
+        epilog=f"examples:\n  {prog} fusion out/demo --format synthetic --out rule.json\n"
+        f"  {prog} fusion runs/a runs/b --labels masks/ --format mask --out rule.json",
+    )
+    fusion.add_argument("jobs", type=Path, nargs="+", metavar="JOB_DIR", help="finished jobs (or fleets)")
+    fusion.add_argument(
+        "--labels",
+        type=Path,
+        help="the road labels (as roadconf eval road); synthetic: the truth beside the drive",
+    )
+    fusion.add_argument(
+        "--format",
+        required=True,
+        choices=[f for f, task in FORMATS.items() if task == ROAD],
+        help="the labels' format",
+    )
+    fusion.add_argument(
+        "--pairs", type=Path, metavar="CSV", help="a bag's frames and their labels (as eval road)"
+    )
+    fusion.add_argument("--out", type=Path, required=True, metavar="RULE.json", help="the rule file to write")
+    fusion.add_argument("--model", choices=MODELS, default=d["model"], help="default %(default)s")
+    fusion.add_argument(
+        "--pixels-per-frame",
+        type=int,
+        default=d["pixels_per_frame"],
+        help="pixels sampled a frame (default %(default)s)",
+    )
+    fusion.add_argument(
+        "--folds", type=int, default=d["folds"], help="cross-validation folds at most (default %(default)s)"
+    )
+    fusion.add_argument(
+        "--seed", type=int, default=d["seed"], help="the sampling's seed (default %(default)s)"
+    )
+
+
+def _fit_fusion(args: argparse.Namespace) -> None:
+    from training.fusion_fit import FitConfig, fit_fusion
+
+    config = FitConfig(
+        jobs=tuple(args.jobs),
+        format=args.format,
+        out=args.out,
+        labels=args.labels,
+        pairs=args.pairs,
+        model=args.model,
+        pixels_per_frame=args.pixels_per_frame,
+        folds=args.folds,
+        seed=args.seed,
+    )
+    document = fit_fusion(config, print)
+    every = document["cross_validation"]["all_folds"]
+    print(
+        f"wrote {args.out}: held out, MaxF {every['learned']['max_f']:.4f} against solidity's "
+        f"{every['solidity']['max_f']:.4f} (use: --fusion-rule learned --fusion-model {args.out})"
+    )
+
+
 def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     parser = CommandParser(
         prog=prog,
-        description="Train ENet or LaneNet on a dataset folder, or make the demo checkpoints.",
+        description="Train ENet or LaneNet on a dataset folder, fit the learned fusion rule, or make the "
+        "demo checkpoints.",
         epilog=f"examples:\n  {prog} lanenet --data tusimple/ --out runs/lanenet\n"
         f"  {prog} enet --data cityscapes/ --out runs/enet --resume",
     )
@@ -102,6 +170,7 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     lane.add_argument("--dim", type=float, nargs=2, metavar=("MIN", "MAX"), default=d["dim_range"])
     lane.add_argument("--delta-v", type=float, default=d["delta_v"], help="default %(default)s")
     lane.add_argument("--delta-d", type=float, default=d["delta_d"], help="default %(default)s")
+    _fusion_parser(sub, prog)
     demo = sub.add_parser(
         "demo",
         help="the demo checkpoints, trained on generated scenes",
@@ -167,6 +236,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def _run(args: argparse.Namespace) -> None:
+    if args.command == "fusion":
+        _fit_fusion(args)
+        return
     if args.command == "demo":
         from training.demo import train_demo
 
@@ -200,7 +272,9 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = LEGACY) -> int
         style.fail(exc)
         return EXIT_CANNOT_RUN
     except KeyboardInterrupt:
-        if args.command != "demo":
+        if args.command == "fusion":
+            hint = "nothing was written"
+        elif args.command != "demo":
             hint = f"the last saved state is in {args.out}; run the same command with --resume to continue"
         elif args.work is not None:
             hint = f"the last saved states are in {args.work}; run the same command to continue"
