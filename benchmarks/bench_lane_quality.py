@@ -182,7 +182,7 @@ def quality(shared: Path, model: LaneModel, runner: NetworkRunner) -> None:
             f"CULane ({len(frames['culane'])} frames): precision {total.precision:.4f} "
             f"recall {total.recall:.4f} F1 {total.f1:.4f} (TP {total.tp}, FP {total.fp}, FN {total.fn})"
         )
-        post = PostprocConfig(lane_method=method)
+        post = PostprocConfig(lane_method=method, max_lanes=3)  # the paper's limit, as its figures have it
         for name in ("clip0", "clip1", "small", "aveiro"):
             lanes = [len(lanenet_lanes(inst, post, road).polygons) for inst, road in job[name]]
             unjudged = [len(lanenet_lanes(inst, post).polygons) for inst, _ in job[name]]

@@ -73,12 +73,13 @@ class LanenetLanes:
             strips,
             line_fits=lanes.fits,
             ego=lanes.ego,
-            over_limit=len(regions) > self.config.max_lanes,
+            over_limit=self.config.max_lanes is not None and len(regions) > self.config.max_lanes,
         )
 
 
-#: The paper's post-processing: its lane method, the rest at the defaults (which are the paper's).
-PAPER_POSTPROC = PostprocConfig(lane_method="paper")
+#: The paper's post-processing: its lane method and its roads' lane limit, the rest at the defaults
+#: (which are the paper's).
+PAPER_POSTPROC = PostprocConfig(lane_method="paper", max_lanes=3)
 
 
 def paper_algorithms(config: PostprocConfig = PAPER_POSTPROC) -> list[RoadAlgorithm]:

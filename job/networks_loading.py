@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from inference.config import naming_weights_env
@@ -23,6 +24,7 @@ from inference.errors import InferenceError
 from inference.hardware import Placement
 from inference.meta import ENET, LANENET, ModelInfo
 from inference.runner import NetworkRunner
+from job.build_notice import building_notice
 from job.config import JobConfig
 from job.result import JobError
 
@@ -31,6 +33,7 @@ if TYPE_CHECKING:
 
 #: The checkpoints of a job's networks, by name, as its ``InferenceConfig`` names their fields.
 _WEIGHTS = {ENET: "enet_weights", LANENET: "lanenet_weights"}
+_NAMES = {ENET: "ENet", LANENET: "LaneNet"}
 
 
 def open_runner(
@@ -116,15 +119,26 @@ class NetworksLoading:
             if placement.runtime != "openvino":  # torch reads each checkpoint once: described when loaded
                 runner = self._load_now()
                 return runner.models, runner.placement
-            from inference.model_cache import openvino_model  # builds a cold cache's entry
-
-            self._cached = {arch: openvino_model(getattr(inference, f), arch) for arch, f in _WEIGHTS.items()}
+            self._cached = {
+                arch: self._built(arch, Path(getattr(inference, f))) for arch, f in _WEIGHTS.items()
+            }
             models = {arch: cached.info for arch, cached in self._cached.items()}
         except InferenceError as exc:  # a bad checkpoint, a missing device
             raise JobError(naming_weights_env(str(exc), inference)) from exc
         self._thread = threading.Thread(target=self._load, name="networks-loading", daemon=False)
         self._thread.start()
         return models, placement
+
+    def _built(self, arch: str, checkpoint: Path) -> CachedModel:
+        """The checkpoint's model from the cache, built first where it is not there (said on the
+        terminal while it is: ``job.build_notice``)."""
+        from inference.model_cache import openvino_model, openvino_model_if_cached
+
+        cached = openvino_model_if_cached(checkpoint, arch)
+        if cached is not None:
+            return cached
+        with building_notice(_NAMES[arch], checkpoint, self.config.progress == "quiet"):
+            return openvino_model(checkpoint, arch)
 
     def _load_now(self) -> NetworkRunner:
         self._runner = open_runner(self.config, self._cached, self._placement())

@@ -35,8 +35,10 @@ class PostprocConfig:
       smaller than this are removed; the threshold is scaled by area to the resolution a mask is worked at
       (2,560 px for ENet at 1024×512, 640 px for LaneNet at 512×256).
     - ``connectivity = 8``: neighbourhood of the connected-region analysis (4 or 8).
-    - ``max_lanes = 3``: a frame whose LaneNet output gives more lanes than this (i.e. more than
-      ``max_lanes + 1`` lines) is flagged as a probable false detection (the paper's limit).
+    - ``max_lanes = None``: no lane limit. Given N, a frame whose LaneNet output gives more than N
+      lanes is flagged as a probable false detection. The paper used 3, the most lanes of its own
+      roads; a real highway has more (the TuSimple clip shows five), so a limit is a fact about a drive
+      and is only applied when given.
     - ``lane_method = "robust"``: how lines become lanes. ``"paper"`` is the paper's exactly (lines
       sorted by centroid x, four-corner polygons between neighbours); ``"robust"`` splits a cluster
       holding several lines, fits each line x(y), orders lines at the bottom row and builds lanes
@@ -53,12 +55,14 @@ class PostprocConfig:
     min_blob_pixels_ref: float = 4500
     ref_size: tuple[int, int] = (1280, 720)
     connectivity: int = 8
-    max_lanes: int = setting(
-        3,
+    max_lanes: int | None = setting(
+        None,
         flag="--max-lanes",
         metavar="N",
         commands=_FUSES,
-        help="flag frames where LaneNet finds more lanes than the road can have",
+        default_text="no limit",
+        help="flag frames where LaneNet finds more than N lanes, as a probable false detection: a fact "
+        "about the drive's roads (the paper's were at most 3 lanes wide)",
     )
     lane_method: LaneMethod = setting(
         "robust",
@@ -83,7 +87,7 @@ class PostprocConfig:
                 "must be a positive (width, height)",
             ),
             ("connectivity", self.connectivity in (4, 8), "must be 4 or 8"),
-            ("max_lanes", self.max_lanes >= 0, "must be >= 0"),
+            ("max_lanes", self.max_lanes is None or self.max_lanes >= 1, "must be at least 1"),
             ("lane_method", self.lane_method in LANE_METHODS, f"must be one of {', '.join(LANE_METHODS)}"),
             ("off_road_share", 0 <= self.off_road_share < SEES_THE_ROAD, f"must be in [0, {SEES_THE_ROAD})"),
             ("track_gate", 0 < self.track_gate <= 1, "must be in (0, 1]"),

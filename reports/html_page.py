@@ -103,9 +103,23 @@ window.addEventListener("load", function () {
 """
 
 
-def _max_lanes(run: Mapping[str, Any]) -> str:
+def _max_lanes(run: Mapping[str, Any]) -> int | None:
+    """The lane limit the job was given (None: none)."""
     value = ((run.get("settings") or {}).get("postproc") or {}).get("max_lanes")
-    return str(value) if isinstance(value, int) else "the"
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def _lane_limit_card(summary: DriveSummary, run: Mapping[str, Any]) -> tuple[str, str, str]:
+    """The share of frames over the lane limit, in the words of what was measured: a limit given for
+    the drive's roads, or none."""
+    limit = _max_lanes(run)
+    if limit is None:
+        return ("lane limit: none given (--max-lanes N flags frames with more lanes)", "–", "")
+    title = (
+        f"{_lane_label(summary)} found more than {limit} lanes (--max-lanes {limit}, given for this "
+        "drive's roads: a probable false detection)"
+    )
+    return (title, esc(_pct(summary.share_over_lane_limit)), "")
 
 
 def _lane_label(summary: DriveSummary) -> str:
@@ -173,12 +187,7 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
         ("processed", _num(summary.frames_ok), ""),
         ("failed", _num(summary.frames_failed), "bad" if summary.frames_failed else ""),
         ("with a confidence map", esc(_pct(summary.share_with_map)), ""),
-        (
-            f"{_lane_label(summary)} over the lane limit (more than {_max_lanes(run)} lanes, --max-lanes: "
-            "a probable false detection)",
-            esc(_pct(summary.share_over_lane_limit)),
-            "",
-        ),
+        _lane_limit_card(summary, run),
     ]
     cells = _cells(cards) + run_figures(run)
     topics = "".join(f"<li><code>{esc(t)}</code></li>" for t in summary.topics)
@@ -287,14 +296,22 @@ def _linked(picture: Picture) -> str:
     return f'<a href="{esc(picture.link)}" target="_blank" title="the full-size frame">{image}</a>'
 
 
-def _which(samples: Sequence[Picture]) -> str:
-    """What the sample frames are: the worst first when there are any, else typical ones."""
+def _which(samples: Sequence[Picture], limited: bool) -> str:
+    """What the sample frames are: the worst first when there are any, else typical ones (``limited``:
+    the job was given a lane limit)."""
+    worst = "over the lane limit, then without a map" if limited else "without a map"
     if any(p.tag != "typical" for p in samples):
-        return "the worst first (over the lane limit, then without a map), then typical ones"
-    return "typical ones, spread over the drive (none over the lane limit or without a map)"
+        return f"the worst first ({worst}), then typical ones"
+    return f"typical ones, spread over the drive (none {worst.replace(', then', ' or')})"
 
 
-def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None, algorithms: str = "") -> str:
+def _samples(
+    samples: Sequence[Picture],
+    note: str,
+    key: Picture | None = None,
+    algorithms: str = "",
+    limited: bool = True,
+) -> str:
     figures = "".join(
         f'<figure>{_linked(p)}<figcaption><span class="tag{" worst" if p.tag != "typical" else ""}">'
         f"{esc(p.tag)}</span>{esc(p.caption)}</figcaption></figure>"
@@ -309,7 +326,7 @@ def _samples(samples: Sequence[Picture], note: str, key: Picture | None = None, 
     body = f'<div class="strip">{figures}</div>' if figures else ""
     note_html = f'<p class="note">{esc(note)}</p>' if note else ""
     return (
-        f'<section id="samples"><h2>Sample frames with their overlays: {esc(_which(samples))}</h2>'
+        f'<section id="samples"><h2>Sample frames with their overlays: {esc(_which(samples, limited))}</h2>'
         f"<p>Input frame with the road confidence map blended over it and each algorithm's regions: "
         f"{algorithms}; click a frame for its full size.</p>{legend}{note_html}{body}</section>"
     )
@@ -398,6 +415,7 @@ def render_page(
         f"{_img(regions_plot)}</section>"
     )
     names = " + ".join(algorithm_info(name).label for name in summary.algorithms) or "Road"
+    limited = _max_lanes(run or {}) is not None
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
@@ -407,7 +425,7 @@ def render_page(
         f"{_warnings(run)}{_summary(summary, run)}{_failures(summary)}{regions}{_lanes(summary, lanes_plot)}"
         f"{_tracks(summary, tracks_plot)}{_route(route_plot)}"
         f"{_timing(summary, timing_plot)}"
-        f"{_samples(samples, samples_note, colour_key, _algorithms_key(summary))}"
+        f"{_samples(samples, samples_note, colour_key, _algorithms_key(summary), limited)}"
         f"{_disagreement(disagreement)}"
         f"{_run(run)}"
         f"</main><script>{SCRIPT}</script></body></html>\n"

@@ -105,7 +105,7 @@ def test_the_report_keys_its_colours_opens_full_frames_and_explains_the_lane_lim
     assert links and all((demo / name).is_file() for name in links)
     full = cv2.imread(str(demo / links[0]))
     assert full.shape[1] == 1280  # the frame's own size, not the thumbnail's
-    assert "more than 3 lanes, --max-lanes" in dom.stdout
+    assert "lane limit: none given (--max-lanes N flags frames with more lanes)" in dom.stdout
 
 
 def test_typical_samples_are_never_frames_the_flags_single_out() -> None:

@@ -27,7 +27,7 @@ from postproc import PostprocConfig, enet_regions, lanenet_lanes, road_mask
 TUSIMPLE = "clip_0601_1494452927854312215_20"
 AVEIRO = "aveiro_street"
 #: The paper's lane method, whose numbers on these frames the tests below hold it to.
-PAPER = PostprocConfig(lane_method="paper")
+PAPER = PostprocConfig(lane_method="paper", max_lanes=3)  # the paper's lanes and its roads' limit
 
 
 def _inputs(road, instances) -> dict:
