@@ -160,17 +160,27 @@ def _argument(kind: Any, field: dataclasses.Field, found: Setting) -> dict[str, 
     return out
 
 
-def add_settings(parser: Any, sections: Mapping[str, type], commands: str | Iterable[str]) -> None:
+def add_settings(
+    parser: Any,
+    sections: Mapping[str, type],
+    commands: str | Iterable[str],
+    hidden_from: str | Iterable[str] = (),
+) -> None:
     """Add to ``parser`` (argparse) the flag of every setting of ``sections`` (section name: config class)
     that acts in one of ``commands``; each one's value lands in ``args`` as ``"section.field"`` only
-    when given."""
+    when given. ``hidden_from``: the flags of the settings that act in these commands too, hidden from
+    ``--help``, so that the command can say that they do not act in it (not that they are unknown)."""
     wanted = {commands} if isinstance(commands, str) else set(commands)
+    hidden = {hidden_from} if isinstance(hidden_from, str) else set(hidden_from)
     for section, cls in sections.items():
         hints = typing.get_type_hints(cls)
         for field, found in settings_of(cls):
-            if found.flag is None or not wanted & set(found.commands):
+            acts = set(found.commands)
+            if found.flag is None or not (wanted | hidden) & acts:
                 continue
             keywords = _argument(hints[field.name], field, found)
+            if not wanted & acts:
+                keywords["help"] = argparse.SUPPRESS
             dest = f"{section}.{field.name}"
             parser.add_argument(found.flag, *found.aliases, dest=dest, default=argparse.SUPPRESS, **keywords)
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
 from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, EXIT_USAGE, CommandParser, CommandStyle
+from common.progress_line import ProgressLine
 from common.settings import add_settings, comma_list, given
 from evaluation.config import CulaneSettings, EvaluationConfig
 from evaluation.destinations import refuse_holding, refuse_overwriting
@@ -237,10 +238,7 @@ def _progress(args: argparse.Namespace, what: str) -> Callable[[int, int], None]
     if args.quiet:
         return None
 
-    def show(done: int, total: int) -> None:
-        print(f"\r{what}: {done}/{total}", end="\n" if done >= total else "", file=sys.stderr, flush=True)
-
-    return show
+    return ProgressLine(what).show
 
 
 def _write_json(path: Path | None, data: dict[str, object]) -> None:
@@ -398,13 +396,13 @@ def run_road(args: argparse.Namespace) -> int:
     labels = LabelSet(args.format, labels_path, pairs=args.pairs)
     matched: set[str] = set()
     drives, makers, paths = {}, [], {}
-    shown_progress = _progress(args, "frames")
+    shown_progress = None if args.quiet else ProgressLine("frames")
     done = [0]
 
     def progress(n: int) -> None:
         done[0] += n
         if shown_progress is not None:
-            print(f"\rframes: {done[0]}", end="", file=sys.stderr, flush=True)
+            shown_progress.show(done[0])
 
     for folder in folders:
         name = folder.name
@@ -418,7 +416,7 @@ def run_road(args: argparse.Namespace) -> int:
         drives[name], paths[name] = score, folder
         makers.append(maker)
     if shown_progress is not None:
-        print(file=sys.stderr)
+        shown_progress.end()
     if not matched:
         raise EvaluationError(
             f"no frame of {shown(args.job_dir)} has a {args.format} label in {shown(labels_path)}: check "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,7 +85,9 @@ class FusionConfig:
             try:
                 check_rule_name(self.rule)
             except FusionConfigError:
-                message = f"rule must be one of {', '.join(rule_names())}, got {shown(self.rule)}."
+                close = difflib.get_close_matches(str(self.rule), rule_names(), n=1, cutoff=0.5)
+                hint = f"; did you mean {close[0]}?" if close else "."
+                message = f"rule must be one of {', '.join(rule_names())}, got {shown(self.rule)}{hint}"
                 raise named(FusionConfigError(message), "rule") from None
         if self.rule == LEARNED and self.model is None:
             message = "rule learned needs model: the file roadconf train fusion writes."

@@ -49,8 +49,17 @@ ALGORITHMS_GROUP = "roadconf.algorithms"
 DEFAULT_ALGORITHMS: tuple[str, ...] = (ENET, LANENET)
 #: What a frame offers an algorithm: the BGR frame at its recorded size, and the networks' outputs.
 FRAME_INPUTS: tuple[str, ...] = ("image", "enet_road", "lanenet_binary", "lanenet_instances")
-#: Overlay colours (RGBA) of algorithms that do not name one, picked by their name.
-PALETTE = ((1.0, 1.0, 1.0, 1.0), (0.55, 0.35, 1.0, 1.0), (1.0, 0.5, 0.8, 1.0), (0.6, 0.6, 0.6, 1.0))
+#: Overlay colours (RGBA) of algorithms that do not name one: saturated, none white or grey (visible on
+#: the white plots and on a frame alike), none the built-ins' (green, red, white, slate). The installed
+#: plug-ins take them in their names' order, so that up to six are told apart; others by their name.
+PALETTE = (
+    (0.55, 0.35, 1.0, 1.0),
+    (1.0, 0.6, 0.1, 1.0),
+    (0.1, 0.75, 0.8, 1.0),
+    (1.0, 0.45, 0.8, 1.0),
+    (0.8, 0.7, 0.05, 1.0),
+    (0.2, 0.45, 1.0, 1.0),
+)
 
 Factory = Callable[[PostprocConfig], RoadAlgorithm]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -141,7 +150,9 @@ def describe(algorithm: RoadAlgorithm) -> AlgorithmInfo:
     """An algorithm's label and drawing, from its attributes (see the module docstring), with defaults
     for those it does not declare; raises ``FusionConfigError`` (one sentence) for one declared wrong."""
     name = algorithm.name
-    default = PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
+    installed = sorted(_plug_ins())
+    index = installed.index(name) if name in installed else zlib.crc32(name.encode())
+    default = PALETTE[index % len(PALETTE)]
     rgba = _declared(algorithm, "color", default, _rgba, "4 numbers (RGBA) in [0, 1]")
     color = tuple(float(v) for v in rgba)
     hex_color = "#" + "".join(f"{round(v * 255):02x}" for v in color[:3])

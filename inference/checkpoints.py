@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from inference.checkpoint_paths import missing_checkpoint
 from inference.digest import sha256_of
 from inference.errors import CheckpointError
 from inference.formats import EXTERNAL_FORMATS, ExternalFormat, identity_rename, match_state_dict
@@ -57,7 +58,7 @@ class LoadedModel:
 
 def _read_bytes(p: Path) -> bytes:
     if not p.exists():
-        raise CheckpointError(f"checkpoint {p} does not exist.")
+        raise CheckpointError(missing_checkpoint(p))
     if not p.is_file():
         raise CheckpointError(f"checkpoint {p} is not a file.")
     try:
@@ -66,11 +67,20 @@ def _read_bytes(p: Path) -> bytes:
         raise CheckpointError(f"checkpoint {p} cannot be read: {exc.strerror or exc}.") from None
 
 
+#: How a file torch.load reads begins: a zip archive (torch's own format) or a pickle (the legacy one).
+_TORCH_MAGIC = (b"PK\x03\x04", b"\x80")
+
+
 def read_checkpoint(path: str | os.PathLike[str], data: bytes | None = None) -> object:
     """``torch.load(path, weights_only=True)`` (of ``data``, the file's bytes, when given), with every
     failure turned into one clear sentence."""
     p = Path(path)
     data = _read_bytes(p) if data is None else data
+    if data and not data.startswith(_TORCH_MAGIC):  # (an empty file: truncated, said below)
+        raise CheckpointError(
+            f"checkpoint {p} is not a PyTorch file (one is a zip archive or a pickle; this one begins "
+            f"{data[:12]!r})."
+        )
     try:
         with warnings.catch_warnings():
             # torch's note on newer pickle protocols; the file is refused or read, either way said here

@@ -40,13 +40,25 @@ WEIGHTS_ENV = {"enet_weights": "ROADCONF_ENET_WEIGHTS", "lanenet_weights": "ROAD
 
 
 def naming_weights_env(message: str, config: InferenceConfig) -> str:
-    """``message`` (about a checkpoint) with the environment variable that named the checkpoint, where
-    one did (``WEIGHTS_ENV``): a bad ``$ROADCONF_ENET_WEIGHTS`` is found where it is set, not in a flag."""
+    """``message`` (about a checkpoint) with what named the checkpoint: the environment variable, where
+    one did (``WEIGHTS_ENV``: a bad ``$ROADCONF_ENET_WEIGHTS`` is found where it is set), else its flag."""
+    flags = {"enet_weights": "--enet-weights", "lanenet_weights": "--lanenet-weights"}
+    named = []
     for field, variable in WEIGHTS_ENV.items():
         value, path = os.environ.get(variable), str(getattr(config, field))
-        if value and Path(value) == Path(path) and path in message:
-            message = f"{message.rstrip('.')} (the checkpoint ${variable} names: correct or unset it)."
-    return message
+        if path not in message and f"checkpoint {Path(path).name}" not in message:
+            continue
+        if value and Path(value) == Path(path):
+            named.append(f"the checkpoint ${variable} names: correct or unset it")
+        else:
+            named.append(f"given as {flags[field]}")
+    if len(named) == 2 and "weights were expected" in message:  # the same file for both: the one it is not
+        named = [
+            n
+            for n, arch in zip(named, ("ENet", "LaneNet"), strict=True)
+            if f"{arch} weights were expected" in message
+        ]
+    return f"{message.rstrip('.')} ({'; '.join(named)})." if named else message
 
 
 #: The most frames one batch may hold: a batch's frames are all in memory at once, several batches
@@ -141,6 +153,7 @@ class InferenceConfig:
         None,
         flag="--batch-size",
         metavar="N",
+        output=False,  # frames go through the networks one request each: the outputs are the same
         help="frames per submission to the networks, at most "
         f"{MAX_BATCH_SIZE} (default: OpenVINO's streams on the CPU, 8 on CUDA)",
     )

@@ -24,17 +24,21 @@ models are built for this run only, in a private folder, and the job says so.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import json
 import os
 import shutil
 import tempfile
 import warnings
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from common.cache import cache_dir
+from inference.checkpoint_paths import missing_checkpoint
 from inference.digest import file_sha256, sha256_of
 from inference.errors import CheckpointError
 from inference.meta import ModelInfo, ModelMeta, file_format
@@ -97,7 +101,7 @@ def _read_checkpoint_identity(path: Path) -> tuple[str, int, str]:
     """(sha256, size, serialisation format) of a checkpoint file."""
     if not path.is_file():
         raise CheckpointError(
-            f"checkpoint {path} does not exist." if not path.exists() else f"checkpoint {path} is not a file."
+            missing_checkpoint(path) if not path.exists() else f"checkpoint {path} is not a file."
         )
     try:
         with open(path, "rb") as f:
@@ -113,15 +117,23 @@ def model_key(sha256: str, arch: str) -> str:
     return f"{arch}-{hashlib.sha256(chr(0).join(parts).encode()).hexdigest()[:20]}"
 
 
-def _build(path: Path, arch: str, dest: Path) -> None:
-    """Convert the checkpoint (read and checked by ``load_model``) and write the entry ``dest``."""
+def _build(path: Path, arch: str, dest: Path, announce: Announce | None = None) -> None:
+    """Convert the checkpoint (read and checked by ``load_model``) and write the entry ``dest``;
+    ``announce()`` is entered around the conversion, once the checkpoint proved to be one."""
+    from inference.checkpoints import load_model
+
+    loaded = load_model(path, arch=arch)
+    with announce() if announce is not None else contextlib.nullcontext():
+        _convert(loaded, arch, dest, path)
+
+
+def _convert(loaded: Any, arch: str, dest: Path, path: Path) -> None:
+    """The checkpoint's model converted and its entry written (``_build``)."""
     import torch  # only here: building needs the torch model
     from openvino.preprocess import ColorFormat, PrePostProcessor
 
-    from inference.checkpoints import load_model
     from inference.torch_runtime import HEADS
 
-    loaded = load_model(path, arch=arch)
     spec = loaded.meta.preprocessing
     width, height = spec.input_size
     head = HEADS[arch](loaded.model).eval()
@@ -235,15 +247,19 @@ def _readable_entry(folder: Path, key: str, sha256: str) -> Path | None:
     return None
 
 
+#: What a caller enters while a model is built (``job.build_notice``): a context manager's factory.
+Announce = Callable[[], AbstractContextManager[Any]]
+
 #: What rebuilding an entry in this process said, by entry, for each later use in the process to say
 #: too (a job describes its networks, then loads them on another thread: both tell the job).
 _rebuilt: dict[Path, tuple[str, ...]] = {}
 
 
-def openvino_model(path: Path | str, arch: str) -> CachedModel:
+def openvino_model(path: Path | str, arch: str, announce: Announce | None = None) -> CachedModel:
     """The OpenVINO model of a checkpoint, built on first use and again whenever its entry does not
-    prove sound (raises ``CheckpointError`` for a file that is not a checkpoint of ``arch``)."""
-    cached = _cached_model(Path(path), arch, build=True)
+    prove sound (raises ``CheckpointError`` for a file that is not a checkpoint of ``arch``);
+    ``announce()``, a context manager, is entered while it is built (the caller says so)."""
+    cached = _cached_model(Path(path), arch, build=True, announce=announce)
     assert cached is not None
     return cached
 
@@ -254,7 +270,7 @@ def openvino_model_if_cached(path: Path | str, arch: str) -> CachedModel | None:
     return _cached_model(Path(path), arch, build=False)
 
 
-def _cached_model(path: Path, arch: str, build: bool) -> CachedModel | None:
+def _cached_model(path: Path, arch: str, build: bool, announce: Announce | None = None) -> CachedModel | None:
     sha256, size, fmt = _read_checkpoint_identity(path)
     key = model_key(sha256, arch)
     folder, cache_warning = _models_dir()
@@ -272,7 +288,7 @@ def _cached_model(path: Path, arch: str, build: bool) -> CachedModel | None:
                 notes.append(f"the cached model of {path.name} was built again: {problem}")
                 _rebuilt[dest] = (notes[-1],)
             _remove_entry(dest)
-            _build(path, arch, dest)
+            _build(path, arch, dest, announce)
             problem = entry_problem(dest, sha256)
             if problem is not None:
                 raise CheckpointError(

@@ -154,6 +154,7 @@ class RosbagsSource(BagSource):
         )
         self.start_ns = reader.start_time if reader.message_count else 0
         self.storage_id, self.serialization = _storage_of(reader, ros1)
+        self.callerids = frozenset(getattr(c.ext, "callerid", None) or "" for c in reader.connections) - {""}
         folder = Path(path)
         self.watch(sorted(f for f in folder.iterdir() if f.is_file()) if folder.is_dir() else [folder])
 

@@ -13,6 +13,7 @@ from ingest.detect import detect_kind
 from ingest.errors import IngestError
 from ingest.file_sources import ImageFilesSource, VideoSource, image_files
 from ingest.frame import Frame, WorkUnit
+from ingest.naming import SYNTHETIC_CALLERID
 from ingest.prefetch import Prefetched, prefetch_batches
 from ingest.reading import read_frames
 from ingest.selection import count_selected, split, window
@@ -161,6 +162,11 @@ class Drive:
     def warnings(self) -> list[str]:
         """What the user should know: recovered bags, unreadable stretches, unused inputs."""
         return [w for s in self._sources.values() for w in s.warnings]
+
+    @property
+    def synthetic(self) -> bool:
+        """Whether every input was written by ``roadconf synth`` (``ingest.naming.SYNTHETIC_CALLERID``)."""
+        return bool(self._sources) and all(SYNTHETIC_CALLERID in s.callerids for s in self._sources.values())
 
     @property
     def recovered(self) -> dict[str, int]:

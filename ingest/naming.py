@@ -5,6 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+#: The ROS1 caller id ``roadconf synth`` records its connections with: a drive so marked is
+#: synthetic (the demo checkpoints' own kind of road), whatever its file is called.
+SYNTHETIC_CALLERID = "/roadconf_synth"
+
 
 def drive_name(paths: Sequence[str | Path]) -> str:
     """A drive's name from its inputs: the first one's name without its extension (``campus.bag`` is

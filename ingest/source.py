@@ -111,6 +111,9 @@ class Source(ABC):
     for ROS1); ``None`` for what is not a bag."""
     serialization: str | None = None
     """How a bag's messages are serialized (``cdr`` for ROS2, ``ros1``); ``None`` for what is not a bag."""
+    callerids: frozenset[str] = frozenset()
+    """The ROS1 caller ids its connections were recorded with (``ingest.naming.SYNTHETIC_CALLERID``
+    marks ``roadconf synth``'s); empty for the rest."""
 
     def __init__(self) -> None:
         self.warnings = []

@@ -102,9 +102,10 @@ class JobConfig:
     def drive_name(self) -> str:
         return self.drive or drive_name(self.inputs)
 
-    def warnings(self) -> list[str]:
+    def warnings(self, synthetic: bool = False) -> list[str]:
         """What the user must hear before trusting the outputs: the demo checkpoints on a real drive, and
-        plug-ins installed that are not offered (a built-in's name, an unsafe name)."""
+        plug-ins installed that are not offered (a built-in's name, an unsafe name). ``synthetic``: the
+        drive is known to be synthetic (``ingest.Drive.synthetic``), whatever its inputs are called."""
         plugged = [*algorithm_plug_in_notes(), *rule_plug_in_notes()]
         demo = [
             name
@@ -114,7 +115,7 @@ class JobConfig:
             )
             if Path(path).resolve() == default.resolve()
         ]
-        synthetic = all(Path(p).name.startswith(DEMO_DRIVE_PREFIX) for p in self.inputs)
+        synthetic = synthetic or all(Path(p).name.startswith(DEMO_DRIVE_PREFIX) for p in self.inputs)
         if not demo or synthetic or not self.inputs:
             return plugged
         return [

@@ -28,7 +28,7 @@ import importlib
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -51,6 +51,7 @@ from job.timing import job_timing, parse_time
 from job.units import UnitProcessor, decode_ahead, open_algorithms
 from job.workdir import (
     check_new_out_dir,
+    kept_unit_frames,
     land_unit,
     lock_out_dir,
     open_job,
@@ -140,7 +141,7 @@ class DriveJob:
             return self._result_of_complete()
         for note in notes:
             progress.log(note)
-        open_warnings = [*self.config.warnings(), *self.drive.warnings]
+        open_warnings = [*self.config.warnings(self.drive.synthetic), *self.drive.warnings]
         for warning in open_warnings:
             progress.log(f"warning: {warning}")
         reused = manifest.landed
@@ -367,6 +368,10 @@ def prepare_drive_job(
     resume, checked against its fingerprint), and what the user should be told about it. ``leave_out``:
     the folder of every output of the run (a fleet's; default the job's own), never part of an input."""
     out_dir = Path(config.out_dir)
+    kept: list[str] = []
+    if resume:
+        unit_frames, kept = kept_unit_frames(out_dir, config.unit_frames)
+        config = replace(config, unit_frames=unit_frames)
     units = drive.units(config.unit_frames)
     try:
         identity = identify_job(config, models, placement, leave_out=leave_out)
@@ -378,7 +383,7 @@ def prepare_drive_job(
         raise JobError(f"cannot prepare the output directory {out_dir}: {exc.strerror or exc}") from exc
     todo = [] if manifest.complete else [n for n in range(len(units)) if n not in manifest.done]
     progress = Progress(sum(drive.count(units[n]) for n in todo), config.progress, config.log_every_s)
-    return DriveJob(config, drive, identity, units, manifest, progress, started_at), notes
+    return DriveJob(config, drive, identity, units, manifest, progress, started_at), [*kept, *notes]
 
 
 def open_drive_job(

@@ -79,6 +79,8 @@ class FleetResult:
     files: dict[str, Path]
     wall_s: float
     cluster: dict[str, Any] = field(default_factory=dict)
+    #: Every drive was complete before this run, which did nothing (``wall_s``: the fleet's own time).
+    already_complete: bool = False
 
     @property
     def failed(self) -> list[dict[str, Any]]:
@@ -307,7 +309,9 @@ class _Fleet:
         job = self.jobs[name]
         try:
             merge = self.merges[name]
-            job.finish(list(job.drive.warnings), outputs=merge.finish)
+            # what a single job warns of too: the demo checkpoints on a real drive, plug-ins not offered
+            said = [*job.config.warnings(job.drive.synthetic), *job.drive.warnings]
+            job.finish(said, outputs=merge.finish)
             self.rows[name] = self._row(job, merge.frames)
         except JobStopped as exc:
             self.fail(name, str(exc), STOPPED)
@@ -345,6 +349,7 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
         except JobError as exc:
             raise FleetError(str(exc)) from None
         fingerprint = _fleet_fingerprint(config)
+        previous = finished_fleet(out_dir) if resume else None
         if resume:
             _check_resumable(out_dir, fingerprint)
             try:
@@ -375,6 +380,14 @@ def run_fleet(config: FleetConfig, *, resume: bool = False, started_at: float | 
             finally:
                 progress.close()
             rows = [fleet.rows[d.name] for d in drives]
+            kept = {
+                k: out_dir / n
+                for k, n in (("drives", DRIVES_PARQUET), ("fleet", FLEET_JSON), ("page", FLEET_HTML))
+            }
+            done = all(r["outcome"] == COMPLETE for r in rows) and all(p.is_file() for p in kept.values())
+            if previous is not None and total == 0 and done:  # nothing was done: the fleet's record stays
+                wall = float(previous.get("wall_s") or 0.0)
+                return FleetResult(out_dir, rows, kept, wall, cluster.describe(), already_complete=True)
             wall = time.time() - started_at
             try:
                 files = _write_fleet(out_dir, rows, cluster.describe(), config, skipped, started_at, wall)
@@ -396,6 +409,18 @@ def _unwritten(out_dir: Path, exc: OSError) -> JobError:
             "--resume to continue"
         )
     return FleetError(f"{what} ({exc.strerror or exc}); rerun with --resume once it is fixed")
+
+
+def finished_fleet(out_dir: Path) -> dict[str, Any] | None:
+    """``out_dir``'s fleet.json where it holds a fleet that finished with every drive complete, else None."""
+    try:
+        record = read_run_json(Path(out_dir) / FLEET_JSON)
+    except ReportsError:
+        return None
+    totals = record.get("totals") or {}
+    if record.get("finished") and not record.get("resumable") and totals.get("failed") == 0:
+        return record
+    return None
 
 
 def _fleet_fingerprint(config: FleetConfig) -> dict[str, Any]:
@@ -480,4 +505,4 @@ def _write_fleet(
     }
 
 
-__all__ = ["FleetConfig", "FleetError", "FleetResult", "run_fleet"]
+__all__ = ["FleetConfig", "FleetError", "FleetResult", "finished_fleet", "run_fleet"]

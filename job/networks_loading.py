@@ -131,14 +131,13 @@ class NetworksLoading:
 
     def _built(self, arch: str, checkpoint: Path) -> CachedModel:
         """The checkpoint's model from the cache, built first where it is not there (said on the
-        terminal while it is: ``job.build_notice``)."""
-        from inference.model_cache import openvino_model, openvino_model_if_cached
+        terminal while it is, once the file proved a checkpoint: ``job.build_notice``)."""
+        from inference.model_cache import openvino_model
 
-        cached = openvino_model_if_cached(checkpoint, arch)
-        if cached is not None:
-            return cached
-        with building_notice(_NAMES[arch], checkpoint, self.config.progress == "quiet"):
-            return openvino_model(checkpoint, arch)
+        quiet = self.config.progress == "quiet"
+        return openvino_model(
+            checkpoint, arch, announce=lambda: building_notice(_NAMES[arch], checkpoint, quiet)
+        )
 
     def _load_now(self) -> NetworkRunner:
         self._runner = open_runner(self.config, self._cached, self._placement())

@@ -60,10 +60,14 @@ def in_fingerprint(path: str, where: Mapping[str, type] = SECTIONS) -> bool:
 
 
 def add_job_settings(
-    parser: argparse.ArgumentParser, commands: str | Sequence[str], where: Mapping[str, type] = SECTIONS
+    parser: argparse.ArgumentParser,
+    commands: str | Sequence[str],
+    where: Mapping[str, type] = SECTIONS,
+    hidden_from: str | Sequence[str] = (),
 ) -> None:
-    """Every setting that acts in one of ``commands``, as a flag of ``parser``."""
-    add_settings(parser, where, commands)
+    """Every setting that acts in one of ``commands``, as a flag of ``parser`` (and, hidden, those that
+    act in ``hidden_from``: ``common.settings.add_settings``)."""
+    add_settings(parser, where, commands, hidden_from)
 
 
 class UsageError(ValueError):

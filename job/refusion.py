@@ -102,14 +102,19 @@ def _whole(outputs: DriveOutputs, frames: Path, mcap: Path) -> Part:
 
 
 def rerun_fusion(
-    from_dir: Path, config: JobConfig, given: Mapping[str, Mapping[str, Any]] | None = None
+    from_dir: Path,
+    config: JobConfig,
+    given: Mapping[str, Mapping[str, Any]] | None = None,
+    started_at: float | None = None,
 ) -> JobResult:
     """Write ``config.out_dir`` from ``from_dir``'s stored masks under ``config``'s post-processing and
     fusion settings; raises ``JobError`` with one sentence when it cannot. ``given``: the settings the
     command line gave (section: {field: value}): the re-run starts from the source job's settings and
-    changes only those (``job.refusion_settings``); None: ``config``'s as they are."""
-    started = datetime.now(UTC)
-    t0 = time.perf_counter()
+    changes only those (``job.refusion_settings``); None: ``config``'s as they are. ``started_at``:
+    epoch seconds the process began (its time counts from there, as a job's does; default now)."""
+    started_at = time.time() if started_at is None else started_at
+    started = datetime.fromtimestamp(started_at, UTC)
+    t0 = time.perf_counter() - max(time.time() - started_at, 0.0)
     use_system_allocator()
     from_dir, out_dir = Path(from_dir), Path(config.out_dir)
     if from_dir.resolve() == out_dir.resolve():
@@ -209,7 +214,7 @@ def _rerun(
         side_topics=side.counts,
         extra={
             "fusion_rule": fusion_rule,
-            "fusion_rerun_from": str(from_dir),
+            "fusion_rerun_from": str(from_dir.resolve()),
             "rerun": dict(settings),
             "original_run": old_run,
         },
@@ -219,4 +224,6 @@ def _rerun(
         files["report"] = build_report(out_dir, config.reports)
     except ReportsError as exc:
         raise JobError(str(exc)) from exc
-    return JobResult(out_dir, dict(counts), time.perf_counter() - t0, files)
+    return JobResult(
+        out_dir, dict(counts), info["timing"]["whole_s"], files
+    )  # one figure, as run.json has it

@@ -27,9 +27,10 @@ import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
 from common import status
+from job.manifest import PROGRESS_JSON
 from job.result import JobError
 from reports.errors import OutputReadError
-from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
+from reports.layout import ANNOTATED_MCAP, FLEET_JSON, FRAMES_PARQUET, RUN_JSON
 from reports.parquet_reader import StoredMasks, open_frames
 from reports.run_json import read_run_json
 
@@ -143,6 +144,12 @@ def _check_mcap(folder: Path, mcap: Path, run: dict[str, Any]) -> None:
 def open_source(folder: Path | str) -> RefusionSource:
     """``folder``'s outputs, checked (see the module docstring); raises ``JobError`` (one sentence)."""
     folder = Path(folder)
+    if not (folder / FRAMES_PARQUET).exists() and (folder / PROGRESS_JSON).is_file():
+        raise _refuse(
+            folder, "its job is not finished; finish it first (the command that started it, with --resume)"
+        )
+    if (folder / FLEET_JSON).is_file() and not (folder / FRAMES_PARQUET).exists():
+        raise _refuse(folder, f"it is a fleet's folder; re-run one of its drives' ({folder}/<drive>)")
     try:
         frames = open_frames(folder / FRAMES_PARQUET)
         run = read_run_json(folder / RUN_JSON)

@@ -136,7 +136,8 @@ def build_rerun_parser(prog: str) -> CommandParser:
     )
     p.add_argument("rerun_fusion", type=Path, metavar="FROM_DIR", help="a finished job's output directory")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="a new output directory")
-    add_job_settings(p, "rerun", _sections(with_fleet=False))
+    # the job's other flags too, hidden: a re-run says they do not act in it, not that they are unknown
+    add_job_settings(p, "rerun", _sections(with_fleet=True), hidden_from=("run", FLEET))
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
@@ -183,6 +184,12 @@ def rerun_main(argv: Sequence[str], style: CommandStyle) -> int:
     return _guarded(argv, style, rerun=True)
 
 
+#: Why a network's or a drive's setting does not act in a re-run.
+_NOT_IN_A_RERUN = (
+    "in a fusion re-run (it runs no network and reads no drive: it fuses the source's stored masks)"
+)
+
+
 def _refuse_out_of_scope(parser: CommandParser, args: argparse.Namespace, command: str, why: str) -> None:
     """A usage error for a setting given that does not act in ``command``."""
     from job.options import flag_of, given_settings, settings_acting_in
@@ -212,9 +219,7 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
             parser.error(
                 "--resume continues a job of the networks; --rerun-fusion jobs are rerun from scratch"
             )
-        _refuse_out_of_scope(
-            parser, args, "rerun", "in a fusion re-run (it runs no network and reads no drive)"
-        )
+        _refuse_out_of_scope(parser, args, "rerun", _NOT_IN_A_RERUN)
         return _rerun(parser, args, style)
     if args.fleet is not None:
         if args.paths:
@@ -237,6 +242,10 @@ def _run_main(argv: list[str], style: CommandStyle) -> int:
         args.paths = [str(demo_drive())]
         # the README's first command, run again: the demo's job in --out is continued, or found done
         args.resume = args.resume or _holds_a_job(Path(args.out))
+    from job.workdir import holds_finished_job
+
+    # the same command on a finished job finds it complete; other settings are refused, naming them
+    args.resume = args.resume or holds_finished_job(Path(args.out))
     return _run(parser, args, style)
 
 
@@ -262,7 +271,9 @@ def _holds_a_job(out: Path) -> bool:
 
 def _rerun_main(argv: list[str], style: CommandStyle) -> int:
     parser = build_rerun_parser(style.prog)
-    return _rerun(parser, parser.parse_args(argv), style)
+    args = parser.parse_args(argv)
+    _refuse_out_of_scope(parser, args, "rerun", _NOT_IN_A_RERUN)
+    return _rerun(parser, args, style)
 
 
 def _job_config(parser: CommandParser, args: argparse.Namespace, inputs: Sequence[str]) -> Any:
@@ -312,10 +323,12 @@ def _run(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -
 def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle) -> int:
     from common.settings import given
     from job import JobError, rerun_fusion
+    from job.clock import process_start
 
     config = _job_config(parser, args, ())
     try:  # from the source job's settings, changing only those given
-        result = rerun_fusion(args.rerun_fusion, config, given(args, _sections(with_fleet=False)))
+        settings = given(args, _sections(with_fleet=False))
+        result = rerun_fusion(args.rerun_fusion, config, settings, started_at=process_start())
     except JobError as exc:
         style.fail(_flagged(exc))
         return EXIT_CANNOT_RUN
@@ -323,6 +336,25 @@ def _rerun(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
         print(f"{style.prog}: interrupted; the outputs are incomplete", file=sys.stderr)
         return EXIT_INTERRUPTED
     return _ended(result, args, style)
+
+
+def _drive_warnings(out_dir: Path, rows: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]:
+    """Each finished drive's warnings, as its run.json has them (none: left out)."""
+    from reports.errors import ReportsError
+    from reports.layout import RUN_JSON
+    from reports.run_json import read_run_json
+
+    found = []
+    for row in rows:
+        report = row.get("report")  # the drive's folder (a drive named like the fleet's files has another)
+        folder = Path(out_dir) / Path(report).parent if report else Path(out_dir) / str(row["drive"])
+        try:
+            warnings = read_run_json(folder / RUN_JSON).get("warnings") or []
+        except (ReportsError, OSError):
+            continue
+        if warnings:
+            found.append((str(row["drive"]), [str(w) for w in warnings]))
+    return found
 
 
 def _kept(args: argparse.Namespace, style: CommandStyle) -> int:
@@ -351,10 +383,12 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
     from common.settings import given
     from job import JobError, JobStopped
     from job.clock import process_start
-    from job.fleet import FleetConfig, run_fleet
+    from job.fleet import FleetConfig, finished_fleet, run_fleet
 
     job = _job_config(parser, args, ())
     own = given(args, {FLEET: FleetConfig})[FLEET]
+    # the same command on a finished fleet finds it complete; other settings are refused, naming them
+    args.resume = args.resume or finished_fleet(Path(args.out)) is not None
     config = FleetConfig(
         drives=args.fleet, out_dir=args.out, job=job, threads_per_worker=job.inference.threads, **own
     )
@@ -373,10 +407,24 @@ def _fleet(parser: CommandParser, args: argparse.Namespace, style: CommandStyle)
         cluster = result.cluster
         complete = len(result.rows) - len(result.failed)
         where = f"{cluster['workers']} worker(s) x {cluster['threads_per_worker']} thread(s)"
-        print(
-            f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
-            f"on {where} -> {result.out_dir}"
-        )
+        if result.already_complete:
+            print(
+                f"was complete already: {complete} of {len(result.rows)} drives, {frames} frames, processed "
+                f"in {result.wall_s:.1f} s; nothing was done -> {result.out_dir}"
+            )
+        else:
+            print(
+                f"{complete} of {len(result.rows)} drives complete, {frames} frames in {result.wall_s:.1f} s "
+                f"on {where} -> {result.out_dir}"
+            )
+        page = result.files.get("page")
+        if page is not None:
+            print(f"  report  {Path(page).resolve().as_uri()}")
+        for drive, warnings in _drive_warnings(result.out_dir, result.rows):
+            print(
+                f"  warning: drive {drive}: {warnings[0]}"
+                + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else "")
+            )
     for row in result.failed:
         style.fail(f"drive {row['drive']} {row['outcome']}: {row['error']}")
     if result.stopped:  # resumable: what a single job's stop says

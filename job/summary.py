@@ -26,15 +26,19 @@ def summary_lines(result: JobResult) -> list[str]:
     each output file (the report as a ``file://`` link)."""
     out = Path(result.out_dir)
     counts = ", ".join(f"{n} {status}" for status, n in sorted(result.status_counts.items())) or "none"
-    done = "was complete already: " if result.already_complete else ""
-    reused = result.units_reused
-    again = f", {reused} of {result.units} units of work from before" if reused and not done else ""
-    lines = [f"{done}{result.total} frames ({counts}) in {result.wall_s:.1f} s{again}"]
     try:
         run = read_run_json(out / RUN_JSON)
         summary = summarise(scalar_batches(out / FRAMES_PARQUET, SUMMARY_COLUMNS))
     except (ReportsError, OSError):
         run, summary = {}, None
+    reused = result.units_reused
+    if result.already_complete:  # the job's own time, as its run.json says it; this run did nothing
+        took = (run.get("timing") or {}).get("whole_s")
+        when = f" in {took:.1f} s" if isinstance(took, int | float) else ""
+        lines = [f"was complete already: {result.total} frames ({counts}), processed{when}; nothing was done"]
+    else:
+        again = f", {reused} of {result.units} units of work from before" if reused else ""
+        lines = [f"{result.total} frames ({counts}) in {result.wall_s:.1f} s{again}"]
     if summary is not None and summary.frames_ok:
         lanes = " · ".join(f"{k}: {100 * summary.lane_shares[k]:.0f} %" for k in LANE_CLASSES)
         lines.append(

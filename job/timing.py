@@ -53,6 +53,9 @@ def job_timing(
         "finish_s": round(max(whole - startup - steady_s, 0.0), 3) if len(sessions) == 1 else None,
         "frames_processed": int(total("frames")),
         "warmup_frames": int(total("warmup_frames")),
-        "steady_frames_per_s": round(steady_frames / steady_s, 3) if steady_s > 0 and processed else None,
+        # a drive of warm-up frames only (one frame) has no steady rate: none, not 0
+        "steady_frames_per_s": (
+            round(steady_frames / steady_s, 3) if steady_s > 0 and steady_frames > 0 and processed else None
+        ),
         "frames_per_s": round(processed / whole, 3) if whole > 0 and processed else None,
     }

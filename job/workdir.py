@@ -185,6 +185,29 @@ def check_new_out_dir(out_dir: Path) -> None:
         raise JobError(f"the output directory {out_dir} is not empty; choose a new --out")
 
 
+def kept_unit_frames(out_dir: Path, asked: int) -> tuple[int, list[str]]:
+    """The frames per unit of work a resumed job in ``out_dir`` keeps: those it was started with (its
+    units are in its progress.json; the outputs are the same whatever their size), and what the user
+    should hear when ``asked`` was another number."""
+    if not (out_dir / PROGRESS_JSON).is_file():
+        return asked, []
+    try:
+        before = JobManifest.load(out_dir).fingerprint.get("settings", {}).get("job", {}).get("unit_frames")
+    except (ManifestError, AttributeError):
+        return asked, []
+    if not isinstance(before, int) or isinstance(before, bool) or before == asked:
+        return asked, []
+    return before, [
+        f"note: --unit-frames {asked} given; the job in {out_dir} keeps the units of {before} frames it "
+        "was started with (the outputs are the same whatever their size)"
+    ]
+
+
+def holds_finished_job(out_dir: Path) -> bool:
+    """Whether ``out_dir`` holds a finished job: the same command run on it again finds it complete."""
+    return (out_dir / PROGRESS_JSON).is_file() and _finished(out_dir)
+
+
 def _finished(out_dir: Path) -> bool:
     """Whether ``out_dir``'s ``progress.json`` says its job is complete (unreadable: it is not)."""
     try:
@@ -233,6 +256,15 @@ def open_job(
     except ManifestError as exc:
         raise JobError(f"cannot resume the job in {out_dir}: {exc}") from exc
     changed = difference(manifest.fingerprint, fingerprint)
+    if changed and manifest.complete:  # nobody asked to resume a finished job: the settings differ
+        raise named(
+            JobError(
+                f"{out_dir} holds a finished job of other inputs or settings: {changed}; choose a new --out "
+                f"for this one (roadconf rerun {out_dir} --out NEW runs its post-processing and fusion "
+                "again under other settings)"
+            ),
+            *changed.settings,
+        )
     if changed:
         raise named(
             JobError(

@@ -11,6 +11,7 @@ import html
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from fusion.registry import algorithm_info
@@ -103,6 +104,13 @@ window.addEventListener("load", function () {
 """
 
 
+def _resolved(path: str) -> str:
+    try:
+        return str(Path(path).resolve())
+    except (OSError, RuntimeError, ValueError):
+        return path
+
+
 def _max_lanes(run: Mapping[str, Any]) -> int | None:
     """The lane limit the job was given (None: none)."""
     value = ((run.get("settings") or {}).get("postproc") or {}).get("max_lanes")
@@ -143,6 +151,8 @@ def _algorithms_key(summary: DriveSummary) -> str:
 #: run.json once the report is drawn (``run_figures_restamped``), so the page says what run.json and
 #: the terminal say, its own drawing included.
 RUN_FIGURES = ("<!--run-figures-->", "<!--/run-figures-->")
+#: Around the Run section's start and end times, written again with them.
+RUN_TIMES = ("<!--run-times-->", "<!--/run-times-->")
 
 
 def _cells(cards: Sequence[tuple[str, str, str]]) -> str:
@@ -171,13 +181,20 @@ def run_figures(run: Mapping[str, Any] | None) -> str:
     return f"{RUN_FIGURES[0]}{_cells(cards)}{RUN_FIGURES[1]}"
 
 
+def run_times(run: Mapping[str, Any]) -> str:
+    """The Run section's start and end, between their markers (``RUN_TIMES``)."""
+    said = f"<p>Started {esc(run.get('started'))}, finished {esc(run.get('finished'))}.</p>"
+    return f"{RUN_TIMES[0]}{said}{RUN_TIMES[1]}"
+
+
 def run_figures_restamped(page: str, run: Mapping[str, Any]) -> str:
-    """``page`` with its cards of run.json's figures made from ``run`` (the page as it was, if it has
-    none: a report of an older version)."""
-    start, end = page.find(RUN_FIGURES[0]), page.find(RUN_FIGURES[1])
-    if start < 0 or end < start:
-        return page
-    return page[:start] + run_figures(run) + page[end + len(RUN_FIGURES[1]) :]
+    """``page`` with its cards of run.json's figures and its start and end times made from ``run``
+    (each as it was where the page has no markers: a report of an older version)."""
+    for markers, made in ((RUN_FIGURES, run_figures(run)), (RUN_TIMES, run_times(run))):
+        start, end = page.find(markers[0]), page.find(markers[1])
+        if start >= 0 and end > start:
+            page = page[:start] + made + page[end + len(markers[1]) :]
+    return page
 
 
 def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
@@ -191,7 +208,8 @@ def _summary(summary: DriveSummary, run: Mapping[str, Any] | None) -> str:
     ]
     cells = _cells(cards) + run_figures(run)
     topics = "".join(f"<li><code>{esc(t)}</code></li>" for t in summary.topics)
-    sources = "".join(f"<li><code>{esc(s)}</code></li>" for s in summary.sources)
+    # as run.json names the inputs: resolved (a path typed through a symbolic link is its target)
+    sources = "".join(f"<li><code>{esc(_resolved(s))}</code></li>" for s in summary.sources)
     return (
         f'<section id="summary"><h2>Summary</h2><div class="cards">{cells}</div>'
         f"<p>Topics:</p><ul>{topics or '<li>none</li>'}</ul>"
@@ -385,7 +403,7 @@ def _run(run: Mapping[str, Any] | None) -> str:
     details = {k: run.get(k) for k in ("settings", "libraries", "device", "frames")}
     return (
         '<section id="run"><h2>Run</h2>'
-        f"<p>Started {esc(run.get('started'))}, finished {esc(run.get('finished'))}.</p>"
+        f"{run_times(run)}"
         f"<p>{_fusion_rule(run)}</p>"
         f"<table><tr><th>input</th><th>kind</th><th>bytes</th></tr>{inputs}</table>"
         f"<table><tr><th>checkpoint</th><th>path</th><th>format</th><th>sha256</th></tr>{checkpoints}</table>"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import io
 import itertools
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -159,13 +159,22 @@ def regions_per_frame(summary: DriveSummary, dpi: int = 100) -> bytes:
     return _png(fig, dpi)
 
 
+def _look(i: int) -> dict[str, Any]:
+    """The ``i``-th curve's line: the first widest and solid, each later one thinner and dashed
+    otherwise, so that two algorithms with the same counts (ENet's one road and the classical ego
+    lane) both show where they overlap."""
+    return {"lw": max(3.2 - 0.9 * i, 1.0), "linestyle": ("-", "--", "-.", ":")[i % 4]}
+
+
 def _frame_steps(ax: Axes, s: TopicSeries) -> None:
     """Every frame's counts as steps, failed frames marked."""
     x = np.arange(s.frames)
     marker = "o" if len(x) <= 60 else None  # a short series (one frame) is invisible as a line alone
-    for name, values in s.high.items():
+    for i, (name, values) in enumerate(s.high.items()):
         color = algorithm_info(name).plot_color
-        ax.step(x, values, where="mid", color=color, lw=1.4, label=_series_label(name), marker=marker, ms=3.5)
+        ax.step(
+            x, values, where="mid", color=color, label=_series_label(name), marker=marker, ms=3.5, **_look(i)
+        )
     ax.set_xlim(-0.5, max(len(x) - 0.5, 0.5))
     if len(x) <= 12:
         ax.set_xticks(x)
@@ -179,10 +188,12 @@ def _frame_steps(ax: Axes, s: TopicSeries) -> None:
 def _envelopes(ax: Axes, s: TopicSeries) -> None:
     """Each bin's fewest to most counts as a band, bins with failed frames marked."""
     edges = np.append(s.starts, s.frames)
-    for name, high in s.high.items():
+    for i, (name, high) in enumerate(s.high.items()):
         low, color, label = s.low[name], algorithm_info(name).plot_color, _series_label(name)
         ax.stairs(high, edges, baseline=low, fill=True, color=color, alpha=0.35, lw=0)
-        ax.stairs(high, edges, color=color, lw=0.8, label=f"{label}: fewest to most of {s.bin_frames} frames")
+        look = _look(i)
+        look["lw"] *= 0.6
+        ax.stairs(high, edges, color=color, label=f"{label}: fewest to most of {s.bin_frames} frames", **look)
     failed = s.failed > 0
     if failed.any():
         ax.plot(s.starts[failed], np.zeros(int(failed.sum())), "|", color="0.35", ms=6, label="failed frames")
@@ -190,23 +201,34 @@ def _envelopes(ax: Axes, s: TopicSeries) -> None:
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
+def share_axis_top(shares: Sequence[float]) -> float:
+    """The top of an axis of shares in %: room above the tallest bar for its figures, never past 100 %
+    (a taller bar's figures go inside it)."""
+    return min(max([*shares, 1.0]) * 1.25, 100.0)
+
+
 def lanes_histogram(summary: DriveSummary, dpi: int = 100) -> bytes:
     """Share of processed frames with 0, 1, 2, 3 and more than 3 lanes detected (Fig. 14)."""
     fig, ((ax,),) = _figure(LANES_LAYOUT)
     shares = [100.0 * summary.lane_shares[k] for k in LANE_CLASSES]
     bars = ax.bar(LANE_CLASSES, shares, color=[LANES_COLOR] * 4 + ["#7a1f2b"])
+    top = share_axis_top(shares)
     for bar, share, k in zip(bars, shares, LANE_CLASSES, strict=True):
+        inside = share > 0.8 * top  # a tall bar's figures go inside it, under the axis' end
         ax.annotate(
             f"{share:.1f} %\n({summary.lane_counts[k]})",
             (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+            xytext=(0, -4 if inside else 2),
+            textcoords="offset points",
             ha="center",
-            va="bottom",
+            va="top" if inside else "bottom",
+            color="white" if inside else "black",
             fontsize=9,
         )
     source = algorithm_info(summary.lane_source).label if summary.lane_source else "the lane algorithm"
     ax.set_xlabel(f"lanes detected by {source} in the frame")
     ax.set_ylabel("share of processed frames (%)")
-    ax.set_ylim(0, max([*shares, 1.0]) * 1.25)
+    ax.set_ylim(0, top)
     ax.grid(axis="y", alpha=0.3)
     return _png(fig, dpi)
 

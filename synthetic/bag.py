@@ -22,6 +22,7 @@ import numpy as np
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
+from ingest.naming import SYNTHETIC_CALLERID
 from ingest.side_topics import calibration_topic
 from synthetic.config import DEFAULT_CONFIG, SyntheticConfig
 from synthetic.errors import SyntheticError
@@ -171,8 +172,11 @@ def write_drive(
     labels = []
     try:
         with writer:
-            image_conn = writer.add_connection(topic, IMAGE_TYPE, typestore=_STORE)
-            info_conn = writer.add_connection(info_topic, INFO_TYPE, typestore=_STORE)
+            # marked as roadconf synth's: a job knows the drive for a synthetic one (the demo checkpoints'
+            # own kind of road) whatever the bag is called
+            mark = {"typestore": _STORE, "callerid": SYNTHETIC_CALLERID}
+            image_conn = writer.add_connection(topic, IMAGE_TYPE, **mark)
+            info_conn = writer.add_connection(info_topic, INFO_TYPE, **mark)
             for index, stamp in enumerate(times):
                 frame = render_frame(drive_scene(seed, index, config), size, config)
                 k = frame.camera_matrix

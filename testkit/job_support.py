@@ -57,14 +57,16 @@ def all_lanes_checkpoint(shared: Path, folder: Path, size: tuple[int, int] = (51
 ROADCONF = Path(sys.executable).with_name("roadconf")
 
 
-def roadconf(*args: object, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    """``roadconf ARGS`` as the user runs it."""
+def roadconf(
+    *args: object, env: dict | None = None, timeout: float = 300, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
+    """``roadconf ARGS`` as the user runs it (from the project's root, or ``cwd``)."""
     return subprocess.run(
         [str(ROADCONF), *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,
-        cwd=ROOT,
+        cwd=cwd or ROOT,
         env={**os.environ, **(env or {})},
     )
 

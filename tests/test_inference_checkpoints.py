@@ -144,7 +144,9 @@ class _Holder:
 
 
 def test_a_file_that_is_no_pickle_at_all(shared) -> None:
-    assert "not a plain-weights PyTorch file" in _message(shared / "README.md")
+    assert "is not a PyTorch file (one is a zip archive or a pickle; this one begins b'#" in _message(
+        shared / "README.md"
+    )
 
 
 def test_other_architecture_is_refused(shared) -> None:

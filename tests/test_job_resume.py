@@ -252,8 +252,6 @@ def test_without_resume_an_unfinished_job_is_refused_and_a_changed_job_cannot_re
         run_job(config)
     with pytest.raises(JobError, match=r"setting fusion\.rule changed \('solidity' then, 'uniform' now\)"):
         run_job(replace(config, fusion=FusionConfig(rule="uniform")), resume=True)
-    with pytest.raises(JobError, match=r"the setting job\.unit_frames changed \(2 then, 3 now\)"):
-        run_job(replace(config, unit_frames=3), resume=True)
     with pytest.raises(JobError, match=r"the device the networks run on changed \(threads: 1 then, 2 now\)"):
         run_job(replace(config, inference=replace(config.inference, threads=2)), resume=True)
     moved = tmp_path / "moved_enet.pth"

@@ -111,7 +111,7 @@ def test_each_subcommand_offers_exactly_the_settings_that_act_in_it(tmp_path):
     for flag in ("--enet-weights", "--precision", "--fleet", "--every", "--unit-frames", "--workers"):
         assert flag not in rerun.stdout, flag
     refused = roadconf("rerun", str(tmp_path), "--out", str(tmp_path / "o"), "--precision", "bf16")
-    assert refused.returncode == 2 and "unknown flag --precision" in refused.stderr
+    assert refused.returncode == 2 and "--precision does not act in a fusion re-run" in refused.stderr
     old = _cli("--rerun-fusion", tmp_path, "--out", tmp_path / "o", "--precision", "bf16")
     assert old.returncode == 2 and "--precision does not act in a fusion re-run" in old.stderr
     assert not (tmp_path / "o").exists()

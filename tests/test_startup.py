@@ -154,9 +154,9 @@ def test_each_model_cache_entry_is_checked_once_per_load_warm_or_cold(tmp_path, 
     checked: list[str] = []
     real = cache._cached_model
 
-    def counted(path: Path, arch: str, build: bool) -> object:
+    def counted(path: Path, arch: str, build: bool, **more: object) -> object:
         checked.append(arch)
-        return real(path, arch, build)
+        return real(path, arch, build, **more)
 
     monkeypatch.setattr(cache, "_cached_model", counted)
     config = _config(tmp_path, weights)

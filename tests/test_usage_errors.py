@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -30,7 +31,7 @@ def test_a_missing_argument_and_a_bad_value_are_one_sentence_each(tmp_path):
     assert bad.stderr == said
 
 
-def test_a_finished_job_is_refused_as_finished_with_where_its_report_is(tmp_path, shared):
+def test_a_finished_job_run_again_is_complete_and_other_settings_are_refused_naming_them(tmp_path, shared):
     folder = clip_folder(shared, tmp_path / "frames", 2)
     enet, lanenet = small_checkpoints(shared, tmp_path)
     args = (
@@ -44,10 +45,18 @@ def test_a_finished_job_is_refused_as_finished_with_where_its_report_is(tmp_path
         str(lanenet),
     )
     assert run_cli(*args).returncode == 0
-    again = run_cli(*args)
-    assert again.returncode == 3
-    assert f"holds a finished job (its report: {tmp_path / 'out' / 'report.html'})" in again.stderr
-    assert "continue or finish it" not in again.stderr
+    took = json.loads((tmp_path / "out" / "run.json").read_text())["timing"]["whole_s"]
+    again = run_cli(*args[:3], *args[4:])  # the same command (not quiet): it says it is complete
+    assert again.returncode == 0, again.stderr
+    assert (
+        f"was complete already: 2 frames (2 ok), processed in {took:.1f} s; nothing was done" in again.stdout
+    )
+    other = run_cli(*args, "--fusion-rule", "uniform")
+    assert other.returncode == 3
+    said = other.stderr.strip()
+    assert f"{tmp_path / 'out'} holds a finished job of other inputs or settings" in said
+    assert "--fusion-rule changed ('solidity' then, 'uniform' now)" in said and "choose a new --out" in said
+    assert "cannot resume" not in said and len(said.splitlines()) == 1
 
 
 def test_fleet_on_a_folder_of_images_says_it_is_one_drive(tmp_path):
