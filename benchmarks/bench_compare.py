@@ -25,10 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
-import numpy as np
-
-from benchmarks.clip_job import clip_folder
+from benchmarks.clip_job import clip_folder, mask_labels
 from comparison import CompareConfig, compare_runs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,13 +58,7 @@ def main() -> None:
         a, b = tmp / "a", tmp / "b"
         _job(args.shared, frames, a, "enet,lanenet")
         _job(args.shared, frames, b, "enet,lanenet,classical")
-        masks = tmp / "masks"
-        masks.mkdir()
-        label = np.zeros((720, 1280), np.uint8)
-        label[360:] = 255
-        label[:80] = 128
-        for image in frames.glob("*.jpg"):
-            cv2.imwrite(str(masks / f"{image.stem}.png"), label)
+        masks = mask_labels(frames, tmp / "masks")
         result = {}
         for name, extra in (("stored", {}), ("labelled", {"labels": masks, "format": "mask"})):
             config = CompareConfig(a, b, tmp / "cmp", **extra)

@@ -20,10 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
-import numpy as np
-
-from benchmarks.clip_job import clip_folder
+from benchmarks.clip_job import clip_folder, mask_labels
 from evaluation.road_labels import LabelSet
 from evaluation.road_maps import MapMaker
 from evaluation.road_run import score_drive
@@ -65,14 +62,7 @@ def main() -> None:
             ],
             check=True,
         )
-        masks = Path(tmp) / "masks"
-        masks.mkdir()
-        label = np.zeros((720, 1280), np.uint8)
-        label[360:] = 255
-        label[:80] = 128
-        for image in frames.glob("*.jpg"):
-            cv2.imwrite(str(masks / f"{image.stem}.png"), label)
-        labels = LabelSet("mask", masks)
+        labels = LabelSet("mask", mask_labels(frames, Path(tmp) / "masks"))
         result = {}
         for name, recompute in (("stored", False), ("recomputed", True)):
             runs = [_timed(out, labels, recompute) for _ in range(args.repeats)]

@@ -30,6 +30,18 @@ def clip_folder(shared: Path, folder: Path, times: int = 3) -> Path:
     return folder
 
 
+def mask_labels(frames: Path, folder: Path) -> Path:
+    """``folder`` made a ``mask`` label set of ``frames``: a 1280x720 PNG per image, its lower half road
+    and its top 80 rows ignored (their content does not change what scoring costs)."""
+    folder.mkdir()
+    label = np.zeros((720, 1280), np.uint8)
+    label[360:] = 255
+    label[:80] = 128
+    for image in frames.glob("*.jpg"):
+        cv2.imwrite(str(folder / f"{image.stem}.png"), label)
+    return folder
+
+
 def clip_job(shared: Path) -> tuple[float, pa.Table]:
     """The job's steady frame time in ms (its run.json) and its ``frames.parquet``."""
     with tempfile.TemporaryDirectory() as tmp:

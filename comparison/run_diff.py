@@ -6,19 +6,11 @@ because it is what explains every delta that follows.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from typing import Any
 
-from job.identity import PROJECT
+from job.identity import PROJECT, leaves
 from job.options import in_fingerprint
-
-
-def _leaves(value: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    if isinstance(value, Mapping):
-        for key in value:
-            yield from _leaves(value[key], f"{prefix}.{key}" if prefix else str(key))
-    else:
-        yield prefix, value
 
 
 def _algorithm(a: Mapping[str, Any]) -> dict[str, Any]:
@@ -36,8 +28,8 @@ def run_differences(run_a: Mapping[str, Any], run_b: Mapping[str, Any]) -> list[
     ``algorithms`` (the list), ``algorithm.<name>`` (its version or checkpoint), ``checkpoints.<network>``
     (the sha256), ``project`` (the version) or ``rerun`` (whether the run re-ran another's fusion)."""
     out: list[dict[str, Any]] = []
-    settings_a = dict(_leaves(run_a.get("settings") or {}))
-    settings_b = dict(_leaves(run_b.get("settings") or {}))
+    settings_a = dict(leaves(run_a.get("settings") or {}))
+    settings_b = dict(leaves(run_b.get("settings") or {}))
     for name in sorted(n for n in {*settings_a, *settings_b} if in_fingerprint(n)):  # those of an output
         a, b = settings_a.get(name), settings_b.get(name)
         if a != b:

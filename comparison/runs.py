@@ -10,11 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import pyarrow.parquet as pq
-
 from comparison.errors import CompareError
 from evaluation.text_files import shown
 from reports.errors import OutputReadError
+from reports.fleet_outputs import finished_drive_folders
 from reports.layout import DRIVES_PARQUET, FRAMES_PARQUET, RUN_JSON
 from reports.run_json import read_run_json
 
@@ -52,10 +51,9 @@ def open_run(path: Path) -> Run:
     path = Path(path)
     if (path / DRIVES_PARQUET).is_file():
         try:
-            names = pq.read_table(path / DRIVES_PARQUET, columns=["drive"]).column(0).to_pylist()
-        except Exception as exc:  # pyarrow reports a damaged file as several exception types
-            raise CompareError(f"{shown(path / DRIVES_PARQUET)} cannot be read ({exc}).") from None
-        folders = [path / n for n in names if (path / n / FRAMES_PARQUET).is_file()]
+            folders = finished_drive_folders(path)
+        except OutputReadError as exc:
+            raise CompareError(str(exc)) from None
         if not folders:
             raise CompareError(f"the fleet in {shown(path)} has no finished drive to compare.")
         return Run(path, True, [_drive(f) for f in folders])

@@ -19,7 +19,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-import pyarrow.parquet as pq
 
 from evaluation.errors import EvaluationError
 from evaluation.road_labels import Label, LabelSet
@@ -27,6 +26,7 @@ from evaluation.road_maps import STORED_COLUMNS, MapMaker
 from evaluation.road_scores import Histogram, frame_histogram
 from evaluation.text_files import shown
 from reports.errors import OutputReadError
+from reports.fleet_outputs import finished_drive_folders
 from reports.layout import ANNOTATED_MCAP, DRIVES_PARQUET, FRAMES_PARQUET, RUN_JSON
 from reports.parquet_reader import StoredMasks, iter_masks, open_frames, stored_map
 from reports.run_json import read_run_json
@@ -195,10 +195,9 @@ def job_folders(job_dir: Path) -> list[Path]:
     job_dir = Path(job_dir)
     if (job_dir / DRIVES_PARQUET).is_file():
         try:
-            drives = pq.read_table(job_dir / DRIVES_PARQUET, columns=["drive"]).column(0).to_pylist()
-        except Exception as exc:  # pyarrow reports a damaged file as several exception types
-            raise EvaluationError(f"{shown(job_dir / DRIVES_PARQUET)} cannot be read ({exc}).") from None
-        folders = [job_dir / d for d in drives if (job_dir / d / FRAMES_PARQUET).is_file()]
+            folders = finished_drive_folders(job_dir)
+        except OutputReadError as exc:
+            raise EvaluationError(str(exc)) from None
         if not folders:
             raise EvaluationError(f"the fleet in {shown(job_dir)} has no finished drive to score.")
         return folders

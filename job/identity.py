@@ -240,10 +240,11 @@ def fusion_rule_of(config: JobConfig, algorithms: list[dict[str, Any]]) -> dict[
         raise JobError(str(exc)) from None
 
 
-def _leaves(value: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+def leaves(value: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """Nested settings as (``section.field``, value) pairs: what the differences of two runs name."""
     if isinstance(value, Mapping):
         for key in value:
-            yield from _leaves(value[key], f"{prefix}.{key}" if prefix else str(key))
+            yield from leaves(value[key], f"{prefix}.{key}" if prefix else str(key))
     else:
         yield prefix, value
 
@@ -300,7 +301,7 @@ def difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> Difference | N
                 f"the input {b.get('path')} changed since (its files, size or modification time differ)"
             )
     rest = lambda fp: {k: v for k, v in fp.items() if k != "inputs"}  # noqa: E731
-    before, after = dict(_leaves(rest(old))), dict(_leaves(rest(new)))
+    before, after = dict(leaves(rest(old))), dict(leaves(rest(new)))
     for name in [*before, *(k for k in after if k not in before)]:
         if before.get(name) != after.get(name):
             return _what(name, before.get(name), after.get(name))

@@ -30,11 +30,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from reports.durable import write_bytes_durably
+from reports.errors import OutputReadError
 from reports.html_page import CSS, esc
-from reports.layout import FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
+from reports.layout import DRIVES_PARQUET, FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
 from reports.parquet_reader import scalar_batches
 from reports.report_data import LANE_CLASSES, SUMMARY_COLUMNS, summarise
-from reports.text import display_values
+from reports.text import display_text, display_values
 
 COMPLETE, FAILED, STOPPED = "complete", "failed", "stopped"
 
@@ -113,6 +114,18 @@ def failed_row(
     row: dict[str, Any] = dict.fromkeys(DRIVES_SCHEMA.names)
     row.update(drive=name, inputs=list(inputs), outcome=outcome, error=error, units=units)
     return row
+
+
+def finished_drive_folders(fleet_dir: Path) -> list[Path]:
+    """The folders of a fleet's drives (``drives.parquet``'s order) that hold a ``frames.parquet``;
+    ``OutputReadError`` (one sentence) when ``drives.parquet`` cannot be read."""
+    folder = Path(fleet_dir)
+    try:
+        names = pq.read_table(folder / DRIVES_PARQUET, columns=["drive"]).column(0).to_pylist()
+    except Exception as exc:  # pyarrow reports a damaged file as several exception types
+        shown = display_text(str(folder / DRIVES_PARQUET))
+        raise OutputReadError(f"{shown} cannot be read ({exc}).") from None
+    return [folder / n for n in names if (folder / n / FRAMES_PARQUET).is_file()]
 
 
 def write_drives(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
