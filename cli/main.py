@@ -46,6 +46,12 @@ def _compare(argv: Sequence[str], style: CommandStyle) -> int:
     return main(argv, style)
 
 
+def _export(argv: Sequence[str], style: CommandStyle) -> int:
+    from labelling.cli import main
+
+    return main(argv, style)
+
+
 def _train(argv: Sequence[str], style: CommandStyle) -> int:
     from training.cli import main
 
@@ -74,6 +80,10 @@ SUBCOMMANDS: dict[str, tuple[str, Main]] = {
         _eval,
     ),
     "compare": ("RUN_A RUN_B --out DIR: what changed between two runs of a drive (or two fleets)", _compare),
+    "export": (
+        "labels JOB_DIR --out DIR: the frames worth labelling, with pre-labels for CVAT or Label Studio",
+        _export,
+    ),
     "train": ("train ENet or LaneNet, or remake the demo checkpoints", _train),
     "synth": ("write a synthetic drive with exact truth as a ROS1 bag", _synth),
     "checkpoint": ("inspect, convert or export (ONNX) a checkpoint", _checkpoint),
@@ -92,6 +102,7 @@ examples:
   roadconf rerun out/drive --lane-method paper --out out/paper
   roadconf compare out/drive out/drive_classical --out out/compare
   roadconf eval road out/drive --labels gt_image_2/ --format kitti --json road.json
+  roadconf export labels out/drive --out labels/ --select disagreement --count 50
   roadconf eval tusimple --labels test_label.json --root tusimple/ --weights lanenet.pth
 
 {statuses}

@@ -70,7 +70,8 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = STYLE) -> int:
     if args.format is not None and labels is None and args.pairs is None:
         build_parser(style.prog).error(f"--format {args.format} needs --labels (the labels' folder or file)")
     if args.format is None and (args.labels is not None or args.pairs is not None):
-        build_parser(style.prog).error("--labels needs --format (kitti, cityscapes, mask or synthetic)")
+        road = ", ".join(name for name, task in FORMATS.items() if task == ROAD)
+        build_parser(style.prog).error(f"--labels needs --format (one of {road})")
     cluster = given(args, _CLUSTER)["fleet"]
     config = CompareConfig(
         args.run_a,

@@ -130,7 +130,7 @@ def pool_drive(a: DriveRun, b: DriveRun, labelled: Labelled) -> Pooled:
     """Both runs' histograms of this drive's labelled frames (the first of a labelled comparison's two
     passes: the thresholds come from every drive)."""
     pooled = Pooled()
-    columns = [*IDENTITY_COLUMNS, "confidence_png"]
+    columns = [*IDENTITY_COLUMNS, "drive", "confidence_png"]
     try:
         for row_a, row_b in joined_rows(a.folder / FRAMES_PARQUET, b.folder / FRAMES_PARQUET, columns):
             if row_a is None or row_b is None:

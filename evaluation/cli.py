@@ -78,8 +78,9 @@ def build_parser(prog: str = LEGACY.prog) -> argparse.ArgumentParser:
         "--labels",
         type=Path,
         metavar="PATH",
-        help="the labels: a folder (kitti, cityscapes, mask, synthetic, culane) or TuSimple label "
-        "file; synthetic: the truth beside the job's drive by default",
+        help="the labels: a folder (kitti, cityscapes, mask, synthetic, culane), a TuSimple label "
+        "file, or a COCO file or Label Studio export beside the manifest.json of roadconf export labels "
+        "(coco, labelstudio); synthetic: the truth beside the job's drive by default",
     )
     road.add_argument("--json", type=Path, required=True, metavar="OUT", help="write the scores here")
     road.add_argument(

@@ -11,6 +11,10 @@ A label is read as a map at its own resolution holding 1 (road), 0 (not road) or
 - ``mask``: ``<image stem>.png``: 255 road, 0 not road, 128 ignored; any other value is refused;
 - ``synthetic``: the generator's own truth (``synthetic.bag``: ``NNNNNN_road.png`` for frame NNNNNN of
   the drive's image topic), exact road with real negatives;
+- ``coco`` and ``labelstudio``: what a person corrected in CVAT (a COCO file) or Label Studio (its
+  JSON export) from ``roadconf export labels``'s pre-labels, each image paired with its frame through
+  the export's ``manifest.json`` (``labelling.label_files``): inside ``road`` road, inside ``ignore``
+  ignored, everything else not road;
 - ``tusimple`` (label JSON lines, by ``raw_file``) and ``culane`` (``<image>.lines.txt``): lane lines,
   not road. They give the **lanes** task: road between adjacent labelled lines in the rows where both
   exist, not road in the rows above the highest labelled point, the rest ignored.
@@ -43,6 +47,11 @@ from evaluation.images import read_label_map
 from evaluation.road_scores import IGNORED
 from evaluation.text_files import is_file, shown
 from evaluation.tusimple_files import read_labels
+from labelling.drawn import DrawnImage
+from labelling.errors import LabellingError
+from labelling.label_files import FILE_NAMES as DRAWN_FORMATS
+from labelling.label_files import read_labelled
+from labelling.manifest import FrameKey, frame_key
 from synthetic.demo import truth_dir_for
 
 ROAD, LANES = "road", "lanes"
@@ -52,6 +61,8 @@ FORMATS: dict[str, str] = {
     "cityscapes": ROAD,
     "mask": ROAD,
     "synthetic": ROAD,
+    "coco": ROAD,
+    "labelstudio": ROAD,
     "tusimple": LANES,
     "culane": LANES,
 }
@@ -107,9 +118,17 @@ class LabelSet:
         self._by_tail: dict[tuple[str, ...], Label] = {}
         self._by_frame: dict[tuple[str, str], Label] = {}  # (topic, "i:N" or "t:NS") for bags
         self._synthetic_topic: str | None = None
+        self._drawn: dict[str, DrawnImage] = {}  # coco, labelstudio: what was drawn, by label key
+        self._by_key: dict[FrameKey, Label] = {}  # coco, labelstudio: by the manifest's frame
         self._all: list[Label] = []
+        if pairs is not None and fmt in DRAWN_FORMATS:
+            raise EvaluationError(
+                f"{fmt} labels are paired with their frames by their manifest, not --pairs."
+            )
         if pairs is not None:
             self._read_pairs(pairs)
+        elif fmt in DRAWN_FORMATS:
+            self._index_drawn()
         else:
             getattr(self, f"_index_{fmt}")()
         if not self._all:
@@ -176,6 +195,18 @@ class LabelSet:
         for path in sorted(folder.rglob("*.lines.txt")):
             self._add(Label(str(path.relative_to(folder)), "culane", path))
 
+    def _index_drawn(self) -> None:
+        try:
+            file, found = read_labelled(self.format, self.root)
+        except LabellingError as exc:
+            raise EvaluationError(str(exc)) from None
+        for item in found:
+            label = Label(item.key, self.format, file)
+            self._all.append(label)
+            self._drawn[item.key] = item.drawn
+            if item.frame is not None:
+                self._by_key[item.frame.key] = label
+
     def _read_pairs(self, pairs: Path) -> None:
         if self.task != ROAD:
             raise EvaluationError("--pairs pairs a bag's frames with road labels (kitti, cityscapes, mask).")
@@ -206,6 +237,10 @@ class LabelSet:
     def match(self, row: Mapping[str, Any]) -> Label | None:
         """The label of a ``frames.parquet`` row (``file``, ``topic``, ``frame_index``, ``stamp_ns``)."""
         topic = row["topic"]
+        if self.format in DRAWN_FORMATS:
+            if row.get("drive") is None:
+                return None
+            return self._by_key.get(frame_key(row["drive"], topic, row["frame_index"], row["stamp_ns"]))
         if self._by_frame:
             return self._by_frame.get((topic, f"i:{row['frame_index']}")) or self._by_frame.get(
                 (topic, f"t:{row['stamp_ns']}")
@@ -236,6 +271,11 @@ class LabelSet:
             else:
                 lines = read_lanes(label.path)
             return lanes_label(lines, (width, height))
+        if label.key in self._drawn:
+            road, ignored = self._drawn[label.key].masks()
+            out = road.astype(np.uint8)
+            out[ignored] = IGNORED
+            return out
         if not is_file(label.path):
             raise EvaluationError(f"the label {shown(label.path)} does not exist.")
         stored = read_label_map(label.path)

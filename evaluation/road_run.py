@@ -17,7 +17,6 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from evaluation.errors import EvaluationError
@@ -26,8 +25,9 @@ from evaluation.road_maps import STORED_COLUMNS, MapMaker
 from evaluation.road_scores import Histogram, frame_histogram
 from evaluation.text_files import shown
 from reports.errors import OutputReadError
-from reports.fleet_outputs import finished_drive_folders
-from reports.layout import ANNOTATED_MCAP, DRIVES_PARQUET, FRAMES_PARQUET, RUN_JSON
+from reports.fleet_outputs import job_table_folders
+from reports.image_codec import map_at_size
+from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
 from reports.parquet_reader import StoredMasks, iter_masks, open_frames, stored_map
 from reports.run_json import read_run_json
 from reports.samples import read_frame_messages
@@ -85,9 +85,7 @@ def at_label_size(values: np.ndarray | None, shape: tuple[int, int]) -> np.ndarr
     """A map brought to a label's (height, width) by nearest neighbour; a missing map predicts no road."""
     if values is None:
         return np.zeros(shape, np.uint8)
-    if values.shape == shape:
-        return values
-    return cv2.resize(values, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST_EXACT)
+    return map_at_size(values, shape)
 
 
 def _rows(path: Path) -> Iterator[dict[str, Any]]:
@@ -192,18 +190,10 @@ def _score_frame(
 
 def job_folders(job_dir: Path) -> list[Path]:
     """The folders to score: a job's, or each drive's of a fleet (``drives.parquet``) that has a table."""
-    job_dir = Path(job_dir)
-    if (job_dir / DRIVES_PARQUET).is_file():
-        try:
-            folders = finished_drive_folders(job_dir)
-        except OutputReadError as exc:
-            raise EvaluationError(str(exc)) from None
-        if not folders:
-            raise EvaluationError(f"the fleet in {shown(job_dir)} has no finished drive to score.")
-        return folders
-    if not (job_dir / FRAMES_PARQUET).is_file():
-        raise EvaluationError(f"{shown(job_dir)} holds no finished job ({FRAMES_PARQUET}) nor fleet.")
-    return [job_dir]
+    try:
+        return job_table_folders(job_dir)
+    except OutputReadError as exc:
+        raise EvaluationError(str(exc)) from None
 
 
 def job_inputs(folders: Sequence[Path], depth: int = 0) -> list[str]:

@@ -128,6 +128,21 @@ def finished_drive_folders(fleet_dir: Path) -> list[Path]:
     return [folder / n for n in names if (folder / n / FRAMES_PARQUET).is_file()]
 
 
+def job_table_folders(job_dir: Path) -> list[Path]:
+    """The folders of a job's tables: the job's own, or each finished drive's of a fleet
+    (``drives.parquet``); ``OutputReadError`` (one sentence) when there is none."""
+    job_dir = Path(job_dir)
+    shown = display_text(str(job_dir))
+    if (job_dir / DRIVES_PARQUET).is_file():
+        folders = finished_drive_folders(job_dir)
+        if not folders:
+            raise OutputReadError(f"the fleet in {shown} has no finished drive.")
+        return folders
+    if not (job_dir / FRAMES_PARQUET).is_file():
+        raise OutputReadError(f"{shown} holds no finished job ({FRAMES_PARQUET}) nor fleet.")
+    return [job_dir]
+
+
 def write_drives(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """``drives.parquet``, written durably."""
     buffer = io.BytesIO()

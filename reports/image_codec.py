@@ -21,6 +21,14 @@ def confidence_to_u8(confidence: np.ndarray) -> np.ndarray:
     return np.rint(scaled).astype(np.uint8)
 
 
+def map_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A map brought to another (height, width) by nearest neighbour, as a label is scored (a label is
+    never resized: the map is)."""
+    if values.shape == shape:
+        return values
+    return cv2.resize(values, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST_EXACT)
+
+
 def mask_to_u8(mask: np.ndarray) -> np.ndarray:
     """A bool or 0/1 mask as uint8 0/1 (any non-zero value counts as 1)."""
     bool_mask = mask if mask.dtype == np.bool_ else mask != 0

@@ -1,4 +1,5 @@
-"""External programs some tests drive for real: Node with ``@mcap/core``, and headless Chromium.
+"""External programs some tests drive for real: Node with ``@mcap/core``, headless Chromium, and
+datumaro in a venv of its own.
 
 In CI (``CI`` set) a missing program fails the test, so it can never pass by skipping; in a user's
 checkout it skips with the reason.
@@ -77,3 +78,26 @@ def official_cityscapes_evaluation():
     except ImportError:
         _missing("cityscapesscripts (the official evaluation) is not installed", "CI must compare against it")
         raise AssertionError("unreachable") from None
+
+
+#: datumaro's venv (``.ci/run`` makes it: datumaro pins numpy, OpenCV and pyarrow below the project's).
+DATUMARO_PYTHON = Path(__file__).parent / "datumaro" / ".venv" / "bin" / "python"
+
+
+def import_with_datumaro(dataset: Path) -> dict:
+    """What datumaro reads of the COCO dataset folder ``dataset`` (``tests/datumaro/import_coco.py``)."""
+    import json
+
+    if not DATUMARO_PYTHON.is_file():
+        _missing(
+            f"datumaro's venv is missing ({DATUMARO_PYTHON.parent.parent}: see .ci/run)",
+            "CI must import the export with datumaro",
+        )
+    done = subprocess.run(
+        [str(DATUMARO_PYTHON), str(Path(__file__).parent / "datumaro" / "import_coco.py"), str(dataset)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])

@@ -21,6 +21,7 @@ ORDER = (
     "reports",
     "synthetic",
     "job",
+    "labelling",
     "evaluation",
     "comparison",
     "training",
