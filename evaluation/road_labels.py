@@ -49,7 +49,7 @@ from evaluation.text_files import is_file, shown
 from evaluation.tusimple_files import read_labels
 from labelling.drawn import DrawnImage
 from labelling.errors import LabellingError
-from labelling.label_files import FILE_NAMES as DRAWN_FORMATS
+from labelling.label_files import FORMATS as DRAWN_FORMATS
 from labelling.label_files import read_labelled
 from labelling.manifest import FrameKey, frame_key
 from synthetic.demo import truth_dir_for
@@ -61,8 +61,7 @@ FORMATS: dict[str, str] = {
     "cityscapes": ROAD,
     "mask": ROAD,
     "synthetic": ROAD,
-    "coco": ROAD,
-    "labelstudio": ROAD,
+    **dict.fromkeys(DRAWN_FORMATS, ROAD),  # coco, labelstudio: the labelling loop's (``labelling``)
     "tusimple": LANES,
     "culane": LANES,
 }
@@ -122,9 +121,7 @@ class LabelSet:
         self._by_key: dict[FrameKey, Label] = {}  # coco, labelstudio: by the manifest's frame
         self._all: list[Label] = []
         if pairs is not None and fmt in DRAWN_FORMATS:
-            raise EvaluationError(
-                f"{fmt} labels are paired with their frames by their manifest, not --pairs."
-            )
+            raise EvaluationError(f"{fmt} labels find their frames through their manifest, not --pairs.")
         if pairs is not None:
             self._read_pairs(pairs)
         elif fmt in DRAWN_FORMATS:
@@ -235,7 +232,8 @@ class LabelSet:
         return list(self._all)
 
     def match(self, row: Mapping[str, Any]) -> Label | None:
-        """The label of a ``frames.parquet`` row (``file``, ``topic``, ``frame_index``, ``stamp_ns``)."""
+        """The label of a ``frames.parquet`` row (``file``, ``topic``, ``frame_index``, ``stamp_ns``; and
+        ``drive``, by which the labelling tools' formats know a frame)."""
         topic = row["topic"]
         if self.format in DRAWN_FORMATS:
             if row.get("drive") is None:

@@ -5,12 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from evaluation.errors import EvaluationError
-
-
-def shown(path: Path, limit: int = 120) -> str:
-    """``path`` as a message names it, cut to ``limit`` characters."""
-    text = str(path)
-    return text if len(text) <= limit else text[:limit] + "…"
+from reports.text import shown
 
 
 def is_file(path: Path) -> bool:

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from common.command import EXIT_CANNOT_RUN, EXIT_INTERRUPTED, CommandParser, CommandStyle, roadconf_style
 from labelling.errors import LabellingError
-from labelling.export import FORMATS, ExportConfig, export_labels
+from labelling.export import ExportConfig, export_labels
+from labelling.label_files import FORMATS
 from labelling.label_studio import DEFAULT_URL_PREFIX
 from labelling.selection import CHOICES, parse_selection
 

@@ -22,11 +22,12 @@ from pycocotools import mask as coco_mask
 from labelling.categories import CATEGORIES, LANE, MAX_POLYGON_POINTS, ROAD
 from labelling.drawn import DrawnImage, DrawnShape, checked_points, image_size, rle_counts
 from labelling.errors import LabellingError
-from labelling.json_file import count, read_json, shown
+from labelling.json_file import count, read_json
 from labelling.manifest import ManifestImage
 from labelling.prelabels import PreLabels
 from labelling.shapes import flat
 from reports.durable import write_bytes_durably
+from reports.text import shown
 
 ANNOTATIONS_JSON = "annotations.json"
 
@@ -117,12 +118,16 @@ def read_coco(path: Path) -> list[DrawnImage]:
         ):
             raise LabellingError(f"{where}: an image is not an id and a file_name.")
         width, height = image_size(
-            image.get("width"), image.get("height"), f"{where}: image {image['file_name']!r}"
+            image.get("width"), image.get("height"), f"{where}: image {shown(image['file_name'], 60)!r}"
         )
         sizes[image["id"]] = (image["file_name"], width, height)
     shapes: dict[int, list[DrawnShape]] = {i: [] for i in sizes}
     for n, annotation in enumerate(document["annotations"]):
-        if not isinstance(annotation, dict) or annotation.get("image_id") not in sizes:
+        if (
+            not isinstance(annotation, dict)
+            or not count(ident := annotation.get("image_id"))
+            or ident not in sizes
+        ):
             raise LabellingError(f"{where}: annotation {n} names no image of the file.")
         name, width, height = sizes[annotation["image_id"]]
         category = annotation.get("category_id")
@@ -131,7 +136,11 @@ def read_coco(path: Path) -> list[DrawnImage]:
             raise LabellingError(f"{where}: annotation {n} names no category of the file.")
         shapes[annotation["image_id"]].append(
             _shape(
-                annotation.get("segmentation"), label, width, height, f"{where}: annotation {n} on {name!r}"
+                annotation.get("segmentation"),
+                label,
+                width,
+                height,
+                f"{where}: annotation {n} on {shown(name, 60)!r}",
             )
         )
     return [DrawnImage(sizes[i][0], sizes[i][1], sizes[i][2], tuple(shapes[i])) for i in sizes]

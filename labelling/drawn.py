@@ -67,7 +67,8 @@ def image_size(width: object, height: object, where: str) -> tuple[int, int]:
     if not (count(width) and count(height)) or not width or not height:
         raise LabellingError(f"{where}: the image's width and height must be positive integers.")
     if int(width) * int(height) > MAX_PIXELS:  # type: ignore[operator]
-        raise LabellingError(f"{where}: an image of {width}x{height} pixels is larger than any frame.")
+        size = f"{width}x{height}" if max(width, height) < 10**9 else "so many"  # type: ignore[operator]
+        raise LabellingError(f"{where}: an image of {size} pixels is larger than any frame.")
     return int(width), int(height)  # type: ignore[arg-type]
 
 

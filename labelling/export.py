@@ -21,12 +21,10 @@ import numpy as np
 from fusion.registry import lane_source
 from ingest.decode import decode_image_file
 from ingest.errors import FrameError
-from ingest.frame import FrameInfo
 from labelling.coco import write_coco
 from labelling.errors import LabellingError
 from labelling.frame_images import FROM_FILE, FROM_MCAP, image_bytes, image_name, recorded_file
-from labelling.json_file import shown
-from labelling.label_files import COCO, LABEL_STUDIO
+from labelling.label_files import COCO, FORMATS
 from labelling.label_studio import DEFAULT_URL_PREFIX, write_label_studio
 from labelling.manifest import IMAGES_DIR, ManifestImage, write_manifest
 from labelling.prelabels import PreLabels, prelabels
@@ -37,27 +35,14 @@ from reports.errors import OutputReadError
 from reports.fleet_outputs import job_table_folders
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
 from reports.parquet_reader import open_frames, scalar_batches, stored_map
+from reports.row import IDENTITY_COLUMNS, info_from_row
 from reports.run_json import read_run_json
 from reports.samples import FrameMessages, read_frame_messages
+from reports.text import shown
 
-FORMATS = (COCO, LABEL_STUDIO)
 #: Where ``--previews`` puts each frame with its pre-labels drawn.
 PREVIEWS_DIR = "previews"
-_COLUMNS = (
-    "drive",
-    "source",
-    "file",
-    "topic",
-    "frame_index",
-    "stamp_ns",
-    "log_time_ns",
-    "width",
-    "height",
-    "status",
-    "agreement_min",
-    "over_lane_limit",
-    "region_source",
-)
+_COLUMNS = (*IDENTITY_COLUMNS, "drive", "agreement_min", "over_lane_limit", "region_source")
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,16 +122,7 @@ def _messages(folder: Path, rows: list[_Row], warnings: list[str]) -> list[Frame
     if not mcap.is_file():
         warnings.append(f"{shown(folder)} has no {ANNOTATED_MCAP}: its frames have no lane pre-labels.")
         return [None] * len(rows)
-    infos = [
-        FrameInfo(
-            source=r.values["source"],
-            topic=r.values["topic"],
-            index=r.values["frame_index"],
-            stamp_ns=r.values["stamp_ns"],
-            log_time_ns=r.values["log_time_ns"],
-        )
-        for r in rows
-    ]
+    infos = [info_from_row(r.values) for r in rows]
     try:
         return list(read_frame_messages(mcap, infos))
     except OutputReadError as exc:
@@ -172,13 +148,12 @@ def export_labels(config: ExportConfig, say: Callable[[str], None] = lambda _t: 
     chosen = select_frames([r.values for r in rows], config.select, config.count)
     say(f"chose {len(chosen)} of {len(rows)} frames ({config.select})")
     result = ExportResult(Path(config.out), [], frames_seen=len(rows))
-    images_dir = result.out / IMAGES_DIR
-    images_dir.mkdir(parents=True, exist_ok=True)
     by_folder: dict[Path, list[int]] = {}
     for n, (i, _why) in enumerate(chosen):
         by_folder.setdefault(rows[i].folder, []).append(n)
-    made: dict[int, tuple[ManifestImage, PreLabels | None]] = {}
     try:
+        (result.out / IMAGES_DIR).mkdir(parents=True, exist_ok=True)
+        made: dict[int, tuple[ManifestImage, PreLabels | None]] = {}
         for folder, picks in by_folder.items():
             picked = [rows[chosen[n][0]] for n in picks]
             maps = _stored_maps(folder, {r.position for r in picked})
@@ -187,26 +162,26 @@ def export_labels(config: ExportConfig, say: Callable[[str], None] = lambda _t: 
                 entry = _export_one(n + 1, row, chosen[n][1], maps.get(row.position), message, config, result)
                 if entry is not None:
                     made[n] = entry
+        frames = [made[n] for n in sorted(made)]
+        result.images = [entry for entry, _ in frames]
+        if config.format == COCO:
+            result.files.append(write_coco(result.out, frames))
+        else:
+            version = f"roadconf export labels --select {config.select} --threshold {config.threshold}"
+            result.files += write_label_studio(result.out, frames, version, config.url_prefix)
+        header = {
+            "job": str(Path(config.job_dir).resolve()),
+            "select": str(config.select),
+            "count": config.count,
+            "threshold": config.threshold,
+            "format": config.format,
+            "frames_seen": len(rows),
+            "not_exported": result.not_exported,
+            "warnings": result.warnings,
+        }
+        result.files.append(write_manifest(result.out, header, result.images))  # last: the export is whole
     except OSError as exc:
         raise LabellingError(f"the export to {shown(config.out)} could not be written ({exc}).") from None
-    frames = [made[n] for n in sorted(made)]
-    result.images = [entry for entry, _ in frames]
-    if config.format == COCO:
-        result.files.append(write_coco(result.out, frames))
-    else:
-        version = f"roadconf export labels --select {config.select} --threshold {config.threshold}"
-        result.files += write_label_studio(result.out, frames, version, config.url_prefix)
-    header = {
-        "job": str(Path(config.job_dir).resolve()),
-        "select": str(config.select),
-        "count": config.count,
-        "threshold": config.threshold,
-        "format": config.format,
-        "frames_seen": len(rows),
-        "not_exported": result.not_exported,
-        "warnings": result.warnings,
-    }
-    result.files.append(write_manifest(result.out, header, result.images))
     return result
 
 
@@ -298,4 +273,4 @@ def _write_preview(dest: Path, decoded: np.ndarray | None, data: bytes, labels: 
         write_bytes_durably(dest, jpeg.tobytes())
 
 
-__all__ = ["FORMATS", "ExportConfig", "ExportResult", "export_labels"]
+__all__ = ["ExportConfig", "ExportResult", "export_labels"]

@@ -9,15 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from labelling.errors import LabellingError
+from reports.text import shown
 
 #: The largest label file read (an export of thousands of frames' polygons is a few hundred MB).
 MAX_BYTES = 1 << 30
-
-
-def shown(path: Path | str, limit: int = 120) -> str:
-    """``path`` as a message names it, cut to ``limit`` characters."""
-    text = str(path)
-    return text if len(text) <= limit else text[:limit] + "…"
 
 
 def read_json(path: Path, what: str) -> Any:
@@ -41,8 +36,8 @@ def read_json(path: Path, what: str) -> Any:
         raise LabellingError(f"{what} {shown(path)} is not JSON ({exc.msg} at line {exc.lineno}).") from None
     except RecursionError:
         raise LabellingError(f"{what} {shown(path)} is nested too deep to be a label file.") from None
-    except ValueError as exc:  # an integer of thousands of digits
-        raise LabellingError(f"{what} {shown(path)} holds a number JSON cannot hold ({exc}).") from None
+    except ValueError:  # an integer of thousands of digits
+        raise LabellingError(f"{what} {shown(path)} holds a number of thousands of digits.") from None
 
 
 def number(value: Any) -> bool:
@@ -58,4 +53,4 @@ def count(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
-__all__ = ["MAX_BYTES", "count", "number", "read_json", "shown"]
+__all__ = ["MAX_BYTES", "count", "number", "read_json"]

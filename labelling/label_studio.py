@@ -2,11 +2,12 @@
 Label Studio's JSON export read back as what a person drew (``labelling.drawn``).
 
 The labelling interface: an ``Image`` named ``image`` and ``PolygonLabels`` named ``label`` with
-``road``, ``lane`` and ``ignore``. A task per exported image: ``data.image`` its URL (``url_prefix``
-and its name), ``data.roadconf_id`` the manifest's id (Label Studio keeps a task's data in its export,
-so the frame is found whatever the image's URL became), and the pre-labels as ``predictions`` of type
-``polygonlabels``, points in percent of the image's width and height. Label Studio's polygons have no
-holes: a road region with holes is one polygon entering each hole through a slit of no area
+``road``, ``lane`` and ``ignore``. A task per exported image: ``data.image`` its URL (``url_prefix`` and
+its name), ``data.roadconf_id`` the manifest's id (Label Studio keeps a task's data in its export, so
+the frame is found whatever the image's URL became) and ``data.roadconf_frame`` the frame itself (drive,
+topic, frame index, stamp: a project holding two exports' tasks), and the pre-labels as ``predictions``
+of type ``polygonlabels``, points in percent of the image's width and height. Label Studio's polygons
+have no holes: a road region with holes is one polygon entering each hole through a slit of no area
 (``labelling.shapes.with_slits``). Read: each task's newest annotation that was not cancelled (a task
 nobody annotated is not labelled), its ``polygonlabels``; other result types say nothing.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -24,16 +26,19 @@ import numpy as np
 from labelling.categories import CATEGORIES, LANE, MAX_POLYGON_POINTS, ROAD
 from labelling.drawn import DrawnImage, DrawnShape, checked_points
 from labelling.errors import LabellingError
-from labelling.json_file import count, number, read_json, shown
-from labelling.manifest import ManifestImage
+from labelling.json_file import count, number, read_json
+from labelling.manifest import FrameKey, ManifestImage, frame_key
 from labelling.prelabels import PreLabels
 from labelling.shapes import with_slits
 from reports.durable import write_bytes_durably
+from reports.text import shown
 
 TASKS_JSON = "tasks.json"
 LABELING_CONFIG = "labeling_config.xml"
 #: The names the labelling interface gives its image and its polygons.
 IMAGE_NAME, LABEL_NAME = "image", "label"
+#: What a task's data says of its frame, beside its image: the manifest's id, and the frame itself.
+ID_FIELD, FRAME_FIELD = "roadconf_id", "roadconf_frame"
 #: Where Label Studio finds the images by default: its local files, under the export's folder (start
 #: it with LABEL_STUDIO_LOCAL_FILES_SERVING_ENABLED=true and the folder as its document root).
 DEFAULT_URL_PREFIX = "/data/local-files/?d=images/"
@@ -84,7 +89,8 @@ def write_label_studio(
     """``folder/tasks.json`` and ``folder/labeling_config.xml`` of the exported frames."""
     tasks = []
     for entry, labels in frames:
-        task: dict[str, Any] = {"data": {IMAGE_NAME: url_prefix + entry.name, "roadconf_id": entry.id}}
+        data = {IMAGE_NAME: url_prefix + entry.name, ID_FIELD: entry.id, FRAME_FIELD: list(entry.key)}
+        task: dict[str, Any] = {"data": data}
         if labels is not None:
             task["predictions"] = [{"model_version": model_version, "result": results_of(labels)}]
         tasks.append(task)
@@ -94,10 +100,26 @@ def write_label_studio(
     ]
 
 
-def read_label_studio(path: Path, sizes: dict[int, tuple[int, int]]) -> list[tuple[Any, str, DrawnImage]]:
-    """Each annotated task of a Label Studio JSON export: its ``roadconf_id`` (None where it has none),
-    its image's URL, and what was drawn. ``sizes``: each manifest id's image size (width, height), which
-    an annotation without any shape does not say."""
+@dataclass(frozen=True, slots=True)
+class AnnotatedTask:
+    """A task someone annotated: its data (``image``, ``roadconf_frame``, ``roadconf_id``), what was
+    drawn, and the size it was drawn at (None where nothing was: the frame's own, then)."""
+
+    data: dict[str, Any]
+    shapes: tuple[DrawnShape, ...]
+    size: tuple[int, int] | None
+
+    @property
+    def url(self) -> str:
+        return str(self.data[IMAGE_NAME])
+
+    def drawn(self, size: tuple[int, int]) -> DrawnImage:
+        return DrawnImage(self.url, size[0], size[1], self.shapes)
+
+
+def read_label_studio(path: Path) -> list[AnnotatedTask]:
+    """Each annotated task of a Label Studio JSON export, checked: its newest annotation that was not
+    cancelled (a task nobody annotated is left out: it is not labelled)."""
     document = read_json(path, "the Label Studio export")
     where = shown(path)
     if not isinstance(document, list):
@@ -106,8 +128,7 @@ def read_label_studio(path: Path, sizes: dict[int, tuple[int, int]]) -> list[tup
     for n, task in enumerate(document):
         if not isinstance(task, dict) or not isinstance(task.get("data"), dict):
             raise LabellingError(f"{where}: task {n} is not a task with data.")
-        url, ident = task["data"].get(IMAGE_NAME), task["data"].get("roadconf_id")
-        if not isinstance(url, str):
+        if not isinstance(task["data"].get(IMAGE_NAME), str):
             raise LabellingError(f"{where}: task {n} has no data.{IMAGE_NAME} (the image's URL).")
         annotations = task.get("annotations") or []
         if not isinstance(annotations, list) or not all(isinstance(a, dict) for a in annotations):
@@ -118,19 +139,33 @@ def read_label_studio(path: Path, sizes: dict[int, tuple[int, int]]) -> list[tup
         result = done[-1].get("result") or []
         if not isinstance(result, list):
             raise LabellingError(f"{where}: task {n}'s annotation holds no list of results.")
-        ident = ident if count(ident) else None
-        size = sizes.get(ident) if ident is not None else None
-        shapes, size = _shapes(result, size, f"{where}: task {n}")
-        if size is None:
-            continue  # nothing drawn and no manifest entry to tell its size: matched by nobody
-        out.append((ident, url, DrawnImage(url, size[0], size[1], tuple(shapes))))
+        shapes, size = _shapes(result, f"{where}: task {n}")
+        out.append(AnnotatedTask(task["data"], tuple(shapes), size))
     return out
 
 
-def _shapes(
-    result: list[Any], size: tuple[int, int] | None, where: str
-) -> tuple[list[DrawnShape], tuple[int, int] | None]:
+def task_frame(data: dict[str, Any]) -> FrameKey | None:
+    """The frame a task's data names (``roadconf_frame``: drive, topic, frame index, stamp), if any."""
+    value = data.get(FRAME_FIELD)
+    if (
+        isinstance(value, list)
+        and len(value) == 4
+        and all(isinstance(v, str) for v in value[:2])
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in value[2:])
+    ):
+        return frame_key(*value)
+    return None
+
+
+def task_id(data: dict[str, Any]) -> int | None:
+    """The manifest id a task's data names (``roadconf_id``), if any."""
+    value = data.get(ID_FIELD)
+    return value if count(value) else None
+
+
+def _shapes(result: list[Any], where: str) -> tuple[list[DrawnShape], tuple[int, int] | None]:
     shapes = []
+    size: tuple[int, int] | None = None
     for item in result:
         if not isinstance(item, dict) or item.get("type") != "polygonlabels":
             continue
@@ -138,10 +173,7 @@ def _shapes(
         if not (count(width) and count(height)) or not width or not height:
             raise LabellingError(f"{where}: a polygon has no original_width and original_height.")
         if size is not None and (width, height) != size:
-            raise LabellingError(
-                f"{where}: a polygon was drawn on an image of {width}x{height}, not the frame's "
-                f"{size[0]}x{size[1]}."
-            )
+            raise LabellingError(f"{where}: its polygons were drawn on images of two sizes.")
         size = (width, height)
         value = item.get("value")
         points = value.get("points") if isinstance(value, dict) else None
@@ -166,10 +198,15 @@ def _shapes(
 
 __all__ = [
     "DEFAULT_URL_PREFIX",
+    "FRAME_FIELD",
+    "ID_FIELD",
     "LABELING_CONFIG",
     "TASKS_JSON",
+    "AnnotatedTask",
     "labeling_config",
     "read_label_studio",
     "results_of",
+    "task_frame",
+    "task_id",
     "write_label_studio",
 ]

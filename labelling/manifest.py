@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from labelling.errors import LabellingError
-from labelling.json_file import count, read_json, shown
+from labelling.json_file import count, read_json
 from reports.durable import write_bytes_durably
+from reports.text import shown
 
 MANIFEST_JSON = "manifest.json"
 #: Where the images go, beside the manifest.

@@ -23,6 +23,12 @@ def display_text(text: str) -> str:
     return text
 
 
+def shown(path: object, limit: int = 120) -> str:
+    """A path (or any text) as a message names it: valid Unicode, cut to ``limit`` characters."""
+    text = display_text(str(path))
+    return text if len(text) <= limit else text[:limit] + "…"
+
+
 def display_values(value: Any) -> Any:
     """``value`` (JSON-like: dicts, lists, strings...) with every string, keys too, ``display_text``."""
     if isinstance(value, str):

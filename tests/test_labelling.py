@@ -318,6 +318,9 @@ def test_a_label_studio_export_round_trips(demo_job, tmp_path):
     assert [label.get("value") for label in polygons.findall("Label")] == ["road", "lane", "ignore"]
     tasks = json.loads((out / "tasks.json").read_text())
     assert len(tasks) == 4 and [t["data"]["roadconf_id"] for t in tasks] == [1, 2, 3, 4]
+    for task, entry in zip(tasks, manifest["images"], strict=True):
+        frame = [entry["drive"], entry["topic"], entry["frame_index"], entry["stamp_ns"]]
+        assert task["data"]["roadconf_frame"] == frame
     for task in tasks:
         (prediction,) = task["predictions"]
         for result in prediction["result"]:
@@ -542,7 +545,7 @@ def test_hostile_label_studio_exports_are_one_sentence(demo_job, coco_export, tm
                     ],
                 }
             ],
-            "not the frame's 1280x720",
+            "is 640x360, but its frame",
         ),
     ):
         (tmp_path / "export.json").write_text(json.dumps(document))
@@ -590,3 +593,19 @@ def test_the_road_pre_label_is_the_stored_map_at_the_threshold():
     assert road_mask(u8, (2, 2), 0.5).tolist() == [[False, False], [True, True]]
     assert road_mask(u8, (4, 2), 1.0).tolist() == [[False] * 4, [False, False, True, True]]
     assert not road_mask(None, (3, 2), 0.5).any()
+
+
+def test_the_docs_picture_is_there_and_their_flags_are_the_commands():
+    import re
+
+    from labelling.cli import build_parser
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "labelling.md").read_text()
+    (picture,) = re.findall(r"\]\((pictures/[^)]+)\)", docs)
+    assert (Path(__file__).resolve().parents[1] / "docs" / picture).stat().st_size > 10_000
+    parser = build_parser()
+    labels = parser._subparsers._group_actions[0].choices["labels"]  # the labels subcommand
+    known = {s for action in labels._actions for s in action.option_strings}
+    export_lines = [line for line in docs.splitlines() if "roadconf export labels" in line]
+    used = {flag for line in export_lines for flag in re.findall(r"--[a-z-]+", line)}
+    assert used and used <= known, used - known
