@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from common.pixels import nonzero_pixels
+
 #: Directions along an edge, in turning order (a left turn is the next one): +x, -y, -x, +y.
 _STEPS = np.array([(1, 0), (0, -1), (-1, 0), (0, 1)], np.int64)
 
@@ -46,7 +48,7 @@ def _edges(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         (pad[1:-1, :-2], 0, 1, 1),  # left: -y from (x, y+1)
         (pad[1:-1, 2:], 1, 0, 3),  # right: +y from (x+1, y)
     ):
-        ys, xs = np.nonzero(inside & ~above)
+        ys, xs = nonzero_pixels(inside & ~above)
         starts.append(np.stack([xs + dx0, ys + dy0], axis=1))
         dirs.append(np.full(xs.size, direction))
         pixels.append(np.stack([xs, ys], axis=1))
@@ -60,29 +62,34 @@ def _loops(mask: np.ndarray) -> list[tuple[np.ndarray, tuple[int, int]]]:
         return []
     width = mask.shape[1] + 1
     end = start + _STEPS[direction]
-    vertex = start[:, 1] * width + start[:, 0]
-    # out[(corner, direction)] = the edge leaving that corner that way
-    out = {(int(v), int(d)): i for i, (v, d) in enumerate(zip(vertex, direction, strict=True))}
-    end_vertex = end[:, 1] * width + end[:, 0]
-    nxt = np.empty(start.shape[0], np.int64)
-    for i, (v, d) in enumerate(zip(end_vertex.tolist(), direction.tolist(), strict=True)):
-        for turn in (1, 0, 3):  # left, straight, right: left first joins pixels touching at a corner
-            j = out.get((v, (d + turn) % 4))
-            if j is not None:
-                nxt[i] = j
-                break
-    seen = np.zeros(start.shape[0], bool)
+    # the edge leaving each corner each way, found by its key (corner, direction) among the sorted keys
+    keys = (start[:, 1] * width + start[:, 0]) * 4 + direction
+    order = np.argsort(keys)
+    ordered = keys[order]
+    end_corner = (end[:, 1] * width + end[:, 0]) * 4
+
+    def leaving(turn: int) -> np.ndarray:
+        wanted = end_corner + (direction + turn) % 4
+        at = np.minimum(np.searchsorted(ordered, wanted), ordered.size - 1)
+        return np.where(ordered[at] == wanted, order[at], -1)
+
+    nxt = leaving(1)  # left first (it joins pixels touching at a corner), then straight, then right
+    for turn in (0, 3):
+        missing = nxt < 0
+        nxt[missing] = leaving(turn)[missing]
+    following = nxt.tolist()
+    seen = bytearray(len(following))
     loops = []
-    for first in range(start.shape[0]):
+    for first in range(len(following)):
         if seen[first]:
             continue
         chain = [first]
-        seen[first] = True
-        i = int(nxt[first])
+        seen[first] = 1
+        i = following[first]
         while i != first:
             chain.append(i)
-            seen[i] = True
-            i = int(nxt[i])
+            seen[i] = 1
+            i = following[i]
         dirs = direction[chain]
         corners = np.flatnonzero(dirs != np.roll(dirs, 1))  # where the direction changes
         loops.append((start[chain][corners].astype(np.float64), tuple(int(c) for c in pixel[first])))
