@@ -3,6 +3,7 @@ says what it wrote. A job that cannot be exported is one sentence and exit 3."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,6 +16,22 @@ from labelling.label_studio import DEFAULT_URL_PREFIX
 from labelling.selection import CHOICES, parse_selection
 
 STYLE = roadconf_style("export")
+
+
+def _count(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number of frames, got {text!r}")
+    return int(text)
+
+
+def _threshold(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a threshold in (0, 1], got {text!r}")
+    return value
 
 
 def build_parser(prog: str = STYLE.prog) -> CommandParser:
@@ -44,7 +61,9 @@ def build_parser(prog: str = STYLE.prog) -> CommandParser:
         help="disagreement: the algorithms agree least first; worst: failed frames, then over the lane "
         "limit, then disagreement; every:N every N-th frame (default: disagreement)",
     )
-    labels.add_argument("--count", type=int, default=50, metavar="K", help="at most K frames (default: 50)")
+    labels.add_argument(
+        "--count", type=_count, default=50, metavar="K", help="at most K frames (default: 50)"
+    )
     labels.add_argument(
         "--format",
         choices=FORMATS,
@@ -52,7 +71,11 @@ def build_parser(prog: str = STYLE.prog) -> CommandParser:
         help="coco (CVAT, datumaro) or labelstudio (default: coco)",
     )
     labels.add_argument(
-        "--threshold", type=float, default=0.5, metavar="T", help="the road pre-label is C ≥ T (default: 0.5)"
+        "--threshold",
+        type=_threshold,
+        default=0.5,
+        metavar="T",
+        help="the road pre-label is C ≥ T (default: 0.5)",
     )
     labels.add_argument(
         "--url-prefix",

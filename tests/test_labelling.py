@@ -569,7 +569,9 @@ def test_an_export_that_cannot_be_made_is_one_sentence(demo_job, coco_export, tm
     done = roadconf("export", "labels", tmp_path, "--out", tmp_path / "x")
     assert "holds no finished job" in _refused(done)
     done = roadconf("export", "labels", demo_job, "--out", tmp_path / "x", "--threshold", "0")
-    assert "--threshold must be in (0, 1]" in _refused(done)
+    assert done.returncode == 2 and "expected a threshold in (0, 1], got '0'" in done.stderr
+    done = roadconf("export", "labels", demo_job, "--out", tmp_path / "x", "--count", "-3")
+    assert done.returncode == 2 and "expected a positive number of frames" in done.stderr
     done = roadconf("export", "labels", demo_job, "--out", tmp_path / "x", "--select", "every:0")
     assert done.returncode == 2 and "expected one of" in done.stderr
     done = roadconf(
