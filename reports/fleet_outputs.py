@@ -35,7 +35,7 @@ from reports.html_page import CSS, esc
 from reports.layout import DRIVES_PARQUET, FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
 from reports.parquet_reader import scalar_batches
 from reports.report_data import LANE_CLASSES, SUMMARY_COLUMNS, summarise
-from reports.text import display_text, display_values
+from reports.text import display_text, display_values, shown
 
 COMPLETE, FAILED, STOPPED = "complete", "failed", "stopped"
 
@@ -123,8 +123,7 @@ def finished_drive_folders(fleet_dir: Path) -> list[Path]:
     try:
         names = pq.read_table(folder / DRIVES_PARQUET, columns=["drive"]).column(0).to_pylist()
     except Exception as exc:  # pyarrow reports a damaged file as several exception types
-        shown = display_text(str(folder / DRIVES_PARQUET))
-        raise OutputReadError(f"{shown} cannot be read ({exc}).") from None
+        raise OutputReadError(f"{shown(folder / DRIVES_PARQUET)} cannot be read ({exc}).") from None
     return [folder / n for n in names if (folder / n / FRAMES_PARQUET).is_file()]
 
 
@@ -132,14 +131,13 @@ def job_table_folders(job_dir: Path) -> list[Path]:
     """The folders of a job's tables: the job's own, or each finished drive's of a fleet
     (``drives.parquet``); ``OutputReadError`` (one sentence) when there is none."""
     job_dir = Path(job_dir)
-    shown = display_text(str(job_dir))
     if (job_dir / DRIVES_PARQUET).is_file():
         folders = finished_drive_folders(job_dir)
         if not folders:
-            raise OutputReadError(f"the fleet in {shown} has no finished drive.")
+            raise OutputReadError(f"the fleet in {shown(job_dir)} has no finished drive.")
         return folders
     if not (job_dir / FRAMES_PARQUET).is_file():
-        raise OutputReadError(f"{shown} holds no finished job ({FRAMES_PARQUET}) nor fleet.")
+        raise OutputReadError(f"{shown(job_dir)} holds no finished job ({FRAMES_PARQUET}) nor fleet.")
     return [job_dir]
 
 
