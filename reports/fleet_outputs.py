@@ -35,7 +35,7 @@ from reports.html_page import CSS, esc
 from reports.layout import DRIVES_PARQUET, FLEET_HTML, FRAMES_PARQUET, REPORT_HTML
 from reports.parquet_reader import scalar_batches
 from reports.report_data import LANE_CLASSES, SUMMARY_COLUMNS, summarise
-from reports.text import display_text, display_values, shown
+from reports.text import display_values, shown
 
 COMPLETE, FAILED, STOPPED = "complete", "failed", "stopped"
 
