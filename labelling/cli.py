@@ -38,6 +38,7 @@ def build_parser(prog: str = STYLE.prog) -> CommandParser:
     parser = CommandParser(
         prog=prog,
         description="Export what a job found for a person to correct in a labelling tool.",
+        epilog=f"examples:\n  {prog} labels out/drive --out labels/ --select disagreement --count 50",
     )
     sub = parser.add_subparsers(dest="what", required=True)
     labels = sub.add_parser(

@@ -33,14 +33,14 @@ def weights(shared, tmp_path_factory) -> tuple[Path, Path]:
 def test_roadconf_is_installed_and_lists_its_subcommands() -> None:
     run = roadconf("--help")
     assert run.returncode == 0
-    for name in ("run", "rerun", "info", "eval", "train", "synth", "checkpoint"):
+    for name in ("run", "rerun", "info", "eval", "train", "synth", "checkpoint", "export"):
         assert f"\n  {name} " in run.stdout
     assert "examples:" in run.stdout and "exit status" in run.stdout
     wrong = roadconf("inof")
     assert wrong.returncode == 2 and "did you mean info?" in wrong.stderr
 
 
-@pytest.mark.parametrize("name", ["run", "rerun", "info", "eval", "train", "synth", "checkpoint"])
+@pytest.mark.parametrize("name", ["run", "rerun", "info", "eval", "train", "synth", "checkpoint", "export"])
 def test_every_subcommand_has_examples_and_plain_text_help(name) -> None:
     run = roadconf(name, "--help")
     assert run.returncode == 0, run.stderr
@@ -55,6 +55,7 @@ def test_every_subcommand_has_examples_and_plain_text_help(name) -> None:
         (["info", "/no/such/drive.bag"], "info"),
         (["eval", "tusimple", "--labels", "/no/such/labels.json", "--root", "{tmp}"], "eval"),
         (["checkpoint", "info", "/no/such/model.pth"], "checkpoint"),
+        (["export", "labels", "/no/such/job", "--out", "{tmp}/o"], "export"),
     ],
 )
 def test_a_missing_input_is_one_sentence_and_status_3_whatever_the_subcommand(args, subcommand, tmp_path):
