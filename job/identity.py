@@ -35,8 +35,9 @@ from reports.run_json import json_safe
 
 PROJECT = "atlascar-roadconf"
 #: The project's dependencies that compute no output: its progress bar, its scheduler, its plots (the
-#: report, drawn again from the outputs at every finish). Every other dependency is in the fingerprint.
-COMPUTE_NO_OUTPUT: frozenset[str] = frozenset({"tqdm", "distributed", "matplotlib", "joblib"})
+#: report, drawn again from the outputs at every finish), the labelling loop's COCO masks (after the
+#: job). Every other dependency is in the fingerprint.
+COMPUTE_NO_OUTPUT: frozenset[str] = frozenset({"tqdm", "distributed", "matplotlib", "joblib", "pycocotools"})
 
 
 def dependencies() -> tuple[str, ...]:

@@ -132,7 +132,7 @@ def test_the_fingerprint_holds_what_computes_outputs_and_not_what_a_test_imports
     assert "rosbags-image" not in names  # only the tests use it: an upgrade must not refuse a resume
     for computes in ("numpy", "opencv-python-headless", "openvino", "pyarrow", "mcap", "torch"):
         assert computes in names
-    assert {"tqdm", "distributed", "matplotlib"} <= COMPUTE_NO_OUTPUT
+    assert {"tqdm", "distributed", "matplotlib", "pycocotools"} <= COMPUTE_NO_OUTPUT
 
 
 @pytest.fixture(scope="module")
