@@ -17,7 +17,7 @@ from common.command import (
 from common.settings import add_settings, given
 from comparison.errors import CompareError
 from evaluation.errors import EvaluationError
-from evaluation.road_labels import FORMATS, ROAD
+from evaluation.road_labels import ROAD_FORMATS
 from job.fleet_config import FleetConfig
 
 STYLE = roadconf_style("compare")
@@ -38,7 +38,6 @@ def build_parser(prog: str = STYLE.prog) -> CommandParser:
     parser.add_argument("run_a", type=Path, metavar="RUN_A", help="a finished job's (or fleet's) folder")
     parser.add_argument("run_b", type=Path, metavar="RUN_B", help="the run to compare with it")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="where the comparison goes")
-    road = [name for name, task in FORMATS.items() if task == ROAD]
     parser.add_argument(
         "--labels",
         type=Path,
@@ -46,7 +45,7 @@ def build_parser(prog: str = STYLE.prog) -> CommandParser:
         help="road labels to score both runs by, as roadconf eval road reads them (a synthetic drive's "
         "truth beside it is found without)",
     )
-    parser.add_argument("--format", choices=road, help="the labels' format")
+    parser.add_argument("--format", choices=ROAD_FORMATS, help="the labels' format")
     parser.add_argument("--pairs", type=Path, metavar="CSV", help="a bag's frames paired with their labels")
     add_settings(parser, _CLUSTER, "compare")
     parser.add_argument("--quiet", action="store_true", help="say only the summary")
@@ -70,8 +69,7 @@ def main(argv: Sequence[str] | None = None, style: CommandStyle = STYLE) -> int:
     if args.format is not None and labels is None and args.pairs is None:
         build_parser(style.prog).error(f"--format {args.format} needs --labels (the labels' folder or file)")
     if args.format is None and (args.labels is not None or args.pairs is not None):
-        road = ", ".join(name for name, task in FORMATS.items() if task == ROAD)
-        build_parser(style.prog).error(f"--labels needs --format (one of {road})")
+        build_parser(style.prog).error(f"--labels needs --format (one of {', '.join(ROAD_FORMATS)})")
     cluster = given(args, _CLUSTER)["fleet"]
     config = CompareConfig(
         args.run_a,

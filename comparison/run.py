@@ -27,7 +27,7 @@ from comparison.page import COMPARE_HTML, drive_page, fleet_page
 from comparison.run_diff import difference_lines, run_differences
 from comparison.runs import DriveRun, Pairing, Run, open_run, pair_drives
 from comparison.table import COMPARE_PARQUET, CompareTableWriter
-from evaluation.road_labels import ROAD, LabelSet
+from evaluation.road_labels import ROAD, ROAD_FORMATS, LabelSet
 from evaluation.text_files import shown
 from job.result import JobError
 from reports.durable import write_bytes_durably
@@ -67,14 +67,12 @@ def _labelled(config: CompareConfig) -> Labelled | None:
     if config.labels is None and config.pairs is None:
         return None
     if config.format is None:
-        raise CompareError(
-            "--labels needs --format (kitti, cityscapes, mask, synthetic; as roadconf eval road)."
-        )
+        raise CompareError(f"--labels needs --format ({', '.join(ROAD_FORMATS)}; as roadconf eval road).")
     labels = LabelSet(config.format, config.labels or config.pairs.parent, pairs=config.pairs)  # type: ignore[union-attr]
     if labels.task != ROAD:
         raise CompareError(
             f"{config.format} labels are lane lines, not road: compare against road labels "
-            "(kitti, cityscapes, mask, synthetic)."
+            f"({', '.join(ROAD_FORMATS)})."
         )
     return Labelled(labels)
 

@@ -65,6 +65,8 @@ FORMATS: dict[str, str] = {
     "tusimple": LANES,
     "culane": LANES,
 }
+#: The formats of road labels (the road task's), as messages list them.
+ROAD_FORMATS: tuple[str, ...] = tuple(f for f, task in FORMATS.items() if task == ROAD)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 #: A mask's values and what each says: road, not road, ignored.
 _MASK_VALUES = {255: 1, 0: 0, 128: IGNORED}
@@ -356,4 +358,4 @@ def default_labels(fmt: str, inputs: Iterable[str]) -> Path | None:
     return None
 
 
-__all__ = ["FORMATS", "LANES", "ROAD", "Label", "LabelSet", "default_labels", "lanes_label"]
+__all__ = ["FORMATS", "LANES", "ROAD", "ROAD_FORMATS", "Label", "LabelSet", "default_labels", "lanes_label"]

@@ -54,7 +54,7 @@ LEGACY = CommandStyle(PROG)
 
 
 def _fusion_parser(sub: Any, prog: str) -> None:
-    from evaluation.road_labels import FORMATS, ROAD
+    from evaluation.road_labels import ROAD_FORMATS
     from training.fusion_fit import MODELS, FitConfig
 
     d = {f.name: f.default for f in fields(FitConfig)}
@@ -73,7 +73,7 @@ def _fusion_parser(sub: Any, prog: str) -> None:
     fusion.add_argument(
         "--format",
         required=True,
-        choices=[f for f, task in FORMATS.items() if task == ROAD],
+        choices=ROAD_FORMATS,
         help="the labels' format",
     )
     fusion.add_argument(

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.errors import EvaluationError
-from evaluation.road_labels import ROAD, LabelSet
+from evaluation.road_labels import ROAD, ROAD_FORMATS, LabelSet
 from evaluation.road_maps import MapMaker
 from evaluation.road_run import job_folders, labelled_frames, open_scored_job
 from evaluation.text_files import shown
@@ -137,7 +137,7 @@ def open_training_set(job_dirs: Sequence[Path], labels: LabelSet) -> TrainingSet
     if labels.task != ROAD:
         raise TrainError(
             f"{labels.format} labels are lane lines, not road: a fusion rule is fitted on road labels "
-            "(kitti, cityscapes, mask, synthetic)."
+            f"({', '.join(ROAD_FORMATS)})."
         )
     folders: list[Path] = []
     for job_dir in job_dirs:
