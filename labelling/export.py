@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from fusion.registry import lane_source
@@ -31,8 +30,9 @@ from labelling.prelabels import PreLabels, prelabels
 from labelling.preview import draw_prelabels
 from labelling.selection import DISAGREEMENT, Selection, select_frames
 from reports.durable import write_bytes_durably
-from reports.errors import OutputReadError
+from reports.errors import OutputReadError, ReportsError
 from reports.fleet_outputs import job_table_folders
+from reports.image_codec import encode_jpeg
 from reports.layout import ANNOTATED_MCAP, FRAMES_PARQUET, RUN_JSON
 from reports.parquet_reader import open_frames, scalar_batches, stored_map
 from reports.row import IDENTITY_COLUMNS, info_from_row
@@ -180,7 +180,7 @@ def export_labels(config: ExportConfig, say: Callable[[str], None] = lambda _t: 
             "warnings": result.warnings,
         }
         result.files.append(write_manifest(result.out, header, result.images))  # last: the export is whole
-    except OSError as exc:
+    except (OSError, ReportsError) as exc:
         raise LabellingError(f"the export to {shown(config.out)} could not be written ({exc}).") from None
     return result
 
@@ -267,10 +267,8 @@ def _write_preview(dest: Path, decoded: np.ndarray | None, data: bytes, labels: 
     image = decoded if decoded is not None else _decoded(data)
     if image is None or image.shape[:2] != (labels.height, labels.width):
         return  # a recorded file that does not decode to its frame: the export has it, the preview not
-    ok, jpeg = cv2.imencode(".jpg", draw_prelabels(image, labels), [cv2.IMWRITE_JPEG_QUALITY, 90])
-    if ok:
-        dest.parent.mkdir(exist_ok=True)
-        write_bytes_durably(dest, jpeg.tobytes())
+    dest.parent.mkdir(exist_ok=True)
+    write_bytes_durably(dest, encode_jpeg(draw_prelabels(image, labels), quality=90))
 
 
 __all__ = ["ExportConfig", "ExportResult", "export_labels"]

@@ -1,5 +1,5 @@
-"""An exported frame's image, as recorded: an image folder's file copied byte for byte, or the frame
-the job's ``annotated.mcap`` holds (``T/image``, the input at its own size) written as PNG."""
+"""An exported frame's image, as recorded: the image file it was read from copied byte for byte, or the
+frame the job's ``annotated.mcap`` holds (``T/image``, the input at its own size) written as PNG."""
 
 from __future__ import annotations
 
@@ -8,20 +8,19 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+from ingest.file_sources import IMAGE_SUFFIXES
+from reports.image_codec import encode_png
+
 FROM_FILE, FROM_MCAP = "file", "mcap"
 
 
 def recorded_file(row: Mapping[str, Any]) -> Path | None:
-    """The image file a frame was read from, where it is one and still there (an image folder's)."""
-    file, source = row.get("file") or "", row.get("source") or ""
+    """The image file a frame was read from, where it is one (not a bag, not a video) and still there."""
+    file = row.get("file") or ""
     path = Path(file)
-    if file and file != source and path.suffix.lower() in IMAGE_SUFFIXES and path.is_file():
-        return path
-    return None
+    return path if file and path.suffix.lower() in IMAGE_SUFFIXES and path.is_file() else None
 
 
 def image_name(ident: int, row: Mapping[str, Any], suffix: str) -> str:
@@ -36,10 +35,7 @@ def image_bytes(recorded: Path | None, decoded: np.ndarray | None) -> bytes:
     """The image's bytes: the recorded file's, else the decoded frame as PNG."""
     if recorded is not None:
         return recorded.read_bytes()
-    ok, data = cv2.imencode(".png", decoded)
-    if not ok:
-        raise OSError("the frame could not be encoded as PNG")
-    return data.tobytes()
+    return encode_png(decoded)
 
 
-__all__ = ["FROM_FILE", "FROM_MCAP", "IMAGE_SUFFIXES", "image_bytes", "image_name", "recorded_file"]
+__all__ = ["FROM_FILE", "FROM_MCAP", "image_bytes", "image_name", "recorded_file"]

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from testkit.job_support import run_cli
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,3 +33,13 @@ def shared() -> Path:
             pytest.fail(f"{message}; CI must have it", pytrace=False)
         pytest.skip(message)
     return path
+
+
+@pytest.fixture(scope="session")
+def demo_job(tmp_path_factory) -> Path:
+    """The README's first job (the synthetic demo drive, its demo checkpoints), run once for every test
+    that only reads its outputs."""
+    out = tmp_path_factory.mktemp("demo") / "out"
+    done = run_cli("--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    return out

@@ -147,14 +147,6 @@ def test_lanes_label_of_two_lines_marks_between_them_and_above_them():
     assert (out[10:] == IGNORED).all() and (out[4:10, :2] == IGNORED).all()
 
 
-@pytest.fixture(scope="module")
-def demo_job(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo") / "out"
-    done = run_cli("--out", out, "--quiet")
-    assert done.returncode == 0, done.stderr
-    return out
-
-
 def test_the_demo_job_against_its_own_truth(demo_job, tmp_path):
     out = tmp_path / "road.json"
     done = roadconf(

@@ -41,15 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("foxglove") / "out"
-    subprocess.run(
-        [sys.executable, str(ROOT / "run_batch.py"), "--out", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-        timeout=600,
-    )
-    return out
+def demo(demo_job) -> Path:
+    return demo_job
 
 
 def _channels(path: Path) -> dict[str, str]:

@@ -129,14 +129,6 @@ def test_the_frames_are_chosen_as_the_selection_says():
 # -- a real export of the demo drive ------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def demo_job(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo") / "out"
-    done = run_cli("--out", out, "--quiet")
-    assert done.returncode == 0, done.stderr
-    return out
-
-
 def _export(job: Path, out: Path, *flags: object) -> dict:
     done = roadconf("export", "labels", job, "--out", out, "--quiet", *flags)
     assert done.returncode == 0, done.stderr
@@ -169,7 +161,8 @@ def coco_export(demo_job, tmp_path_factory) -> Path:
 def test_the_coco_export_reads_back_with_pycocotools_as_the_jobs_road_at_the_threshold(demo_job, coco_export):
     manifest = json.loads((coco_export / "manifest.json").read_text())
     rows = pq.read_table(
-        demo_job / "frames.parquet", columns=["frame_index", "agreement_min", "region_source"]
+        demo_job / "frames.parquet",
+        columns=["drive", "topic", "frame_index", "stamp_ns", "source", "agreement_min", "region_source"],
     )
     rows = rows.to_pylist()
     lowest = sorted(rows, key=lambda r: (r["agreement_min"], r["frame_index"]))[:10]
@@ -186,7 +179,9 @@ def test_the_coco_export_reads_back_with_pycocotools_as_the_jobs_road_at_the_thr
     masks_seen = 0
     mcap = read_frame_messages(demo_job / "annotated.mcap", [_info(i) for i in images])
     for entry, messages in zip(images, mcap, strict=True):
-        assert entry["drive"] == rows[0].get("drive", entry["drive"]) and entry["image_from"] == "mcap"
+        row = next(r for r in rows if r["frame_index"] == entry["frame_index"])
+        named = ("drive", "topic", "stamp_ns", "source")
+        assert {k: entry[k] for k in named} == {k: row[k] for k in named} and entry["image_from"] == "mcap"
         (image,) = coco.loadImgs([entry["id"]])
         assert image["file_name"] == Path(entry["image"]).name and (image["width"], image["height"]) == (
             1280,
